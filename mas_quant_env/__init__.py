@@ -1,0 +1,18 @@
+"""mas_quant_env: cooperative tracking of heterogeneous second-order agents under quantized input.
+
+Simulation core, PettingZoo / Gymnasium / SB3 environments and the K-filter adaptive
+backstepping reference controller of Machines 2023, 11(5), 524.
+"""
+
+from .core import BatchedSystem, open_loop
+from .disturbance import Disturbance
+from .models import AgentModel
+from .quantizer import QuantizerSpec
+from .reference import Reference
+from .scenario import Scenario
+from .topology import Graph
+
+__version__ = "0.1.0"
+
+__all__ = ["AgentModel", "BatchedSystem", "Disturbance", "Graph", "QuantizerSpec", "Reference",
+           "Scenario", "open_loop", "__version__"]

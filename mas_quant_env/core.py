@@ -1,0 +1,213 @@
+"""Batched simulation core: B independent copies of an N-agent system, arrays (batch, agent, ...).
+
+No RL library is imported here. One call of :meth:`BatchedSystem.step` quantizes the inputs of
+every agent of every copy (eq. 2), holds them over the control period (zero-order hold) and
+integrates eq. (1) with ``substeps`` fixed RK4 steps, all inside one compiled kernel.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .models import family_regressors
+from .quantizer import quantize
+from .scenario import Scenario
+
+
+@njit(cache=True)
+def disturbance_eval(w_amp, w_freq, w_phase, i, c, t):
+    """w_ic(t) = sum_k amp sin(freq t + phase) (Assumption 3)."""
+    w = 0.0
+    for k in range(w_amp.shape[2]):
+        w += w_amp[i, c, k] * np.sin(w_freq[i, c, k] * t + w_phase[i, c, k])
+    return w
+
+
+@njit(cache=True)
+def plant_rhs(t, x, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, f1, f2, df1, dx):
+    """dx/dt of eq. (1) for one copy: x (N, 2), held quantized input q_in (N,)."""
+    n, s = theta.shape
+    for i in range(n):
+        y = x[i, 0]
+        phi = family_regressors(family[i], y, phi_gain[i], f1, f2, df1)
+        f1t = 0.0
+        f2t = 0.0
+        for k in range(s):
+            f1t += f1[k] * theta[i, k]
+            f2t += f2[k] * theta[i, k]
+        # eq. (1): x1' = x2 + f1 theta + w1, x2' = phi Q(u) + f2 theta + w2
+        dx[i, 0] = x[i, 1] + f1t + disturbance_eval(w_amp, w_freq, w_phase, i, 0, t)
+        dx[i, 1] = phi * q_in[i] + f2t + disturbance_eval(w_amp, w_freq, w_phase, i, 1, t)
+
+
+@njit(cache=True)
+def rk4_hold(t, x, q_in, h, n_steps, family, theta, phi_gain, w_amp, w_freq, w_phase, work, reg):
+    """Advance one copy by ``n_steps`` RK4 steps of size h with q_in held (ZOH), in place.
+
+    Scratch: ``work`` (5, N, 2) for the stages, ``reg`` (3, S) for the regressor rows.
+    """
+    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
+    f1, f2, df1 = reg[0], reg[1], reg[2]
+    n = x.shape[0]
+    for step in range(n_steps):
+        ts = t + step * h
+        plant_rhs(ts, x, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, f1, f2, df1, k1)
+        for i in range(n):
+            for c in range(2):
+                xs[i, c] = x[i, c] + 0.5 * h * k1[i, c]
+        plant_rhs(ts + 0.5 * h, xs, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, f1, f2, df1, k2)
+        for i in range(n):
+            for c in range(2):
+                xs[i, c] = x[i, c] + 0.5 * h * k2[i, c]
+        plant_rhs(ts + 0.5 * h, xs, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, f1, f2, df1, k3)
+        for i in range(n):
+            for c in range(2):
+                xs[i, c] = x[i, c] + h * k3[i, c]
+        plant_rhs(ts + h, xs, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, f1, f2, df1, k4)
+        for i in range(n):
+            for c in range(2):
+                x[i, c] += h / 6.0 * (k1[i, c] + 2.0 * k2[i, c] + 2.0 * k3[i, c] + k4[i, c])
+
+
+@njit(cache=True)
+def batch_step(steps, x, u, q_mem, switches, q_code, q_p0, q_p1, dt, substeps, family, theta,
+               phi_gain, w_amp, w_freq, w_phase, active):
+    """One control period for every active copy b (``active[b]``), in place.
+
+    Q = quantize(u, Q^-) (eq. 2) per agent; x advanced over [t, t + dt] with Q held; the
+    time of copy b is ``steps[b] * dt``.
+    """
+    nb, n = u.shape
+    work = np.empty((5, n, 2))
+    reg = np.empty((3, theta.shape[2]))
+    h = dt / substeps
+    q_in = np.empty(n)
+    for b in range(nb):
+        if not active[b]:
+            continue
+        for i in range(n):
+            qn = quantize(q_code, u[b, i], q_mem[b, i], q_p0, q_p1)
+            if qn != q_mem[b, i]:
+                switches[b, i] += 1
+            q_mem[b, i] = qn
+            q_in[i] = qn
+        rk4_hold(steps[b] * dt, x[b], q_in, h, substeps, family, theta[b], phi_gain[b],
+                 w_amp[b], w_freq[b], w_phase[b], work, reg)
+        steps[b] += 1
+
+
+@njit(cache=True)
+def batch_diverged(x, bound):
+    nb = x.shape[0]
+    out = np.zeros(nb, dtype=np.bool_)
+    for b in range(nb):
+        for v in x[b].ravel():
+            if not np.abs(v) <= bound:  # catches NaN too
+                out[b] = True
+                break
+    return out
+
+
+class BatchedSystem:
+    """B copies of the scenario's plant, quantizer and disturbances.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    batch_size : int
+        B >= 1.
+
+    Attributes (leading axes (B, N))
+    ----------
+    x : (B, N, 2) plant states; y = x[..., 0]
+    q : (B, N) applied quantized input over the last period (the quantizer memory Q^-)
+    switches : (B, N) number of quantizer output changes since reset
+    steps : (B,) control steps since reset; ``t = steps * dt``
+    theta, phi : (B, N, S), (B, N) the plant parameters of the current episode
+    w_amp, w_freq, w_phase : (B, N, 2, K) disturbance tables
+    """
+
+    def __init__(self, scenario: Scenario, batch_size: int = 1):
+        if not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
+            raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+        self.scenario = scenario
+        self.batch_size = b = int(batch_size)
+        n, s, k = scenario.n_agents, scenario.n_params, scenario.disturbance.n_terms
+        self.family = scenario.family_codes
+        self.x = np.zeros((b, n, 2))
+        self.q = np.zeros((b, n))
+        self.switches = np.zeros((b, n), dtype=np.int64)
+        self.steps = np.zeros(b, dtype=np.int64)
+        self.theta = np.zeros((b, n, s))
+        self.phi = np.ones((b, n))
+        self.w_amp = np.zeros((b, n, 2, k))
+        self.w_freq = np.zeros((b, n, 2, k))
+        self.w_phase = np.zeros((b, n, 2, k))
+        self._all = np.ones(b, dtype=np.bool_)
+        self._q_code = scenario.quantizer.code
+        self._q_p0, self._q_p1 = scenario.quantizer.params
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.steps * self.scenario.dt
+
+    @property
+    def y(self) -> np.ndarray:
+        return self.x[..., 0]
+
+    def reset(self, rngs=None, indices=None):
+        """Start new episodes in copies ``indices`` (default all).
+
+        ``rngs`` gives one numpy Generator per reset copy (needed when the scenario
+        randomizes); copy b's episode depends only on its own Generator, so a batch equals B
+        single systems seeded alike.
+        """
+        idx = np.arange(self.batch_size) if indices is None else np.atleast_1d(indices)
+        if rngs is None:
+            rngs = [None] * len(idx)
+        if len(rngs) != len(idx):
+            raise ValueError(f"need one Generator per reset copy ({len(idx)}), got {len(rngs)}")
+        for b, rng in zip(idx, rngs):  # once per episode, not on the hot path
+            d = self.scenario.sample(rng)
+            self.x[b] = d.x0
+            self.theta[b] = d.theta
+            self.phi[b] = d.phi
+            self.w_amp[b], self.w_freq[b], self.w_phase[b] = d.w_amp, d.w_freq, d.w_phase
+        self.q[idx] = 0.0  # Q^- = 0 before t = 0 (E1)
+        self.switches[idx] = 0
+        self.steps[idx] = 0
+
+    def step(self, u, active=None):
+        """Apply inputs u (B, N) over one control period; ``active`` masks copies (default all)."""
+        u = np.ascontiguousarray(u, dtype=np.float64)
+        if u.shape != self.q.shape:
+            raise ValueError(f"u must have shape {self.q.shape}, got {u.shape}")
+        sc = self.scenario
+        batch_step(self.steps, self.x, u, self.q, self.switches, self._q_code, self._q_p0,
+                   self._q_p1, sc.dt, sc.substeps, self.family, self.theta, self.phi,
+                   self.w_amp, self.w_freq, self.w_phase,
+                   self._all if active is None else np.ascontiguousarray(active, dtype=np.bool_))
+
+    def diverged(self) -> np.ndarray:
+        """(B,) True where a state is non-finite or beyond ``scenario.state_bound``."""
+        return batch_diverged(self.x, self.scenario.state_bound)
+
+    def disturbance(self) -> np.ndarray:
+        """w(t) at each copy's current time, shape (B, N, 2)."""
+        t = self.t[:, None, None, None]
+        return np.sum(self.w_amp * np.sin(self.w_freq * t + self.w_phase), axis=-1)
+
+
+def open_loop(scenario: Scenario, horizon: float | None = None, rng=None):
+    """Simulate one copy with zero input; returns (t, y) with t of shape (T+1,), y (T+1, N)."""
+    sys = BatchedSystem(scenario, 1)
+    sys.reset([np.random.default_rng(rng)] if scenario.is_random else None)
+    n_steps = int(round((horizon or scenario.horizon) / scenario.dt))
+    ys = np.empty((n_steps + 1, scenario.n_agents))
+    ys[0] = sys.y[0]
+    u = np.zeros((1, scenario.n_agents))
+    for k in range(n_steps):
+        sys.step(u)
+        ys[k + 1] = sys.y[0]
+    return np.arange(n_steps + 1) * scenario.dt, ys

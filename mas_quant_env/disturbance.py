@@ -1,0 +1,99 @@
+"""Unknown bounded disturbances w_i(t) = [w_i1, w_i2] (Assumption 3).
+
+Every disturbance is a sum of K sinusoids per agent and component,
+``w_ic(t) = sum_k amp[i,c,k] sin(freq[i,c,k] t + phase[i,c,k])``, so one compiled formula
+serves the paper's disturbance, none, and random smooth ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+KINDS = ("paper", "none", "random")
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """Disturbance specification.
+
+    Parameters
+    ----------
+    kind : {"paper", "none", "random"}
+        ``"paper"``: w_i = [0, 0.1 i sin(i t)] with 1-based i (Section 4, errata E19).
+        ``"random"``: ``n_modes`` sinusoids per component with random frequencies in
+        ``(0, max_frequency]`` and random phases and weights, scaled so that
+        ``||w_i(t)|| <= bound`` for all t (Assumption 3), drawn anew at each reset.
+    bound : float
+        w_bar of Assumption 3 for ``"random"`` (>= 0).
+    n_modes : int
+        Sinusoids per component for ``"random"`` (>= 1).
+    max_frequency : float
+        Highest angular frequency (rad/s) for ``"random"`` (> 0).
+    randomize_phase : bool
+        For ``"paper"``: draw the phase of each sinusoid uniformly at each reset.
+    """
+
+    kind: str = "paper"
+    bound: float = 0.5
+    n_modes: int = 3
+    max_frequency: float = 3.0
+    randomize_phase: bool = False
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"Disturbance.kind must be one of {KINDS}, got {self.kind!r}")
+        if not (np.isfinite(self.bound) and self.bound >= 0):
+            raise ValueError(f"Disturbance.bound must be finite and >= 0, got {self.bound}")
+        if not (isinstance(self.n_modes, (int, np.integer)) and self.n_modes >= 1):
+            raise ValueError(f"Disturbance.n_modes must be an integer >= 1, got {self.n_modes!r}")
+        if not (np.isfinite(self.max_frequency) and self.max_frequency > 0):
+            raise ValueError(f"Disturbance.max_frequency must be > 0, got {self.max_frequency}")
+
+    @property
+    def is_random(self) -> bool:
+        return self.kind == "random" or (self.kind == "paper" and self.randomize_phase)
+
+    @property
+    def n_terms(self) -> int:
+        return self.n_modes if self.kind == "random" else 1
+
+    def tables(self, n_agents: int, rng: np.random.Generator | None = None):
+        """Sinusoid tables (amp, freq, phase), each shaped (n_agents, 2, K)."""
+        k = self.n_terms
+        amp = np.zeros((n_agents, 2, k))
+        freq = np.zeros((n_agents, 2, k))
+        phase = np.zeros((n_agents, 2, k))
+        if self.is_random and rng is None:
+            raise ValueError(f"a {self.kind!r} disturbance with randomization needs a numpy Generator")
+        if self.kind == "paper":
+            idx = np.arange(1, n_agents + 1, dtype=float)
+            amp[:, 1, 0] = 0.1 * idx
+            freq[:, 1, 0] = idx
+            if self.randomize_phase:
+                phase[:, 1, 0] = rng.uniform(0.0, 2.0 * np.pi, n_agents)
+        elif self.kind == "random":
+            weights = rng.dirichlet(np.ones(k), size=(n_agents, 2))
+            amp[:] = weights * (self.bound / np.sqrt(2.0))  # |w_ic| <= bound/sqrt(2)
+            freq[:] = rng.uniform(0.0, self.max_frequency, (n_agents, 2, k))
+            freq[freq == 0.0] = self.max_frequency
+            phase[:] = rng.uniform(0.0, 2.0 * np.pi, (n_agents, 2, k))
+        return amp, freq, phase
+
+    def evaluate(self, t, amp, freq, phase):
+        """w(t) for tables from :meth:`tables`: returns shape ``t.shape + (n_agents, 2)``."""
+        t = np.asarray(t, dtype=float)[..., None, None, None]
+        return np.sum(amp * np.sin(freq * t + phase), axis=-1)
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "bound": self.bound, "n_modes": self.n_modes,
+                "max_frequency": self.max_frequency, "randomize_phase": self.randomize_phase}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Disturbance":
+        allowed = {"kind", "bound", "n_modes", "max_frequency", "randomize_phase"}
+        unknown = set(d) - allowed
+        if unknown:
+            raise ValueError(f"unknown Disturbance keys {sorted(unknown)}; allowed: {sorted(allowed)}")
+        return cls(**d)

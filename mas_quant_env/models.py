@@ -1,0 +1,140 @@
+"""Agent model families in the output-feedback form of eq. (1).
+
+Each agent obeys (eq. 1)::
+
+    x1' = x2 + f1(y) theta + w1
+    x2' = phi(y) Q(u) + f2(y) theta + w2,      y = x1
+
+A *model family* fixes the known functions f1, f2 (1 x s regressors), phi (never zero) and
+df1/dy; the parameter vector theta (unknown to the controller) belongs to each agent. Families
+with different s can be mixed in one scenario: every regressor is padded with zeros to the
+largest s, and theta with zeros to the same length.
+
+The formulas live in one compiled function, :func:`family_regressors`, used by the plant, the
+reference controller and the public :meth:`ModelFamily.regressors` alike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+SHIP = 0
+MANIPULATOR = 1
+
+
+@njit(cache=True)
+def family_regressors(code, y, phi_gain, f1, f2, df1):
+    """Fill f1(y), f2(y), df1/dy (length-S rows, zero padded) and return phi(y).
+
+    ``phi_gain`` is the agent's constant input gain (1 for the ship, 1/M for the manipulator).
+    """
+    f1[:] = 0.0
+    f2[:] = 0.0
+    df1[:] = 0.0
+    if code == SHIP:
+        # eq. (41), errata E19: f1 = [-y, 0, 0], f2 = [0, -y^3, -y], f1' = [-1, 0, 0]
+        f1[0] = -y
+        f2[1] = -y * y * y
+        f2[2] = -y
+        df1[0] = -1.0
+    else:  # MANIPULATOR: q'' = -(B/M) q' - (mgl/M) sin q + u/M, x2 = q' + (B/M) q
+        f1[0] = -y
+        f2[1] = -np.sin(y)
+        df1[0] = -1.0
+    return phi_gain
+
+
+@njit(cache=True)
+def _regressors_array(code, y, phi_gain, s):
+    n = y.shape[0]
+    f1 = np.zeros((n, s))
+    f2 = np.zeros((n, s))
+    df1 = np.zeros((n, s))
+    phi = np.empty(n)
+    for k in range(n):
+        phi[k] = family_regressors(code, y[k], phi_gain, f1[k], f2[k], df1[k])
+    return f1, f2, df1, phi
+
+
+@dataclass(frozen=True)
+class ModelFamily:
+    """A known structure (f1, f2, phi) shared by agents of one kind."""
+
+    name: str
+    code: int
+    n_params: int
+    param_names: tuple[str, ...]
+
+    def regressors(self, y, phi_gain=1.0):
+        """Evaluate f1, f2, df1/dy (shape ``y.shape + (s,)``) and phi (shape of ``y``)."""
+        y = np.asarray(y, dtype=np.float64)
+        f1, f2, df1, phi = _regressors_array(
+            self.code, y.ravel(), float(phi_gain), self.n_params
+        )
+        shape = y.shape + (self.n_params,)
+        return f1.reshape(shape), f2.reshape(shape), df1.reshape(shape), phi.reshape(y.shape)
+
+
+FAMILIES = {
+    "ship": ModelFamily("ship", SHIP, 3, ("Omega", "M", "l")),
+    "manipulator": ModelFamily("manipulator", MANIPULATOR, 2, ("B/M", "mgl/M")),
+}
+
+
+@dataclass(frozen=True)
+class AgentModel:
+    """One agent: its family, its (unknown to the controller) theta and its input gain phi.
+
+    Use the constructors :meth:`ship` and :meth:`manipulator` for physical parameters.
+    """
+
+    family: str
+    theta: tuple[float, ...]
+    phi: float = 1.0
+
+    def __post_init__(self):
+        if self.family not in FAMILIES:
+            raise ValueError(
+                f"AgentModel.family must be one of {sorted(FAMILIES)}, got {self.family!r}"
+            )
+        theta = tuple(float(v) for v in np.atleast_1d(np.asarray(self.theta, dtype=float)))
+        object.__setattr__(self, "theta", theta)
+        object.__setattr__(self, "phi", float(self.phi))
+        fam = FAMILIES[self.family]
+        if len(theta) != fam.n_params:
+            raise ValueError(
+                f"AgentModel.theta for family {self.family!r} must have {fam.n_params} entries "
+                f"{fam.param_names}, got {len(theta)}"
+            )
+        if not all(np.isfinite(theta)):
+            raise ValueError(f"AgentModel.theta must be finite, got {theta}")
+        if not np.isfinite(self.phi) or self.phi == 0.0:
+            raise ValueError(
+                f"AgentModel.phi must be finite and nonzero (phi(y) != 0, eq. 1), got {self.phi}"
+            )
+
+    @property
+    def family_spec(self) -> ModelFamily:
+        return FAMILIES[self.family]
+
+    @classmethod
+    def ship(cls, omega: float, m: float, l: float) -> "AgentModel":
+        """Ship course model (40): y'' + Omega y' + M y^3 + l y = Q(u)."""
+        return cls("ship", (omega, m, l), 1.0)
+
+    @classmethod
+    def manipulator(cls, damping: float, inertia: float, gravity: float) -> "AgentModel":
+        """Single-link manipulator: M q'' + B q' + mgl sin q = u.
+
+        ``damping`` is B, ``inertia`` is M (> 0), ``gravity`` is m g l. In the form of eq. (1):
+        x2 = q' + (B/M) q, theta = [B/M, mgl/M], f1 = [-y, 0], f2 = [0, -sin y], phi = 1/M.
+        """
+        if not inertia > 0:
+            raise ValueError(f"manipulator inertia must be > 0, got {inertia}")
+        return cls("manipulator", (damping / inertia, gravity / inertia), 1.0 / inertia)
+
+    def to_dict(self) -> dict:
+        return {"family": self.family, "theta": list(self.theta), "phi": self.phi}

@@ -1,0 +1,271 @@
+"""Input quantizers: the hysteresis quantizer of eq. (2) and static ones for ablations.
+
+The hysteresis quantizer uses levels ``q_l = rho * eps**(1-l)`` and ``(1+delta) q_l``
+(``l = 1, 2, ...``, unbounded), ``delta = (1-eps)/(1+eps)``, and remembers its previous output
+Q^- per element. It follows errata E1's closed form: with ``v = |u|`` and
+``m = max(sign(u) Q^-, 0)``, ``Q = sign(u) clip(m, lo(v), hi(v))``, where lo is the rising and
+hi the falling branch of Fig. 1.
+
+Remark 3 (errata E2): ``Q(u) = Psi1 u + Psi2`` with ``Psi1 >= 1 - delta = 2 eps/(1+eps)`` and
+``|Psi2| <= rho``; see :func:`remark3_decomposition`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+NONE = 0
+HYSTERESIS = 1
+UNIFORM = 2
+LOGARITHMIC = 3
+
+KINDS = {"none": NONE, "hysteresis": HYSTERESIS, "uniform": UNIFORM, "logarithmic": LOGARITHMIC}
+
+
+@njit(cache=True)
+def _q(l, rho, eps):
+    return rho * eps ** (1 - l)  # eq. (2): q_l = rho eps^(1-l)
+
+
+@njit(cache=True)
+def _rising(v, rho, eps, delta):
+    """lo(v): value of the rising branch (E1)."""
+    if v < rho:
+        return 0.0
+    l = 1 + int(np.floor(np.log(v / rho) / np.log(1.0 / eps)))
+    while _q(l, rho, eps) > v:
+        l -= 1
+    while _q(l + 1, rho, eps) <= v:
+        l += 1
+    ql = _q(l, rho, eps)  # q_l <= v < q_{l+1}
+    if v < ql / (1.0 - delta):
+        return ql
+    return (1.0 + delta) * ql
+
+
+@njit(cache=True)
+def _falling(v, rho, eps, delta):
+    """hi(v): value of the falling branch (E1)."""
+    if v <= rho / (1.0 + delta):
+        return 0.0
+    l = 1 + int(np.floor(np.log(v * (1.0 + delta) / rho) / np.log(1.0 / eps)))
+    while l > 1 and not (_q(l, rho, eps) / (1.0 + delta) < v):
+        l -= 1
+    while _q(l + 1, rho, eps) / (1.0 + delta) < v:
+        l += 1
+    ql = _q(l, rho, eps)  # q_l/(1+delta) < v <= q_{l+1}/(1+delta)
+    if v <= ql:
+        return ql
+    return (1.0 + delta) * ql
+
+
+@njit(cache=True)
+def quantize(code, u, prev, p0, p1):
+    """Quantize scalar u given the previous output ``prev``.
+
+    ``code`` selects the quantizer; ``(p0, p1)`` is ``(rho, eps)`` for the hysteresis and
+    logarithmic quantizers and ``(step, -)`` for the uniform one.
+    """
+    if code == NONE:
+        return u
+    if code == UNIFORM:
+        return np.sign(u) * p0 * np.floor(np.abs(u) / p0 + 0.5)
+    if not np.isfinite(u):
+        return u
+    v = np.abs(u)
+    su = np.sign(u)
+    delta = (1.0 - p1) / (1.0 + p1)
+    if code == LOGARITHMIC:
+        # static sector quantizer on the levels q_l: q_l/(1+delta) < v <= q_l/(1-delta) -> q_l
+        if v <= p0 / (1.0 + delta):
+            return 0.0
+        l = 1 + int(np.floor(np.log(v * (1.0 - delta) / p0) / np.log(1.0 / p1)))
+        while l > 1 and _q(l, p0, p1) / (1.0 + delta) >= v:
+            l -= 1
+        while _q(l, p0, p1) / (1.0 - delta) < v:
+            l += 1
+        return su * _q(l, p0, p1)
+    # HYSTERESIS, eq. (2) via errata E1; u < 0 mirrors u and the memory
+    m = max(su * prev, 0.0)
+    lo = _rising(v, p0, p1, delta)
+    hi = _falling(v, p0, p1, delta)
+    return su * min(max(m, lo), hi)
+
+
+@njit(cache=True)
+def quantize_array(code, p0, p1, u, prev, out):
+    """Element-wise :func:`quantize` over flat arrays; ``out`` may alias ``prev``."""
+    for k in range(u.size):
+        out[k] = quantize(code, u[k], prev[k], p0, p1)
+
+
+def remark3_decomposition(u, q, rho):
+    """Psi1, Psi2 with Q = Psi1 u + Psi2 (Remark 3)."""
+    u = np.asarray(u, dtype=float)
+    q = np.asarray(q, dtype=float)
+    big = np.abs(u) >= rho
+    safe_u = np.where(big, u, 1.0)
+    psi1 = np.where(big, q / safe_u, 1.0)
+    psi2 = np.where(big, 0.0, q - u)
+    return psi1, psi2
+
+
+@dataclass(frozen=True)
+class QuantizerSpec:
+    """Which quantizer sits between each controller and its plant (a Scenario field).
+
+    Parameters
+    ----------
+    kind : {"hysteresis", "uniform", "logarithmic", "none"}
+    rho : float
+        Smallest level q_1 (> 0), hysteresis and logarithmic.
+    epsilon : float
+        Level ratio, 0 < epsilon < 1, hysteresis and logarithmic.
+    step : float
+        Level spacing (> 0), uniform.
+    """
+
+    kind: str = "hysteresis"
+    rho: float = 0.2
+    epsilon: float = 0.6
+    step: float = 0.1
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"quantizer kind must be one of {sorted(KINDS)}, got {self.kind!r}")
+        if not (np.isfinite(self.rho) and self.rho > 0):
+            raise ValueError(f"quantizer rho must be > 0, got {self.rho}")
+        if not (0.0 < self.epsilon < 1.0):
+            raise ValueError(f"quantizer epsilon must satisfy 0 < epsilon < 1, got {self.epsilon}")
+        if not (np.isfinite(self.step) and self.step > 0):
+            raise ValueError(f"quantizer step must be > 0, got {self.step}")
+
+    @property
+    def code(self) -> int:
+        return KINDS[self.kind]
+
+    @property
+    def params(self) -> tuple[float, float]:
+        if self.kind == "uniform":
+            return float(self.step), 0.0
+        return float(self.rho), float(self.epsilon)
+
+    def build(self) -> "Quantizer":
+        """A stateful quantizer object of this kind."""
+        if self.kind == "hysteresis":
+            return HysteresisQuantizer(self.rho, self.epsilon)
+        if self.kind == "logarithmic":
+            return LogarithmicQuantizer(self.rho, self.epsilon)
+        if self.kind == "uniform":
+            return UniformQuantizer(self.step)
+        return IdentityQuantizer()
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "rho": self.rho, "epsilon": self.epsilon, "step": self.step}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "QuantizerSpec":
+        allowed = {"kind", "rho", "epsilon", "step"}
+        unknown = set(d) - allowed
+        if unknown:
+            raise ValueError(f"unknown quantizer keys {sorted(unknown)}; allowed: {sorted(allowed)}")
+        return cls(**d)
+
+
+class Quantizer:
+    """Common interface: ``q(u)`` quantizes an array element-wise and remembers the output."""
+
+    spec: QuantizerSpec
+
+    def __init__(self, spec: QuantizerSpec):
+        self.spec = spec
+        self._memory: np.ndarray | None = None
+
+    def __call__(self, u):
+        u = np.asarray(u, dtype=np.float64)
+        if self._memory is None:
+            self._memory = np.zeros(u.shape)
+        elif self._memory.shape != u.shape:
+            raise ValueError(
+                f"input shape {u.shape} differs from the quantizer memory shape "
+                f"{self._memory.shape}; call reset() first"
+            )
+        p0, p1 = self.spec.params
+        out = np.empty(u.size)
+        quantize_array(self.spec.code, p0, p1, np.ascontiguousarray(u).ravel(),
+                       self._memory.ravel(), out)
+        self._memory = out.reshape(u.shape)
+        return self._memory.copy()
+
+    @property
+    def memory(self) -> np.ndarray | None:
+        """The previous output Q^- (None before the first call or after reset: all zeros)."""
+        return None if self._memory is None else self._memory.copy()
+
+    def reset(self):
+        """Forget the previous output (Q^- = 0)."""
+        self._memory = None
+
+    def __repr__(self):
+        return f"{type(self).__name__}({self.spec})"
+
+
+class HysteresisQuantizer(Quantizer):
+    """Hysteresis quantizer of eq. (2).
+
+    Parameters
+    ----------
+    rho : float
+        q_1, the smallest nonzero level (> 0).
+    epsilon : float
+        0 < epsilon < 1; levels grow by 1/epsilon. ``delta = (1-epsilon)/(1+epsilon)``.
+    """
+
+    def __init__(self, rho: float = 0.2, epsilon: float = 0.6):
+        super().__init__(QuantizerSpec("hysteresis", rho=rho, epsilon=epsilon))
+
+    @property
+    def rho(self) -> float:
+        return self.spec.rho
+
+    @property
+    def epsilon(self) -> float:
+        return self.spec.epsilon
+
+    @property
+    def delta(self) -> float:
+        return (1.0 - self.epsilon) / (1.0 + self.epsilon)
+
+    @property
+    def lambda_(self) -> float:
+        """Remark 3's lower bound on Psi1: 2 eps / (1 + eps)."""
+        return 2.0 * self.epsilon / (1.0 + self.epsilon)
+
+    def levels(self, n: int) -> np.ndarray:
+        """The first n positive levels q_l and (1+delta) q_l, sorted."""
+        ql = self.rho * self.epsilon ** (1.0 - np.arange(1, n + 1))
+        return np.sort(np.concatenate([ql, (1.0 + self.delta) * ql]))
+
+
+class LogarithmicQuantizer(Quantizer):
+    """Static logarithmic quantizer on the same levels q_l (no memory effect, no hysteresis)."""
+
+    def __init__(self, rho: float = 0.2, epsilon: float = 0.6):
+        super().__init__(QuantizerSpec("logarithmic", rho=rho, epsilon=epsilon))
+
+
+class UniformQuantizer(Quantizer):
+    """Static uniform quantizer: Q(u) = step * round(u / step), rounding half away from 0."""
+
+    def __init__(self, step: float = 0.1):
+        super().__init__(QuantizerSpec("uniform", step=step))
+
+
+class IdentityQuantizer(Quantizer):
+    """No quantization: Q(u) = u."""
+
+    def __init__(self):
+        super().__init__(QuantizerSpec("none"))
