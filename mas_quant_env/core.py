@@ -10,61 +10,58 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .models import family_regressors
+from .models import family_drift
 from .quantizer import quantize
 from .scenario import Scenario
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def disturbance_eval(w_amp, w_freq, w_phase, i, c, t):
-    """w_ic(t) = sum_k amp sin(freq t + phase) (Assumption 3)."""
+    """w_ic(t) = sum_k amp sin(freq t + phase) (Assumption 3); zero terms cost nothing."""
     w = 0.0
     for k in range(w_amp.shape[2]):
-        w += w_amp[i, c, k] * np.sin(w_freq[i, c, k] * t + w_phase[i, c, k])
+        a = w_amp[i, c, k]
+        if a != 0.0:
+            w += a * np.sin(w_freq[i, c, k] * t + w_phase[i, c, k])
     return w
 
 
-@njit(cache=True)
-def plant_rhs(t, x, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, f1, f2, df1, dx):
-    """dx/dt of eq. (1) for one copy: x (N, 2), held quantized input q_in (N,)."""
-    n, s = theta.shape
-    for i in range(n):
-        y = x[i, 0]
-        phi = family_regressors(family[i], y, phi_gain[i], f1, f2, df1)
-        f1t = 0.0
-        f2t = 0.0
-        for k in range(s):
-            f1t += f1[k] * theta[i, k]
-            f2t += f2[k] * theta[i, k]
+@njit(cache=True, inline="always")
+def plant_rhs(t, x, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, dx):
+    """dx/dt of eq. (1) for one copy: x (N, 2), held quantized input q_in (N,).
+
+    phi is the agent's constant input gain ``phi_gain`` for both shipped families.
+    """
+    for i in range(x.shape[0]):
+        f1t, f2t = family_drift(family[i], x[i, 0], theta[i])
         # eq. (1): x1' = x2 + f1 theta + w1, x2' = phi Q(u) + f2 theta + w2
         dx[i, 0] = x[i, 1] + f1t + disturbance_eval(w_amp, w_freq, w_phase, i, 0, t)
-        dx[i, 1] = phi * q_in[i] + f2t + disturbance_eval(w_amp, w_freq, w_phase, i, 1, t)
+        dx[i, 1] = phi_gain[i] * q_in[i] + f2t + disturbance_eval(w_amp, w_freq, w_phase, i, 1, t)
 
 
 @njit(cache=True)
-def rk4_hold(t, x, q_in, h, n_steps, family, theta, phi_gain, w_amp, w_freq, w_phase, work, reg):
+def rk4_hold(t, x, q_in, h, n_steps, family, theta, phi_gain, w_amp, w_freq, w_phase, work):
     """Advance one copy by ``n_steps`` RK4 steps of size h with q_in held (ZOH), in place.
 
-    Scratch: ``work`` (5, N, 2) for the stages, ``reg`` (3, S) for the regressor rows.
+    ``work`` is (5, N, 2) scratch for the stages.
     """
     k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
-    f1, f2, df1 = reg[0], reg[1], reg[2]
     n = x.shape[0]
     for step in range(n_steps):
         ts = t + step * h
-        plant_rhs(ts, x, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, f1, f2, df1, k1)
+        plant_rhs(ts, x, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, k1)
         for i in range(n):
             for c in range(2):
                 xs[i, c] = x[i, c] + 0.5 * h * k1[i, c]
-        plant_rhs(ts + 0.5 * h, xs, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, f1, f2, df1, k2)
+        plant_rhs(ts + 0.5 * h, xs, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, k2)
         for i in range(n):
             for c in range(2):
                 xs[i, c] = x[i, c] + 0.5 * h * k2[i, c]
-        plant_rhs(ts + 0.5 * h, xs, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, f1, f2, df1, k3)
+        plant_rhs(ts + 0.5 * h, xs, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, k3)
         for i in range(n):
             for c in range(2):
                 xs[i, c] = x[i, c] + h * k3[i, c]
-        plant_rhs(ts + h, xs, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, f1, f2, df1, k4)
+        plant_rhs(ts + h, xs, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, k4)
         for i in range(n):
             for c in range(2):
                 x[i, c] += h / 6.0 * (k1[i, c] + 2.0 * k2[i, c] + 2.0 * k3[i, c] + k4[i, c])
@@ -80,7 +77,6 @@ def batch_step(steps, x, u, q_mem, switches, q_code, q_p0, q_p1, dt, substeps, f
     """
     nb, n = u.shape
     work = np.empty((5, n, 2))
-    reg = np.empty((3, theta.shape[2]))
     h = dt / substeps
     q_in = np.empty(n)
     for b in range(nb):
@@ -93,7 +89,7 @@ def batch_step(steps, x, u, q_mem, switches, q_code, q_p0, q_p1, dt, substeps, f
             q_mem[b, i] = qn
             q_in[i] = qn
         rk4_hold(steps[b] * dt, x[b], q_in, h, substeps, family, theta[b], phi_gain[b],
-                 w_amp[b], w_freq[b], w_phase[b], work, reg)
+                 w_amp[b], w_freq[b], w_phase[b], work)
         steps[b] += 1
 
 

@@ -10,8 +10,10 @@ df1/dy; the parameter vector theta (unknown to the controller) belongs to each a
 with different s can be mixed in one scenario: every regressor is padded with zeros to the
 largest s, and theta with zeros to the same length.
 
-The formulas live in one compiled function, :func:`family_regressors`, used by the plant, the
-reference controller and the public :meth:`ModelFamily.regressors` alike.
+The formulas live in two compiled functions: :func:`family_regressors` (the rows f1, f2, df1, used
+by the reference controller and the public :meth:`ModelFamily.regressors`) and
+:func:`family_drift` (the products f1 theta, f2 theta, the plant's hot path); a test checks that
+they agree. Adding a family means adding a branch to both.
 """
 
 from __future__ import annotations
@@ -45,6 +47,17 @@ def family_regressors(code, y, phi_gain, f1, f2, df1):
         f2[1] = -np.sin(y)
         df1[0] = -1.0
     return phi_gain
+
+
+@njit(cache=True, inline="always")
+def family_drift(code, y, theta):
+    """(f1(y) theta, f2(y) theta) without forming the regressor rows: the plant's hot path.
+
+    Must agree with :func:`family_regressors` (checked by a test).
+    """
+    if code == SHIP:
+        return -y * theta[0], -y * y * y * theta[1] - y * theta[2]  # eq. (41)
+    return -y * theta[0], -np.sin(y) * theta[1]
 
 
 @njit(cache=True)

@@ -205,9 +205,9 @@ class Quantizer:
         """The previous output Q^- (None before the first call or after reset: all zeros)."""
         return None if self._memory is None else self._memory.copy()
 
-    def reset(self):
-        """Forget the previous output (Q^- = 0)."""
-        self._memory = None
+    def reset(self, memory=None):
+        """Set the previous output Q^- back to 0 (or to ``memory``, an array of levels)."""
+        self._memory = None if memory is None else np.array(memory, dtype=np.float64)
 
     def __repr__(self):
         return f"{type(self).__name__}({self.spec})"

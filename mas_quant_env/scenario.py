@@ -92,7 +92,7 @@ class Scenario:
         if self.agents is None:
             object.__setattr__(self, "agents", paper_ships(n))
         if self.y0 is None:
-            object.__setattr__(self, "y0", tuple(0.1 * (i + 1) for i in range(n)))
+            object.__setattr__(self, "y0", tuple((i + 1) / 10 for i in range(n)))
         if self.x2_0 is None:
             object.__setattr__(self, "x2_0", (0.0,) * n)
         agents = tuple(self.agents)
