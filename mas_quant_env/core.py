@@ -8,7 +8,7 @@ integrates eq. (1) with ``substeps`` fixed RK4 steps, all inside one compiled ke
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import get_num_threads, njit, prange
 
 from .models import family_drift
 from .quantizer import quantize
@@ -67,30 +67,39 @@ def rk4_hold(t, x, q_in, h, n_steps, family, theta, phi_gain, w_amp, w_freq, w_p
                 x[i, c] += h / 6.0 * (k1[i, c] + 2.0 * k2[i, c] + 2.0 * k3[i, c] + k4[i, c])
 
 
-@njit(cache=True)
-def batch_step(steps, x, u, q_mem, switches, q_code, q_p0, q_p1, dt, substeps, family, theta,
-               phi_gain, w_amp, w_freq, w_phase, active):
+def _batch_step(steps, x, u, q_mem, switches, q_code, q_p0, q_p1, dt, substeps, family, theta,
+                phi_gain, w_amp, w_freq, w_phase, active, n_chunks):
     """One control period for every active copy b (``active[b]``), in place.
 
     Q = quantize(u, Q^-) (eq. 2) per agent; x advanced over [t, t + dt] with Q held; the
-    time of copy b is ``steps[b] * dt``.
+    time of copy b is ``steps[b] * dt``. Copies are split into ``n_chunks`` contiguous chunks
+    (run in parallel by :data:`batch_step_parallel`); each copy is independent, so results do
+    not depend on the chunking.
     """
     nb, n = u.shape
-    work = np.empty((5, n, 2))
     h = dt / substeps
-    q_in = np.empty(n)
-    for b in range(nb):
-        if not active[b]:
-            continue
-        for i in range(n):
-            qn = quantize(q_code, u[b, i], q_mem[b, i], q_p0, q_p1)
-            if qn != q_mem[b, i]:
-                switches[b, i] += 1
-            q_mem[b, i] = qn
-            q_in[i] = qn
-        rk4_hold(steps[b] * dt, x[b], q_in, h, substeps, family, theta[b], phi_gain[b],
-                 w_amp[b], w_freq[b], w_phase[b], work)
-        steps[b] += 1
+    size = (nb + n_chunks - 1) // n_chunks
+    for chunk in prange(n_chunks):
+        work = np.empty((5, n, 2))
+        q_in = np.empty(n)
+        for b in range(chunk * size, min(nb, (chunk + 1) * size)):
+            if not active[b]:
+                continue
+            for i in range(n):
+                qn = quantize(q_code, u[b, i], q_mem[b, i], q_p0, q_p1)
+                if qn != q_mem[b, i]:
+                    switches[b, i] += 1
+                q_mem[b, i] = qn
+                q_in[i] = qn
+            rk4_hold(steps[b] * dt, x[b], q_in, h, substeps, family, theta[b], phi_gain[b],
+                     w_amp[b], w_freq[b], w_phase[b], work)
+            steps[b] += 1
+
+
+batch_step = njit(cache=True)(_batch_step)
+batch_step_parallel = njit(cache=True, parallel=True)(_batch_step)
+#: batches at least this large use the multi-threaded kernel
+PARALLEL_MIN_BATCH = 256
 
 
 @njit(cache=True)
@@ -180,10 +189,15 @@ class BatchedSystem:
         if u.shape != self.q.shape:
             raise ValueError(f"u must have shape {self.q.shape}, got {u.shape}")
         sc = self.scenario
-        batch_step(self.steps, self.x, u, self.q, self.switches, self._q_code, self._q_p0,
+        if self.batch_size >= PARALLEL_MIN_BATCH:
+            kernel, chunks = batch_step_parallel, 4 * get_num_threads()
+        else:
+            kernel, chunks = batch_step, 1
+        kernel(self.steps, self.x, u, self.q, self.switches, self._q_code, self._q_p0,
                    self._q_p1, sc.dt, sc.substeps, self.family, self.theta, self.phi,
                    self.w_amp, self.w_freq, self.w_phase,
-                   self._all if active is None else np.ascontiguousarray(active, dtype=np.bool_))
+                   self._all if active is None else np.ascontiguousarray(active, dtype=np.bool_),
+                   chunks)
 
     def diverged(self) -> np.ndarray:
         """(B,) True where a state is non-finite or beyond ``scenario.state_bound``."""

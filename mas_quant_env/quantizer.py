@@ -31,35 +31,38 @@ def _q(l, rho, eps):
 
 
 @njit(cache=True)
-def _rising(v, rho, eps, delta):
-    """lo(v): value of the rising branch (E1)."""
-    if v < rho:
-        return 0.0
+def _level(v, rho, eps):
+    """(l, q_l) with q_l <= v < q_{l+1}, for v >= rho."""
     l = 1 + int(np.floor(np.log(v / rho) / np.log(1.0 / eps)))
-    while _q(l, rho, eps) > v:
+    while l > 1 and _q(l, rho, eps) > v:
         l -= 1
     while _q(l + 1, rho, eps) <= v:
         l += 1
-    ql = _q(l, rho, eps)  # q_l <= v < q_{l+1}
-    if v < ql / (1.0 - delta):
-        return ql
-    return (1.0 + delta) * ql
+    return l, _q(l, rho, eps)
 
 
-@njit(cache=True)
-def _falling(v, rho, eps, delta):
-    """hi(v): value of the falling branch (E1)."""
+@njit(cache=True, inline="always")
+def _hysteresis(u, prev, rho, eps):
+    """eq. (2) in the closed form of errata E1: sign(u) clip(m, lo(v), hi(v))."""
+    v = np.abs(u)
+    delta = (1.0 - eps) / (1.0 + eps)
     if v <= rho / (1.0 + delta):
-        return 0.0
-    l = 1 + int(np.floor(np.log(v * (1.0 + delta) / rho) / np.log(1.0 / eps)))
-    while l > 1 and not (_q(l, rho, eps) / (1.0 + delta) < v):
-        l -= 1
-    while _q(l + 1, rho, eps) / (1.0 + delta) < v:
-        l += 1
-    ql = _q(l, rho, eps)  # q_l/(1+delta) < v <= q_{l+1}/(1+delta)
-    if v <= ql:
-        return ql
-    return (1.0 + delta) * ql
+        return 0.0  # dead zone: lo = hi = 0
+    su = np.sign(u)
+    m = max(su * prev, 0.0)  # u < 0 mirrors the memory; a negative Q^- acts as 0 (E1)
+    if v < rho:  # q1/(1+delta) < v < q1
+        lo, hi = 0.0, rho
+    else:
+        l, ql = _level(v, rho, eps)
+        top = ql / (1.0 - delta)  # = q_{l+1}/(1+delta): the two branches tile (0, inf)
+        lo = ql if v < top else (1.0 + delta) * ql  # rising branch
+        if v == ql:
+            hi = ql  # falling branch: (q_l/(1+delta), q_l] -> q_l
+        elif v <= top:
+            hi = (1.0 + delta) * ql  # (q_l, q_l/(1-delta)] -> (1+delta) q_l
+        else:
+            hi = _q(l + 1, rho, eps)  # (q_{l+1}/(1+delta), q_{l+1}) -> q_{l+1}
+    return su * min(max(m, lo), hi)
 
 
 @njit(cache=True)
@@ -75,10 +78,10 @@ def quantize(code, u, prev, p0, p1):
         return np.sign(u) * p0 * np.floor(np.abs(u) / p0 + 0.5)
     if not np.isfinite(u):
         return u
-    v = np.abs(u)
-    su = np.sign(u)
-    delta = (1.0 - p1) / (1.0 + p1)
     if code == LOGARITHMIC:
+        v = np.abs(u)
+        su = np.sign(u)
+        delta = (1.0 - p1) / (1.0 + p1)
         # static sector quantizer on the levels q_l: q_l/(1+delta) < v <= q_l/(1-delta) -> q_l
         if v <= p0 / (1.0 + delta):
             return 0.0
@@ -88,11 +91,7 @@ def quantize(code, u, prev, p0, p1):
         while _q(l, p0, p1) / (1.0 - delta) < v:
             l += 1
         return su * _q(l, p0, p1)
-    # HYSTERESIS, eq. (2) via errata E1; u < 0 mirrors u and the memory
-    m = max(su * prev, 0.0)
-    lo = _rising(v, p0, p1, delta)
-    hi = _falling(v, p0, p1, delta)
-    return su * min(max(m, lo), hi)
+    return _hysteresis(u, prev, p0, p1)
 
 
 @njit(cache=True)

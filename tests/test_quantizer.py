@@ -159,3 +159,32 @@ def test_constant_input_is_idempotent(args):
     first = q(np.array([u]))
     for _ in range(3):
         np.testing.assert_array_equal(q(np.array([u])), first)
+
+
+def reference_hysteresis(u, prev, rho, eps):
+    """Independent pure-Python transcription of errata E1 (lo/hi branch tables)."""
+    delta = (1 - eps) / (1 + eps)
+    q = lambda l: rho * eps ** (1 - l)  # noqa: E731
+    v, s = abs(u), np.sign(u)
+    m = max(s * prev, 0.0)
+    lo = 0.0
+    if v >= q(1):
+        l = 1
+        while q(l + 1) <= v:
+            l += 1
+        lo = q(l) if v < q(l) / (1 - delta) else (1 + delta) * q(l)
+    hi = 0.0
+    if v > q(1) / (1 + delta):
+        l = 1
+        while q(l + 1) / (1 + delta) < v:
+            l += 1
+        hi = q(l) if v <= q(l) else (1 + delta) * q(l)
+    return s * min(max(m, lo), hi)
+
+
+@settings(max_examples=500, deadline=None)
+@given(params.flatmap(lambda p: st.tuples(st.just(p), st.floats(-1e3, 1e3), level(*p))))
+def test_matches_independent_transcription_of_e1(args):
+    (rho, eps), u, prev = args
+    assert q_once(u, prev, rho, eps) == pytest.approx(reference_hysteresis(u, prev, rho, eps),
+                                                      rel=1e-12, abs=0)
