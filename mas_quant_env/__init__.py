@@ -11,8 +11,11 @@ from .quantizer import QuantizerSpec
 from .reference import Reference
 from .scenario import Scenario
 from .topology import Graph
+from .registration import GYM_ID, PETTINGZOO_ID, register_envs
+
+register_envs()
 
 __version__ = "0.1.0"
 
 __all__ = ["AgentModel", "BatchedSystem", "Disturbance", "Graph", "QuantizerSpec", "Reference",
-           "Scenario", "open_loop", "__version__"]
+           "Scenario", "open_loop", "register_envs", "GYM_ID", "PETTINGZOO_ID", "__version__"]

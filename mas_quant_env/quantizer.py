@@ -27,13 +27,16 @@ KINDS = {"none": NONE, "hysteresis": HYSTERESIS, "uniform": UNIFORM, "logarithmi
 
 @njit(cache=True)
 def _q(l, rho, eps):
-    return rho * eps ** (1 - l)  # eq. (2): q_l = rho eps^(1-l)
+    p = eps ** (1 - l)  # eq. (2): q_l = rho eps^(1-l)
+    if p <= 1.7e308:
+        return rho * p
+    return np.exp(np.log(rho) + (1 - l) * np.log(eps))  # eps^(1-l) alone overflows
 
 
 @njit(cache=True)
 def _level(v, rho, eps):
     """(l, q_l) with q_l <= v < q_{l+1}, for v >= rho."""
-    l = 1 + int(np.floor(np.log(v / rho) / np.log(1.0 / eps)))
+    l = 1 + int(np.floor((np.log(v) - np.log(rho)) / -np.log(eps)))  # no overflow near 1e308
     while l > 1 and _q(l, rho, eps) > v:
         l -= 1
     while _q(l + 1, rho, eps) <= v:
@@ -85,12 +88,12 @@ def quantize(code, u, prev, p0, p1):
         # static sector quantizer on the levels q_l: q_l/(1+delta) < v <= q_l/(1-delta) -> q_l
         if v <= p0 / (1.0 + delta):
             return 0.0
-        l = 1 + int(np.floor(np.log(v * (1.0 - delta) / p0) / np.log(1.0 / p1)))
+        l = 1 + int(np.floor((np.log(v) + np.log(1.0 - delta) - np.log(p0)) / -np.log(p1)))
         while l > 1 and _q(l, p0, p1) / (1.0 + delta) >= v:
             l -= 1
         while _q(l, p0, p1) / (1.0 - delta) < v:
             l += 1
-        return su * _q(l, p0, p1)
+        return su * min(_q(l, p0, p1), 1.7976931348623157e308)  # the top level may overflow
     return _hysteresis(u, prev, p0, p1)
 
 

@@ -188,3 +188,11 @@ def test_matches_independent_transcription_of_e1(args):
     (rho, eps), u, prev = args
     assert q_once(u, prev, rho, eps) == pytest.approx(reference_hysteresis(u, prev, rho, eps),
                                                       rel=1e-12, abs=0)
+
+
+@pytest.mark.parametrize("u", [1.7e308, -1.7976931348623157e308, 1e300])
+def test_largest_finite_inputs(u):
+    for q in (HysteresisQuantizer(RHO, EPS), LogarithmicQuantizer(RHO, EPS)):
+        out = float(q(np.array(u)))
+        assert np.isfinite(out) and np.sign(out) == np.sign(u)
+        assert 1 - DELTA - 1e-12 <= out / u <= 1 / (1 - DELTA) + 1e-12

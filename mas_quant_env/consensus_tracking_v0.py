@@ -1,0 +1,301 @@
+"""Consensus tracking under hysteresis-quantized input (PettingZoo, version 0).
+
+## Description
+
+N heterogeneous second-order agents (eq. 1; by default the four ship-course models of
+Section 4, eq. 40) must all track a reference y_r(t) (default y_r = sin t cos 2t). Only the
+pinned agents (h_i > 0) see the reference; the others see the outputs their in-neighbours
+send over the communication digraph (a_ij > 0: i receives from j). Every agent's input u_i
+passes through the hysteresis quantizer of eq. (2) (rho = 0.2, epsilon = 0.6) and is held
+constant over each control period (zero-order hold). Unknown bounded disturbances w_i(t)
+act on each agent (Section 4: w_i = [0, 0.1 i sin(i t)]).
+
+The plant is integrated with fixed-step RK4 by the compiled core
+(:class:`mas_quant_env.core.BatchedSystem`): the default control period is dt = 0.01 s with
+``substeps = 4`` RK4 steps inside it. Against a 256-substep reference run over the 30 s
+horizon with random held inputs, the maximum state error is 3.7e-11 for |u| <= 10 (9.4e-9 with
+1 substep, 5.9e-10 with 2) and 2.2e-9 for |u| <= 50, far below the float32 resolution of the
+observations.
+
+| Property | Value |
+|---|---|
+| Import | `from mas_quant_env import consensus_tracking_v0` |
+| Actions | Continuous |
+| Parallel API | Yes (native); AEC via `env()` |
+| Manual control | No |
+| Agents | `agents = ["agent_0", ..., "agent_{N-1}"]` (N = 4 by default) |
+| Action shape | (1,) |
+| Action values | Box(-1, 1, (1,), float32), scaled to [-u_max, u_max]; `u_max=None`: Box(-inf, inf), the raw input u_i |
+| Observation shape | (7,) by default; (9,) with `observation="state"`; + k with `history=k` |
+| Observation values | float32 Box, bounds below |
+| State shape | (3N + 4,) |
+| State values | float32 Box: x_i1, x_i2 in [-state_bound, state_bound], Q_i^-, y_r, y_r', y_r'', t >= 0 |
+
+## Observation (agent i; identical layout for every agent, so one policy can serve all)
+
+| Index | Name | Meaning | Bound |
+|---|---|---|---|
+| 0 | `y` | own output y_i = x_i1 | +-state_bound |
+| 1 | `z1` | local consensus error z_i1 = sum_j a_ij (y_i - y_j) + h_i (y_i - y_r) (eq. 11), from the outputs the in-neighbours send | +-max_i (2 d_i + h_i) state_bound + h_i max abs(y_r) |
+| 2 | `h_yr` | h_i y_r (0 for unpinned agents) | h_max max abs(y_r) |
+| 3 | `h_yr_dot` | h_i y_r' | h_max max abs(y_r') |
+| 4 | `h_yr_ddot` | h_i y_r'' | h_max max abs(y_r'') |
+| 5 | `pinned` | 1.0 if h_i > 0 else 0.0 | [0, 1] |
+| 6 | `q_prev` | own quantized input Q_i applied over the last period (the quantizer memory Q^-) | max abs(Q(u)) for abs(u) <= u_max; inf if `u_max=None` |
+| 7 | `x2` | (`observation="state"` only) own unmeasured state x_i2 | +-state_bound |
+| 8 | `neighbor_x2_error` | (`observation="state"` only) sum_j a_ij (x_i2 - x_j2) | +-2 d_max state_bound |
+| 7+ or 9+ | `y_prev_1 ... y_prev_k` | (`history=k`) own outputs y_i(t - dt), ..., y_i(t - k dt); y_i(0) before t = 0 | +-state_bound |
+
+Bounds of the reference entries use the analytic bounds of the built-in references (paper:
+1, 3, 9; at least 1) and are inf for a custom reference. ``env.observation_names`` lists the
+names in order.
+
+## Rewards
+
+Agent i receives r_i = -(tracking_weight (y_i - y_r)^2 + input_weight Q_i^2) after each step,
+with Q_i the quantized input applied over that step. Range: [-(tracking_weight
+(state_bound + max abs(y_r))^2 + input_weight Q_max^2), 0] (Q_max as in entry 6); each cost is
+capped at 1e300, so rewards are always finite, also with ``u_max=None``.
+
+## Starting state
+
+x_i1(0) = y_i(0) = 0.1 i (1-based i), x_i2(0) = 0 (errata E21), Q^- = 0, t = 0, unless the
+scenario says otherwise. Randomization (Scenario ``theta_spread``, ``y0_spread``, random
+disturbances) is drawn at each reset from the env's own numpy Generator.
+
+## Episode end
+
+* Truncation after ``max_cycles`` steps (default: horizon / dt = 3000 steps = 30 s): every
+  agent gets ``truncations[agent] = True`` and ``env.agents`` becomes ``[]``.
+* Termination when any state leaves ``[-state_bound, state_bound]`` (default 1e6) or becomes
+  non-finite: every agent gets ``terminations[agent] = True`` and ``infos[agent]["diverged"] =
+  True``; the last observation and reward are computed from the state clipped to the bound,
+  so no NaN or inf is returned.
+
+## Infos
+
+``infos[agent]``: ``tracking_error`` (y_i - y_r), ``consensus_error`` (z_i1, eq. 11),
+``quantized_input`` (Q_i applied over the last period), ``switches`` (quantizer output changes
+since reset), ``diverged`` (bool). Deterministic: no timings.
+
+## Arguments
+
+``parallel_env(**kwargs)``, ``env(**kwargs)`` (AEC) and ``raw_env(**kwargs)`` accept:
+
+* ``scenario``: a whole :class:`mas_quant_env.Scenario` (default ``Scenario()``, Section 4);
+* any Scenario field (``graph``, ``agents``, ``reference``, ``disturbance``, ``quantizer``,
+  ``y0``, ``x2_0``, ``dt`` = 0.01, ``substeps`` = 4, ``horizon`` = 30.0, ``theta_spread``,
+  ``y0_spread``, ``state_bound`` = 1e6), applied on top of ``scenario``;
+* ``max_cycles=None``: episode length in control steps (None: horizon / dt);
+* ``render_mode=None``: "human" or "rgb_array" (needs matplotlib);
+* ``u_max=10.0``: input scale; the actions in [-1, 1] map to u in [-u_max, u_max] and
+  out-of-range actions are clipped. 10 leaves a 2x margin over the largest feedforward input
+  the default task needs (max abs(u) = 4.85 to follow y_r exactly, disturbance included)
+  and covers the paper's steady inputs (abs(Q_i) <= 7.2 after 1 s, errata E27). ``None``
+  gives an unscaled, unbounded action: the action is u_i itself (for model-based controllers;
+  huge finite inputs, up to the float64 limit, are accepted and, if the state then leaves
+  the bound, end the episode);
+* ``observation="output"``: "output" (entries 0-6) or "state" (adds 7-8);
+* ``history=0``: number k of past outputs appended;
+* ``tracking_weight=1.0``, ``input_weight=0.01``: reward weights (with u_max = 10 a
+  saturated input costs about as much as a unit tracking error).
+
+NaN or inf actions raise ValueError naming the agent. Unknown keywords raise TypeError.
+
+## Version history
+
+* v0: initial release.
+"""
+
+from __future__ import annotations
+
+from itertools import repeat
+
+import numpy as np
+from gymnasium import logger, spaces
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from .engine import TrackingBatch, parse_kwargs
+
+INFO_KEYS = ("tracking_error", "consensus_error", "quantized_input", "switches", "diverged")
+
+
+def make_infos(err, z1, q, switches, diverged: bool) -> list:
+    """One info dict per agent from (N,) arrays (built with C-level zip/map, no Python loop)."""
+    rows = zip(err.tolist(), z1.tolist(), q.tolist(), switches.tolist(), repeat(bool(diverged)))
+    return list(map(dict, map(zip, repeat(INFO_KEYS), rows)))
+
+
+class ConsensusTrackingParallelEnv(ParallelEnv):
+    """PettingZoo ParallelEnv of the consensus-tracking task; see the module docstring.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    graph : Graph
+    max_cycles : int
+        Episode length in control steps (may be changed between episodes).
+    observation_names : tuple of str
+    """
+
+    metadata = {"name": "consensus_tracking_v0", "render_modes": ["human", "rgb_array"],
+                "is_parallelizable": True, "render_fps": 30}
+
+    def __init__(self, **kwargs):
+        scenario, opts = parse_kwargs(kwargs)
+        self.scenario = scenario
+        self.graph = scenario.graph
+        self.render_mode = opts["render_mode"]
+        self._batch = TrackingBatch(scenario, 1, opts)
+        n = scenario.n_agents
+        self.possible_agents = [f"agent_{i}" for i in range(n)]
+        self.agents = []
+        layout = self._batch.layout
+        self.observation_names = layout.names
+        u = opts["u_max"]
+        a_lim = 1.0 if u is not None else np.inf
+        self._observation_spaces = {a: spaces.Box(layout.low, layout.high, dtype=np.float32)
+                                    for a in self.possible_agents}
+        self._action_spaces = {a: spaces.Box(-a_lim, a_lim, (1,), dtype=np.float32)
+                               for a in self.possible_agents}
+        low, high = self._batch.state_bounds()
+        self.state_space = spaces.Box(low, high, dtype=np.float32)
+        self._renderer = None
+        self._trace = None
+        self._frame_every = max(1, int(round(1.0 / (self.metadata["render_fps"] * scenario.dt))))
+
+    # ------------------------------------------------------------------ spaces
+    def observation_space(self, agent):
+        return self._observation_spaces[agent]
+
+    def action_space(self, agent):
+        return self._action_spaces[agent]
+
+    @property
+    def max_cycles(self) -> int:
+        return self._batch.max_cycles
+
+    @max_cycles.setter
+    def max_cycles(self, value):
+        if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1):
+            raise ValueError(f"max_cycles must be an integer >= 1, got {value!r}")
+        self._batch.max_cycles = int(value)
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The Generator that drives every random draw of this env (set by ``reset(seed=)``)."""
+        if self._batch.rngs[0] is None:
+            self._batch.rngs[0] = np.random.default_rng()
+        return self._batch.rngs[0]
+
+    # ------------------------------------------------------------------ API
+    def reset(self, seed=None, options=None):
+        """Start an episode. ``seed`` re-seeds the env's Generator; ``options`` is unused."""
+        if seed is not None:
+            self._batch.rngs[0] = np.random.default_rng(seed)
+        self.agents = self.possible_agents[:]
+        b = self._batch
+        b.reset()
+        if self.render_mode is not None:
+            self._trace = ([0.0], [b.system.x[0, :, 0].copy()], [b.ref[0, 0]])
+        infos = make_infos(b.err[0], b.z1[0], b.system.q[0], b.system.switches[0], False)
+        return dict(zip(self.agents, b.obs[0].copy())), dict(zip(self.agents, infos))
+
+    def step(self, actions):
+        """Apply one action per live agent over one control period (ZOH, eq. 2 quantizer)."""
+        if not self.agents:
+            raise RuntimeError("the episode is over (env.agents is empty): call reset() first")
+        try:
+            a = np.array(list(map(actions.__getitem__, self.possible_agents)), dtype=np.float64)
+        except KeyError:
+            missing = sorted(set(self.possible_agents) - set(actions))
+            raise ValueError(f"actions must give one action per agent; missing {missing}") from None
+        if a.size != len(self.possible_agents) or len(actions) != a.size:
+            extra = sorted(set(actions) - set(self.possible_agents), key=str)
+            raise ValueError(f"each action must be a single number (shape (1,)); unknown agents: {extra}"
+                             if extra else "each action must be a single number (shape (1,))")
+        b = self._batch
+        try:
+            u = b.scale_actions(a.reshape(1, -1))
+        except ValueError as e:
+            if not hasattr(e, "bad_index"):
+                raise
+            i = e.bad_index[1]
+            raise ValueError(f"action for {self.possible_agents[i]} is {a.ravel()[i]}; "
+                             "actions must be finite") from None
+        term, trunc = b.step(u)
+        agents = self.agents
+        term0, trunc0 = bool(term[0]), bool(trunc[0])
+        obs = dict(zip(agents, b.obs[0].copy()))
+        rewards = dict(zip(agents, b.reward[0].tolist()))
+        terminations = dict.fromkeys(agents, term0)
+        truncations = dict.fromkeys(agents, trunc0)
+        infos = dict(zip(agents, make_infos(b.err[0], b.z1[0], b.system.q[0],
+                                            b.system.switches[0], term0)))
+        if self._trace is not None:
+            self._trace[0].append(float(b.system.t[0]))
+            self._trace[1].append(np.clip(np.nan_to_num(b.system.x[0, :, 0]), -1e300, 1e300))
+            self._trace[2].append(b.ref[0, 0])
+            if self.render_mode == "human" and int(b.system.steps[0]) % self._frame_every == 0:
+                self.render()
+        if term0 or trunc0:
+            self.agents = []
+        return obs, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        """Global state (3N + 4,) float32: x_11, x_12, ..., x_N2, Q_1^-..Q_N^-, y_r, y_r', y_r'', t."""
+        return self._batch.state()[0]
+
+    def measurements(self) -> dict:
+        """What each agent measures locally and broadcasts to its out-neighbours (float64 copies).
+
+        Returns
+        -------
+        dict
+            ``t``: float, time; ``y``: (N,) outputs; ``q``: (N,) quantized input applied over
+            the last period; ``reference``: (N, 3) = [y_r, y_r', y_r''] for pinned agents
+            (h_i > 0), zeros for unpinned ones.
+        """
+        m = self._batch.measurements()
+        return {"t": float(m["t"][0]), "y": m["y"][0], "q": m["q"][0], "reference": m["reference"][0]}
+
+    def render(self):
+        """Outputs vs reference so far and the graph: uint8 HxWx3 (rgb_array) or a window (human)."""
+        if self.render_mode is None:
+            logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self._renderer is None:
+            from .render import Renderer
+            self._renderer = Renderer(self.graph, self.render_mode, self.metadata["render_fps"])
+        if self._trace is None:  # before the first reset: the initial condition
+            t, y, yr = [0.0], [np.array(self.scenario.y0)], [self.scenario.reference.evaluate(0.0)[0]]
+        else:
+            t, y, yr = self._trace
+        return self._renderer.draw(np.asarray(t), np.asarray(y), np.asarray(yr, dtype=float))
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self):
+        d = self.__dict__.copy()
+        d["_renderer"] = None  # matplotlib figures are rebuilt on demand
+        return d
+
+    def __str__(self):
+        return self.metadata["name"]
+
+
+raw_env = ConsensusTrackingParallelEnv
+
+
+def parallel_env(**kwargs) -> ConsensusTrackingParallelEnv:
+    """The native ParallelEnv (same keywords as :class:`ConsensusTrackingParallelEnv`)."""
+    return ConsensusTrackingParallelEnv(**kwargs)
+
+
+def env(**kwargs):
+    """The AEC form, via PettingZoo's ``parallel_to_aec`` conversion (order-enforcing)."""
+    return parallel_to_aec(ConsensusTrackingParallelEnv(**kwargs))

@@ -1,0 +1,201 @@
+"""Stable-Baselines3 VecEnv over B copies x N agents with one shared policy (parameter sharing).
+
+Slot ``k = b * N + i`` is agent i of copy b. All copies step in one batched call of the core
+(:class:`~mas_quant_env.core.BatchedSystem`), not through a list of env objects. Requires
+stable-baselines3 (``pip install mas_quant_env[train]``); ``import mas_quant_env`` does not
+import this module.
+
+SB3 semantics: when a copy's episode ends (truncation after ``max_cycles`` steps or
+termination on divergence) all N of its slots report ``done``, carry
+``infos[k]["terminal_observation"]`` and ``infos[k]["TimeLimit.truncated"]`` (True on a time
+limit, False on divergence, where ``infos[k]["diverged"] = True``), and the copy is reset at
+once; the returned observation is the first of the new episode. ``seed(s)`` seeds copy b with
+``s + b`` at the next reset, so copy b reproduces ``parallel_env().reset(seed=s + b)`` step for
+step; later auto-resets continue each copy's own Generator (like a Gymnasium env reset without
+a seed).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from itertools import repeat
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+
+from .engine import TrackingBatch, parse_kwargs
+from .observation import FLOAT32_MAX
+
+
+class ConsensusVecEnv(VecEnv):
+    """B copies of the consensus-tracking task, one SB3 slot per agent per copy.
+
+    Parameters
+    ----------
+    batch_size : int
+        B, the number of environment copies (>= 1); ``num_envs = B * N``.
+    **kwargs
+        The keywords of :func:`mas_quant_env.consensus_tracking_v0.parallel_env` (scenario
+        fields, ``max_cycles``, ``u_max``, ``observation``, ``history``, reward weights).
+        ``render_mode`` must be None (render a ParallelEnv instead).
+
+    Attributes
+    ----------
+    scenario, graph, batch_size, n_agents, max_cycles
+    """
+
+    def __init__(self, batch_size: int = 1, **kwargs):
+        scenario, opts = parse_kwargs(kwargs)
+        if opts["render_mode"] is not None:
+            raise ValueError("ConsensusVecEnv does not render: render_mode must be None "
+                             "(use consensus_tracking_v0.parallel_env(render_mode=...))")
+        if not (isinstance(batch_size, (int, np.integer)) and not isinstance(batch_size, bool)
+                and batch_size >= 1):
+            raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+        self.scenario = scenario
+        self.graph = scenario.graph
+        self.render_mode = None
+        self._batch = TrackingBatch(scenario, int(batch_size), opts)
+        self.batch_size = self._batch.batch_size
+        self.n_agents = scenario.n_agents
+        layout = self._batch.layout
+        self.observation_names = layout.names
+        lim = 1.0 if opts["u_max"] is not None else np.inf
+        super().__init__(self.batch_size * self.n_agents,
+                         spaces.Box(layout.low, layout.high, dtype=np.float32),
+                         spaces.Box(-lim, lim, (1,), dtype=np.float32))
+        self._actions = None
+        self._needs_reset = True
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def max_cycles(self) -> int:
+        return self._batch.max_cycles
+
+    @max_cycles.setter
+    def max_cycles(self, value):
+        if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1):
+            raise ValueError(f"max_cycles must be an integer >= 1, got {value!r}")
+        self._batch.max_cycles = int(value)
+
+    def _slot(self, k: int) -> str:
+        b, i = divmod(int(k), self.n_agents)
+        return f"slot {k} (copy {b}, agent_{i})"
+
+    # ------------------------------------------------------------------ VecEnv API
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """Seed copy b with ``seed + b`` at the next reset; returns the seed of every slot."""
+        if seed is None:
+            seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))
+        self._copy_seeds = [seed + b for b in range(self.batch_size)]
+        self._seeds = list(np.repeat(self._copy_seeds, self.n_agents).tolist())
+        return self._seeds
+
+    def reset(self) -> np.ndarray:
+        """Reset every copy (seeded copies get fresh Generators); returns obs (B * N, D)."""
+        seeds = getattr(self, "_copy_seeds", None)
+        if seeds is not None:
+            self._batch.rngs = [np.random.default_rng(s) for s in seeds]
+            self._copy_seeds = None
+        self._batch.reset()
+        self._reset_seeds()
+        self._reset_options()
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        self._needs_reset = False
+        return self._batch.obs.reshape(self.num_envs, -1).copy()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self):
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(self._actions, dtype=np.float64)
+        if a.size != self.num_envs:
+            raise ValueError(f"actions must have shape ({self.num_envs}, 1) or ({self.num_envs},), "
+                             f"got {a.shape}")
+        b = self._batch
+        try:
+            u = b.scale_actions(a.reshape(self.batch_size, self.n_agents))
+        except ValueError as e:
+            if not hasattr(e, "bad_index"):
+                raise
+            k = e.bad_index[0] * self.n_agents + e.bad_index[1]
+            raise ValueError(f"action of {self._slot(k)} is {a.ravel()[k]}; actions must be finite") from None
+        term, trunc = b.step(u)
+        n, nd = self.n_agents, self.num_envs
+        # float32 like SB3's DummyVecEnv; costs beyond the float32 range are clamped to it
+        rewards = np.maximum(b.reward.reshape(nd), -FLOAT32_MAX).astype(np.float32)
+        done_copies = np.flatnonzero(term | trunc)
+        dones = np.repeat(term | trunc, n)
+        infos = list(map(dict, repeat((), nd)))  # nd fresh empty dicts, built in C
+        if done_copies.size:  # once per episode per copy
+            terminal = b.obs[done_copies].copy()
+            for c, bc in enumerate(done_copies):
+                for i in range(n):
+                    infos[bc * n + i] = {"terminal_observation": terminal[c, i],
+                                         "TimeLimit.truncated": bool(trunc[bc]),
+                                         "diverged": bool(term[bc])}
+            b.reset(done_copies)
+        return b.obs.reshape(nd, -1).copy(), rewards, dones, infos
+
+    def close(self) -> None:
+        pass
+
+    # ------------------------------------------------------------------ attributes / methods
+    def _indices(self, indices: VecEnvIndices) -> list:
+        idx = list(self._get_indices(indices))
+        for k in idx:
+            if not 0 <= k < self.num_envs:
+                raise IndexError(f"env index {k} outside [0, {self.num_envs - 1}]")
+        return idx
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list:
+        """Attribute of the (single, shared) batched env, once per requested slot."""
+        value = getattr(self, attr_name)
+        return [value] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value, indices: VecEnvIndices = None) -> None:
+        """Set an attribute shared by all slots; partial ``indices`` are refused."""
+        idx = self._indices(indices)
+        if sorted(idx) != list(range(self.num_envs)):
+            raise ValueError("ConsensusVecEnv attributes are shared by all slots; "
+                             "set_attr needs indices=None (all slots)")
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list:
+        """Call a method of the batched env once; its result is returned for each requested slot."""
+        idx = self._indices(indices)
+        result = getattr(self, method_name)(*method_args, **method_kwargs)
+        return [result] * len(idx)
+
+    def env_is_wrapped(self, wrapper_class, indices: VecEnvIndices = None) -> list:
+        return [False] * len(self._indices(indices))
+
+    def get_images(self):
+        raise NotImplementedError("ConsensusVecEnv does not render; use a ParallelEnv with render_mode")
+
+    # ------------------------------------------------------------------ task data
+    def measurements(self) -> dict:
+        """What each agent measures and broadcasts, float64 copies with a leading copy axis.
+
+        Returns
+        -------
+        dict
+            ``t``: (B,) times; ``y``: (B, N) outputs; ``q``: (B, N) quantized inputs applied
+            over the last period; ``reference``: (B, N, 3) = [y_r, y_r', y_r''] for pinned
+            agents (h_i > 0), zeros for unpinned ones.
+        """
+        return self._batch.measurements()
+
+    def step_metrics(self) -> dict:
+        """(B, N) float64 arrays of the last step: tracking_error, consensus_error (z_i1),
+        quantized_input, and the switch counts since reset (per-slot infos stay light)."""
+        b = self._batch
+        return {"tracking_error": b.err.copy(), "consensus_error": b.z1.copy(),
+                "quantized_input": b.system.q.copy(), "switches": b.system.switches.copy()}
+
+    def state(self) -> np.ndarray:
+        """(B, 3N + 4) global states, as ``ParallelEnv.state()`` per copy."""
+        return self._batch.state()
