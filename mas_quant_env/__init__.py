@@ -4,6 +4,8 @@ Simulation core, PettingZoo / Gymnasium / SB3 environments and the K-filter adap
 backstepping reference controller of Machines 2023, 11(5), 524.
 """
 
+from .closed_loop import SimulationResult, simulate
+from .controller import KFilterBackstepping
 from .core import BatchedSystem, open_loop
 from .disturbance import Disturbance
 from .models import AgentModel
@@ -17,5 +19,5 @@ register_envs()
 
 __version__ = "0.1.0"
 
-__all__ = ["AgentModel", "BatchedSystem", "Disturbance", "Graph", "QuantizerSpec", "Reference",
+__all__ = ["AgentModel", "BatchedSystem", "KFilterBackstepping", "SimulationResult", "simulate", "Disturbance", "Graph", "QuantizerSpec", "Reference",
            "Scenario", "open_loop", "register_envs", "GYM_ID", "PETTINGZOO_ID", "__version__"]

@@ -23,12 +23,48 @@ def _cmd_open_loop(args) -> int:
     return 0
 
 
+def _cmd_simulate(args) -> int:
+    from .closed_loop import simulate
+    from .controller import KFilterBackstepping
+    from .scenario import Scenario
+
+    sc = Scenario.paper()
+    if args.practical:
+        ctrl = KFilterBackstepping.practical(sc) if args.tau is None else KFilterBackstepping.practical(sc, tau=args.tau)
+    else:
+        ctrl = KFilterBackstepping.paper(sc, tau=6.0 if args.tau is None else args.tau)
+    res = simulate(sc, ctrl, horizon=args.horizon, dt=args.dt, tol=args.tol,
+                   out_dt=args.out_dt if args.dt is None else max(args.out_dt, args.dt))
+    mode = f"fixed period dt = {args.dt:g} s" if args.dt is not None else f"faithful adaptive period (tol = {args.tol:g})"
+    print(f"Scenario.paper(), {'practical' if args.practical else 'Section 4'} gains, {ctrl!r}")
+    print(f"{mode}: {res.status} at t = {res.t_end:.4g} s, {res.total_steps} samples, {res.wall_time:.1f} s wall")
+    print(res.metrics_table())
+    if args.csv:
+        res.to_csv(args.csv)
+        print(f"wrote {args.csv}")
+    if args.plot:
+        res.plot(args.plot, what="both", title=f"tau = {ctrl.params['tau'][0]:g}")
+        print(f"wrote {args.plot}")
+    return 0 if res.bounded else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mas-quant-env", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
     ol = sub.add_parser("open-loop", help="simulate Scenario.paper() with zero input and print a summary")
     ol.add_argument("--horizon", type=float, default=30.0)
     ol.set_defaults(func=_cmd_open_loop)
+    sim = sub.add_parser("simulate", help="closed loop of Scenario.paper() under the K-filter backstepping "
+                         "controller (faithful adaptive sampling by default)")
+    sim.add_argument("--tau", type=float, default=None, help="tau_i for every agent (default 6; practical: its preset)")
+    sim.add_argument("--horizon", type=float, default=30.0)
+    sim.add_argument("--dt", type=float, default=None, help="fixed sampling period (s); omit for the faithful mode")
+    sim.add_argument("--tol", type=float, default=0.4, help="adaptive-period tolerance")
+    sim.add_argument("--out-dt", type=float, default=1e-3, help="output grid spacing (s)")
+    sim.add_argument("--practical", action="store_true", help="use KFilterBackstepping.practical gains")
+    sim.add_argument("--csv", default=None, help="write t, y_r, y_i, u_i, Q_i to this CSV file")
+    sim.add_argument("--plot", default=None, help="write outputs, errors and quantized inputs to this PNG")
+    sim.set_defaults(func=_cmd_simulate)
     return p
 
 
