@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 
 import numpy as np
@@ -74,7 +75,8 @@ def main(argv=None):
             res.plot(os.path.join(args.out, fi), what="inputs", title=f"Quantized inputs, tau = {tau:g}")
     print(f"simulation wall time (both runs, incl. compile if not cached): {sim_wall:.1f} s; "
           f"total {time.perf_counter() - t_all:.1f} s; files in {args.out}")
+    return 0 if all(res.bounded for res in results.values()) else 1
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,19 +1,40 @@
-"""Benchmarks: ``python -m mas_quant_env.bench [--only core ...] [--json out.json]``.
+"""Benchmarks: ``python -m mas_quant_env.bench [--only SECTION ...] [--json out.json]``.
 
-Every figure is the median over ``--repeats`` timed runs, with min and max; inputs are
-pre-sampled so that the timed loop measures the simulation only. Compilation happens in a
-warm-up run that is not timed.
+Sections (each figure the median over ``--repeats`` timing windows, with min and max):
+
+``parallel``   ParallelEnv ``step`` (random actions, pre-sampled), N = 4 default settings and
+               N = 16, 64, 256 on sparse random graphs (mean in-degree 2): env-steps/s.
+``vec``        The batched SB3 VecEnv at B = 1, 64, 1024, 4096 (N = 4): agent-steps/s.
+``core``       :class:`~mas_quant_env.core.BatchedSystem` alone at the same sizes.
+``controller`` The K-filter controller in the loop (practical tuning, as a policy on the VecEnv
+               with ``u_max=None``), B = 1 and 1024; and the Section 4 faithful reproduction
+               (tau = 6 and 10, 30 s each) wall time.
+``sb3``        SB3 PPO training fps on the VecEnv against PPO on Gymnasium's Pendulum-v1 with
+               DummyVecEnv(8), same hyperparameters, one torch thread.
+``scaling``    Time per step as N grows (4 ... 1024 agents, mean in-degree 2), for the VecEnv
+               step and for the controller; fitted exponent of time ~ (N + E)^p.
+``memory``     Peak resident memory of a process that builds and steps the VecEnv at B = 4096.
+``compare``    Same-run comparisons, if installed (``pip install mas_quant_env[bench]``): MPE2
+               ``simple_spread_v3`` (N = 3, continuous actions) and VMAS ``simple_spread`` on
+               CPU at B = 1, 64, 1024, 4096. Ratios are printed: machines are shared and noisy.
+
+Random actions are drawn before timing (``Box.sample()`` costs more than a step here);
+numba compilation happens in an untimed warm-up.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
+import subprocess
 import sys
 import time
 
 import numpy as np
+
+BATCHES = (1, 64, 1024, 4096)
 
 
 def _stats(samples):
@@ -21,79 +42,326 @@ def _stats(samples):
     return {"median": float(np.median(a)), "min": float(a.min()), "max": float(a.max())}
 
 
-def _time(fn, repeats):
-    fn()  # warm-up (numba compilation, caches)
-    out = []
+def _rate(run, units, repeats):
+    """Run ``run()`` once untimed, then ``repeats`` times; return stats of units/s."""
+    run()
+    rates = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return out
+        run()
+        rates.append(units / (time.perf_counter() - t0))
+    return _stats(rates)
 
 
-def bench_core(repeats=5, batch_sizes=(1, 1024), n_agents=4, substeps=1, n_steps=None):
-    """The core alone: :meth:`BatchedSystem.step` per control step (N agents, RK4 substeps)."""
-    from .core import BatchedSystem
-    from .scenario import Scenario
+def _sparse_graph(n):
     from .topology import Graph
 
-    graph = Graph.paper() if n_agents == 4 else Graph.random(n_agents, 0, mean_in_degree=2.0)
-    sc = Scenario(graph=graph, substeps=substeps)
+    return Graph.paper() if n == 4 else Graph.random(n, 0, mean_in_degree=min(2.0, n - 1))
+
+
+def _steps_for(agent_steps, b, n, minimum=20):
+    return max(minimum, int(agent_steps // (b * n)))
+
+
+# ---------------------------------------------------------------------- sections
+def bench_parallel(repeats, sizes=(4, 16, 64, 256), steps=2000):
+    from .consensus_tracking_v0 import parallel_env
+
     rows = []
-    for b in batch_sizes:
-        steps = n_steps or max(200, int(2e6 // (b * n_agents)))
-        sys = BatchedSystem(sc, b)
-        u = np.random.default_rng(0).uniform(-1, 1, (steps, b, n_agents))
+    for n in sizes:
+        env = parallel_env(graph=_sparse_graph(n), max_cycles=10**9)
+        env.reset(seed=0)
+        acts = np.random.default_rng(0).uniform(-1, 1, (steps, n, 1)).astype(np.float32)
+        dicts = [dict(zip(env.possible_agents, a)) for a in acts]
 
         def run():
-            sys.reset()
-            for k in range(steps):
-                sys.step(u[k])
+            for d in dicts:
+                env.step(d)
 
-        per_step = [s / steps for s in _time(run, repeats)]
-        st = _stats(per_step)
-        rows.append({"bench": "core", "B": b, "N": n_agents, "substeps": substeps,
-                     "us_per_step": {k: v * 1e6 for k, v in st.items()},
-                     "agent_steps_per_s": b * n_agents / st["median"]})
+        r = _rate(run, steps, repeats)
+        rows.append({"bench": "parallel", "N": n, "env_steps_per_s": r,
+                     "us_per_step": 1e6 / r["median"]})
     return rows
 
 
-SECTIONS = {"core": bench_core}
+def _vec(b, n=4, **kw):
+    from .vec_env import ConsensusVecEnv
+
+    env = ConsensusVecEnv(batch_size=b, graph=_sparse_graph(n), **kw)
+    env.seed(0)
+    env.reset()
+    return env
 
 
+def bench_vec(repeats, batches=BATCHES, agent_steps=4e5):
+    rows = []
+    for b in batches:
+        env = _vec(b)
+        steps = _steps_for(agent_steps, b, 4)
+        acts = np.random.default_rng(0).uniform(-1, 1, (16, env.num_envs, 1)).astype(np.float32)
+
+        def run():
+            for k in range(steps):
+                env.step(acts[k % 16])
+
+        r = _rate(run, steps * env.num_envs, repeats)
+        rows.append({"bench": "vec", "B": b, "N": 4, "agent_steps_per_s": r})
+    return rows
+
+
+def bench_core(repeats, batches=BATCHES, agent_steps=4e5, substeps=2):
+    from .core import BatchedSystem
+    from .scenario import Scenario
+
+    rows = []
+    for b in batches:
+        sc = Scenario(substeps=substeps)
+        sysm = BatchedSystem(sc, b)
+        sysm.reset()
+        steps = _steps_for(agent_steps, b, 4)
+        u = np.random.default_rng(0).uniform(-10, 10, (16, b, 4))
+
+        def run():
+            for k in range(steps):
+                sysm.step(u[k % 16])
+
+        r = _rate(run, steps * b * 4, repeats)
+        rows.append({"bench": "core", "B": b, "N": 4, "substeps": substeps, "agent_steps_per_s": r,
+                     "us_per_step": 1e6 * b * 4 / r["median"]})
+    return rows
+
+
+def _controller_loop(b, n=4, steps=200):
+    from .controller import KFilterBackstepping
+
+    env = _vec(b, n, u_max=None, max_cycles=10**9)
+    ctrl = KFilterBackstepping.practical(env.scenario)
+    ctrl.reset(b)
+
+    def run():
+        for _ in range(steps):
+            u = ctrl.act(env)
+            env.step(u.reshape(-1, 1))
+
+    return run, steps * b * n
+
+
+def bench_controller(repeats, batches=(1, 1024), agent_steps=2e5):
+    from .closed_loop import simulate
+    from .controller import KFilterBackstepping
+    from .scenario import Scenario
+
+    rows = []
+    for b in batches:
+        run, units = _controller_loop(b, steps=_steps_for(agent_steps, b, 4))
+        rows.append({"bench": "controller", "mode": "policy on VecEnv (practical tuning)", "B": b,
+                     "N": 4, "agent_steps_per_s": _rate(run, units, repeats)})
+    sc = Scenario.paper()
+    simulate(sc, KFilterBackstepping.paper(sc, tau=6.0), horizon=0.01)  # compile
+    walls = []
+    for _ in range(max(1, repeats // 2)):
+        t0 = time.perf_counter()
+        for tau in (6.0, 10.0):
+            simulate(sc, KFilterBackstepping.paper(sc, tau=tau), horizon=30.0)
+        walls.append(time.perf_counter() - t0)
+    rows.append({"bench": "controller", "mode": "Section 4 faithful, tau=6 and tau=10, 30 s each",
+                 "wall_s": _stats(walls)})
+    return rows
+
+
+def _ppo_fps(env, total, threads=1):
+    import torch
+    from stable_baselines3 import PPO
+
+    torch.set_num_threads(threads)
+    model = PPO("MlpPolicy", env, n_steps=256, batch_size=256, n_epochs=4, seed=0, device="cpu",
+                verbose=0)
+    model.learn(total_timesteps=env.num_envs * 256)  # warm-up: first rollout and update
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=total, reset_num_timesteps=False)
+    return total / (time.perf_counter() - t0)
+
+
+def bench_sb3(repeats, total=32_768):
+    import gymnasium as gym
+    from stable_baselines3.common.env_util import make_vec_env
+
+    ours, pend = [], []
+    for _ in range(max(1, repeats // 2)):
+        ours.append(_ppo_fps(_vec(2), total))  # 2 copies x 4 agents = 8 slots
+        pend.append(_ppo_fps(make_vec_env(lambda: gym.make("Pendulum-v1"), n_envs=8, seed=0), total))
+    o, p = _stats(ours), _stats(pend)
+    return [{"bench": "sb3", "env": "ConsensusVecEnv(B=2, N=4) = 8 slots", "ppo_fps": o},
+            {"bench": "sb3", "env": "Pendulum-v1 DummyVecEnv(8)", "ppo_fps": p},
+            {"bench": "sb3", "ratio_ours_over_pendulum": o["median"] / p["median"]}]
+
+
+def bench_scaling(repeats, sizes=(4, 16, 64, 256, 1024), b=16, steps=50):
+    """VecEnv step and controller ``act`` per control step as N grows (B copies).
+
+    The controller is timed on fixed measurements (advancing t only): its cost does not depend
+    on the values, and its gains (tuned on the paper's graph) need not stabilize every graph.
+    """
+    from .controller import KFilterBackstepping
+
+    rows = []
+    for n in sizes:
+        g = _sparse_graph(n)
+        env = _vec(b, n)
+        acts = np.random.default_rng(0).uniform(-1, 1, (env.num_envs, 1)).astype(np.float32)
+
+        def run_env():
+            for _ in range(steps):
+                env.step(acts)
+
+        r_env = _rate(run_env, steps, repeats)
+        ctrl = KFilterBackstepping.practical(env.scenario)
+        ctrl.reset(b)
+        meas = env.measurements()
+        clock = [0.0]
+
+        def run_ctrl():
+            for _ in range(steps):
+                clock[0] += env.scenario.dt
+                meas["t"] = np.full(b, clock[0])
+                ctrl.act(meas)
+
+        r_ctrl = _rate(run_ctrl, steps, repeats)
+        rows.append({"bench": "scaling", "N": n, "E": g.n_edges, "B": b,
+                     "env_us_per_step": 1e6 / r_env["median"],
+                     "controller_us_per_step": 1e6 / r_ctrl["median"]})
+    size = np.log([r["N"] + r["E"] for r in rows])
+    fit = {"bench": "scaling"}
+    for key in ("env_us_per_step", "controller_us_per_step"):
+        t = np.log([r[key] for r in rows])
+        # exponent p of time ~ (N + E)^p; N = 4 is dominated by fixed per-call costs
+        fit["fitted_exponent_" + key] = float(np.polyfit(size[1:], t[1:], 1)[0])
+    return rows + [fit]
+
+
+def bench_memory(repeats, b=4096, steps=200):
+    code = (
+        "import resource, numpy as np\n"
+        "from mas_quant_env.vec_env import ConsensusVecEnv\n"
+        f"env = ConsensusVecEnv(batch_size={b}); env.seed(0); env.reset()\n"
+        "a = np.zeros((env.num_envs, 1), np.float32)\n"
+        f"for _ in range({steps}): env.step(a)\n"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+    )
+    base = "import resource, numpy, gymnasium, stable_baselines3; print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
+    peak = int(subprocess.check_output([sys.executable, "-c", code]).split()[-1]) / 1024
+    imports = int(subprocess.check_output([sys.executable, "-c", base]).split()[-1]) / 1024
+    return [{"bench": "memory", "B": b, "N": 4, "peak_rss_mib": peak,
+             "imports_only_rss_mib": imports}]
+
+
+def bench_compare(repeats, batches=BATCHES, steps=2000):
+    rows = []
+    try:
+        from mpe2 import simple_spread_v3
+    except ImportError:
+        rows.append({"bench": "compare", "mpe2": "not installed"})
+    else:
+        env = simple_spread_v3.parallel_env(N=3, continuous_actions=True, max_cycles=10**9)
+        env.reset(seed=0)
+        dicts = [{a: env.action_space(a).sample() for a in env.agents} for _ in range(steps)]
+
+        def run():
+            for d in dicts:
+                env.step(d)
+
+        rows.append({"bench": "compare", "env": "mpe2 simple_spread_v3 N=3", "env_steps_per_s":
+                     _rate(run, steps, repeats)})
+    try:
+        import torch
+        import vmas
+    except ImportError:
+        rows.append({"bench": "compare", "vmas": "not installed"})
+    else:
+        torch.set_num_threads(os.cpu_count() or 1)
+        for b in batches:
+            env = vmas.make_env("simple_spread", num_envs=b, device="cpu", continuous_actions=True,
+                                seed=0)
+            env.reset()
+            acts = [torch.rand(b, 2) * 2 - 1 for _ in env.agents]
+            n_steps = _steps_for(2e5, b, len(env.agents), minimum=10)
+
+            def run():
+                for _ in range(n_steps):
+                    env.step(acts)
+
+            rows.append({"bench": "compare", "env": "vmas simple_spread (cpu)", "B": b,
+                         "N": len(env.agents), "agent_steps_per_s":
+                         _rate(run, n_steps * b * len(env.agents), repeats)})
+    return rows
+
+
+SECTIONS = {"parallel": bench_parallel, "vec": bench_vec, "core": bench_core,
+            "controller": bench_controller, "sb3": bench_sb3, "scaling": bench_scaling,
+            "memory": bench_memory, "compare": bench_compare}
+
+
+# ---------------------------------------------------------------------- report
 def machine_info() -> dict:
-    import os
+    from numba import get_num_threads
 
-    return {"python": platform.python_version(), "machine": platform.machine(),
-            "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
-            "numpy": np.__version__}
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"python": platform.python_version(), "cpu": cpu, "cpus": os.cpu_count(),
+            "numba_threads": get_num_threads(), "numpy": np.__version__,
+            "load_avg_at_start": os.getloadavg()[0]}
 
 
-def _print_rows(rows):
-    for r in rows:
-        us = r.get("us_per_step")
-        extra = "  ".join(f"{k}={v}" for k, v in r.items() if k not in ("us_per_step", "bench")
-                          and not isinstance(v, dict))
-        if us:
-            print(f"{r['bench']:>6}  {extra}  us/step median {us['median']:.2f} "
-                  f"(min {us['min']:.2f}, max {us['max']:.2f})")
-        else:
-            print(f"{r['bench']:>6}  {extra}")
+def _fmt(v):
+    if isinstance(v, dict) and "median" in v:
+        return f"{v['median']:,.4g} [{v['min']:,.4g}, {v['max']:,.4g}]"
+    if isinstance(v, float):
+        return f"{v:,.4g}"
+    return str(v)
+
+
+def ratios(sections: dict) -> dict:
+    """Our figures over the comparison figures measured in the same run."""
+    out = {}
+    get = {(r["bench"], r.get("N"), r.get("B")): r for rows in sections.values() for r in rows}
+    mpe = next((r for r in sections.get("compare", []) if "mpe2" in str(r.get("env"))), None)
+    par = get.get(("parallel", 4, None))
+    if mpe and par:
+        out["parallel_N4_over_mpe2"] = par["env_steps_per_s"]["median"] / mpe["env_steps_per_s"]["median"]
+    for b in BATCHES:
+        vm = next((r for r in sections.get("compare", []) if r.get("B") == b and "vmas" in str(r.get("env"))), None)
+        ve = get.get(("vec", 4, b))
+        if vm and ve:
+            out[f"vec_B{b}_over_vmas"] = ve["agent_steps_per_s"]["median"] / vm["agent_steps_per_s"]["median"]
+    return out
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m mas_quant_env.bench", description=__doc__)
-    p.add_argument("--only", nargs="*", choices=sorted(SECTIONS), default=sorted(SECTIONS))
-    p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--json", help="write results to this JSON file")
+    p = argparse.ArgumentParser(prog="python -m mas_quant_env.bench",
+                                description=__doc__.split("\n\n")[0])
+    p.add_argument("--only", nargs="+", choices=list(SECTIONS), default=list(SECTIONS),
+                   metavar="SECTION", help=f"sections to run (default all): {', '.join(SECTIONS)}")
+    p.add_argument("--repeats", type=int, default=5, help="timing windows per figure (>= 1)")
+    p.add_argument("--json", help="write the results to this JSON file")
     args = p.parse_args(argv)
     if args.repeats < 1:
         p.error("--repeats must be >= 1")
     results = {"machine": machine_info(), "sections": {}}
+    print(" ".join(f"{k}={v}" for k, v in results["machine"].items()))
+    print("figures: median [min, max] over timing windows")
     for name in args.only:
-        rows = SECTIONS[name](repeats=args.repeats)
+        rows = SECTIONS[name](args.repeats)
         results["sections"][name] = rows
-        _print_rows(rows)
+        for r in rows:
+            print("  ".join(f"{k}={_fmt(v)}" for k, v in r.items()))
+        sys.stdout.flush()
+    results["ratios"] = ratios(results["sections"])
+    for k, v in results["ratios"].items():
+        print(f"ratio {k} = {v:.2f}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=2)

@@ -65,10 +65,24 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--csv", default=None, help="write t, y_r, y_i, u_i, Q_i to this CSV file")
     sim.add_argument("--plot", default=None, help="write outputs, errors and quantized inputs to this PNG")
     sim.set_defaults(func=_cmd_simulate)
+    bench = sub.add_parser("bench", help="benchmarks (same as python -m mas_quant_env.bench)",
+                           add_help=False)
+    bench.set_defaults(func=None)
+    try:
+        from baselines.cli import add_commands  # train, evaluate, results
+    except ImportError:  # the baselines package is not installed next to this one
+        pass
+    else:
+        add_commands(sub)
     return p
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["bench"]:  # forward everything to the benchmark's own parser
+        from .bench import main as bench_main
+
+        return bench_main(argv[1:])
     args = build_parser().parse_args(argv)
     return args.func(args)
 

@@ -12,10 +12,10 @@ act on each agent (Section 4: w_i = [0, 0.1 i sin(i t)]).
 
 The plant is integrated with fixed-step RK4 by the compiled core
 (:class:`mas_quant_env.core.BatchedSystem`): the default control period is dt = 0.01 s with
-``substeps = 4`` RK4 steps inside it. Against a 256-substep reference run over the 30 s
-horizon with random held inputs, the maximum state error is 3.7e-11 for |u| <= 10 (9.4e-9 with
-1 substep, 5.9e-10 with 2) and 2.2e-9 for |u| <= 50, far below the float32 resolution of the
-observations.
+``substeps = 2`` RK4 steps inside it. Against a 256-substep reference run over the 30 s
+horizon with random held inputs (``examples/integration_error.py``), the maximum state error
+is 5.9e-10 for |u| <= 10 (the default ``u_max``) and 3.5e-8 for |u| <= 50 (9.4e-9 and 5.6e-7
+with 1 substep, 3.7e-11 and 2.2e-9 with 4), below the float32 resolution of the observations.
 
 | Property | Value |
 |---|---|
@@ -84,7 +84,7 @@ since reset), ``diverged`` (bool). Deterministic: no timings.
 
 * ``scenario``: a whole :class:`mas_quant_env.Scenario` (default ``Scenario()``, Section 4);
 * any Scenario field (``graph``, ``agents``, ``reference``, ``disturbance``, ``quantizer``,
-  ``y0``, ``x2_0``, ``dt`` = 0.01, ``substeps`` = 4, ``horizon`` = 30.0, ``theta_spread``,
+  ``y0``, ``x2_0``, ``dt`` = 0.01, ``substeps`` = 2, ``horizon`` = 30.0, ``theta_spread``,
   ``y0_spread``, ``state_bound`` = 1e6), applied on top of ``scenario``;
 * ``max_cycles=None``: episode length in control steps (None: horizon / dt);
 * ``render_mode=None``: "human" or "rgb_array" (needs matplotlib);

@@ -60,7 +60,8 @@ class Scenario:
     dt : float
         Control period (> 0): the input is held constant (zero-order hold) over it.
     substeps : int
-        RK4 steps per control period (>= 1).
+        RK4 steps per control period (>= 1). The default 2 keeps the plant's integration error
+        at 0.01 s below 6e-10 for |u| <= 10 (``examples/integration_error.py``).
     horizon : float
         Episode length in seconds (> 0).
     theta_spread : float
@@ -79,7 +80,7 @@ class Scenario:
     y0: tuple | None = None
     x2_0: tuple | None = None
     dt: float = 0.01
-    substeps: int = 4
+    substeps: int = 2
     horizon: float = 30.0
     theta_spread: float = 0.0
     y0_spread: float = 0.0
