@@ -5,7 +5,8 @@ Sections (each figure the median over ``--repeats`` timing windows, with min and
 ``parallel``   ParallelEnv ``step`` (random actions, pre-sampled), N = 4 default settings and
                N = 16, 64, 256 on sparse random graphs (mean in-degree 2): env-steps/s.
 ``vec``        The batched SB3 VecEnv at B = 1, 64, 1024, 4096 (N = 4): agent-steps/s.
-``core``       :class:`~mas_quant_env.core.BatchedSystem` alone at the same sizes.
+``core``       :class:`~mas_quant_env.core.BatchedSystem` alone at the same sizes, with 1 and 2
+               (the default) RK4 substeps per control period.
 ``controller`` The K-filter controller in the loop (practical tuning, as a policy on the VecEnv
                with ``u_max=None``), B = 1 and 1024; and the Section 4 faithful reproduction
                (tau = 6 and 10, 30 s each) wall time.
@@ -109,25 +110,25 @@ def bench_vec(repeats, batches=BATCHES, agent_steps=4e5):
     return rows
 
 
-def bench_core(repeats, batches=BATCHES, agent_steps=4e5, substeps=2):
+def bench_core(repeats, batches=BATCHES, agent_steps=4e5, substeps=(1, 2)):
     from .core import BatchedSystem
     from .scenario import Scenario
 
     rows = []
-    for b in batches:
-        sc = Scenario(substeps=substeps)
-        sysm = BatchedSystem(sc, b)
-        sysm.reset()
-        steps = _steps_for(agent_steps, b, 4)
-        u = np.random.default_rng(0).uniform(-10, 10, (16, b, 4))
+    for sub in substeps:
+        for b in batches:
+            sysm = BatchedSystem(Scenario(substeps=sub), b)
+            sysm.reset()
+            steps = _steps_for(agent_steps, b, 4)
+            u = np.random.default_rng(0).uniform(-10, 10, (16, b, 4))
 
-        def run():
-            for k in range(steps):
-                sysm.step(u[k % 16])
+            def run():
+                for k in range(steps):
+                    sysm.step(u[k % 16])
 
-        r = _rate(run, steps * b * 4, repeats)
-        rows.append({"bench": "core", "B": b, "N": 4, "substeps": substeps, "agent_steps_per_s": r,
-                     "us_per_step": 1e6 * b * 4 / r["median"]})
+            r = _rate(run, steps * b * 4, repeats)
+            rows.append({"bench": "core", "B": b, "N": 4, "substeps": sub, "agent_steps_per_s": r,
+                         "us_per_step": 1e6 * b * 4 / r["median"]})
     return rows
 
 
@@ -327,7 +328,8 @@ def _fmt(v):
 def ratios(sections: dict) -> dict:
     """Our figures over the comparison figures measured in the same run."""
     out = {}
-    get = {(r["bench"], r.get("N"), r.get("B")): r for rows in sections.values() for r in rows}
+    get = {(r["bench"], r.get("N"), r.get("B")): r for rows in sections.values() for r in rows
+           if r.get("substeps", 2) == 2}
     mpe = next((r for r in sections.get("compare", []) if "mpe2" in str(r.get("env"))), None)
     par = get.get(("parallel", 4, None))
     if mpe and par:

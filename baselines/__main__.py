@@ -1,0 +1,18 @@
+"""``python -m baselines {train,evaluate,results} ...``: the same commands as ``mas-quant-env``."""
+
+import argparse
+import sys
+
+from .cli import add_commands
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m baselines", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    add_commands(sub)
+    args = p.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,289 @@
+"""Tests of baselines/: configs, scenario specs, metrics, controllers, training and evaluation.
+
+The smoke tests train every algorithm for a tiny budget through the CLI entry point users
+call; the ``slow`` test (excluded by default, run with ``-m slow``) trains PPO long enough to
+beat the zero-input and PD baselines.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("sb3_contrib")
+
+from baselines.__main__ import main as cli_main  # noqa: E402
+from baselines.config import (ConfigError, EvalConfig, ResultsConfig, TrainConfig,  # noqa: E402
+                              apply_overrides, dump_toml, load_config, read_toml)
+from baselines.evaluate import evaluate, evaluate_config, metrics_table, rollout  # noqa: E402
+from baselines.metrics import METRICS, Trajectory, aggregate, episode_metrics  # noqa: E402
+from baselines.policies import PDConsensus, SB3Policy, ZeroInput, build_policy  # noqa: E402
+from baselines.scenarios import build_scenario, default_eval_scenarios  # noqa: E402
+
+TINY_ENV = ["env.max_cycles=50", "n_copies=2", "progress_bar=false"]
+TINY = {
+    "ppo": ["total_timesteps=256", "algo_kwargs.n_steps=32", "algo_kwargs.batch_size=64",
+            "algo_kwargs.n_epochs=1", "algo_kwargs.policy_kwargs={net_arch=[8]}"],
+    "sac": ["total_timesteps=160", "algo_kwargs.learning_starts=64", "algo_kwargs.batch_size=32",
+            "algo_kwargs.policy_kwargs={net_arch=[8]}"],
+    "td3": ["total_timesteps=160", "algo_kwargs.learning_starts=64", "algo_kwargs.batch_size=32",
+            "algo_kwargs.policy_kwargs={net_arch=[8]}"],
+    "recurrent_ppo": ["total_timesteps=256", "algo_kwargs.n_steps=32", "algo_kwargs.batch_size=64",
+                      "algo_kwargs.n_epochs=1",
+                      "algo_kwargs.policy_kwargs={net_arch=[8], lstm_hidden_size=8}"],
+}
+
+
+# ---------------------------------------------------------------------------- config
+def test_overrides_parse_toml_values_and_nest():
+    d = apply_overrides({"a": 1, "t": {"x": 1}}, ["a=3", "t.y=[1, 2]", "b=true", "s=hello",
+                                                  "f=1e-3", "t.z={k = 2}"])
+    assert d == {"a": 3, "t": {"x": 1, "y": [1, 2], "z": {"k": 2}}, "b": True, "s": "hello", "f": 1e-3}
+    with pytest.raises(ConfigError, match="key=value"):
+        apply_overrides({}, ["novalue"])
+    with pytest.raises(ConfigError, match="not a table"):
+        apply_overrides({"a": 1}, ["a.b=2"])
+
+
+def test_config_validation_names_parameter():
+    with pytest.raises(ConfigError, match=r"train.algo must be one of"):
+        TrainConfig(algo="dqn")
+    with pytest.raises(ConfigError, match=r"train.total_timesteps must be an integer >= 1"):
+        TrainConfig(total_timesteps=0)
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['lr'\]"):
+        TrainConfig.from_dict({"lr": 1})
+    with pytest.raises(ConfigError, match=r"eval.settle must be < eval.horizon"):
+        EvalConfig(horizon=5.0, settle=5.0)
+    with pytest.raises(ConfigError, match=r"eval.n_seeds must be an integer >= 1"):
+        EvalConfig(n_seeds=0)
+    with pytest.raises(ConfigError, match="neither a file nor a built-in"):
+        read_toml("no_such_config")
+
+
+@pytest.mark.parametrize("name", ["ppo", "sac", "td3", "recurrent_ppo"])
+def test_builtin_configs_load_and_round_trip(name, tmp_path):
+    cfg = load_config(TrainConfig, name)
+    assert cfg.algo == name
+    text = dump_toml(cfg.to_dict())
+    (tmp_path / "c.toml").write_text(text)
+    assert load_config(TrainConfig, tmp_path / "c.toml") == cfg
+    build_scenario(cfg.scenario)
+
+
+def test_results_config_resolves_rows():
+    cfg = load_config(ResultsConfig, "results")
+    rows = cfg.train_configs()
+    assert set(rows) >= {"PPO", "SAC", "TD3", "RecurrentPPO"}
+    assert {r.algo for r in rows.values()} == {"ppo", "sac", "td3", "recurrent_ppo"}
+    assert all(r.name == k for k, r in rows.items())
+
+
+# ---------------------------------------------------------------------------- scenarios
+def test_scenario_specs():
+    sc = build_scenario({"graph": "star", "manipulators": [1, 3], "theta_spread": 0.3})
+    assert sc.graph.n_edges == 3 and sc.theta_spread == 0.3
+    assert [a.family for a in sc.agents] == ["ship", "manipulator", "ship", "manipulator"]
+    assert build_scenario({}).to_dict() == build_scenario({"graph": "paper"}).to_dict()
+    with pytest.raises(ConfigError, match="scenario.graph must be one of"):
+        build_scenario({"graph": "mesh"})
+    with pytest.raises(ConfigError, match="unknown key"):
+        build_scenario({"thetaspread": 0.1})
+    with pytest.raises(ConfigError, match="theta_spread"):
+        build_scenario({"theta_spread": 1.5})
+    split = default_eval_scenarios({"theta_spread": 0.2})
+    assert list(split) == ["train", "params", "topology", "mixed"]
+    assert all(build_scenario(s).graph.is_acyclic() for s in split.values())
+
+
+# ---------------------------------------------------------------------------- metrics
+def test_metrics_on_synthetic_trajectory():
+    dt, n_steps, n = 0.01, 1000, 2
+    t = np.arange(n_steps) * dt
+    r = np.sin(t)
+    y = r[:, None] + np.where(t[:, None] < 5.0, 1.0, 0.1) * np.array([1.0, -1.0])
+    q = np.zeros((n_steps, n))
+    q[::2, 0] = 2.0  # agent 0 toggles 0 <-> 2 every step: n_steps switches; Q^2 = 4 half the time
+    reward = -np.ones((n_steps, n))
+    m = episode_metrics(Trajectory(t, y, r, q, reward, dt), settle=5.0)
+    assert m["rms_error"] == pytest.approx(0.1) and m["max_error"] == pytest.approx(0.1)
+    assert m["energy"] == pytest.approx(4.0 * 500 * dt / n)
+    assert m["switch_rate"] == pytest.approx(n_steps / (n * n_steps * dt))
+    assert m["mean_reward"] == -1.0 and m["diverged"] == 0.0
+    agg = aggregate([m, {**m, "rms_error": 0.3}, {**m, "diverged": 1.0, "rms_error": 99.0}])
+    assert agg["diverged"][0] == pytest.approx(1 / 3)
+    assert agg["rms_error"] == pytest.approx((0.2, 0.1))  # diverged seed excluded
+
+
+# ---------------------------------------------------------------------------- analytic policies
+def test_same_seeds_give_same_episodes_and_pd_beats_zero():
+    sc = build_scenario({"theta_spread": 0.2, "y0_spread": 0.1})
+    seeds = [7, 8, 9]
+    pd = rollout(PDConsensus(), sc, seeds, horizon=6.0)
+    zero = rollout(ZeroInput(), sc, seeds, horizon=6.0)
+    y0 = np.array([tr.y[0] for tr in pd])
+    assert np.array_equal(y0, np.array([tr.y[0] for tr in zero]))  # same draws per seed
+    assert not np.allclose(y0[0], y0[1])  # ... and different seeds differ
+    m_pd = aggregate([episode_metrics(tr, 3.0) for tr in pd])
+    m_zero = aggregate([episode_metrics(tr, 3.0) for tr in zero])
+    assert m_pd["rms_error"][0] < 0.5 * m_zero["rms_error"][0]
+    assert m_zero["energy"][0] == 0.0 and m_pd["energy"][0] > 0
+
+
+def test_pd_validates_gains():
+    with pytest.raises(ValueError, match="kp must be a finite number >= 0"):
+        PDConsensus(kp=-1.0)
+    with pytest.raises(ValueError, match="policy 'nope'"):
+        build_policy("nope")
+
+
+# ---------------------------------------------------------------------------- training smoke
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """One tiny run per algorithm, through the CLI entry point."""
+    root = tmp_path_factory.mktemp("runs")
+    runs = {}
+    for algo, extra in TINY.items():
+        d = root / algo
+        rc = cli_main(["train", "--config", algo, "--run-dir", str(d), *TINY_ENV, *extra])
+        assert rc == 0
+        runs[algo] = d
+    return runs
+
+
+@pytest.mark.parametrize("algo", list(TINY))
+def test_train_writes_run_folder(trained, algo):
+    d = trained[algo]
+    for f in ("config.toml", "versions.json", "model.zip", "vecnormalize.pkl", "train_info.json"):
+        assert (d / f).is_file(), f
+    assert any((d / "tb").rglob("events.out.tfevents*"))
+    info = json.loads((d / "train_info.json").read_text())
+    assert info["agent_steps"] >= load_config(TrainConfig, d / "config.toml").total_timesteps
+    assert info["torch_threads"] == 1
+    v = json.loads((d / "versions.json").read_text())["versions"]
+    assert v["stable-baselines3"] and v["torch"]
+
+
+@pytest.mark.parametrize("algo", list(TINY))
+def test_reloaded_model_gives_identical_actions(trained, algo):
+    from baselines.train import make_vec_env, probe_actions
+
+    d = trained[algo]
+    # actions recorded in-process right after training == actions of the reloaded model
+    info = json.loads((d / "train_info.json").read_text())
+    p1, p2 = SB3Policy(d), SB3Policy(d)
+    cfg = p1.config
+    assert probe_actions(cfg, p1.model, p1.normalize) == info["probe"]["actions"]
+    # two reloads act identically along a closed-loop rollout (recurrent state included)
+    venv = make_vec_env(cfg, n_copies=2)
+    obs = venv.reset()
+    meas = venv.measurements()
+    p1.reset(venv.scenario, 2)
+    p2.reset(venv.scenario, 2)
+    for _ in range(5):
+        a1, a2 = p1.act(obs, meas), p2.act(obs, meas)
+        assert a1.shape == (2, venv.n_agents) and np.all(np.abs(a1) <= 1.0)
+        np.testing.assert_array_equal(a1, a2)
+        obs, *_ = venv.step(a1.reshape(-1, 1))
+        meas = venv.measurements()
+
+
+def test_evaluate_saved_model_with_analytic_baselines(trained, tmp_path):
+    cfg = EvalConfig(n_seeds=2, horizon=1.0, settle=0.5)
+    specs = [str(trained["ppo"]), str(trained["recurrent_ppo"]), "kfilter", "pd", "zero"]
+    res = evaluate_config(cfg, specs, out_dir=tmp_path / "eval")
+    assert res.policies == ["ppo", "recurrent_ppo", "K-filter (practical)", "PD consensus", "zero input"]
+    assert res.scenarios == ["train", "params", "topology", "mixed"]
+    for p in res.policies:
+        for s in res.scenarios:
+            for m in METRICS:
+                assert math.isfinite(res.summary[p][s][m][0]), (p, s, m)
+    table = metrics_table(res, "train")
+    assert table.count("\n") == 1 + len(res.policies) and "—" not in table
+    for f in ("results.md", "results.json", "tracking_error.png", "metrics.png"):
+        assert (tmp_path / "eval" / f).stat().st_size > 0
+    # every policy saw the same initial states on the same seeds
+    y0 = {p: np.array([tr.y[0] for tr in res.trajectories[p]["params"]]) for p in res.policies}
+    for p in res.policies:
+        np.testing.assert_array_equal(y0[p], y0["zero input"])
+
+
+def test_evaluate_cli(trained, tmp_path, capsys):
+    out = tmp_path / "ev"
+    rc = cli_main(["evaluate", str(trained["sac"]), "--baselines", "pd,zero", "--out", str(out),
+                   "--set", "n_seeds=1", "--set", "horizon=0.5", "--set", "settle=0.2"])
+    assert rc == 0
+    assert "| sac |" in capsys.readouterr().out
+    assert (out / "results.md").is_file()
+
+
+def test_kfilter_on_cyclic_graph_is_reported_not_applicable():
+    from baselines.evaluate import results_markdown
+    from baselines.policies import KFilterPolicy
+
+    res = evaluate([KFilterPolicy(), PDConsensus()], {"ring": build_scenario({"graph": "ring"})},
+                   [0], horizon=0.5, settle=0.2)
+    assert "directed cycle" in res.settings["not_applicable"]["K-filter (practical)"]["ring"]
+    assert math.isfinite(res.summary["PD consensus"]["ring"]["rms_error"][0])
+    md = results_markdown(res)
+    assert "| K-filter (practical) | n/a |" in md and "n/a: `K-filter (practical)` on `ring`" in md
+
+
+def test_evaluate_rejects_mismatched_settings():
+    sc = build_scenario({})
+    with pytest.raises(ValueError, match="unique"):
+        evaluate([ZeroInput(), ZeroInput()], {"a": sc}, [0], horizon=1.0, settle=0.5)
+    with pytest.raises(ValueError, match="same control period"):
+        evaluate([ZeroInput()], {"a": sc, "b": build_scenario({"dt": 0.02})}, [0], 1.0, 0.5)
+
+
+# ---------------------------------------------------------------------------- slow
+@pytest.mark.slow
+def test_ppo_beats_zero_and_pd_on_nominal(tmp_path):
+    """PPO (baselines/configs/ppo.toml) trained on the nominal scenario beats the zero-input and
+    PD baselines on mean reward, and zero input on RMS error.
+
+    Budget: 3M agent-steps, about 25-45 min on 2 shared cores. In the documented 800k-step run
+    PPO was still below zero input (see README results), so this budget is an extrapolation.
+    """
+    d = tmp_path / "ppo"
+    rc = cli_main(["train", "--config", "ppo", "--run-dir", str(d), "total_timesteps=3000000",
+                   "progress_bar=false", "scenario={}"])
+    assert rc == 0
+    sc = {"nominal": build_scenario({})}
+    res = evaluate([SB3Policy(d), PDConsensus(), ZeroInput()], sc, [0, 1, 2], horizon=10.0, settle=5.0)
+    r = {p: res.summary[p]["nominal"]["mean_reward"][0] for p in res.policies}
+    assert res.summary["ppo"]["nominal"]["diverged"][0] == 0.0
+    assert r["ppo"] > r["PD consensus"] and r["ppo"] > r["zero input"], r
+    rms = {p: res.summary[p]["nominal"]["rms_error"][0] for p in res.policies}
+    assert rms["ppo"] < rms["zero input"], rms
+
+
+def test_results_command_tiny(tmp_path):
+    """The README results route end to end with tiny budgets (same code path as the docs run)."""
+    over = [f"out_dir={tmp_path / 'res'}", f"docs_dir={tmp_path / 'docs'}", "eval.n_seeds=1",
+            "eval.horizon=0.6", "eval.settle=0.3"]
+    for row, algo in (("PPO", "ppo"), ("SAC", "sac"), ("TD3", "td3"), ("RecurrentPPO", "recurrent_ppo")):
+        over += [f"train.{row}.{kv}" for kv in TINY[algo] + TINY_ENV]
+    assert cli_main(["results", "--config", "results", *over]) == 0
+    text = (tmp_path / "docs" / "results.md").read_text()
+    for row in ("PPO", "SAC", "TD3", "RecurrentPPO", "K-filter (practical)", "PD consensus", "zero input"):
+        assert f"| {row} |" in text, row
+    assert "(img/tracking_error.png)" in text
+    assert (tmp_path / "docs" / "img" / "metrics.png").is_file()
+
+
+def test_results_replaces_only_run_folders(tmp_path):
+    from baselines.run_results import _fresh_run_dir
+
+    run = tmp_path / "PPO"
+    run.mkdir()
+    (run / "config.toml").write_text("algo = 'ppo'\n")
+    assert not _fresh_run_dir(run).exists()
+    other = tmp_path / "mine"
+    other.mkdir()
+    with pytest.raises(FileExistsError, match="not a run folder"):
+        _fresh_run_dir(other)
