@@ -117,6 +117,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from .engine import TrackingBatch, parse_kwargs
+from .render import EpisodeView
 
 INFO_KEYS = ("tracking_error", "consensus_error", "quantized_input", "switches", "diverged")
 
@@ -161,9 +162,7 @@ class ConsensusTrackingParallelEnv(ParallelEnv):
                                for a in self.possible_agents}
         low, high = self._batch.state_bounds()
         self.state_space = spaces.Box(low, high, dtype=np.float32)
-        self._renderer = None
-        self._trace = None
-        self._frame_every = max(1, int(round(1.0 / (self.metadata["render_fps"] * scenario.dt))))
+        self._view = EpisodeView(self._batch, self.render_mode, self.metadata["render_fps"])
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent):
@@ -178,9 +177,7 @@ class ConsensusTrackingParallelEnv(ParallelEnv):
 
     @max_cycles.setter
     def max_cycles(self, value):
-        if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1):
-            raise ValueError(f"max_cycles must be an integer >= 1, got {value!r}")
-        self._batch.max_cycles = int(value)
+        self._batch.max_cycles = value  # validated there
 
     @property
     def np_random(self) -> np.random.Generator:
@@ -197,8 +194,7 @@ class ConsensusTrackingParallelEnv(ParallelEnv):
         self.agents = self.possible_agents[:]
         b = self._batch
         b.reset()
-        if self.render_mode is not None:
-            self._trace = ([0.0], [b.system.x[0, :, 0].copy()], [b.ref[0, 0]])
+        self._view.start()
         infos = make_infos(b.err[0], b.z1[0], b.system.q[0], b.system.switches[0], False)
         return dict(zip(self.agents, b.obs[0].copy())), dict(zip(self.agents, infos))
 
@@ -233,12 +229,8 @@ class ConsensusTrackingParallelEnv(ParallelEnv):
         truncations = dict.fromkeys(agents, trunc0)
         infos = dict(zip(agents, make_infos(b.err[0], b.z1[0], b.system.q[0],
                                             b.system.switches[0], term0)))
-        if self._trace is not None:
-            self._trace[0].append(float(b.system.t[0]))
-            self._trace[1].append(np.clip(np.nan_to_num(b.system.x[0, :, 0]), -1e300, 1e300))
-            self._trace[2].append(b.ref[0, 0])
-            if self.render_mode == "human" and int(b.system.steps[0]) % self._frame_every == 0:
-                self.render()
+        if self._view.record():
+            self.render()
         if term0 or trunc0:
             self.agents = []
         return obs, rewards, terminations, truncations, infos
@@ -265,24 +257,10 @@ class ConsensusTrackingParallelEnv(ParallelEnv):
         if self.render_mode is None:
             logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
             return None
-        if self._renderer is None:
-            from .render import Renderer
-            self._renderer = Renderer(self.graph, self.render_mode, self.metadata["render_fps"])
-        if self._trace is None:  # before the first reset: the initial condition
-            t, y, yr = [0.0], [np.array(self.scenario.y0)], [self.scenario.reference.evaluate(0.0)[0]]
-        else:
-            t, y, yr = self._trace
-        return self._renderer.draw(np.asarray(t), np.asarray(y), np.asarray(yr, dtype=float))
+        return self._view.frame()
 
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-
-    def __getstate__(self):
-        d = self.__dict__.copy()
-        d["_renderer"] = None  # matplotlib figures are rebuilt on demand
-        return d
+        self._view.close()
 
     def __str__(self):
         return self.metadata["name"]

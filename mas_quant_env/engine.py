@@ -114,7 +114,7 @@ class TrackingBatch:
         self.batch_size = b = self.system.batch_size
         self.n_agents = n = scenario.n_agents
         self.u_max = options["u_max"]
-        self.max_cycles = options["max_cycles"]
+        self._max_cycles = options["max_cycles"]
         self.layout = ObservationLayout.build(scenario, options["observation"], options["history"],
                                               self.u_max)
         self.rngs = [None] * b
@@ -129,6 +129,17 @@ class TrackingBatch:
         self._pinned = (self.graph.pinning > 0).astype(np.float64)
         g = self.graph
         self._csr = (g.indptr, g.indices, g.weights, np.ascontiguousarray(g.pinning))
+
+    @property
+    def max_cycles(self) -> int:
+        """Episode length in control steps (may be changed between episodes)."""
+        return self._max_cycles
+
+    @max_cycles.setter
+    def max_cycles(self, value):
+        if not (_is_int(value) and value >= 1):
+            raise ValueError(f"max_cycles must be an integer >= 1 (control steps), got {value!r}")
+        self._max_cycles = int(value)
 
     # ------------------------------------------------------------------ episode control
     def reset(self, indices=None) -> None:

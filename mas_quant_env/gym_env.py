@@ -19,6 +19,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .engine import TrackingBatch, parse_kwargs
+from .render import EpisodeView
 
 
 class ConsensusTrackingEnv(gym.Env):
@@ -39,9 +40,7 @@ class ConsensusTrackingEnv(gym.Env):
                                             dtype=np.float32)
         lim = 1.0 if opts["u_max"] is not None else np.inf
         self.action_space = spaces.Box(-lim, lim, (n,), dtype=np.float32)
-        self._renderer = None
-        self._trace = None
-        self._frame_every = max(1, int(round(1.0 / (self.metadata["render_fps"] * scenario.dt))))
+        self._view = EpisodeView(self._batch, self.render_mode, self.metadata["render_fps"])
 
     @property
     def max_cycles(self) -> int:
@@ -59,8 +58,7 @@ class ConsensusTrackingEnv(gym.Env):
         b = self._batch
         b.rngs[0] = self.np_random
         b.reset()
-        if self.render_mode is not None:
-            self._trace = ([0.0], [b.system.x[0, :, 0].copy()], [b.ref[0, 0]])
+        self._view.start()
         return b.obs[0].reshape(-1).copy(), self._info(False)
 
     def step(self, action):
@@ -76,12 +74,8 @@ class ConsensusTrackingEnv(gym.Env):
             i = e.bad_index[1]
             raise ValueError(f"action[{i}] (agent_{i}) is {a[i]}; actions must be finite") from None
         term, trunc = b.step(u)
-        if self._trace is not None:
-            self._trace[0].append(float(b.system.t[0]))
-            self._trace[1].append(np.clip(np.nan_to_num(b.system.x[0, :, 0]), -1e300, 1e300))
-            self._trace[2].append(b.ref[0, 0])
-            if self.render_mode == "human" and int(b.system.steps[0]) % self._frame_every == 0:
-                self.render()
+        if self._view.record():
+            self.render()
         reward = float(max(b.reward[0].sum(), -1e308))
         return (b.obs[0].reshape(-1).copy(), reward, bool(term[0]), bool(trunc[0]),
                 self._info(term[0]))
@@ -98,21 +92,7 @@ class ConsensusTrackingEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
             return None
-        if self._renderer is None:
-            from .render import Renderer
-            self._renderer = Renderer(self.graph, self.render_mode, self.metadata["render_fps"])
-        if self._trace is None:
-            t, y, yr = [0.0], [np.array(self.scenario.y0)], [self.scenario.reference.evaluate(0.0)[0]]
-        else:
-            t, y, yr = self._trace
-        return self._renderer.draw(np.asarray(t), np.asarray(y), np.asarray(yr, dtype=float))
+        return self._view.frame()
 
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-
-    def __getstate__(self):
-        d = self.__dict__.copy()
-        d["_renderer"] = None
-        return d
+        self._view.close()

@@ -107,3 +107,57 @@ class Renderer:
             import matplotlib.pyplot as plt
             plt.close(self._fig)
         self._fig = None
+
+
+class EpisodeView:
+    """The episode so far of copy 0 of a :class:`~mas_quant_env.engine.TrackingBatch`, and a
+    lazily built :class:`Renderer` for it: what the ParallelEnv and the Gymnasium view draw.
+
+    ``mode`` None records nothing (no cost on the step path).
+    """
+
+    def __init__(self, batch, mode, fps: float):
+        self.batch = batch
+        self.mode = mode
+        self.fps = fps
+        self.frame_every = max(1, int(round(1.0 / (fps * batch.scenario.dt))))
+        self._trace = None
+        self._renderer = None
+
+    def start(self):
+        """Begin a new episode's trace (call after the batch was reset)."""
+        if self.mode is not None:
+            b = self.batch
+            self._trace = ([0.0], [b.system.x[0, :, 0].copy()], [b.ref[0, 0]])
+
+    def record(self) -> bool:
+        """Append the current sample; True when a "human" frame is due."""
+        if self._trace is None:
+            return False
+        b = self.batch
+        self._trace[0].append(float(b.system.t[0]))
+        self._trace[1].append(np.clip(np.nan_to_num(b.system.x[0, :, 0]), -1e300, 1e300))
+        self._trace[2].append(b.ref[0, 0])
+        return self.mode == "human" and int(b.system.steps[0]) % self.frame_every == 0
+
+    def frame(self):
+        """Draw the trace (the initial condition before the first reset)."""
+        if self._renderer is None:
+            self._renderer = Renderer(self.batch.graph, self.mode, self.fps)
+        if self._trace is None:
+            sc = self.batch.scenario
+            t, y, yr = [0.0], [np.array(sc.y0)], [sc.reference.evaluate(0.0)[0]]
+        else:
+            t, y, yr = self._trace
+        return self._renderer.draw(np.asarray(t), np.asarray(y), np.asarray(yr, dtype=float))
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self):
+        d = self.__dict__.copy()
+        d["_renderer"] = None  # matplotlib figures are rebuilt on demand
+        return d
+

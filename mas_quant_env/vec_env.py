@@ -75,9 +75,7 @@ class ConsensusVecEnv(VecEnv):
 
     @max_cycles.setter
     def max_cycles(self, value):
-        if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1):
-            raise ValueError(f"max_cycles must be an integer >= 1, got {value!r}")
-        self._batch.max_cycles = int(value)
+        self._batch.max_cycles = value  # validated there
 
     def _slot(self, k: int) -> str:
         b, i = divmod(int(k), self.n_agents)
