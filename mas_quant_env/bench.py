@@ -285,7 +285,7 @@ def bench_compare(repeats, batches=BATCHES, steps=2000):
                                 seed=0)
             env.reset()
             acts = [torch.rand(b, 2) * 2 - 1 for _ in env.agents]
-            n_steps = _steps_for(2e5, b, len(env.agents), minimum=10)
+            n_steps = _steps_for(2e4, b, len(env.agents), minimum=10)
 
             def run():
                 for _ in range(n_steps):
