@@ -27,7 +27,7 @@ KINDS = {"none": NONE, "hysteresis": HYSTERESIS, "uniform": UNIFORM, "logarithmi
 
 @njit(cache=True)
 def _q(l, rho, eps):
-    p = eps ** (1 - l)  # eq. (2): q_l = rho eps^(1-l)
+    p = eps ** float(1 - l)  # eq. (2): q_l = rho eps^(1-l); a float power overflows to inf
     if p <= 1.7e308:
         return rho * p
     return np.exp(np.log(rho) + (1 - l) * np.log(eps))  # eps^(1-l) alone overflows
@@ -49,6 +49,7 @@ def _hysteresis(u, prev, rho, eps):
     """eq. (2) in the closed form of errata E1: sign(u) clip(m, lo(v), hi(v))."""
     v = np.abs(u)
     delta = (1.0 - eps) / (1.0 + eps)
+    lam = 2.0 * eps / (1.0 + eps)  # = 1 - delta without cancellation for small eps (Remark 3)
     if v <= rho / (1.0 + delta):
         return 0.0  # dead zone: lo = hi = 0
     su = np.sign(u)
@@ -57,7 +58,7 @@ def _hysteresis(u, prev, rho, eps):
         lo, hi = 0.0, rho
     else:
         l, ql = _level(v, rho, eps)
-        top = ql / (1.0 - delta)  # = q_{l+1}/(1+delta): the two branches tile (0, inf)
+        top = ql / lam  # = q_l/(1-delta) = q_{l+1}/(1+delta): the two branches tile (0, inf)
         lo = ql if v < top else (1.0 + delta) * ql  # rising branch
         if v == ql:
             hi = ql  # falling branch: (q_l/(1+delta), q_l] -> q_l
@@ -85,13 +86,14 @@ def quantize(code, u, prev, p0, p1):
         v = np.abs(u)
         su = np.sign(u)
         delta = (1.0 - p1) / (1.0 + p1)
+        lam = 2.0 * p1 / (1.0 + p1)  # 1 - delta, computed without cancellation
         # static sector quantizer on the levels q_l: q_l/(1+delta) < v <= q_l/(1-delta) -> q_l
         if v <= p0 / (1.0 + delta):
             return 0.0
-        l = 1 + int(np.floor((np.log(v) + np.log(1.0 - delta) - np.log(p0)) / -np.log(p1)))
+        l = 1 + int(np.floor((np.log(v) + np.log(lam) - np.log(p0)) / -np.log(p1)))
         while l > 1 and _q(l, p0, p1) / (1.0 + delta) >= v:
             l -= 1
-        while _q(l, p0, p1) / (1.0 - delta) < v:
+        while _q(l, p0, p1) / lam < v:
             l += 1
         return su * min(_q(l, p0, p1), 1.7976931348623157e308)  # the top level may overflow
     return _hysteresis(u, prev, p0, p1)

@@ -196,3 +196,14 @@ def test_largest_finite_inputs(u):
         out = float(q(np.array(u)))
         assert np.isfinite(out) and np.sign(out) == np.sign(u)
         assert 1 - DELTA - 1e-12 <= out / u <= 1 / (1 - DELTA) + 1e-12
+
+
+@pytest.mark.parametrize("rho, eps, u", [(0.2, 1e-17, 1.0), (1e-300, 0.5, 1e300), (1e-12, 1e-6, 1e308),
+                                         (0.2, 1e-6, np.nextafter(0.2 * (1 + 1e-6) / 2e-6, np.inf))])
+def test_extreme_parameters_keep_remark3(rho, eps, u):
+    for q in (HysteresisQuantizer(rho, eps), LogarithmicQuantizer(rho, eps)):
+        out = float(q(np.array(u)))
+        assert np.isfinite(out)
+    out = q_once(u, 0.0, rho, eps)
+    psi1, psi2 = remark3_decomposition(u, out, rho)
+    assert psi1 >= 2 * eps / (1 + eps) * (1 - 1e-14) and abs(psi2) <= rho
