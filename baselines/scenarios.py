@@ -21,10 +21,7 @@ from __future__ import annotations
 
 import copy
 
-from mas_quant_env.disturbance import Disturbance
 from mas_quant_env.models import AgentModel
-from mas_quant_env.quantizer import QuantizerSpec
-from mas_quant_env.reference import Reference
 from mas_quant_env.scenario import Scenario, paper_ships
 from mas_quant_env.topology import Graph
 
@@ -60,9 +57,8 @@ def build_scenario(spec: dict | None = None) -> Scenario:
     n = spec.get("n_agents", 4)
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ConfigError(f"scenario.n_agents must be an integer >= 1, got {n!r}")
-    kw = {}
     try:
-        kw["graph"] = build_graph(spec.get("graph", "paper"), n, spec.get("graph_seed", 0))
+        graph = build_graph(spec.get("graph", "paper"), n, spec.get("graph_seed", 0))
         agents = list(paper_ships(n))
         manip = spec.get("manipulators", [])
         if not isinstance(manip, list) or not all(isinstance(i, int) and 0 <= i < n for i in manip):
@@ -73,17 +69,11 @@ def build_scenario(spec: dict | None = None) -> Scenario:
             raise ConfigError(f"scenario.manipulator keys must be {sorted(DEFAULT_MANIPULATOR)}, got {sorted(mp)}")
         for i in manip:
             agents[i] = AgentModel.manipulator(mp["damping"], mp["inertia"], mp["gravity"])
-        kw["agents"] = tuple(agents)
-        if "disturbance" in spec:
-            kw["disturbance"] = Disturbance.from_dict(spec["disturbance"])
-        if "quantizer" in spec:
-            kw["quantizer"] = QuantizerSpec.from_dict(spec["quantizer"])
-        if "reference" in spec:
-            kw["reference"] = Reference.from_dict(spec["reference"])
-        for k in SCALAR_FIELDS:
-            if k in spec:
-                kw[k] = tuple(spec[k]) if k in ("y0", "x2_0") else spec[k]
-        return Scenario(**kw)
+        # the remaining keys are Scenario fields in their plain-dict form
+        fields = {k: spec[k] for k in ("disturbance", "quantizer", "reference", *SCALAR_FIELDS)
+                  if k in spec}
+        return Scenario.from_dict({**fields, "graph": graph.to_dict(),
+                                   "agents": [a.to_dict() for a in agents]})
     except ConfigError:
         raise
     except (ValueError, TypeError) as exc:
