@@ -213,14 +213,13 @@ class ConsensusTrackingParallelEnv(ParallelEnv):
                              if extra else "each action must be a single number (shape (1,))")
         b = self._batch
         try:
-            u = b.scale_actions(a.reshape(1, -1))
+            term, trunc = b.step(a.reshape(1, -1))
         except ValueError as e:
             if not hasattr(e, "bad_index"):
                 raise
             i = e.bad_index[1]
             raise ValueError(f"action for {self.possible_agents[i]} is {a.ravel()[i]}; "
                              "actions must be finite") from None
-        term, trunc = b.step(u)
         agents = self.agents
         term0, trunc0 = bool(term[0]), bool(trunc[0])
         obs = dict(zip(agents, b.obs[0].copy()))

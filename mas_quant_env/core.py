@@ -10,8 +10,9 @@ from __future__ import annotations
 import numpy as np
 from numba import get_num_threads, njit, prange
 
+from ._compile import serial_and_parallel
 from .models import family_drift
-from .quantizer import quantize
+from .quantizer import level_table, quantize_tabled
 from .scenario import Scenario
 
 
@@ -39,65 +40,78 @@ def plant_rhs(t, x, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, dx):
         dx[i, 1] = phi_gain[i] * q_in[i] + f2t + disturbance_eval(w_amp, w_freq, w_phase, i, 1, t)
 
 
-@njit(cache=True)
-def rk4_hold(t, x, q_in, h, n_steps, family, theta, phi_gain, w_amp, w_freq, w_phase, work):
-    """Advance one copy by ``n_steps`` RK4 steps of size h with q_in held (ZOH), in place.
+@njit(cache=True, inline="always")
+def rk4_agent(t, x1, x2, q, h, n_steps, code, theta, phi, w_amp, w_freq, w_phase, i):
+    """Agent i of one copy advanced by ``n_steps`` RK4 steps of size h with Q = q held (ZOH).
 
-    ``work`` is (5, N, 2) scratch for the stages.
+    The plants of eq. (1) are coupled only through the controllers, so each agent is
+    integrated on its own, in scalars. The disturbance is evaluated once per distinct stage
+    time (2 n_steps + 1 times instead of 4 n_steps). Returns the new (x1, x2).
     """
-    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
-    n = x.shape[0]
+    w1s = disturbance_eval(w_amp, w_freq, w_phase, i, 0, t)
+    w2s = disturbance_eval(w_amp, w_freq, w_phase, i, 1, t)
     for step in range(n_steps):
-        ts = t + step * h
-        plant_rhs(ts, x, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, k1)
-        for i in range(n):
-            for c in range(2):
-                xs[i, c] = x[i, c] + 0.5 * h * k1[i, c]
-        plant_rhs(ts + 0.5 * h, xs, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, k2)
-        for i in range(n):
-            for c in range(2):
-                xs[i, c] = x[i, c] + 0.5 * h * k2[i, c]
-        plant_rhs(ts + 0.5 * h, xs, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, k3)
-        for i in range(n):
-            for c in range(2):
-                xs[i, c] = x[i, c] + h * k3[i, c]
-        plant_rhs(ts + h, xs, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, k4)
-        for i in range(n):
-            for c in range(2):
-                x[i, c] += h / 6.0 * (k1[i, c] + 2.0 * k2[i, c] + 2.0 * k3[i, c] + k4[i, c])
+        tm = t + (step + 0.5) * h
+        te = t + (step + 1) * h
+        w1m = disturbance_eval(w_amp, w_freq, w_phase, i, 0, tm)
+        w2m = disturbance_eval(w_amp, w_freq, w_phase, i, 1, tm)
+        w1e = disturbance_eval(w_amp, w_freq, w_phase, i, 0, te)
+        w2e = disturbance_eval(w_amp, w_freq, w_phase, i, 1, te)
+        u2 = phi * q
+        # eq. (1): x1' = x2 + f1 theta + w1, x2' = phi Q(u) + f2 theta + w2
+        f1t, f2t = family_drift(code, x1, theta)
+        k1a, k1b = x2 + f1t + w1s, u2 + f2t + w2s
+        ya, yb = x1 + 0.5 * h * k1a, x2 + 0.5 * h * k1b
+        f1t, f2t = family_drift(code, ya, theta)
+        k2a, k2b = yb + f1t + w1m, u2 + f2t + w2m
+        ya, yb = x1 + 0.5 * h * k2a, x2 + 0.5 * h * k2b
+        f1t, f2t = family_drift(code, ya, theta)
+        k3a, k3b = yb + f1t + w1m, u2 + f2t + w2m
+        ya, yb = x1 + h * k3a, x2 + h * k3b
+        f1t, f2t = family_drift(code, ya, theta)
+        k4a, k4b = yb + f1t + w1e, u2 + f2t + w2e
+        x1 += h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
+        x2 += h / 6.0 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
+        w1s, w2s = w1e, w2e
+    return x1, x2
 
 
-def _batch_step(steps, x, u, q_mem, switches, q_code, q_p0, q_p1, dt, substeps, family, theta,
-                phi_gain, w_amp, w_freq, w_phase, active, n_chunks):
-    """One control period for every active copy b (``active[b]``), in place.
-
-    Q = quantize(u, Q^-) (eq. 2) per agent; x advanced over [t, t + dt] with Q held; the
-    time of copy b is ``steps[b] * dt``. Copies are split into ``n_chunks`` contiguous chunks
-    (run in parallel by :data:`batch_step_parallel`); each copy is independent, so results do
-    not depend on the chunking.
-    """
-    nb, n = u.shape
+@njit(cache=True, inline="always")
+def advance_copy(b, u, steps, x, q_mem, switches, q_code, q_p0, q_p1, levels, dt, substeps,
+                 family, theta, phi_gain, w_amp, w_freq, w_phase):
+    """One control period of copy b, in place: Q = quantize(u, Q^-) (eq. 2) per agent, then
+    eq. (1) over [t, t + dt] with Q held; t = steps[b] * dt."""
     h = dt / substeps
+    t = steps[b] * dt
+    for i in range(u.shape[1]):
+        qn = quantize_tabled(q_code, u[b, i], q_mem[b, i], q_p0, q_p1, levels)
+        if qn != q_mem[b, i]:
+            switches[b, i] += 1
+        q_mem[b, i] = qn
+        x[b, i, 0], x[b, i, 1] = rk4_agent(t, x[b, i, 0], x[b, i, 1], qn, h, substeps, family[i],
+                                           theta[b, i], phi_gain[b, i], w_amp[b], w_freq[b],
+                                           w_phase[b], i)
+    steps[b] += 1
+
+
+def _batch_step(u, active, steps, x, q_mem, switches, q_code, q_p0, q_p1, levels, dt, substeps,
+                family, theta, phi_gain, w_amp, w_freq, w_phase, n_chunks):
+    """One control period (:func:`advance_copy`) for every active copy b (``active[b]``).
+
+    Copies are split into ``n_chunks`` contiguous chunks (run in parallel by
+    :data:`batch_step_parallel`); each copy is independent, so results do not depend on the
+    chunking.
+    """
+    nb = u.shape[0]
     size = (nb + n_chunks - 1) // n_chunks
     for chunk in prange(n_chunks):
-        work = np.empty((5, n, 2))
-        q_in = np.empty(n)
         for b in range(chunk * size, min(nb, (chunk + 1) * size)):
-            if not active[b]:
-                continue
-            for i in range(n):
-                qn = quantize(q_code, u[b, i], q_mem[b, i], q_p0, q_p1)
-                if qn != q_mem[b, i]:
-                    switches[b, i] += 1
-                q_mem[b, i] = qn
-                q_in[i] = qn
-            rk4_hold(steps[b] * dt, x[b], q_in, h, substeps, family, theta[b], phi_gain[b],
-                     w_amp[b], w_freq[b], w_phase[b], work)
-            steps[b] += 1
+            if active[b]:
+                advance_copy(b, u, steps, x, q_mem, switches, q_code, q_p0, q_p1, levels, dt,
+                             substeps, family, theta, phi_gain, w_amp, w_freq, w_phase)
 
 
-batch_step = njit(cache=True)(_batch_step)
-batch_step_parallel = njit(cache=True, parallel=True)(_batch_step)
+batch_step, batch_step_parallel = serial_and_parallel(_batch_step)
 #: batches at least this large use the multi-threaded kernel
 PARALLEL_MIN_BATCH = 256
 
@@ -152,6 +166,7 @@ class BatchedSystem:
         self._all = np.ones(b, dtype=np.bool_)
         self._q_code = scenario.quantizer.code
         self._q_p0, self._q_p1 = scenario.quantizer.params
+        self._levels = level_table(self._q_code, self._q_p0, self._q_p1)
 
     @property
     def t(self) -> np.ndarray:
@@ -188,16 +203,23 @@ class BatchedSystem:
         u = np.ascontiguousarray(u, dtype=np.float64)
         if u.shape != self.q.shape:
             raise ValueError(f"u must have shape {self.q.shape}, got {u.shape}")
+        kernel, chunks = self.kernel_choice(batch_step, batch_step_parallel)
+        active = self._all if active is None else np.ascontiguousarray(active, dtype=np.bool_)
+        kernel(u, active, *self.kernel_state, chunks)
+
+    @property
+    def kernel_state(self) -> tuple:
+        """The arguments of :func:`advance_copy` after ``u``: state, then parameters."""
         sc = self.scenario
+        return (self.steps, self.x, self.q, self.switches, self._q_code, self._q_p0, self._q_p1,
+                self._levels, sc.dt, sc.substeps, self.family, self.theta, self.phi, self.w_amp,
+                self.w_freq, self.w_phase)
+
+    def kernel_choice(self, serial, parallel):
+        """(kernel, n_chunks): the multi-threaded variant for B >= PARALLEL_MIN_BATCH."""
         if self.batch_size >= PARALLEL_MIN_BATCH:
-            kernel, chunks = batch_step_parallel, 4 * get_num_threads()
-        else:
-            kernel, chunks = batch_step, 1
-        kernel(self.steps, self.x, u, self.q, self.switches, self._q_code, self._q_p0,
-                   self._q_p1, sc.dt, sc.substeps, self.family, self.theta, self.phi,
-                   self.w_amp, self.w_freq, self.w_phase,
-                   self._all if active is None else np.ascontiguousarray(active, dtype=np.bool_),
-                   chunks)
+            return parallel, 4 * get_num_threads()
+        return serial, 1
 
     def diverged(self) -> np.ndarray:
         """(B,) True where a state is non-finite or beyond ``scenario.state_bound``."""

@@ -3,8 +3,8 @@ the SB3 VecEnv.
 
 :class:`TrackingBatch` wraps B copies of :class:`~mas_quant_env.core.BatchedSystem` with the
 action scaling, observation history, rewards and episode-end rules of the environments. All
-per-step work is vectorized over (B, N): one compiled physics call and one compiled
-observation call.
+per-step work is one compiled call over (B, N) (:mod:`mas_quant_env.step`); resets use the
+compiled observation kernel of :mod:`mas_quant_env.observation`.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import numpy as np
 from .core import BatchedSystem
 from .observation import OBSERVATION_MODES, ObservationLayout, evaluate, reference_bounds
 from .scenario import Scenario
+from .step import env_step, env_step_parallel
 
 #: Environment options (not Scenario fields) and their defaults.
 ENV_DEFAULTS = {
@@ -129,6 +130,13 @@ class TrackingBatch:
         self._pinned = (self.graph.pinning > 0).astype(np.float64)
         g = self.graph
         self._csr = (g.indptr, g.indices, g.weights, np.ascontiguousarray(g.pinning))
+        self._u = np.zeros((b, n))
+        self._u_scale = -1.0 if self.u_max is None else self.u_max  # <= 0: unscaled
+        self._truncated = np.zeros(b, dtype=bool)
+        ref = scenario.reference
+        self._custom_reference = ref.kind == "custom"
+        self._ref_code = ref.code
+        self._ref_params = np.asarray(ref.params, dtype=np.float64)
 
     @property
     def max_cycles(self) -> int:
@@ -153,39 +161,36 @@ class TrackingBatch:
         self.diverged[rows] = False
         self._evaluate(rows)
 
-    def scale_actions(self, a: np.ndarray) -> np.ndarray:
-        """Check and scale actions (B, N) to inputs u: clip to [-1, 1] times u_max (eq. 2 input).
+    def step(self, actions: np.ndarray):
+        """Advance every copy one control period with actions (B, N): clipped to [-1, 1] and
+        scaled by ``u_max`` into the plant inputs u of eq. (2) (unscaled if ``u_max`` is None).
 
-        Returns the inputs, or raises ValueError with ``bad_index`` (b, i) set on the error for
-        the first NaN/inf action (the views turn it into a message naming the agent).
+        One compiled call (:func:`~mas_quant_env.step.env_step`) does the whole step. Returns
+        (terminated, truncated) as (B,) bool arrays; results in obs/err/z1/reward. Raises
+        ValueError with ``bad_index`` (b, i) set on the error for the first NaN/inf action,
+        before any state changes (the views turn it into a message naming the agent).
         """
-        a = np.asarray(a, dtype=np.float64)
+        a = np.asarray(actions, dtype=np.float64)
         if a.shape != (self.batch_size, self.n_agents):
             raise ValueError(f"actions must have shape {(self.batch_size, self.n_agents)}, got {a.shape}")
-        ok = np.isfinite(a)
-        if not ok.all():
-            b, i = np.argwhere(~ok)[0]
+        sysm, sc, o = self.system, self.scenario, self.options
+        if self._custom_reference:
+            r, rd, rdd = sc.reference.evaluate((sysm.steps + 1) * sc.dt)
+            self.ref[:, 0], self.ref[:, 1], self.ref[:, 2] = r, rd, rdd
+        kernel, chunks = sysm.kernel_choice(env_step, env_step_parallel)
+        indptr, indices, weights, pinning = self._csr
+        bad = kernel(a, self._u_scale, self._u, self.hist, *sysm.kernel_state,
+                     sc.state_bound, self._ref_code, self._ref_params, self.ref,
+                     indptr, indices, weights, pinning, o["observation"] == "state",
+                     o["tracking_weight"], o["input_weight"], self._max_cycles,
+                     self.obs, self.err, self.z1, self.reward, self.diverged, self._truncated,
+                     chunks)
+        if bad >= 0:
+            b, i = divmod(bad, self.n_agents)
             err = ValueError(f"non-finite action {a[b, i]} (copy {b}, agent_{i})")
-            err.bad_index = (int(b), int(i))
+            err.bad_index = (b, i)
             raise err
-        if self.u_max is None:
-            return a
-        return np.clip(a, -1.0, 1.0) * self.u_max
-
-    def step(self, u: np.ndarray):
-        """Advance every copy one control period with inputs ``u`` (already scaled).
-
-        Returns (terminated, truncated) as (B,) bool arrays; results in obs/err/z1/reward.
-        """
-        sysm = self.system
-        if self.hist.shape[1]:
-            self.hist[:, 1:] = self.hist[:, :-1]
-            self.hist[:, 0] = sysm.x[:, :, 0]
-        sysm.step(u)
-        self.diverged = sysm.diverged()
-        self._evaluate(self._all_rows)
-        truncated = (sysm.steps >= self.max_cycles) & ~self.diverged
-        return self.diverged.copy(), truncated
+        return self.diverged.copy(), self._truncated.copy()
 
     def _evaluate(self, rows) -> None:
         sysm = self.system

@@ -67,13 +67,12 @@ class ConsensusTrackingEnv(gym.Env):
         if a.shape != (self.n_agents,):
             raise ValueError(f"action must have shape ({self.n_agents},), got {a.shape}")
         try:
-            u = b.scale_actions(a.reshape(1, -1))
+            term, trunc = b.step(a.reshape(1, -1))
         except ValueError as e:
             if not hasattr(e, "bad_index"):
                 raise
             i = e.bad_index[1]
             raise ValueError(f"action[{i}] (agent_{i}) is {a[i]}; actions must be finite") from None
-        term, trunc = b.step(u)
         if self._view.record():
             self.render()
         reward = float(max(b.reward[0].sum(), -1e308))

@@ -92,7 +92,8 @@ class ObservationLayout:
         ref = reference_bounds(scenario.reference)
         hmax = float(g.pinning.max())
         # |z_i1| <= sum_j a_ij (|y_i| + |y_j|) + h_i (|y_i| + |y_r|), eq. (11)
-        z = float(np.max(2.0 * g.in_degree * bound + g.pinning * (bound + ref[0]))) * 1.001
+        pinned_term = np.where(g.pinning > 0, g.pinning * (bound + ref[0]), 0.0)  # 0 * inf = 0
+        z = float(np.max(2.0 * g.in_degree * bound + pinned_term)) * 1.001
         qb = quantized_input_bound(scenario, u_max)
         hi = [bound, z, hmax * ref[0], hmax * ref[1], hmax * ref[2], 1.0, qb]
         lo = [-v for v in hi]
@@ -121,6 +122,49 @@ def _clip(v, bound):
     return min(max(v, -bound), bound)
 
 
+@njit(cache=True, inline="always")
+def observe_copy(b, x, q, ref, hist, indptr, indices, weights, pinning, state_mode, bound,
+                 w_track, w_input, obs, err, z1, reward):
+    """Observations, errors and rewards of copy b, in place (see :func:`evaluate`)."""
+    n = x.shape[1]
+    k = hist.shape[1]
+    off = 9 if state_mode else 7
+    yr = ref[b, 0]
+    for i in range(n):
+        yi = _clip(x[b, i, 0], bound)
+        x2i = _clip(x[b, i, 1], bound)
+        s = 0.0
+        s2 = 0.0
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            s += weights[p] * (yi - _clip(x[b, j, 0], bound))
+            s2 += weights[p] * (x2i - _clip(x[b, j, 1], bound))
+        hi = pinning[i]
+        zi = s + hi * (yi - yr)  # eq. (11)
+        qi = q[b, i]
+        qo = qi if qi == qi else 0.0
+        qo = min(max(qo, -3.4e38), 3.4e38)  # float32 range
+        e = yi - yr
+        z1[b, i] = zi
+        err[b, i] = e
+        qa = min(abs(qo), _Q_CAP)
+        cost = w_track * e * e + w_input * qa * qa
+        reward[b, i] = -min(cost, COST_MAX)
+        o = obs[b, i]
+        o[0] = yi
+        o[1] = zi
+        o[2] = hi * yr
+        o[3] = hi * ref[b, 1]
+        o[4] = hi * ref[b, 2]
+        o[5] = 1.0 if hi > 0.0 else 0.0
+        o[6] = qo
+        if state_mode:
+            o[7] = x2i
+            o[8] = s2
+        for kk in range(k):
+            o[off + kk] = _clip(hist[b, kk, i], bound)
+
+
 @njit(cache=True)
 def evaluate(rows, x, q, ref, hist, indptr, indices, weights, pinning, state_mode, bound,
              w_track, w_input, obs, err, z1, reward):
@@ -130,41 +174,6 @@ def evaluate(rows, x, q, ref, hist, indptr, indices, weights, pinning, state_mod
     past outputs (newest first). Outputs: obs (B, N, D) float32, err = y_i - y_r, z1 (eq. 11)
     and reward = -(w_track err^2 + w_input Q^2) (B, N) float64.
     """
-    n = x.shape[1]
-    k = hist.shape[1]
-    off = 9 if state_mode else 7
     for b in rows:
-        yr = ref[b, 0]
-        for i in range(n):
-            yi = _clip(x[b, i, 0], bound)
-            x2i = _clip(x[b, i, 1], bound)
-            s = 0.0
-            s2 = 0.0
-            for p in range(indptr[i], indptr[i + 1]):
-                j = indices[p]
-                s += weights[p] * (yi - _clip(x[b, j, 0], bound))
-                s2 += weights[p] * (x2i - _clip(x[b, j, 1], bound))
-            hi = pinning[i]
-            zi = s + hi * (yi - yr)  # eq. (11)
-            qi = q[b, i]
-            qo = qi if qi == qi else 0.0
-            qo = min(max(qo, -3.4e38), 3.4e38)  # float32 range
-            e = yi - yr
-            z1[b, i] = zi
-            err[b, i] = e
-            qa = min(abs(qo), _Q_CAP)
-            cost = w_track * e * e + w_input * qa * qa
-            reward[b, i] = -min(cost, COST_MAX)
-            o = obs[b, i]
-            o[0] = yi
-            o[1] = zi
-            o[2] = hi * yr
-            o[3] = hi * ref[b, 1]
-            o[4] = hi * ref[b, 2]
-            o[5] = 1.0 if hi > 0.0 else 0.0
-            o[6] = qo
-            if state_mode:
-                o[7] = x2i
-                o[8] = s2
-            for kk in range(k):
-                o[off + kk] = _clip(hist[b, kk, i], bound)
+        observe_copy(b, x, q, ref, hist, indptr, indices, weights, pinning, state_mode, bound,
+                     w_track, w_input, obs, err, z1, reward)

@@ -99,6 +99,70 @@ def quantize(code, u, prev, p0, p1):
     return _hysteresis(u, prev, p0, p1)
 
 
+#: most levels a :func:`level_table` holds (inputs beyond its last level use the formula)
+MAX_TABLE_LEVELS = 4096
+
+
+def level_table(code: int, rho: float, eps: float) -> np.ndarray:
+    """q_1, q_2, ... (eq. 2) as computed by :func:`quantize`, up to the first level that
+    overflows or ``MAX_TABLE_LEVELS``; empty for quantizers other than the hysteresis one.
+
+    :func:`quantize_tabled` looks levels up here instead of evaluating powers, with the same
+    results bit for bit.
+    """
+    if code != HYSTERESIS:
+        return np.zeros(0)
+    out = []
+    for l in range(1, MAX_TABLE_LEVELS + 1):
+        q = _q(l, rho, eps)
+        if not np.isfinite(q):
+            break
+        out.append(q)
+    return np.array(out, dtype=np.float64)
+
+
+@njit(cache=True, inline="always")
+def _hysteresis_tabled(u, prev, rho, eps, levels):
+    """:func:`_hysteresis` with q_l read from ``levels`` (same branches, same values)."""
+    v = np.abs(u)
+    delta = (1.0 - eps) / (1.0 + eps)
+    lam = 2.0 * eps / (1.0 + eps)
+    if v <= rho / (1.0 + delta):
+        return 0.0
+    su = np.sign(u)
+    m = max(su * prev, 0.0)
+    if v < rho:
+        lo, hi = 0.0, rho
+    else:
+        nl = levels.size
+        est = np.floor((np.log(v) - np.log(rho)) / -np.log(eps))  # as in _level
+        l = min(max(1 + int(min(est, nl)), 1), nl)
+        while l > 1 and levels[l - 1] > v:
+            l -= 1
+        while l < nl and levels[l] <= v:  # levels[l] = q_{l+1}
+            l += 1
+        if l >= nl:  # q_{l+1} is not in the table
+            return _hysteresis(u, prev, rho, eps)
+        ql = levels[l - 1]
+        top = ql / lam
+        lo = ql if v < top else (1.0 + delta) * ql
+        if v == ql:
+            hi = ql
+        elif v <= top:
+            hi = (1.0 + delta) * ql
+        else:
+            hi = levels[l]
+    return su * min(max(m, lo), hi)
+
+
+@njit(cache=True, inline="always")
+def quantize_tabled(code, u, prev, p0, p1, levels):
+    """:func:`quantize` with the hysteresis levels from :func:`level_table` (the hot path)."""
+    if code == HYSTERESIS and levels.size > 1 and np.isfinite(u):
+        return _hysteresis_tabled(u, prev, p0, p1, levels)
+    return quantize(code, u, prev, p0, p1)
+
+
 @njit(cache=True)
 def quantize_array(code, p0, p1, u, prev, out):
     """Element-wise :func:`quantize` over flat arrays; ``out`` may alias ``prev``."""

@@ -9,7 +9,11 @@ SB3 semantics: when a copy's episode ends (truncation after ``max_cycles`` steps
 termination on divergence) all N of its slots report ``done``, carry
 ``infos[k]["terminal_observation"]`` and ``infos[k]["TimeLimit.truncated"]`` (True on a time
 limit, False on divergence, where ``infos[k]["diverged"] = True``), and the copy is reset at
-once; the returned observation is the first of the new episode. ``seed(s)`` seeds copy b with
+once; the returned observation is the first of the new episode. The info dicts of slots with
+nothing to report are empty dicts that are handed out again at the next step while they stay
+empty (16k fresh dicts per step would cost more than the physics at B = 4096): a dict that a
+wrapper fills is replaced by a fresh one at the next step, so only a dict mutated after the
+next ``step`` is seen by both steps. ``seed(s)`` seeds copy b with
 ``s + b`` at the next reset, so copy b reproduces ``parallel_env().reset(seed=s + b)`` step for
 step; later auto-resets continue each copy's own Generator (like a Gymnasium env reset without
 a seed).
@@ -18,8 +22,6 @@ a seed).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from itertools import repeat
-
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
@@ -67,6 +69,7 @@ class ConsensusVecEnv(VecEnv):
                          spaces.Box(-lim, lim, (1,), dtype=np.float32))
         self._actions = None
         self._needs_reset = True
+        self._empty_infos = [{} for _ in range(self.num_envs)]
 
     # ------------------------------------------------------------------ properties
     @property
@@ -115,19 +118,20 @@ class ConsensusVecEnv(VecEnv):
                              f"got {a.shape}")
         b = self._batch
         try:
-            u = b.scale_actions(a.reshape(self.batch_size, self.n_agents))
+            term, trunc = b.step(a.reshape(self.batch_size, self.n_agents))
         except ValueError as e:
             if not hasattr(e, "bad_index"):
                 raise
             k = e.bad_index[0] * self.n_agents + e.bad_index[1]
             raise ValueError(f"action of {self._slot(k)} is {a.ravel()[k]}; actions must be finite") from None
-        term, trunc = b.step(u)
         n, nd = self.n_agents, self.num_envs
         # float32 like SB3's DummyVecEnv; costs beyond the float32 range are clamped to it
         rewards = np.maximum(b.reward.reshape(nd), -FLOAT32_MAX).astype(np.float32)
         done_copies = np.flatnonzero(term | trunc)
         dones = np.repeat(term | trunc, n)
-        infos = list(map(dict, repeat((), nd)))  # nd fresh empty dicts, built in C
+        if any(self._empty_infos):  # someone filled a returned dict: hand out fresh ones
+            self._empty_infos = [{} for _ in range(nd)]
+        infos = self._empty_infos.copy()
         if done_copies.size:  # once per episode per copy
             terminal = b.obs[done_copies].copy()
             for c, bc in enumerate(done_copies):

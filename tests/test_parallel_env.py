@@ -177,6 +177,28 @@ def test_unscaled_action_is_raw_input_and_scaled_action_is_u_max_times_a():
     np.testing.assert_allclose(scaled.measurements()["y"], ref.x[0, :, 0], rtol=0, atol=1e-12)
 
 
+def test_custom_reference_matches_the_builtin_it_reproduces():
+    """A Python-callable reference (evaluated outside the compiled step) gives the same task
+    as the built-in sinusoid it writes out."""
+    from mas_quant_env import Reference
+
+    custom = Reference.custom(lambda t: (0.5 + 2.0 * np.sin(1.5 * t + 0.3),
+                                         3.0 * np.cos(1.5 * t + 0.3),
+                                         -4.5 * np.sin(1.5 * t + 0.3)))
+    envs = [parallel_env(reference=r, observation="state", history=1)
+            for r in (custom, Reference.sinusoid(2.0, 1.5, 0.3, 0.5))]
+    actions = np.random.default_rng(3).uniform(-1, 1, (60, 4))
+    out = []
+    for e in envs:
+        e.reset(seed=0)
+        out.append([e.step({a: actions[k, i:i + 1] for i, a in enumerate(e.agents)})[:2]
+                    for k in range(60)])
+    for (o1, r1), (o2, r2) in zip(*out):
+        for a in o1:
+            np.testing.assert_allclose(o1[a], o2[a], rtol=1e-6, atol=1e-6)
+            assert r1[a] == pytest.approx(r2[a], rel=1e-9, abs=1e-12)
+
+
 def test_bad_actions_raise_naming_the_agent():
     e = parallel_env()
     e.reset(seed=0)

@@ -5,8 +5,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mas_quant_env.quantizer import (HysteresisQuantizer, IdentityQuantizer, LogarithmicQuantizer,
-                                     QuantizerSpec, UniformQuantizer, remark3_decomposition)
+from numba import njit
+
+from mas_quant_env.quantizer import (HYSTERESIS, MAX_TABLE_LEVELS, HysteresisQuantizer,
+                                     IdentityQuantizer, LogarithmicQuantizer, QuantizerSpec,
+                                     UniformQuantizer, level_table, quantize, quantize_tabled,
+                                     remark3_decomposition)
 
 RHO, EPS = 0.2, 0.6
 DELTA = (1 - EPS) / (1 + EPS)  # 0.25
@@ -207,3 +211,26 @@ def test_extreme_parameters_keep_remark3(rho, eps, u):
     out = q_once(u, 0.0, rho, eps)
     psi1, psi2 = remark3_decomposition(u, out, rho)
     assert psi1 >= 2 * eps / (1 + eps) * (1 - 1e-14) and abs(psi2) <= rho
+
+
+@njit
+def _tabled_once(u, prev, rho, eps, levels):
+    return quantize_tabled(HYSTERESIS, u, prev, rho, eps, levels)
+
+
+@settings(max_examples=500, deadline=None)
+@given(st.floats(1e-6, 1e3), st.floats(1e-3, 1.0 - 1e-9, exclude_max=True),
+       st.floats(-1.7e308, 1.7e308, allow_nan=False), st.floats(-1.7e308, 1.7e308, allow_nan=False),
+       st.booleans())
+def test_level_table_gives_the_formula_bit_for_bit(rho, eps, u, prev, near_levels):
+    """The core's tabled quantizer equals eq. (2)'s formula, also beyond a truncated table
+    (eps near 1 has more levels than MAX_TABLE_LEVELS) and on the level values themselves."""
+    levels = level_table(HYSTERESIS, rho, eps)
+    assert 1 <= levels.size <= MAX_TABLE_LEVELS
+    if near_levels:  # land on a level, a (1+delta) level or a branch boundary
+        k = int(abs(u)) % levels.size
+        delta = (1 - eps) / (1 + eps)
+        u = np.copysign([levels[k], (1 + delta) * levels[k], levels[k] / (1 + delta),
+                         levels[k] * (1 + eps) / (2 * eps)][int(abs(prev)) % 4], u)
+        prev = np.copysign(levels[int(abs(prev)) % levels.size], prev)
+    assert _tabled_once(u, prev, rho, eps, levels) == quantize(HYSTERESIS, u, prev, rho, eps)

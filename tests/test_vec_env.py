@@ -76,6 +76,37 @@ def test_matches_parallel_env_across_auto_resets():
     assert sum(d.all() for _, _, d, _ in vec) == 2  # two time-limit ends at steps 20 and 40
 
 
+def test_multithreaded_step_matches_single_threaded():
+    """B >= PARALLEL_MIN_BATCH runs the copies on numba threads; copy b must not notice."""
+    from mas_quant_env.core import PARALLEL_MIN_BATCH
+
+    kw = dict(max_cycles=15, observation="state", history=2, **RANDOM)
+    big, small = ConsensusVecEnv(PARALLEL_MIN_BATCH, **kw), ConsensusVecEnv(3, **kw)
+    big.seed(4)
+    small.seed(4)
+    out_big, out_small = [big.reset()], [small.reset()]
+    actions = np.random.default_rng(1).uniform(-1.5, 1.5, (40, big.num_envs, 1))
+    for a in actions:
+        o, r, d, _ = big.step(a)
+        out_big.append((o, r, d))
+        out_small.append(small.step(a[:12])[:3])
+    np.testing.assert_array_equal(out_big[0][:12], out_small[0])
+    for (o, r, d), (os_, rs, ds) in zip(out_big[1:], out_small[1:]):
+        np.testing.assert_array_equal(o[:12], os_)
+        np.testing.assert_array_equal(r[:12], rs)
+        np.testing.assert_array_equal(d[:12], ds)
+
+
+def test_filled_info_dicts_are_not_handed_out_again():
+    v = ConsensusVecEnv(batch_size=2)
+    v.reset()
+    infos = v.step(np.zeros((8, 1)))[3]
+    infos[3]["note"] = "mine"
+    nxt = v.step(np.zeros((8, 1)))[3]
+    assert all(i == {} for i in nxt) and nxt is not infos
+    assert infos[3] == {"note": "mine"} and all(i is not infos[3] for i in nxt)
+
+
 def test_seed_reproducible_and_distinct():
     def run(seed):
         v = ConsensusVecEnv(batch_size=2, **RANDOM)
