@@ -9,7 +9,8 @@ from .controller import KFilterBackstepping
 from .core import BatchedSystem, open_loop
 from .disturbance import Disturbance
 from .models import AgentModel
-from .quantizer import QuantizerSpec
+from .quantizer import (HysteresisQuantizer, IdentityQuantizer, LogarithmicQuantizer, QuantizerSpec,
+                        UniformQuantizer)
 from .reference import Reference
 from .scenario import Scenario
 from .topology import Graph
@@ -19,5 +20,7 @@ register_envs()
 
 __version__ = "0.1.0"
 
-__all__ = ["AgentModel", "BatchedSystem", "KFilterBackstepping", "SimulationResult", "simulate", "Disturbance", "Graph", "QuantizerSpec", "Reference",
-           "Scenario", "open_loop", "register_envs", "GYM_ID", "PETTINGZOO_ID", "__version__"]
+__all__ = ["AgentModel", "BatchedSystem", "KFilterBackstepping", "SimulationResult", "simulate",
+           "Disturbance", "Graph", "HysteresisQuantizer", "IdentityQuantizer", "LogarithmicQuantizer",
+           "QuantizerSpec", "UniformQuantizer", "Reference", "Scenario", "open_loop", "register_envs",
+           "GYM_ID", "PETTINGZOO_ID", "__version__"]

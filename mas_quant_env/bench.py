@@ -342,8 +342,8 @@ def ratios(sections: dict) -> dict:
     return out
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m mas_quant_env.bench",
+def main(argv=None, prog="python -m mas_quant_env.bench") -> int:
+    p = argparse.ArgumentParser(prog=prog,
                                 description=__doc__.split("\n\n")[0])
     p.add_argument("--only", nargs="+", choices=list(SECTIONS), default=list(SECTIONS),
                    metavar="SECTION", help=f"sections to run (default all): {', '.join(SECTIONS)}")

@@ -82,7 +82,7 @@ def main(argv=None) -> int:
     if argv[:1] == ["bench"]:  # forward everything to the benchmark's own parser
         from .bench import main as bench_main
 
-        return bench_main(argv[1:])
+        return bench_main(argv[1:], prog="mas-quant-env bench")
     args = build_parser().parse_args(argv)
     return args.func(args)
 

@@ -208,10 +208,14 @@ class TrackingBatch:
 
         ``t`` (B,), ``y`` (B, N) outputs, ``q`` (B, N) quantized input applied over the last
         period, ``reference`` (B, N, 3) = [y_r, y_r', y_r''] for pinned agents, 0 otherwise.
+        After a divergence, y is clipped to ``state_bound`` as in the observations (NaN reads
+        as +bound) and q is made finite, so no NaN or inf leaves the environment.
         """
         sysm = self.system
+        bound = self.scenario.state_bound
         ref = self.ref[:, None, :] * self._pinned[None, :, None]
-        return {"t": sysm.t.astype(np.float64), "y": sysm.x[:, :, 0].copy(), "q": sysm.q.copy(),
+        y = np.clip(np.nan_to_num(sysm.x[:, :, 0], nan=bound), -bound, bound)
+        return {"t": sysm.t.astype(np.float64), "y": y, "q": np.nan_to_num(sysm.q, nan=0.0),
                 "reference": ref}
 
     def state(self) -> np.ndarray:

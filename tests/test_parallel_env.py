@@ -158,6 +158,7 @@ def test_unscaled_huge_inputs_terminate_cleanly(u):
         assert np.all(np.isfinite(obs[a])) and np.isfinite(rew[a])
         assert e.observation_space(a).contains(obs[a])
     assert np.all(np.isfinite(e.state()))
+    assert all(np.all(np.isfinite(v)) for v in e.measurements().values())
 
 
 def test_unscaled_action_is_raw_input_and_scaled_action_is_u_max_times_a():
