@@ -109,8 +109,6 @@ NaN or inf actions raise ValueError naming the agent. Unknown keywords raise Typ
 
 from __future__ import annotations
 
-from itertools import repeat
-
 import numpy as np
 from gymnasium import logger, spaces
 from pettingzoo import ParallelEnv
@@ -123,9 +121,11 @@ INFO_KEYS = ("tracking_error", "consensus_error", "quantized_input", "switches",
 
 
 def make_infos(err, z1, q, switches, diverged: bool) -> list:
-    """One info dict per agent from (N,) arrays (built with C-level zip/map, no Python loop)."""
-    rows = zip(err.tolist(), z1.tolist(), q.tolist(), switches.tolist(), repeat(bool(diverged)))
-    return list(map(dict, map(zip, repeat(INFO_KEYS), rows)))
+    """One info dict per agent (keys :data:`INFO_KEYS`) from (N,) arrays."""
+    d = bool(diverged)
+    return [{"tracking_error": e, "consensus_error": z, "quantized_input": u, "switches": k,
+             "diverged": d}
+            for e, z, u, k in zip(err.tolist(), z1.tolist(), q.tolist(), switches.tolist())]
 
 
 class ConsensusTrackingParallelEnv(ParallelEnv):

@@ -41,23 +41,39 @@ def plant_rhs(t, x, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, dx):
 
 
 @njit(cache=True, inline="always")
-def rk4_agent(t, x1, x2, q, h, n_steps, code, theta, phi, w_amp, w_freq, w_phase, i):
-    """Agent i of one copy advanced by ``n_steps`` RK4 steps of size h with Q = q held (ZOH).
+def disturbance_stages(w_amp, w_freq, w_phase, w_cos, w_sin, i, t, ws):
+    """w_ic(t + j h/2) of agent i into ws[c, j], j = 0 ... ws.shape[1] - 1 (Assumption 3).
+
+    One sine and cosine per term at t, then rotations by the angle freq h/2 (angle addition,
+    with cos and sin of it tabled per episode in ``w_cos``, ``w_sin``).
+    """
+    for c in range(2):
+        for j in range(ws.shape[1]):
+            ws[c, j] = 0.0
+        for k in range(w_amp.shape[2]):
+            a = w_amp[i, c, k]
+            if a != 0.0:
+                arg = w_freq[i, c, k] * t + w_phase[i, c, k]
+                sn, cs = np.sin(arg), np.cos(arg)
+                cd, sd = w_cos[i, c, k], w_sin[i, c, k]
+                ws[c, 0] += a * sn
+                for j in range(1, ws.shape[1]):
+                    sn, cs = sn * cd + cs * sd, cs * cd - sn * sd
+                    ws[c, j] += a * sn
+
+
+@njit(cache=True, inline="always")
+def rk4_agent(x1, x2, q, h, n_steps, code, theta, phi, ws):
+    """One agent advanced by ``n_steps`` RK4 steps of size h with Q = q held (ZOH).
 
     The plants of eq. (1) are coupled only through the controllers, so each agent is
-    integrated on its own, in scalars. The disturbance is evaluated once per distinct stage
-    time (2 n_steps + 1 times instead of 4 n_steps). Returns the new (x1, x2).
+    integrated on its own, in scalars. ``ws[c, j]`` is its disturbance w_c at the stage time
+    t + j h/2 (:func:`disturbance_stages`). Returns the new (x1, x2).
     """
-    w1s = disturbance_eval(w_amp, w_freq, w_phase, i, 0, t)
-    w2s = disturbance_eval(w_amp, w_freq, w_phase, i, 1, t)
+    u2 = phi * q
     for step in range(n_steps):
-        tm = t + (step + 0.5) * h
-        te = t + (step + 1) * h
-        w1m = disturbance_eval(w_amp, w_freq, w_phase, i, 0, tm)
-        w2m = disturbance_eval(w_amp, w_freq, w_phase, i, 1, tm)
-        w1e = disturbance_eval(w_amp, w_freq, w_phase, i, 0, te)
-        w2e = disturbance_eval(w_amp, w_freq, w_phase, i, 1, te)
-        u2 = phi * q
+        w1s, w1m, w1e = ws[0, 2 * step], ws[0, 2 * step + 1], ws[0, 2 * step + 2]
+        w2s, w2m, w2e = ws[1, 2 * step], ws[1, 2 * step + 1], ws[1, 2 * step + 2]
         # eq. (1): x1' = x2 + f1 theta + w1, x2' = phi Q(u) + f2 theta + w2
         f1t, f2t = family_drift(code, x1, theta)
         k1a, k1b = x2 + f1t + w1s, u2 + f2t + w2s
@@ -72,15 +88,15 @@ def rk4_agent(t, x1, x2, q, h, n_steps, code, theta, phi, w_amp, w_freq, w_phase
         k4a, k4b = yb + f1t + w1e, u2 + f2t + w2e
         x1 += h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
         x2 += h / 6.0 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
-        w1s, w2s = w1e, w2e
     return x1, x2
 
 
 @njit(cache=True, inline="always")
 def advance_copy(b, u, steps, x, q_mem, switches, q_code, q_p0, q_p1, levels, dt, substeps,
-                 family, theta, phi_gain, w_amp, w_freq, w_phase):
+                 family, theta, phi_gain, w_amp, w_freq, w_phase, w_cos, w_sin, ws):
     """One control period of copy b, in place: Q = quantize(u, Q^-) (eq. 2) per agent, then
-    eq. (1) over [t, t + dt] with Q held; t = steps[b] * dt."""
+    eq. (1) over [t, t + dt] with Q held; t = steps[b] * dt. ``ws`` is (2, 2 substeps + 1)
+    scratch."""
     h = dt / substeps
     t = steps[b] * dt
     for i in range(u.shape[1]):
@@ -88,14 +104,14 @@ def advance_copy(b, u, steps, x, q_mem, switches, q_code, q_p0, q_p1, levels, dt
         if qn != q_mem[b, i]:
             switches[b, i] += 1
         q_mem[b, i] = qn
-        x[b, i, 0], x[b, i, 1] = rk4_agent(t, x[b, i, 0], x[b, i, 1], qn, h, substeps, family[i],
-                                           theta[b, i], phi_gain[b, i], w_amp[b], w_freq[b],
-                                           w_phase[b], i)
+        disturbance_stages(w_amp[b], w_freq[b], w_phase[b], w_cos[b], w_sin[b], i, t, ws)
+        x[b, i, 0], x[b, i, 1] = rk4_agent(x[b, i, 0], x[b, i, 1], qn, h, substeps, family[i],
+                                           theta[b, i], phi_gain[b, i], ws)
     steps[b] += 1
 
 
 def _batch_step(u, active, steps, x, q_mem, switches, q_code, q_p0, q_p1, levels, dt, substeps,
-                family, theta, phi_gain, w_amp, w_freq, w_phase, n_chunks):
+                family, theta, phi_gain, w_amp, w_freq, w_phase, w_cos, w_sin, n_chunks):
     """One control period (:func:`advance_copy`) for every active copy b (``active[b]``).
 
     Copies are split into ``n_chunks`` contiguous chunks (run in parallel by
@@ -105,10 +121,12 @@ def _batch_step(u, active, steps, x, q_mem, switches, q_code, q_p0, q_p1, levels
     nb = u.shape[0]
     size = (nb + n_chunks - 1) // n_chunks
     for chunk in prange(n_chunks):
+        ws = np.empty((2, 2 * substeps + 1))
         for b in range(chunk * size, min(nb, (chunk + 1) * size)):
             if active[b]:
                 advance_copy(b, u, steps, x, q_mem, switches, q_code, q_p0, q_p1, levels, dt,
-                             substeps, family, theta, phi_gain, w_amp, w_freq, w_phase)
+                             substeps, family, theta, phi_gain, w_amp, w_freq, w_phase, w_cos,
+                             w_sin, ws)
 
 
 batch_step, batch_step_parallel = serial_and_parallel(_batch_step)
@@ -145,6 +163,7 @@ class BatchedSystem:
     steps : (B,) control steps since reset; ``t = steps * dt``
     theta, phi : (B, N, S), (B, N) the plant parameters of the current episode
     w_amp, w_freq, w_phase : (B, N, 2, K) disturbance tables
+    w_cos, w_sin : (B, N, 2, K) cos and sin of freq * dt / (2 substeps), for the kernel
     """
 
     def __init__(self, scenario: Scenario, batch_size: int = 1):
@@ -163,6 +182,8 @@ class BatchedSystem:
         self.w_amp = np.zeros((b, n, 2, k))
         self.w_freq = np.zeros((b, n, 2, k))
         self.w_phase = np.zeros((b, n, 2, k))
+        self.w_cos = np.ones((b, n, 2, k))  # cos and sin of freq h/2 (disturbance_stages)
+        self.w_sin = np.zeros((b, n, 2, k))
         self._all = np.ones(b, dtype=np.bool_)
         self._q_code = scenario.quantizer.code
         self._q_p0, self._q_p1 = scenario.quantizer.params
@@ -194,6 +215,9 @@ class BatchedSystem:
             self.theta[b] = d.theta
             self.phi[b] = d.phi
             self.w_amp[b], self.w_freq[b], self.w_phase[b] = d.w_amp, d.w_freq, d.w_phase
+        half_stage = 0.5 * self.scenario.dt / self.scenario.substeps
+        self.w_cos[idx] = np.cos(self.w_freq[idx] * half_stage)
+        self.w_sin[idx] = np.sin(self.w_freq[idx] * half_stage)
         self.q[idx] = 0.0  # Q^- = 0 before t = 0 (E1)
         self.switches[idx] = 0
         self.steps[idx] = 0
@@ -213,7 +237,7 @@ class BatchedSystem:
         sc = self.scenario
         return (self.steps, self.x, self.q, self.switches, self._q_code, self._q_p0, self._q_p1,
                 self._levels, sc.dt, sc.substeps, self.family, self.theta, self.phi, self.w_amp,
-                self.w_freq, self.w_phase)
+                self.w_freq, self.w_phase, self.w_cos, self.w_sin)
 
     def kernel_choice(self, serial, parallel):
         """(kernel, n_chunks): the multi-threaded variant for B >= PARALLEL_MIN_BATCH."""

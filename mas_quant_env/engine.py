@@ -137,6 +137,7 @@ class TrackingBatch:
         self._custom_reference = ref.kind == "custom"
         self._ref_code = ref.code
         self._ref_params = np.asarray(ref.params, dtype=np.float64)
+        self._step_args = None
 
     @property
     def max_cycles(self) -> int:
@@ -148,6 +149,7 @@ class TrackingBatch:
         if not (_is_int(value) and value >= 1):
             raise ValueError(f"max_cycles must be an integer >= 1 (control steps), got {value!r}")
         self._max_cycles = int(value)
+        self._step_args = None
 
     # ------------------------------------------------------------------ episode control
     def reset(self, indices=None) -> None:
@@ -173,18 +175,19 @@ class TrackingBatch:
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != (self.batch_size, self.n_agents):
             raise ValueError(f"actions must have shape {(self.batch_size, self.n_agents)}, got {a.shape}")
-        sysm, sc, o = self.system, self.scenario, self.options
+        sysm, sc = self.system, self.scenario
         if self._custom_reference:
             r, rd, rdd = sc.reference.evaluate((sysm.steps + 1) * sc.dt)
             self.ref[:, 0], self.ref[:, 1], self.ref[:, 2] = r, rd, rdd
         kernel, chunks = sysm.kernel_choice(env_step, env_step_parallel)
-        indptr, indices, weights, pinning = self._csr
-        bad = kernel(a, self._u_scale, self._u, self.hist, *sysm.kernel_state,
-                     sc.state_bound, self._ref_code, self._ref_params, self.ref,
-                     indptr, indices, weights, pinning, o["observation"] == "state",
-                     o["tracking_weight"], o["input_weight"], self._max_cycles,
-                     self.obs, self.err, self.z1, self.reward, self.diverged, self._truncated,
-                     chunks)
+        if self._step_args is None:  # every array is updated in place, so built once
+            o = self.options
+            self._step_args = (self._u_scale, self._u, self.hist, *sysm.kernel_state,
+                               sc.state_bound, self._ref_code, self._ref_params, self.ref,
+                               *self._csr, o["observation"] == "state", o["tracking_weight"],
+                               o["input_weight"], self._max_cycles, self.obs, self.err, self.z1,
+                               self.reward, self.diverged, self._truncated)
+        bad = kernel(a, *self._step_args, chunks)
         if bad >= 0:
             b, i = divmod(bad, self.n_agents)
             err = ValueError(f"non-finite action {a[b, i]} (copy {b}, agent_{i})")

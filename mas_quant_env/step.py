@@ -20,9 +20,9 @@ from .reference import CUSTOM, reference_eval
 
 
 def _env_step(actions, u_max, u, hist, steps, x, q, switches, q_code, q_p0, q_p1, levels, dt,
-              substeps, family, theta, phi, w_amp, w_freq, w_phase, bound, ref_code, ref_params,
-              ref, indptr, indices, weights, pinning, state_mode, w_track, w_input, max_cycles,
-              obs, err, z1, reward, diverged, truncated, n_chunks):
+              substeps, family, theta, phi, w_amp, w_freq, w_phase, w_cos, w_sin, bound, ref_code,
+              ref_params, ref, indptr, indices, weights, pinning, state_mode, w_track, w_input,
+              max_cycles, obs, err, z1, reward, diverged, truncated, n_chunks):
     """Advance every copy one control period; returns -1, or the flat index b * N + i of the
     first non-finite action (then nothing has changed).
 
@@ -40,7 +40,9 @@ def _env_step(actions, u_max, u, hist, steps, x, q, switches, q_code, q_p0, q_p1
     n_hist = hist.shape[1]
     size = (nb + n_chunks - 1) // n_chunks
     for chunk in prange(n_chunks):
-        for b in range(chunk * size, min(nb, (chunk + 1) * size)):
+        ws = np.empty((2, 2 * substeps + 1))
+        first = chunk * size
+        for b in range(first, min(nb, first + size)):
             for i in range(n):
                 a = actions[b, i]
                 u[b, i] = min(max(a, -1.0), 1.0) * u_max if u_max > 0.0 else a
@@ -49,7 +51,7 @@ def _env_step(actions, u_max, u, hist, steps, x, q, switches, q_code, q_p0, q_p1
                 if n_hist:
                     hist[b, 0, i] = x[b, i, 0]
             advance_copy(b, u, steps, x, q, switches, q_code, q_p0, q_p1, levels, dt, substeps,
-                         family, theta, phi, w_amp, w_freq, w_phase)
+                         family, theta, phi, w_amp, w_freq, w_phase, w_cos, w_sin, ws)
             out = False
             for i in range(n):
                 for c in range(2):
@@ -58,8 +60,11 @@ def _env_step(actions, u_max, u, hist, steps, x, q, switches, q_code, q_p0, q_p1
             diverged[b] = out
             truncated[b] = steps[b] >= max_cycles and not out
             if ref_code != CUSTOM:
-                ref[b, 0], ref[b, 1], ref[b, 2] = reference_eval(ref_code, ref_params,
-                                                                 steps[b] * dt)
+                if b > first and steps[b] == steps[b - 1]:  # copies in step share y_r(t)
+                    ref[b, 0], ref[b, 1], ref[b, 2] = ref[b - 1, 0], ref[b - 1, 1], ref[b - 1, 2]
+                else:
+                    ref[b, 0], ref[b, 1], ref[b, 2] = reference_eval(ref_code, ref_params,
+                                                                     steps[b] * dt)
             observe_copy(b, x, q, ref, hist, indptr, indices, weights, pinning, state_mode,
                          bound, w_track, w_input, obs, err, z1, reward)
     return -1
