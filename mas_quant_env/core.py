@@ -99,14 +99,15 @@ def advance_copy(b, u, steps, x, q_mem, switches, q_code, q_p0, q_p1, levels, dt
     scratch."""
     h = dt / substeps
     t = steps[b] * dt
+    wa, wf, wp, wc, wsn, th = w_amp[b], w_freq[b], w_phase[b], w_cos[b], w_sin[b], theta[b]
     for i in range(u.shape[1]):
         qn = quantize_tabled(q_code, u[b, i], q_mem[b, i], q_p0, q_p1, levels)
         if qn != q_mem[b, i]:
             switches[b, i] += 1
         q_mem[b, i] = qn
-        disturbance_stages(w_amp[b], w_freq[b], w_phase[b], w_cos[b], w_sin[b], i, t, ws)
+        disturbance_stages(wa, wf, wp, wc, wsn, i, t, ws)
         x[b, i, 0], x[b, i, 1] = rk4_agent(x[b, i, 0], x[b, i, 1], qn, h, substeps, family[i],
-                                           theta[b, i], phi_gain[b, i], ws)
+                                           th[i], phi_gain[b, i], ws)
     steps[b] += 1
 
 
@@ -233,7 +234,7 @@ class BatchedSystem:
 
     @property
     def kernel_state(self) -> tuple:
-        """The arguments of :func:`advance_copy` after ``u``: state, then parameters."""
+        """The arguments of :func:`advance_copy` between ``u`` and the scratch ``ws``."""
         sc = self.scenario
         return (self.steps, self.x, self.q, self.switches, self._q_code, self._q_p0, self._q_p1,
                 self._levels, sc.dt, sc.substeps, self.family, self.theta, self.phi, self.w_amp,
