@@ -7,6 +7,8 @@ Sections (each figure the median over ``--repeats`` timing windows, with min and
 ``vec``        The batched SB3 VecEnv at B = 1, 64, 1024, 4096 (N = 4): agent-steps/s.
 ``core``       :class:`~mas_quant_env.core.BatchedSystem` alone at the same sizes, with 1 and 2
                (the default) RK4 substeps per control period.
+``breakdown``  Where the VecEnv's time goes at B = 4096: the step with the disturbance, the
+               quantizer or the second RK4 substep removed, on 1 thread and on all threads.
 ``controller`` The K-filter controller in the loop (practical tuning, as a policy on the VecEnv
                with ``u_max=None``), B = 1 and 1024; and the Section 4 faithful reproduction
                (tau = 6 and 10, 30 s each) wall time.
@@ -129,6 +131,40 @@ def bench_core(repeats, batches=BATCHES, agent_steps=4e5, substeps=(1, 2)):
             r = _rate(run, steps * b * 4, repeats)
             rows.append({"bench": "core", "B": b, "N": 4, "substeps": sub, "agent_steps_per_s": r,
                          "us_per_step": 1e6 * b * 4 / r["median"]})
+    return rows
+
+
+def bench_breakdown(repeats, b=4096, agent_steps=4e5):
+    """Where the VecEnv's time goes at B = 4096: the step with one part of the model removed at
+    a time (no disturbance, no quantizer, one RK4 substep), single- and multi-threaded."""
+    from numba import get_num_threads, set_num_threads
+
+    from .disturbance import Disturbance
+    from .quantizer import QuantizerSpec
+
+    variants = {"default": {}, "no disturbance": {"disturbance": Disturbance("none")},
+                "no quantizer": {"quantizer": QuantizerSpec("none")},
+                "neither": {"disturbance": Disturbance("none"), "quantizer": QuantizerSpec("none")},
+                "1 RK4 substep": {"substeps": 1}}
+    rows, threads = [], get_num_threads()
+    for n_threads in sorted({1, threads}):
+        set_num_threads(n_threads)
+        try:
+            for name, kw in variants.items():
+                env = _vec(b, **kw)
+                steps = _steps_for(agent_steps, b, 4)
+                acts = np.random.default_rng(0).uniform(-1, 1, (16, env.num_envs, 1))
+
+                def run():
+                    for k in range(steps):
+                        env.step(acts[k % 16])
+
+                r = _rate(run, steps * env.num_envs, repeats)
+                rows.append({"bench": "breakdown", "B": b, "threads": n_threads, "variant": name,
+                             "us_per_step": 1e6 * env.num_envs / r["median"],
+                             "agent_steps_per_s": r})
+        finally:
+            set_num_threads(threads)
     return rows
 
 
@@ -298,7 +334,7 @@ def bench_compare(repeats, batches=BATCHES, steps=2000):
 
 
 SECTIONS = {"parallel": bench_parallel, "vec": bench_vec, "core": bench_core,
-            "controller": bench_controller, "sb3": bench_sb3, "scaling": bench_scaling,
+            "breakdown": bench_breakdown, "controller": bench_controller, "sb3": bench_sb3, "scaling": bench_scaling,
             "memory": bench_memory, "compare": bench_compare}
 
 
@@ -313,7 +349,8 @@ def machine_info() -> dict:
     except (OSError, StopIteration):
         pass
     return {"python": platform.python_version(), "cpu": cpu, "cpus": os.cpu_count(),
-            "numba_threads": get_num_threads(), "numpy": np.__version__,
+            "numba_threads": get_num_threads(),
+            "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "unset"), "numpy": np.__version__,
             "load_avg_at_start": os.getloadavg()[0]}
 
 
