@@ -243,15 +243,22 @@ def test_evaluate_rejects_mismatched_settings():
 # ---------------------------------------------------------------------------- slow
 @pytest.mark.slow
 def test_ppo_beats_zero_and_pd_on_nominal(tmp_path):
-    """PPO (baselines/configs/ppo.toml) trained on the nominal scenario beats the zero-input and
-    PD baselines on mean reward, and zero input on RMS error.
+    """PPO (baselines/configs/ppo.toml, its full budget) trained on the nominal scenario beats the
+    zero-input and PD baselines on mean reward, and zero input on RMS error.
 
-    Budget: 3M agent-steps, about 25-45 min on 2 shared cores. In the documented 800k-step run
-    PPO was still below zero input (see README results), so this budget is an extrapolation.
+    Budget: 10M agent-steps (128 copies x 4 agents, 65k-transition rollouts). Measured on the
+    2 shared cores (AMD EPYC, torch 1 thread): the whole test 5.3 min (318 s; training 313 s at
+    32k agent-steps/s). Run with ``pytest -m slow tests/test_baselines.py -k beats``.
+    That run: mean reward PPO -0.128, PD -0.159, zero -0.284; RMS error PPO 0.300, PD 0.070,
+    zero 0.414. PPO finds a low-input policy (energy 16 against PD's 153): with the reward's
+    0.01 Q^2 term that scores better than PD's tight tracking, so RMS is only asserted against
+    zero input.
+
+    Caveat: the pass relies on the config's seed 0. Seed 1 with the same config and budget ended
+    below zero input (mean reward -0.343, RMS 0.543); PPO here is seed-sensitive.
     """
     d = tmp_path / "ppo"
-    rc = cli_main(["train", "--config", "ppo", "--run-dir", str(d), "total_timesteps=3000000",
-                   "progress_bar=false", "scenario={}"])
+    rc = cli_main(["train", "--config", "ppo", "--run-dir", str(d), "progress_bar=false", "scenario={}"])
     assert rc == 0
     sc = {"nominal": build_scenario({})}
     res = evaluate([SB3Policy(d), PDConsensus(), ZeroInput()], sc, [0, 1, 2], horizon=10.0, settle=5.0)
