@@ -247,15 +247,13 @@ def test_ppo_beats_zero_and_pd_on_nominal(tmp_path):
     zero-input and PD baselines on mean reward, and zero input on RMS error.
 
     Budget: 10M agent-steps (128 copies x 4 agents, 65k-transition rollouts). Measured on the
-    2 shared cores (AMD EPYC, torch 1 thread): the whole test 5.3 min (318 s; training 313 s at
-    32k agent-steps/s). Run with ``pytest -m slow tests/test_baselines.py -k beats``.
-    That run: mean reward PPO -0.128, PD -0.159, zero -0.284; RMS error PPO 0.300, PD 0.070,
-    zero 0.414. PPO finds a low-input policy (energy 16 against PD's 153): with the reward's
-    0.01 Q^2 term that scores better than PD's tight tracking, so RMS is only asserted against
-    zero input.
-
-    Caveat: the pass relies on the config's seed 0. Seed 1 with the same config and budget ended
-    below zero input (mean reward -0.343, RMS 0.543); PPO here is seed-sensitive.
+    2 shared cores (AMD EPYC, torch 1 thread): the whole test 5.5 min. Run with
+    ``pytest -m slow tests/test_baselines.py -k beats``. That run (same training as
+    ``mas-quant-env train --config ppo "scenario={}"``): mean reward PPO -0.129, PD -0.159,
+    zero -0.284; RMS error PPO 0.298, PD 0.070, zero 0.414. PPO finds a low-input policy
+    (energy 16 against PD's 153): with the reward's 0.01 Q^2 term that scores better than PD's
+    tight tracking, so RMS is only asserted against zero input. The outcome depends on the
+    training seed: seed 1 ends below zero input (mean reward -0.343, README "Results").
     """
     d = tmp_path / "ppo"
     rc = cli_main(["train", "--config", "ppo", "--run-dir", str(d), "progress_bar=false", "scenario={}"])
