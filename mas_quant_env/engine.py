@@ -172,11 +172,12 @@ class TrackingBatch:
         ValueError with ``bad_index`` (b, i) set on the error for the first NaN/inf action,
         before any state changes (the views turn it into a message naming the agent).
         """
-        a = np.asarray(actions, dtype=np.float64)
+        a = np.ascontiguousarray(actions, dtype=np.float64)
         if a.shape != (self.batch_size, self.n_agents):
             raise ValueError(f"actions must have shape {(self.batch_size, self.n_agents)}, got {a.shape}")
         sysm, sc = self.system, self.scenario
-        if self._custom_reference:
+        if self._custom_reference:  # a Python callable: evaluated here, at the new times
+            ref_now = self.ref.copy()
             r, rd, rdd = sc.reference.evaluate((sysm.steps + 1) * sc.dt)
             self.ref[:, 0], self.ref[:, 1], self.ref[:, 2] = r, rd, rdd
         kernel, chunks = sysm.kernel_choice(env_step, env_step_parallel)
@@ -189,6 +190,8 @@ class TrackingBatch:
                                self.reward, self.diverged, self._truncated)
         bad = kernel(a, *self._step_args, chunks)
         if bad >= 0:
+            if self._custom_reference:
+                self.ref[:] = ref_now  # a rejected step changes nothing
             b, i = divmod(bad, self.n_agents)
             err = ValueError(f"non-finite action {a[b, i]} (copy {b}, agent_{i})")
             err.bad_index = (b, i)

@@ -92,7 +92,9 @@ class ObservationLayout:
         ref = reference_bounds(scenario.reference)
         hmax = float(g.pinning.max())
         # |z_i1| <= sum_j a_ij (|y_i| + |y_j|) + h_i (|y_i| + |y_r|), eq. (11)
-        pinned_term = np.where(g.pinning > 0, g.pinning * (bound + ref[0]), 0.0)  # 0 * inf = 0
+        pinned = g.pinning > 0
+        pinned_term = np.zeros(g.n_agents)
+        pinned_term[pinned] = g.pinning[pinned] * (bound + ref[0])  # unpinned: 0, also if inf
         z = float(np.max(2.0 * g.in_degree * bound + pinned_term)) * 1.001
         qb = quantized_input_bound(scenario, u_max)
         hi = [bound, z, hmax * ref[0], hmax * ref[1], hmax * ref[2], 1.0, qb]

@@ -198,6 +198,11 @@ def test_custom_reference_matches_the_builtin_it_reproduces():
         for a in o1:
             np.testing.assert_allclose(o1[a], o2[a], rtol=1e-6, atol=1e-6)
             assert r1[a] == pytest.approx(r2[a], rel=1e-9, abs=1e-12)
+    before = (envs[0].state().copy(), envs[0].measurements())
+    with pytest.raises(ValueError, match="finite"):  # a rejected step changes nothing
+        envs[0].step({a: np.array([np.nan if i == 2 else 0.0]) for i, a in enumerate(envs[0].agents)})
+    np.testing.assert_array_equal(envs[0].state(), before[0])
+    np.testing.assert_array_equal(envs[0].measurements()["reference"], before[1]["reference"])
 
 
 def test_bad_actions_raise_naming_the_agent():
