@@ -45,7 +45,25 @@ def _level(v, rho, eps):
 
 
 @njit(cache=True, inline="always")
-def _hysteresis(u, prev, rho, eps):
+def _level_pair(v, rho, eps, levels):
+    """(q_l, q_{l+1}) with q_l <= v < q_{l+1}, for v >= rho: read from ``levels`` (a
+    :func:`level_table`) where it holds both, else from eq. (2)'s formula (same values)."""
+    nl = levels.size
+    if nl > 1:
+        est = np.floor((np.log(v) - np.log(rho)) / -np.log(eps))  # as in _level
+        l = min(max(1 + int(min(est, nl)), 1), nl)
+        while l > 1 and levels[l - 1] > v:
+            l -= 1
+        while l < nl and levels[l] <= v:  # levels[l] = q_{l+1}
+            l += 1
+        if l < nl:
+            return levels[l - 1], levels[l]
+    l, ql = _level(v, rho, eps)
+    return ql, _q(l + 1, rho, eps)
+
+
+@njit(cache=True, inline="always")
+def _hysteresis(u, prev, rho, eps, levels):
     """eq. (2) in the closed form of errata E1: sign(u) clip(m, lo(v), hi(v))."""
     v = np.abs(u)
     delta = (1.0 - eps) / (1.0 + eps)
@@ -57,7 +75,7 @@ def _hysteresis(u, prev, rho, eps):
     if v < rho:  # q1/(1+delta) < v < q1
         lo, hi = 0.0, rho
     else:
-        l, ql = _level(v, rho, eps)
+        ql, q_next = _level_pair(v, rho, eps, levels)
         top = ql / lam  # = q_l/(1-delta) = q_{l+1}/(1+delta): the two branches tile (0, inf)
         lo = ql if v < top else (1.0 + delta) * ql  # rising branch
         if v == ql:
@@ -65,17 +83,14 @@ def _hysteresis(u, prev, rho, eps):
         elif v <= top:
             hi = (1.0 + delta) * ql  # (q_l, q_l/(1-delta)] -> (1+delta) q_l
         else:
-            hi = _q(l + 1, rho, eps)  # (q_{l+1}/(1+delta), q_{l+1}) -> q_{l+1}
+            hi = q_next  # (q_{l+1}/(1+delta), q_{l+1}) -> q_{l+1}
     return su * min(max(m, lo), hi)
 
 
-@njit(cache=True)
-def quantize(code, u, prev, p0, p1):
-    """Quantize scalar u given the previous output ``prev``.
-
-    ``code`` selects the quantizer; ``(p0, p1)`` is ``(rho, eps)`` for the hysteresis and
-    logarithmic quantizers and ``(step, -)`` for the uniform one.
-    """
+@njit(cache=True, inline="always")
+def quantize_tabled(code, u, prev, p0, p1, levels):
+    """:func:`quantize` with the hysteresis levels read from ``levels`` (a :func:`level_table`;
+    empty: computed), the same results bit for bit. The simulation core's hot path."""
     if code == NONE:
         return u
     if code == UNIFORM:
@@ -96,7 +111,20 @@ def quantize(code, u, prev, p0, p1):
         while _q(l, p0, p1) / lam < v:
             l += 1
         return su * min(_q(l, p0, p1), 1.7976931348623157e308)  # the top level may overflow
-    return _hysteresis(u, prev, p0, p1)
+    return _hysteresis(u, prev, p0, p1, levels)
+
+
+_NO_LEVELS = np.zeros(0)
+
+
+@njit(cache=True)
+def quantize(code, u, prev, p0, p1):
+    """Quantize scalar u given the previous output ``prev``.
+
+    ``code`` selects the quantizer; ``(p0, p1)`` is ``(rho, eps)`` for the hysteresis and
+    logarithmic quantizers and ``(step, -)`` for the uniform one.
+    """
+    return quantize_tabled(code, u, prev, p0, p1, _NO_LEVELS)
 
 
 #: most levels a :func:`level_table` holds (inputs beyond its last level use the formula)
@@ -119,48 +147,6 @@ def level_table(code: int, rho: float, eps: float) -> np.ndarray:
             break
         out.append(q)
     return np.array(out, dtype=np.float64)
-
-
-@njit(cache=True, inline="always")
-def _hysteresis_tabled(u, prev, rho, eps, levels):
-    """:func:`_hysteresis` with q_l read from ``levels`` (same branches, same values)."""
-    v = np.abs(u)
-    delta = (1.0 - eps) / (1.0 + eps)
-    lam = 2.0 * eps / (1.0 + eps)
-    if v <= rho / (1.0 + delta):
-        return 0.0
-    su = np.sign(u)
-    m = max(su * prev, 0.0)
-    if v < rho:
-        lo, hi = 0.0, rho
-    else:
-        nl = levels.size
-        est = np.floor((np.log(v) - np.log(rho)) / -np.log(eps))  # as in _level
-        l = min(max(1 + int(min(est, nl)), 1), nl)
-        while l > 1 and levels[l - 1] > v:
-            l -= 1
-        while l < nl and levels[l] <= v:  # levels[l] = q_{l+1}
-            l += 1
-        if l >= nl:  # q_{l+1} is not in the table
-            return _hysteresis(u, prev, rho, eps)
-        ql = levels[l - 1]
-        top = ql / lam
-        lo = ql if v < top else (1.0 + delta) * ql
-        if v == ql:
-            hi = ql
-        elif v <= top:
-            hi = (1.0 + delta) * ql
-        else:
-            hi = levels[l]
-    return su * min(max(m, lo), hi)
-
-
-@njit(cache=True, inline="always")
-def quantize_tabled(code, u, prev, p0, p1, levels):
-    """:func:`quantize` with the hysteresis levels from :func:`level_table` (the hot path)."""
-    if code == HYSTERESIS and levels.size > 1 and np.isfinite(u):
-        return _hysteresis_tabled(u, prev, p0, p1, levels)
-    return quantize(code, u, prev, p0, p1)
 
 
 @njit(cache=True)
