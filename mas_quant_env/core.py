@@ -135,15 +135,21 @@ batch_step, batch_step_parallel = serial_and_parallel(_batch_step)
 PARALLEL_MIN_BATCH = 256
 
 
+@njit(cache=True, inline="always")
+def copy_diverged(x, b, bound):
+    """True if a state of copy b is beyond ``bound`` or non-finite."""
+    for i in range(x.shape[1]):
+        for c in range(2):
+            if not np.abs(x[b, i, c]) <= bound:  # catches NaN too
+                return True
+    return False
+
+
 @njit(cache=True)
 def batch_diverged(x, bound):
-    nb = x.shape[0]
-    out = np.zeros(nb, dtype=np.bool_)
-    for b in range(nb):
-        for v in x[b].ravel():
-            if not np.abs(v) <= bound:  # catches NaN too
-                out[b] = True
-                break
+    out = np.zeros(x.shape[0], dtype=np.bool_)
+    for b in range(x.shape[0]):
+        out[b] = copy_diverged(x, b, bound)
     return out
 
 

@@ -14,7 +14,7 @@ import numpy as np
 from numba import prange
 
 from ._compile import serial_and_parallel
-from .core import advance_copy
+from .core import advance_copy, copy_diverged
 from .observation import observe_copy
 from .reference import CUSTOM, reference_eval
 
@@ -52,11 +52,7 @@ def _env_step(actions, u_max, u, hist, steps, x, q, switches, q_code, q_p0, q_p1
                     hist[b, 0, i] = x[b, i, 0]
             advance_copy(b, u, steps, x, q, switches, q_code, q_p0, q_p1, levels, dt, substeps,
                          family, theta, phi, w_amp, w_freq, w_phase, w_cos, w_sin, ws)
-            out = False
-            for i in range(n):
-                for c in range(2):
-                    if not np.abs(x[b, i, c]) <= bound:  # NaN too
-                        out = True
+            out = copy_diverged(x, b, bound)
             diverged[b] = out
             truncated[b] = steps[b] >= max_cycles and not out
             if ref_code != CUSTOM:
