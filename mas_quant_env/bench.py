@@ -96,20 +96,21 @@ def _vec(b, n=4, **kw):
     return env
 
 
+def _vec_rate(env, agent_steps, repeats):
+    """agent-steps/s of ``env.step`` with 16 pre-sampled random action rows, cycled."""
+    steps = _steps_for(agent_steps, env.batch_size, env.n_agents)
+    acts = np.random.default_rng(0).uniform(-1, 1, (16, env.num_envs, 1)).astype(np.float32)
+
+    def run():
+        for k in range(steps):
+            env.step(acts[k % 16])
+
+    return _rate(run, steps * env.num_envs, repeats)
+
+
 def bench_vec(repeats, batches=BATCHES, agent_steps=4e5):
-    rows = []
-    for b in batches:
-        env = _vec(b)
-        steps = _steps_for(agent_steps, b, 4)
-        acts = np.random.default_rng(0).uniform(-1, 1, (16, env.num_envs, 1)).astype(np.float32)
-
-        def run():
-            for k in range(steps):
-                env.step(acts[k % 16])
-
-        r = _rate(run, steps * env.num_envs, repeats)
-        rows.append({"bench": "vec", "B": b, "N": 4, "agent_steps_per_s": r})
-    return rows
+    return [{"bench": "vec", "B": b, "N": 4,
+             "agent_steps_per_s": _vec_rate(_vec(b), agent_steps, repeats)} for b in batches]
 
 
 def bench_core(repeats, batches=BATCHES, agent_steps=4e5, substeps=(1, 2)):
@@ -152,14 +153,7 @@ def bench_breakdown(repeats, b=4096, agent_steps=4e5):
         try:
             for name, kw in variants.items():
                 env = _vec(b, **kw)
-                steps = _steps_for(agent_steps, b, 4)
-                acts = np.random.default_rng(0).uniform(-1, 1, (16, env.num_envs, 1))
-
-                def run():
-                    for k in range(steps):
-                        env.step(acts[k % 16])
-
-                r = _rate(run, steps * env.num_envs, repeats)
+                r = _vec_rate(env, agent_steps, repeats)
                 rows.append({"bench": "breakdown", "B": b, "threads": n_threads, "variant": name,
                              "us_per_step": 1e6 * env.num_envs / r["median"],
                              "agent_steps_per_s": r})
