@@ -139,6 +139,7 @@ def test_divergence_ends_episode_cleanly():
     assert steps < e.max_cycles
     assert all(term.values()) and not any(trunc.values())
     assert all(i["diverged"] for i in info.values())
+    assert all(tuple(i) == consensus_tracking_v0.INFO_KEYS for i in info.values())
     for a, o in obs.items():
         assert np.all(np.isfinite(o)) and e.observation_space(a).contains(o)
         assert np.isfinite(rew[a])
