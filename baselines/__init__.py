@@ -1,13 +1,35 @@
-"""SB3 baselines for mas_quant_env: training, evaluation and the README results run.
+"""SB3 and RLlib baselines for mas_quant_env: training, evaluation and the README results run.
 
-Heavy libraries (torch, stable-baselines3, sb3-contrib) are imported lazily inside the
-functions that need them, so ``import baselines`` stays cheap.
+Heavy libraries (torch, stable-baselines3, sb3-contrib, Ray) are imported inside the
+functions that need them, so ``import baselines`` stays cheap; a missing one raises
+:class:`~.errors.MissingExtra` naming the extra to install. Every import inside the package
+is relative (it can be installed under another top-level name) and points down this stack:
+
+==================  ===========================================================================
+``errors``          ConfigError, MissingExtra, ``require`` (optional imports)
+``tomlio``          TOML reading (tomllib / tomli), ``key=value`` overrides, built-in configs
+``config``          shared validators; TrainConfig, EvalConfig, ResultsConfig
+``runs``            run folders, versions and git commit, JSON coercion
+``metrics``         episode metrics and their aggregation
+``scenarios``       scenario specs -> Scenario; the generalization split
+``threads``         torch threads next to numba's
+``kfilter``         the K-filter controller adapter
+``policies``        Policy (with ``describe``), zero input, PD, K-filter, LearnedPolicy
+``sb3``             SB3 training and SB3Policy
+``rllib/``          RLlib: config, env, cluster, train, policy, cli
+``report``          Markdown tables, results files, plots
+``evaluate``        rollouts, evaluation, policies by name
+``run_results``     the README results run
+``cli``             the train / evaluate / results commands, train then evaluate
+==================  ===========================================================================
 
 Entry points
 ------------
-- :func:`baselines.train.train` (``mas-quant-env train``): one training run into one run folder.
-- :func:`baselines.evaluate.evaluate` (``mas-quant-env evaluate``): any set of policies on the
-  same seeds and scenarios, Markdown table and plots.
+- :func:`baselines.sb3.train` (``mas-quant-env train``): one SB3 training run into a run folder;
+  :func:`baselines.rllib.train` (``mas-quant-env train --backend rllib``, ``python -m
+  baselines.rllib``) the RLlib one.
+- :func:`baselines.evaluate.evaluate_config` (``mas-quant-env evaluate``): any set of policies
+  on the same seeds and scenarios, Markdown table and plots.
 - :func:`baselines.run_results.run_results` (``mas-quant-env results``): the documented
   README run, trains every configured algorithm and evaluates them side by side with the
   analytic controllers.

@@ -7,7 +7,7 @@ from .cli import add_commands
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m baselines", description=__doc__)
+    p = argparse.ArgumentParser(prog=f"python -m {__package__}", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
     add_commands(sub)
     args = p.parse_args(argv)

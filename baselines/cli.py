@@ -1,18 +1,303 @@
-"""CLI registration for ``mas-quant-env``: ``add_commands(subparsers)`` adds train, evaluate, results.
+"""The ``train``, ``evaluate`` and ``results`` commands, and "train, then evaluate".
 
-Each ``add_*_command`` imports only argparse-level code; torch and SB3 load when a command runs.
+:func:`add_commands` registers the three commands on an argparse subparsers object (the one
+function ``mas-quant-env`` calls); :func:`rllib_main` is ``python -m baselines.rllib``. The
+modules imported here keep torch, SB3 and Ray out until a command runs.
+
+Every handler reads and checks its inputs before any work starts; a bad value, a missing
+extra or an unusable file prints one ``error: ...`` line and returns exit code 2.
 """
 
 from __future__ import annotations
 
+import argparse
+import functools
+import json
+import sys
+import time
+from pathlib import Path
+
+from .config import EvalConfig, ResultsConfig, TrainConfig, load_config
+from .errors import ConfigError, require
+from .evaluate import build_policy, evaluate_config, evaluate_runs, record_video
+from .scenarios import build_scenario
+from .rllib.cli import (RLLIB_ONLY_OPTIONS, add_ray_options, add_rllib_train_args, config_from_args,
+                        train_from_args)
+from .report import write_results
+from .run_results import run_results
+from .runs import check_empty_or_absent, check_folder_path, prepare_dir
+from .sb3 import train as train_sb3
+from .tomlio import apply_overrides, read_toml
+
+#: the analytic policies ``evaluate`` adds by default
+DEFAULT_BASELINES = "kfilter,pd,zero"
+
+
+def cli_errors(fn):
+    """Decorator for CLI handlers: a ConfigError prints ``error: ...`` and returns exit code 2."""
+
+    @functools.wraps(fn)
+    def wrapper(args):
+        try:
+            return fn(args)
+        except ConfigError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+
+    return wrapper
+
 
 def add_commands(subparsers) -> None:
     """Register ``train``, ``evaluate`` and ``results`` on an argparse subparsers object."""
-    from .evaluate import add_evaluate_command
-    from .rllib_ppo import add_backend_options  # --backend sb3|rllib; Ray loads only when used
-    from .run_results import add_results_command
-    from .train import add_train_command
-
-    add_backend_options(add_train_command(subparsers))
+    add_train_command(subparsers)
     add_evaluate_command(subparsers)
     add_results_command(subparsers)
+
+
+# ---------------------------------------------------------------------------- extras, up front
+#: (module, extra) that each step needs; checked before any work starts
+EVALUATE_NEEDS = (("torch", "train"), ("stable_baselines3", "train"), ("matplotlib", "plot"))
+SB3_NEEDS = (("torch", "train"), ("stable_baselines3", "train"), ("tensorboard", "train"))
+RLLIB_NEEDS = (("torch", "rllib"), ("ray.rllib", "rllib"), ("tensorboardX", "rllib"))
+
+
+def require_all(needs, what: str) -> None:
+    """Import every (module, extra) of ``needs`` now: a missing one is a MissingExtra naming its extra."""
+    for module, extra in needs:
+        require(module, extra, what)
+
+
+# ---------------------------------------------------------------------------- train, then evaluate
+def evaluate_new_run(run_dir: Path, eval_table: dict):
+    """``train --evaluate``: the run next to the analytic baselines into ``<run>/eval``."""
+    return evaluate_runs([run_dir], eval_table, out_dir=run_dir / "eval")
+
+
+def _print_run(run_dir: Path, evaluated: bool, seconds: float | None = None) -> None:
+    print(f"run folder: {run_dir}" + ("" if seconds is None else f"  ({seconds:.1f} s)"))
+    print((run_dir / "train_info.json").read_text())
+    if evaluated:
+        print((run_dir / "eval" / "results.md").read_text())
+
+
+# ---------------------------------------------------------------------------- train
+def add_scenario_option(p, text: str) -> None:
+    p.add_argument("--scenario", metavar="FILE", default=None,
+                   help=f"{text}; .json (Scenario.to_json) or .toml with the same keys")
+
+
+def scenario_overrides(args, key: str) -> list:
+    """``--scenario FILE`` as the override ``<key>={file = "<absolute path>"}`` (checked now)."""
+    if not getattr(args, "scenario", None):
+        return []
+    path = Path(args.scenario).resolve()
+    if not path.is_file():
+        raise ConfigError(f"--scenario: no file {args.scenario!r}")
+    return [f"{key}={{file = {json.dumps(str(path))}}}"]
+
+
+def add_train_command(subparsers):
+    """Register ``train``: ``mas-quant-env train [--backend sb3|rllib] --config ppo [key=value ...]``."""
+    p = subparsers.add_parser(
+        "train", help="train an SB3 (or RLlib) baseline into a run folder",
+        description="Train a PPO / SAC / TD3 / RecurrentPPO policy shared by all agents. "
+                    "Config: a TOML file or a built-in name (ppo, sac, td3, recurrent_ppo; "
+                    "rllib_ppo with --backend rllib), overridden by key=value arguments (dotted "
+                    "keys nest: algo_kwargs.learning_rate=1e-3).")
+    p.add_argument("--config", default=None,
+                   help="TOML file or built-in config name (default: ppo; with --backend rllib the "
+                        "RLlibTrainConfig defaults)")
+    p.add_argument("--run-dir", default=None, help="write into this folder instead of <out_dir>/<name>")
+    p.add_argument("--evaluate", action="store_true",
+                   help="evaluate the trained model with the analytic baselines afterwards")
+    p.add_argument("--backend", choices=("sb3", "rllib"), default="sb3",
+                   help="sb3 (default): Stable-Baselines3 on one machine; rllib: Ray RLlib PPO, local "
+                        "or on a Ray cluster (needs the rllib extra)")
+    add_ray_options(p)
+    add_scenario_option(p, "train on the system of this scenario file (sets scenario.file)")
+    p.add_argument("overrides", nargs="*", metavar="key=value")
+    p.set_defaults(func=_cmd_train)
+    return p
+
+
+@cli_errors
+def _cmd_train(args) -> int:
+    if getattr(args, "backend", "sb3") == "rllib":
+        return _train_rllib(args)
+    used = [k for k, d in RLLIB_ONLY_OPTIONS.items() if getattr(args, k, d) != d]
+    if used:
+        raise ConfigError(", ".join("--" + k.replace("_", "-") for k in used) + " only apply to --backend rllib")
+    cfg = load_config(TrainConfig, args.config or "ppo", args.overrides + scenario_overrides(args, "scenario"))
+    if args.run_dir is not None:
+        check_empty_or_absent(args.run_dir, "--run-dir")
+    else:
+        check_folder_path(cfg.out_dir, "train.out_dir")
+    require_all(SB3_NEEDS + ((("sb3_contrib", "train"),) if cfg.algo == "recurrent_ppo" else ()),
+                f"mas-quant-env train ({cfg.algo})")
+    if args.evaluate:
+        require_all(EVALUATE_NEEDS, "train --evaluate")
+    run_dir = train_sb3(cfg, run_dir=args.run_dir)
+    if args.evaluate:
+        evaluate_new_run(run_dir, cfg.eval)
+    _print_run(run_dir, args.evaluate)
+    return 0
+
+
+def _train_rllib(args) -> int:
+    cfg = config_from_args(args)
+    if getattr(args, "run_dir", None) is not None:
+        check_empty_or_absent(args.run_dir, "--run-dir")
+    else:
+        check_folder_path(cfg.out_dir, "rllib.out_dir")
+    require_all(RLLIB_NEEDS, "RLlib training")
+    evaluate = getattr(args, "evaluate", False)
+    if evaluate:
+        require_all(EVALUATE_NEEDS, "--evaluate")
+    t0 = time.perf_counter()
+    run_dir = train_from_args(args, cfg)
+    seconds = time.perf_counter() - t0
+    if evaluate:
+        evaluate_new_run(run_dir, cfg.eval)
+    _print_run(run_dir, evaluate, seconds)
+    return 0
+
+
+def rllib_main(argv=None) -> int:
+    """``python -m baselines.rllib [--config FILE] [key=value ...] [--num-env-runners K] ...``."""
+    p = argparse.ArgumentParser(prog=f"python -m {__package__}.rllib",
+                                description="Scale-out training with Ray RLlib: multi-agent PPO, one "
+                                            "policy shared by every agent.")
+    add_rllib_train_args(p)
+    p.set_defaults(func=cli_errors(_train_rllib))
+    args = p.parse_args(argv)
+    return args.func(args)
+
+
+# ---------------------------------------------------------------------------- evaluate
+def add_evaluate_command(subparsers):
+    """Register ``evaluate``: ``mas-quant-env evaluate RUN_DIR ... [--baselines ...] [key=value]``."""
+    p = subparsers.add_parser(
+        "evaluate", help="evaluate trained models and analytic controllers on the same seeds",
+        description="Evaluate any set of policies (training run folders and the built-in "
+                    "kfilter, pd, zero controllers) on the same seeds and scenarios; writes a "
+                    "Markdown table, a JSON file and plots to --out. Run folders hold pickles: "
+                    "evaluate only run folders you trust.")
+    p.add_argument("runs", nargs="*", metavar="RUN_DIR_OR_POLICY",
+                   help="training run folders (SB3 with model.zip, RLlib with checkpoint/) or policy names")
+    p.add_argument("--config", default=None, help="TOML file with an [eval] table (or a bare EvalConfig table)")
+    p.add_argument("--baselines", default=DEFAULT_BASELINES,
+                   help="comma-separated analytic policies to add (kfilter, kfilter:<tuning>, pd, zero; "
+                        "'' for none)")
+    p.add_argument("--out", default=None,
+                   help="output folder, new or empty (default: <first run>/eval, or eval-2, eval-3... "
+                        "if that exists; runs/eval without a run folder)")
+    p.add_argument("--force", action="store_true", help="replace the contents of an existing output folder")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="key=value",
+                   help="override an eval setting (repeatable), e.g. --set horizon=20")
+    add_scenario_option(p, "evaluate on this scenario file only (one column named after the file)")
+    p.add_argument("--video", metavar="FILE", default=None,
+                   help="also record one episode of the first policy (first scenario, first seed) to "
+                        "this .mp4/.mov/.mkv/.m4v (ffmpeg) or .gif file, played in simulated time")
+    p.add_argument("--video-every", type=int, default=None, metavar="K",
+                   help="control steps per video frame (default: 25 frames per simulated second)")
+    p.set_defaults(func=_cmd_evaluate)
+    return p
+
+
+def eval_out_dir(out, runs, force: bool) -> Path:
+    """The folder ``evaluate`` writes to, checked before any work (created only at the end).
+
+    An explicit ``out`` must be new or empty (``force``: replaced). The default is
+    ``<first run>/eval`` (``runs/eval`` without a run folder); when it exists, ``eval-2``,
+    ``eval-3``... unless ``force`` replaces it, so an evaluation never silently destroys an
+    earlier one.
+    """
+    if out is not None:
+        if not force:
+            check_empty_or_absent(out, "--out", "choose another folder or pass --force to replace it")
+        else:
+            check_folder_path(out, "--out")
+        return Path(out)
+    base = Path(runs[0]) / "eval" if runs and Path(runs[0]).is_dir() else Path("runs") / "eval"
+    if force or not base.exists():
+        return base
+    k = 2
+    while (base.parent / f"{base.name}-{k}").exists():
+        k += 1
+    return base.parent / f"{base.name}-{k}"
+
+
+@cli_errors
+def _cmd_evaluate(args) -> int:
+    data = read_toml(args.config) if args.config else {}
+    data = data.get("eval", data)
+    column = f"scenarios.{json.dumps(Path(args.scenario).stem)}" if args.scenario else ""
+    cfg = EvalConfig.from_dict(apply_overrides(data, args.overrides + scenario_overrides(args, column)))
+    specs = list(args.runs) + [s.strip() for s in args.baselines.split(",") if s.strip()]
+    if not specs:
+        raise ConfigError("nothing to evaluate: give run folders or --baselines")
+    out = eval_out_dir(args.out, args.runs, args.force)
+    require_all(EVALUATE_NEEDS, "mas-quant-env evaluate")
+    if args.video is not None:
+        check_video_args(args.video, args.video_every)
+    policies = [build_policy(s, cfg) for s in specs]  # unknown names, bad folders: refused here
+    res = evaluate_config(cfg, policies)
+    write_results(res, prepare_dir(out, force=args.force, what="--out"), "Evaluation", cfg.plot_scenario,
+                  cfg.plot_seed)
+    print((out / "results.md").read_text())
+    print(f"written to {out}")
+    if args.video is not None:
+        sc_name = res.scenarios[0]
+        scenario = build_scenario(res.settings["scenario_specs"][sc_name])
+        v = record_video(policies[0], scenario, args.video, cfg.seeds[0], cfg.horizon, args.video_every)
+        print(f"video of {policies[0].name} on {sc_name} (seed {cfg.seeds[0]}): {v['frames']} frames at "
+              f"{v['fps']:g} fps, {v['sim_seconds']:g} s simulated, written to {args.video}")
+    return 0
+
+
+def check_video_args(path, every) -> None:
+    """``--video`` and ``--video-every`` checked before the evaluation starts."""
+    from mas_quant_env.render import FFMPEG_SUFFIXES, VIDEO_SUFFIXES, ffmpeg_path
+
+    p = Path(path)
+    if p.suffix.lower() not in VIDEO_SUFFIXES:
+        raise ConfigError(f"--video must end in one of {list(VIDEO_SUFFIXES)}, got {path!r}")
+    if p.is_dir() or not p.parent.is_dir():
+        raise ConfigError(f"--video: folder {str(p.parent)!r} does not exist" if not p.parent.is_dir()
+                          else f"--video: {path!r} is a folder")
+    if every is not None and every < 1:
+        raise ConfigError(f"--video-every must be an integer >= 1, got {every}")
+    if p.suffix.lower() in FFMPEG_SUFFIXES:
+        try:
+            ffmpeg_path()
+        except RuntimeError as exc:
+            raise ConfigError(f"--video: {exc}") from None
+
+
+# ---------------------------------------------------------------------------- results
+def add_results_command(subparsers):
+    """Register ``results``: ``mas-quant-env results [--config results] [key=value ...]``."""
+    p = subparsers.add_parser(
+        "results", help="regenerate the README results (train all baselines, evaluate, write tables/plots)",
+        description="Train every [train.*] row of the results config, evaluate them with the "
+                    "K-filter, PD and zero-input baselines on the same seeds, and write the "
+                    "README results section, tables and plots.")
+    p.add_argument("--config", default="results", help="TOML file or built-in name (default results)")
+    p.add_argument("overrides", nargs="*", metavar="key=value",
+                   help="e.g. train.ppo.total_timesteps=50000 eval.n_seeds=3")
+    p.set_defaults(func=_cmd_results)
+    return p
+
+
+@cli_errors
+def _cmd_results(args) -> int:
+    cfg = load_config(ResultsConfig, args.config, args.overrides)
+    rows = cfg.train_configs()  # every row resolves (files, keys, ranges) before the first training starts
+    check_folder_path(cfg.out_dir, "results.out_dir")
+    if cfg.docs_dir:
+        check_folder_path(cfg.docs_dir, "results.docs_dir")
+    recurrent = any(tc.algo == "recurrent_ppo" for tc in rows.values())
+    require_all(SB3_NEEDS + EVALUATE_NEEDS + ((("sb3_contrib", "train"),) if recurrent else ()),
+                "mas-quant-env results")
+    run_results(cfg, config_name=args.config)
+    return 0

@@ -1,181 +1,106 @@
-"""Configuration of training, evaluation and results runs: dataclasses, TOML files, overrides.
+"""Configuration of training, evaluation and results runs: shared validators and dataclasses.
 
-A config file is TOML (``tomllib`` is in the standard library, no dependency). Every field
-can be overridden from the command line with ``key=value``; dotted keys reach into tables
-(``algo_kwargs.learning_rate=1e-3``, ``scenario.theta_spread=0.3``) and values are read as
-TOML values (``seeds=[1,2,3]``, ``normalize=false``), falling back to a plain string.
-
-Built-in configs live in ``baselines/configs/``; :func:`resolve_config_path` accepts a path
-or a bare name such as ``ppo``.
+A config file is TOML (see :mod:`.tomlio`: reading, ``key=value`` overrides, writing, the
+built-in configs); :func:`load_config` builds a dataclass from a file plus overrides. The
+validators :func:`check_int`, :func:`check_num`, :func:`check_bool`, :func:`check_table` and
+:func:`from_dict` are shared by every config class (the RLlib one included): each raises
+:class:`~.errors.ConfigError` naming ``<where>.<field>`` and the allowed range.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
-import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+from .errors import ConfigError
+from .tomlio import apply_overrides, deep_merge, dump_toml, parse_value, read_toml, resolve_config_path
+
 ALGOS = ("ppo", "sac", "td3", "recurrent_ppo")
+#: upper limit of ``train.n_copies`` (B copies x N agents slots are allocated up front)
+MAX_COPIES = 1_000_000
+#: numeric SB3 keyword arguments checked before training: name -> (integer?, lo, strict, hi);
+#: others pass through to SB3, which checks them when the model is built
+ALGO_KWARG_RANGES = {
+    "learning_rate": (False, 0, True, None), "gamma": (False, 0, False, 1),
+    "gae_lambda": (False, 0, False, 1), "clip_range": (False, 0, True, None),
+    "vf_coef": (False, 0, False, None), "max_grad_norm": (False, 0, True, None),
+    "tau": (False, 0, False, 1), "target_policy_noise": (False, 0, False, None),
+    "target_noise_clip": (False, 0, False, None), "ent_coef": (False, 0, False, None),
+    "n_steps": (True, 1, False, None), "batch_size": (True, 1, False, None),
+    "n_epochs": (True, 1, False, None), "learning_starts": (True, 0, False, None),
+    "buffer_size": (True, 1, False, None), "policy_delay": (True, 1, False, None),
+}
 
-
-class ConfigError(ValueError):
-    """A configuration value is missing, unknown or out of range."""
-
-
-# ---------------------------------------------------------------------------- files, overrides
-def resolve_config_path(name_or_path: str | Path) -> Path:
-    """A config file path, or a built-in name (``"ppo"`` -> ``baselines/configs/ppo.toml``)."""
-    p = Path(name_or_path)
-    if p.is_file():
-        return p
-    builtin = CONFIG_DIR / (p.name if p.suffix == ".toml" else f"{p.name}.toml")
-    if builtin.is_file():
-        return builtin
-    names = sorted(f.stem for f in CONFIG_DIR.glob("*.toml"))
-    raise ConfigError(f"config {str(name_or_path)!r} is neither a file nor a built-in config; "
-                      f"built-in: {names}")
-
-
-def read_toml(path: str | Path) -> dict:
-    path = resolve_config_path(path)
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: invalid TOML: {exc}") from exc
-
-
-def parse_value(text: str):
-    """A TOML value (``3``, ``1e-3``, ``true``, ``[1, 2]``, ``"x"``), else the raw string."""
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
-
-
-def apply_overrides(data: dict, overrides) -> dict:
-    """Return a copy of ``data`` with ``key=value`` strings applied (dotted keys nest)."""
-    out = copy.deepcopy(data)
-    for item in overrides or ():
-        if "=" not in item:
-            raise ConfigError(f"override {item!r} must look like key=value (e.g. seed=3)")
-        key, value = item.split("=", 1)
-        parts = [k.strip() for k in key.strip().split(".")]
-        if not all(parts):
-            raise ConfigError(f"override {item!r}: empty key component")
-        node = out
-        for k in parts[:-1]:
-            nxt = node.setdefault(k, {})
-            if not isinstance(nxt, dict):
-                raise ConfigError(f"override {item!r}: {k!r} is not a table")
-            node = nxt
-        node[parts[-1]] = parse_value(value.strip())
-    return out
-
-
-def dump_toml(data: dict) -> str:
-    """Serialize nested dicts of str/int/float/bool/lists (the config subset) to TOML."""
-    lines: list[str] = []
-
-    def scalar(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, int):
-            return str(v)
-        if isinstance(v, float):
-            if math.isnan(v):
-                return "nan"
-            if math.isinf(v):
-                return "inf" if v > 0 else "-inf"
-            return repr(v)
-        if isinstance(v, str):
-            return json.dumps(v)
-        if isinstance(v, (list, tuple)):
-            return "[" + ", ".join(scalar(x) for x in v) + "]"
-        if isinstance(v, dict):
-            return "{" + ", ".join(f"{_key(k)} = {scalar(x)}" for k, x in v.items()) + "}"
-        if v is None:
-            raise ConfigError("TOML has no null: leave the key out instead of None")
-        raise ConfigError(f"cannot write {type(v).__name__} to TOML")
-
-    def table(prefix, d):
-        plain = {k: v for k, v in d.items() if not isinstance(v, dict)}
-        sub = {k: v for k, v in d.items() if isinstance(v, dict)}
-        if prefix and (plain or not sub):
-            lines.append(f"[{prefix}]")
-        for k, v in plain.items():
-            lines.append(f"{_key(k)} = {scalar(v)}")
-        if plain:
-            lines.append("")
-        for k, v in sub.items():
-            table(f"{prefix}.{_key(k)}" if prefix else _key(k), v)
-
-    table("", _drop_none(data))
-    return "\n".join(lines).rstrip() + "\n"
-
-
-def _key(k: str) -> str:
-    return k if k.replace("_", "").replace("-", "").isalnum() else json.dumps(k)
-
-
-def _drop_none(d):
-    if isinstance(d, dict):
-        return {k: _drop_none(v) for k, v in d.items() if v is not None}
-    return d
-
-
-def cli_errors(fn):
-    """Decorator for CLI handlers: a ConfigError prints ``error: ...`` and returns exit code 2."""
-    import functools
-    import sys
-
-    @functools.wraps(fn)
-    def wrapper(args):
-        try:
-            return fn(args)
-        except ConfigError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-
-    return wrapper
+# the TOML helpers of .tomlio are re-exported: they were defined here before
+__all__ = ["ALGOS", "ConfigError", "EvalConfig", "ResultsConfig", "TrainConfig", "apply_overrides",
+           "check_bool", "check_int", "check_num", "check_table", "dump_toml", "from_dict", "load_config",
+           "parse_value", "read_toml", "resolve_config_path"]
 
 
 # ---------------------------------------------------------------------------- dataclasses
-def _from_dict(cls, data: dict, where: str):
+def from_dict(cls, data: dict, where: str):
+    """``cls(**data)`` for a config dataclass, refusing unknown keys (a deep copy of ``data``)."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where} must be a table, got {data!r}")
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = set(data) - names
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(names)}")
-    return cls(**data)
+    return cls(**copy.deepcopy(data))
 
 
-def _check_int(where, name, v, lo=None):
-    if isinstance(v, bool) or not isinstance(v, int) or (lo is not None and v < lo):
-        raise ConfigError(f"{where}.{name} must be an integer >= {lo}, got {v!r}")
+def check_int(where: str, name: str, v, lo: int | None = None, hi: int | None = None) -> None:
+    """``<where>.<name>`` must be an integer (not a bool) in [lo, hi]."""
+    if (isinstance(v, bool) or not isinstance(v, int) or (lo is not None and v < lo)
+            or (hi is not None and v > hi)):
+        rng = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+        raise ConfigError(f"{where}.{name} must be an integer {rng}, got {v!r}")
 
 
-def _check_num(where, name, v, lo=None, strict=False):
+def check_num(where: str, name: str, v, lo: float | None = None, strict: bool = False,
+              hi: float | None = None) -> None:
+    """``<where>.<name>`` must be a finite number (not a bool) >= lo (> lo if strict), <= hi."""
     ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
     if ok and lo is not None:
         ok = v > lo if strict else v >= lo
+    if ok and hi is not None:
+        ok = v <= hi
     if not ok:
-        rel = ">" if strict else ">="
-        raise ConfigError(f"{where}.{name} must be a finite number {rel} {lo}, got {v!r}")
+        rng = f"{'>' if strict else '>='} {lo}" + ("" if hi is None else f" and <= {hi}")
+        raise ConfigError(f"{where}.{name} must be a finite number {rng}, got {v!r}")
 
 
-def _check_bool(where, name, v):
+def check_bool(where: str, name: str, v) -> None:
+    """``<where>.<name>`` must be true or false."""
     if not isinstance(v, bool):
         raise ConfigError(f"{where}.{name} must be true or false, got {v!r}")
 
 
-def _check_table(where, name, v):
+def check_table(where: str, name: str, v) -> None:
+    """``<where>.<name>`` must be a table (dict)."""
     if not isinstance(v, dict):
         raise ConfigError(f"{where}.{name} must be a table, got {v!r}")
+
+
+def check_algo_kwargs(algo: str, kwargs: dict) -> None:
+    """The numeric entries of ``train.algo_kwargs`` listed in :data:`ALGO_KWARG_RANGES`.
+
+    SAC's ``ent_coef`` may also be ``"auto"`` or ``"auto_<initial value>"``.
+    """
+    where = "train.algo_kwargs"
+    for name, (integer, lo, strict, hi) in ALGO_KWARG_RANGES.items():
+        if name not in kwargs:
+            continue
+        v = kwargs[name]
+        if name == "ent_coef" and algo == "sac" and isinstance(v, str) and v.startswith("auto"):
+            continue
+        if integer:
+            check_int(where, name, v, lo, hi)
+        else:
+            check_num(where, name, v, lo, strict, hi)
 
 
 @dataclass
@@ -246,21 +171,22 @@ class TrainConfig:
             raise ConfigError(f"train.name must be a string without '/', got {self.name!r}")
         if not self.policy:
             self.policy = "MlpLstmPolicy" if self.algo == "recurrent_ppo" else "MlpPolicy"
-        _check_int(w, "seed", self.seed, 0)
-        _check_int(w, "total_timesteps", self.total_timesteps, 1)
-        _check_int(w, "n_copies", self.n_copies, 1)
-        _check_int(w, "threads", self.threads, 1)
+        check_int(w, "seed", self.seed, 0)
+        check_int(w, "total_timesteps", self.total_timesteps, 1)
+        check_int(w, "n_copies", self.n_copies, 1, MAX_COPIES)
+        check_int(w, "threads", self.threads, 1)
         for b in ("normalize", "norm_reward", "progress_bar"):
-            _check_bool(w, b, getattr(self, b))
+            check_bool(w, b, getattr(self, b))
         for t in ("algo_kwargs", "env", "scenario", "eval"):
-            _check_table(w, t, getattr(self, t))
+            check_table(w, t, getattr(self, t))
+        check_algo_kwargs(self.algo, self.algo_kwargs)
         if self.device not in ("cpu", "cuda", "auto"):
             raise ConfigError(f"train.device must be cpu, cuda or auto, got {self.device!r}")
         EvalConfig.from_dict(self.eval)  # validate early
 
     @classmethod
     def from_dict(cls, data: dict) -> "TrainConfig":
-        return _from_dict(cls, data, "train")
+        return from_dict(cls, data, "train")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -320,18 +246,18 @@ class EvalConfig:
 
     def __post_init__(self):
         w = "eval"
-        _check_int(w, "first_seed", self.first_seed, 0)
-        _check_int(w, "n_seeds", self.n_seeds, 1)
-        _check_num(w, "horizon", self.horizon, 0, strict=True)
-        _check_num(w, "settle", self.settle, 0)
+        check_int(w, "first_seed", self.first_seed, 0)
+        check_int(w, "n_seeds", self.n_seeds, 1)
+        check_num(w, "horizon", self.horizon, 0, strict=True)
+        check_num(w, "settle", self.settle, 0)
         if self.settle >= self.horizon:
             raise ConfigError(f"eval.settle must be < eval.horizon ({self.horizon}), got {self.settle}")
         for t in ("scenarios", "train_scenario", "env", "pd", "kfilter"):
-            _check_table(w, t, getattr(self, t))
+            check_table(w, t, getattr(self, t))
         for name, spec in self.scenarios.items():
-            _check_table(w, f"scenarios.{name}", spec)
-        _check_bool(w, "saturate_analytic", self.saturate_analytic)
-        _check_bool(w, "deterministic", self.deterministic)
+            check_table(w, f"scenarios.{name}", spec)
+        check_bool(w, "saturate_analytic", self.saturate_analytic)
+        check_bool(w, "deterministic", self.deterministic)
         if self.plot_seed is not None and self.plot_seed not in self.seeds:
             raise ConfigError(f"eval.plot_seed must be one of the evaluation seeds "
                               f"[{self.first_seed}, {self.first_seed + self.n_seeds - 1}], got {self.plot_seed}")
@@ -345,7 +271,7 @@ class EvalConfig:
 
     @classmethod
     def from_dict(cls, data: dict) -> "EvalConfig":
-        return _from_dict(cls, data, "eval")
+        return from_dict(cls, data, "eval")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -378,19 +304,19 @@ class ResultsConfig:
     reuse_trained: bool = False
 
     def __post_init__(self):
-        _check_table("results", "train", self.train)
+        check_table("results", "train", self.train)
         if not self.train:
             raise ConfigError("results.train must name at least one training run")
         for name, spec in self.train.items():
-            _check_table("results", f"train.{name}", spec)
+            check_table("results", f"train.{name}", spec)
             if "config" not in spec:
                 raise ConfigError(f"results.train.{name} needs config = \"<built-in name or path>\"")
         EvalConfig.from_dict(self.eval)
-        _check_bool("results", "reuse_trained", self.reuse_trained)
+        check_bool("results", "reuse_trained", self.reuse_trained)
 
     @classmethod
     def from_dict(cls, data: dict) -> "ResultsConfig":
-        return _from_dict(cls, data, "results")
+        return from_dict(cls, data, "results")
 
     def train_configs(self) -> dict[str, TrainConfig]:
         """Row name -> resolved TrainConfig (base file + overrides, ``name`` = row name)."""
@@ -398,21 +324,11 @@ class ResultsConfig:
         for name, spec in self.train.items():
             spec = dict(spec)
             base = read_toml(spec.pop("config"))
-            merged = _deep_merge(base, spec)
+            merged = deep_merge(base, spec)
             merged["name"] = name
             merged["out_dir"] = str(Path(self.out_dir) / "train")
             out[name] = TrainConfig.from_dict(merged)
         return out
-
-
-def _deep_merge(a: dict, b: dict) -> dict:
-    out = copy.deepcopy(a)
-    for k, v in b.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _deep_merge(out[k], v)
-        else:
-            out[k] = copy.deepcopy(v)
-    return out
 
 
 def load_config(cls, path=None, overrides=()):

@@ -13,7 +13,10 @@ class _BatchedKFilter:
         self.ctrl.reset(batch_size)
 
     def act(self, meas: dict) -> np.ndarray:
-        return np.asarray(self.ctrl.act(meas), dtype=np.float64)
+        """u (B, N); rows of copies whose controller diverged are NaN, which the evaluation
+        counts as divergence (the controller itself hands them 0)."""
+        u = np.asarray(self.ctrl.act(meas), dtype=np.float64)
+        return np.where(self.ctrl.diverged[:, None], np.nan, u)
 
 
 def build_kfilter(scenario, batch_size: int, tuning: str = "practical", **kwargs):

@@ -9,22 +9,29 @@ batch axis B). It returns a (B, N) array:
 - ``raw = False``: normalized actions in [-1, 1] (learned policies), scaled by the env's
   ``u_max``.
 
+Every policy describes itself (:meth:`Policy.describe`, the entry of the results files).
+
 Implementations
 ---------------
-:class:`ZeroInput`, :class:`PDConsensus` (distributed PD on the consensus error, a sanity
-baseline), :class:`SB3Policy` (a trained SB3 / sb3-contrib model with its VecNormalize
-statistics) and :class:`KFilterPolicy` (the paper's K-filter adaptive backstepping
-controller, practical-period tuning).
+Here: :class:`ZeroInput`, :class:`PDConsensus` (distributed PD on the consensus error, a
+sanity baseline), :class:`KFilterPolicy` (the paper's K-filter adaptive backstepping
+controller, practical-period tuning) and :class:`LearnedPolicy`, the base of the trained
+models: :class:`baselines.sb3.SB3Policy` (SB3 / sb3-contrib with its VecNormalize statistics)
+and :class:`baselines.rllib.policy.RLlibPolicy` (an RLlib checkpoint).
 """
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 
 from mas_quant_env.scenario import Scenario
+
+from .kfilter import build_kfilter
+
+#: the environment's default input scale (``u_max``) for learned policies that do not set it
+DEFAULT_U_MAX = 10.0
 
 
 class Policy:
@@ -50,7 +57,37 @@ class Policy:
 
     def act(self, obs: np.ndarray, meas: dict) -> np.ndarray:
         """(B, N) inputs or actions for the current step."""
-        raise NotImplementedError
+        raise NotImplementedError(f"{type(self).__name__} must implement act(obs, meas)")
+
+    def describe(self) -> dict:
+        """JSON-ready description for the results files (subclasses add their settings)."""
+        return {"name": self.name, "class": type(self).__name__, "raw": self.raw}
+
+
+class LearnedPolicy(Policy):
+    """Base of trained models: normalized actions in [-1, 1], scaled by the env's ``u_max``.
+
+    Subclasses set ``name``, ``run_dir`` (or None), ``algo`` and ``env_options`` (the
+    ``observation`` / ``history`` / ``u_max`` entries of the run's env table).
+    """
+
+    raw = False
+    run_dir = None
+    algo: str  # set by every subclass ("ppo", "rllib_ppo"...)
+
+    @staticmethod
+    def pick_env_options(env: dict) -> dict:
+        """The entries of a run's env table that the evaluation must reproduce."""
+        return {k: env[k] for k in ("observation", "history", "u_max") if k in env}
+
+    @property
+    def u_max(self) -> float:
+        """The input scale the policy acts through (the env default when its run left it out)."""
+        return self.env_options.get("u_max", DEFAULT_U_MAX)
+
+    def describe(self) -> dict:
+        return {**super().describe(), "run_dir": None if self.run_dir is None else str(self.run_dir),
+                "algo": self.algo, "env_options": self.env_options, "u_max": self.u_max}
 
 
 class ZeroInput(Policy):
@@ -101,50 +138,8 @@ class PDConsensus(Policy):
         self._prev = z
         return -(self.kp * z + self.kd * dz) / self._norm
 
-
-class SB3Policy(Policy):
-    """A trained model from a run folder (``model.zip`` + optional ``vecnormalize.pkl``).
-
-    Parameters
-    ----------
-    run_dir : path
-        A folder written by :func:`baselines.train.train`.
-    deterministic : bool
-        Deterministic actions (the policy mean).
-    name : str, optional
-        Row label (default: the run's ``name``).
-    """
-
-    raw = False
-
-    def __init__(self, run_dir, deterministic: bool = True, name: str | None = None):
-        from .train import load_model, read_run_config
-
-        self.run_dir = Path(run_dir)
-        self.config = read_run_config(self.run_dir)
-        self.name = name or self.config.name
-        self.deterministic = deterministic
-        self.model, self.normalize = load_model(self.run_dir)
-        self.recurrent = self.config.algo == "recurrent_ppo"
-        env = dict(self.config.env)
-        self.env_options = {k: env[k] for k in ("observation", "history", "u_max") if k in env}
-        self._state = None
-        self._start = None
-
-    def reset(self, scenario, batch_size):
-        n = batch_size * scenario.n_agents
-        self._state = None
-        self._start = np.ones(n, dtype=bool)
-
-    def act(self, obs, meas):
-        o = self.normalize(np.asarray(obs))
-        if self.recurrent:
-            a, self._state = self.model.predict(o, state=self._state, episode_start=self._start,
-                                                deterministic=self.deterministic)
-            self._start = np.zeros_like(self._start)
-        else:
-            a, _ = self.model.predict(o, deterministic=self.deterministic)
-        return np.asarray(a, dtype=np.float64).reshape(meas["y"].shape)
+    def describe(self) -> dict:
+        return {**super().describe(), "kp": self.kp, "kd": self.kd}
 
 
 class KFilterPolicy(Policy):
@@ -168,53 +163,11 @@ class KFilterPolicy(Policy):
         self._ctrl = None
 
     def reset(self, scenario, batch_size):
-        from .kfilter import build_kfilter
-
         self._ctrl = build_kfilter(scenario, batch_size, self.tuning, **self.kwargs)
 
     def act(self, obs, meas):
         return self._ctrl.act(meas)
 
-
-def build_policy(spec, eval_cfg=None) -> Policy:
-    """A policy from a name or a run folder.
-
-    ``"zero"``, ``"pd"``, ``"kfilter"`` (practical tuning), ``"kfilter:<tuning>"`` or the
-    path of a training run folder. Gains come from ``eval_cfg.pd`` / ``eval_cfg.kfilter``.
-    """
-    pd = dict(getattr(eval_cfg, "pd", {}) or {})
-    kf = dict(getattr(eval_cfg, "kfilter", {}) or {})
-    if isinstance(spec, Policy):
-        return spec
-    s = str(spec)
-    if s == "zero":
-        return ZeroInput()
-    if s == "pd":
-        return PDConsensus(**pd)
-    if s == "kfilter" or s.startswith("kfilter:"):
-        tuning = s.split(":", 1)[1] if ":" in s else kf.pop("tuning", "practical")
-        kf.pop("tuning", None)
-        return KFilterPolicy(tuning, **kf)
-    p = Path(s)
-    det = getattr(eval_cfg, "deterministic", True)
-    if (p / "model.zip").is_file():
-        return SB3Policy(p, deterministic=det)
-    if p.exists():  # an RLlib run folder or checkpoint (baselines/rllib_ppo.py; Ray loads lazily)
-        from .rllib_ppo import RLlibPolicy, is_rllib_run
-
-        if is_rllib_run(p):
-            return RLlibPolicy(p, deterministic=det)
-    raise ValueError(f"policy {s!r} must be 'zero', 'pd', 'kfilter[:tuning]', an SB3 run folder "
-                     f"containing model.zip or an RLlib run folder")
-
-
-def describe(policy: Policy) -> dict:
-    """JSON-ready description of a policy for the results files."""
-    d = {"name": policy.name, "class": type(policy).__name__, "raw": policy.raw}
-    if isinstance(policy, PDConsensus):
-        d.update(kp=policy.kp, kd=policy.kd)
-    if isinstance(policy, SB3Policy):
-        d.update(run_dir=str(policy.run_dir), algo=policy.config.algo, env_options=policy.env_options)
-    if isinstance(policy, KFilterPolicy):
-        d.update(tuning=policy.tuning, kwargs=json.loads(json.dumps(policy.kwargs, default=str)))
-    return d
+    def describe(self) -> dict:
+        return {**super().describe(), "tuning": self.tuning,
+                "kwargs": json.loads(json.dumps(self.kwargs, default=str))}

@@ -17,9 +17,13 @@ import shutil
 import time
 from pathlib import Path
 
-from .config import EvalConfig, ResultsConfig, cli_errors, dump_toml, load_config
-from .evaluate import evaluate_config, generalization_table, metrics_table
-from .train import cpu_name, train, versions
+from .config import EvalConfig, ResultsConfig
+from .evaluate import evaluate_config
+from .metrics import HIGHER_IS_BETTER, METRIC_LABELS
+from .report import generalization_table, metrics_table
+from .runs import versions
+from .sb3 import read_run_config, train
+from .tomlio import dump_toml
 
 BASELINES = ("kfilter", "pd", "zero")
 COMMAND = "mas-quant-env results --config results"
@@ -39,8 +43,6 @@ def budgets_table(run_dirs: dict) -> str:
              "|---|---|---|---|---|---|---|"]
     for name, d in run_dirs.items():
         info = json.loads((Path(d) / "train_info.json").read_text())
-        from .train import read_run_config
-
         cfg = read_run_config(d)
         obs = cfg.env.get("observation", "output") + (f" + history {cfg.env['history']}"
                                                       if cfg.env.get("history") else "")
@@ -52,8 +54,6 @@ def budgets_table(run_dirs: dict) -> str:
 
 def headline(res, scenario: str) -> list[str]:
     """Bullets: on which metrics the best learned policy beats the K-filter, PD and zero input."""
-    from .metrics import HIGHER_IS_BETTER, METRIC_LABELS
-
     learned = [p["name"] for p in res.settings["policies"] if not p["raw"]]
     others = [p["name"] for p in res.settings["policies"] if p["raw"]]
     if not learned:
@@ -86,8 +86,7 @@ def results_section(cfg: ResultsConfig, res, run_dirs: dict, img_prefix: str, ev
     st = res.settings
     seeds = res.seeds
     sc0 = res.scenarios[0]
-    caps = sorted({str(p.get("env_options", {}).get("u_max", 10.0)) for p in st["policies"]
-                   if p["class"] == "SB3Policy"})
+    caps = sorted({str(p["u_max"]) for p in st["policies"] if "u_max" in p})
     u_max = ", ".join(caps) or "n/a"
     train_wall = sum(json.loads((Path(d) / "train_info.json").read_text())["wall_seconds"]
                      for d in run_dirs.values())
@@ -185,24 +184,3 @@ def run_results(cfg: ResultsConfig, config_name: str = "results") -> Path:
         (docs / "results.md").write_text(results_section(cfg, res, run_dirs, "img/", total, config_name))
     print(section)
     return out
-
-
-def add_results_command(subparsers):
-    """Register ``results``: ``mas-quant-env results [--config results] [key=value ...]``."""
-    p = subparsers.add_parser(
-        "results", help="regenerate the README results (train all baselines, evaluate, write tables/plots)",
-        description="Train every [train.*] row of the results config, evaluate them with the "
-                    "K-filter, PD and zero-input baselines on the same seeds, and write the "
-                    "README results section, tables and plots.")
-    p.add_argument("--config", default="results", help="TOML file or built-in name (default results)")
-    p.add_argument("overrides", nargs="*", metavar="key=value",
-                   help="e.g. train.ppo.total_timesteps=50000 eval.n_seeds=3")
-    p.set_defaults(func=_cmd_results)
-    return p
-
-
-@cli_errors
-def _cmd_results(args) -> int:
-    cfg = load_config(ResultsConfig, args.config, args.overrides)
-    run_results(cfg, config_name=args.config)
-    return 0

@@ -13,6 +13,11 @@ A spec is a dict; every key is optional::
     theta_spread = 0.2       # ... and any scalar Scenario field: y0_spread, dt, substeps,
                              #     horizon, state_bound, y0, x2_0
 
+or a scenario file (``mas-quant-env train|evaluate --scenario FILE`` writes this key)::
+
+    file = "my_system.toml"  # a Scenario file (mas_quant_env.scenario_file); the scalar and
+                             # table keys above may follow and apply on top of it
+
 :func:`default_eval_scenarios` gives the generalization split used by the evaluation: the
 training scenario and held-out variations (parameter draws, topology, mixed families).
 """
@@ -21,16 +26,23 @@ from __future__ import annotations
 
 import copy
 
+from mas_quant_env.disturbance import Disturbance
 from mas_quant_env.models import AgentModel
+from mas_quant_env.quantizer import QuantizerSpec
+from mas_quant_env.reference import Reference
 from mas_quant_env.scenario import Scenario, paper_ships
+from mas_quant_env.scenario_file import load_scenario
 from mas_quant_env.topology import Graph
 
-from .config import ConfigError
+from .errors import ConfigError
 
 GRAPHS = ("paper", "chain", "ring", "star", "random")
 SPEC_KEYS = ("graph", "n_agents", "graph_seed", "manipulators", "manipulator", "disturbance",
-             "quantizer", "reference")
+             "quantizer", "reference", "file")
+PRESET_KEYS = ("graph", "n_agents", "graph_seed", "manipulators", "manipulator")  # not with "file"
 SCALAR_FIELDS = ("theta_spread", "y0_spread", "dt", "substeps", "horizon", "state_bound", "y0", "x2_0")
+#: spec keys that are Scenario fields given as tables, and the class that reads each
+TABLE_FIELDS = {"disturbance": Disturbance, "quantizer": QuantizerSpec, "reference": Reference}
 DEFAULT_MANIPULATOR = {"damping": 0.5, "inertia": 0.5, "gravity": 2.0}
 
 
@@ -54,6 +66,8 @@ def build_scenario(spec: dict | None = None) -> Scenario:
     if unknown:
         raise ConfigError(f"scenario: unknown key(s) {sorted(unknown)}; allowed: "
                           f"{sorted(SPEC_KEYS + SCALAR_FIELDS)}")
+    if "file" in spec:
+        return _from_file(spec)
     n = spec.get("n_agents", 4)
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ConfigError(f"scenario.n_agents must be an integer >= 1, got {n!r}")
@@ -69,15 +83,32 @@ def build_scenario(spec: dict | None = None) -> Scenario:
             raise ConfigError(f"scenario.manipulator keys must be {sorted(DEFAULT_MANIPULATOR)}, got {sorted(mp)}")
         for i in manip:
             agents[i] = AgentModel.manipulator(mp["damping"], mp["inertia"], mp["gravity"])
-        # the remaining keys are Scenario fields in their plain-dict form
-        fields = {k: spec[k] for k in ("disturbance", "quantizer", "reference", *SCALAR_FIELDS)
-                  if k in spec}
-        return Scenario.from_dict({**fields, "graph": graph.to_dict(),
-                                   "agents": [a.to_dict() for a in agents]})
+        return Scenario(graph=graph, agents=tuple(agents), **_field_overrides(spec))
     except ConfigError:
         raise
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"scenario spec {spec}: {exc}") from exc
+
+
+def _field_overrides(spec: dict) -> dict:
+    """The Scenario fields of a spec: tables in their plain-dict form, scalars as is."""
+    kw = {k: (tuple(spec[k]) if k in ("y0", "x2_0") else spec[k]) for k in SCALAR_FIELDS if k in spec}
+    kw.update({k: cls.from_dict(spec[k]) for k, cls in TABLE_FIELDS.items() if k in spec})
+    return kw
+
+
+def _from_file(spec: dict) -> Scenario:
+    both = [k for k in PRESET_KEYS if k in spec]
+    if both:
+        raise ConfigError(f"scenario: {both} cannot be combined with scenario.file (the file defines the system)")
+    if not isinstance(spec["file"], str):
+        raise ConfigError(f"scenario.file must be a path (string), got {spec['file']!r}")
+    try:
+        scenario, _ = load_scenario(spec["file"])
+        kw = _field_overrides(spec)
+        return scenario.replace(**kw) if kw else scenario
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"scenario.file: {exc}") from exc
 
 
 def default_eval_scenarios(train_spec: dict | None = None) -> dict[str, dict]:

@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from mas_quant_env.controller.sweep import theorem1_sweep
+from mas_quant_env.closed_loop import theorem1_sweep
 
 
 def table(rows):

@@ -4,23 +4,28 @@ Simulation core, PettingZoo / Gymnasium / SB3 environments and the K-filter adap
 backstepping reference controller of Machines 2023, 11(5), 524.
 """
 
-from .closed_loop import SimulationResult, simulate
-from .controller import KFilterBackstepping
+from ._checks import ConfigTypeError
+from .closed_loop import SimulationResult, SimulationResults, rollout_policy, simulate
+from .controller import ControllerDivergedError, KFilterBackstepping
 from .core import BatchedSystem, open_loop
 from .disturbance import Disturbance
+from .engine import NonFiniteActionError
 from .models import AgentModel
+from .options import EnvOptions
 from .quantizer import (HysteresisQuantizer, IdentityQuantizer, LogarithmicQuantizer, QuantizerSpec,
                         UniformQuantizer)
 from .reference import Reference
 from .scenario import Scenario
 from .topology import Graph
-from .registration import GYM_ID, PETTINGZOO_ID, register_envs
+from .registration import GYM_ID, GYM_IDS, PETTINGZOO_ID, PETTINGZOO_IDS, register_envs
 
 register_envs()
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
-__all__ = ["AgentModel", "BatchedSystem", "KFilterBackstepping", "SimulationResult", "simulate",
-           "Disturbance", "Graph", "HysteresisQuantizer", "IdentityQuantizer", "LogarithmicQuantizer",
-           "QuantizerSpec", "UniformQuantizer", "Reference", "Scenario", "open_loop", "register_envs",
-           "GYM_ID", "PETTINGZOO_ID", "__version__"]
+__all__ = ["AgentModel", "BatchedSystem", "ConfigTypeError", "ControllerDivergedError", "Disturbance",
+           "EnvOptions", "GYM_ID", "GYM_IDS", "Graph", "HysteresisQuantizer", "IdentityQuantizer",
+           "KFilterBackstepping", "LogarithmicQuantizer", "NonFiniteActionError", "PETTINGZOO_ID",
+           "PETTINGZOO_IDS", "QuantizerSpec", "Reference", "Scenario", "SimulationResult",
+           "SimulationResults", "UniformQuantizer", "__version__", "open_loop", "register_envs",
+           "rollout_policy", "simulate"]

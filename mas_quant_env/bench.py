@@ -18,8 +18,10 @@ Sections (each figure the median over ``--repeats`` timing windows, with min and
                step and for the controller; fitted exponent of time ~ (N + E)^p.
 ``memory``     Peak resident memory of a process that builds and steps the VecEnv at B = 4096.
 ``compare``    Same-run comparisons, if installed (``pip install mas_quant_env[bench]``): MPE2
-               ``simple_spread_v3`` (N = 3, continuous actions) and VMAS ``simple_spread`` on
-               CPU at B = 1, 64, 1024, 4096. Ratios are printed: machines are shared and noisy.
+               ``simple_spread`` (``simple_spread_v4`` from mpe2 1.2, ``_v3`` before; N = 3,
+               continuous actions) and VMAS ``simple_spread`` on CPU at B = 1, 64, 1024, 4096,
+               each row with the package's version. Ratios are printed: machines are shared
+               and noisy.
 
 Random actions are drawn before timing (``Box.sample()`` costs more than a step here);
 numba compilation happens in an untimed warm-up.
@@ -28,6 +30,8 @@ numba compilation happens in an untimed warm-up.
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.metadata
 import json
 import os
 import platform
@@ -38,6 +42,46 @@ import time
 import numpy as np
 
 BATCHES = (1, 64, 1024, 4096)
+#: MPE2's simple_spread modules, newest first (mpe2 1.2 renamed v3 to v4)
+SIMPLE_SPREAD_MODULES = ("simple_spread_v4", "simple_spread_v3")
+#: distributions whose versions the output records (None: not installed)
+RECORDED_PACKAGES = ("numpy", "numba", "gymnasium", "pettingzoo", "torch", "stable-baselines3",
+                     "mpe2", "vmas")
+
+
+def package_version(dist: str):
+    """Installed version of distribution ``dist``, or None; imports nothing."""
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+def simple_spread_module():
+    """MPE2's simple_spread module, whichever of :data:`SIMPLE_SPREAD_MODULES` exists.
+
+    Returns
+    -------
+    (module, str) or (None, None)
+        The module and its name; (None, None) if mpe2 is not installed.
+
+    Raises
+    ------
+    ImportError
+        If mpe2 is installed but has none of those modules (a renamed release).
+    """
+    try:
+        importlib.import_module("mpe2")
+    except ImportError:
+        return None, None
+    for name in SIMPLE_SPREAD_MODULES:
+        try:
+            return importlib.import_module(f"mpe2.{name}"), name
+        except ModuleNotFoundError as e:
+            if e.name != f"mpe2.{name}":
+                raise  # the module exists but one of its own imports failed
+    raise ImportError(f"mpe2 {package_version('mpe2')} has none of {list(SIMPLE_SPREAD_MODULES)}; "
+                      "add its simple_spread module name to mas_quant_env.bench.SIMPLE_SPREAD_MODULES")
 
 
 def _stats(samples):
@@ -286,14 +330,16 @@ def bench_memory(repeats, b=4096, steps=200):
              "imports_only_rss_mib": imports}]
 
 
-def bench_compare(repeats, batches=BATCHES, steps=2000):
+def bench_compare(repeats, batches=BATCHES, steps=2000, agent_steps=2e4):
+    """MPE2 simple_spread (N = 3, ``steps`` ParallelEnv steps per window) and VMAS
+    simple_spread on CPU at each B (about ``agent_steps`` agent-steps per window); a row saying
+    "not installed" for a package that is absent. Rows carry the package's version."""
     rows = []
-    try:
-        from mpe2 import simple_spread_v3
-    except ImportError:
+    spread, spread_name = simple_spread_module()
+    if spread is None:
         rows.append({"bench": "compare", "mpe2": "not installed"})
     else:
-        env = simple_spread_v3.parallel_env(N=3, continuous_actions=True, max_cycles=10**9)
+        env = spread.parallel_env(N=3, continuous_actions=True, max_cycles=10**9)
         env.reset(seed=0)
         dicts = [{a: env.action_space(a).sample() for a in env.agents} for _ in range(steps)]
 
@@ -301,8 +347,9 @@ def bench_compare(repeats, batches=BATCHES, steps=2000):
             for d in dicts:
                 env.step(d)
 
-        rows.append({"bench": "compare", "env": "mpe2 simple_spread_v3 N=3", "env_steps_per_s":
-                     _rate(run, steps, repeats)})
+        rows.append({"bench": "compare", "env": f"mpe2 {spread_name} N=3",
+                     "mpe2_version": package_version("mpe2"),
+                     "env_steps_per_s": _rate(run, steps, repeats)})
     try:
         import torch
         import vmas
@@ -315,14 +362,15 @@ def bench_compare(repeats, batches=BATCHES, steps=2000):
                                 seed=0)
             env.reset()
             acts = [torch.rand(b, 2) * 2 - 1 for _ in env.agents]
-            n_steps = _steps_for(2e4, b, len(env.agents), minimum=10)
+            n_steps = _steps_for(agent_steps, b, len(env.agents), minimum=10)
 
             def run():
                 for _ in range(n_steps):
                     env.step(acts)
 
             rows.append({"bench": "compare", "env": "vmas simple_spread (cpu)", "B": b,
-                         "N": len(env.agents), "agent_steps_per_s":
+                         "N": len(env.agents), "vmas_version": package_version("vmas"),
+                         "agent_steps_per_s":
                          _rate(run, n_steps * b * len(env.agents), repeats)})
     return rows
 
@@ -345,7 +393,8 @@ def machine_info() -> dict:
     return {"python": platform.python_version(), "cpu": cpu, "cpus": os.cpu_count(),
             "numba_threads": get_num_threads(),
             "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "unset"), "numpy": np.__version__,
-            "load_avg_at_start": os.getloadavg()[0]}
+            "load_avg_at_start": os.getloadavg()[0],
+            "packages": {d: package_version(d) for d in RECORDED_PACKAGES}}
 
 
 def _fmt(v):
@@ -384,7 +433,10 @@ def main(argv=None, prog="python -m mas_quant_env.bench") -> int:
     if args.repeats < 1:
         p.error("--repeats must be >= 1")
     results = {"machine": machine_info(), "sections": {}}
-    print(" ".join(f"{k}={v}" for k, v in results["machine"].items()))
+    machine = dict(results["machine"])
+    packages = machine.pop("packages")
+    print(" ".join(f"{k}={v}" for k, v in machine.items()))
+    print("packages: " + " ".join(f"{k}={v or 'not installed'}" for k, v in packages.items()))
     print("figures: median [min, max] over timing windows")
     for name in args.only:
         rows = SECTIONS[name](args.repeats)

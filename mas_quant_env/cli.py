@@ -1,22 +1,83 @@
-"""Command-line entry point: ``mas-quant-env <command> ...`` (also ``python -m mas_quant_env``)."""
+"""Command-line entry point: ``mas-quant-env <command> ...`` (also ``python -m mas_quant_env``).
+
+Commands of this package: ``open-loop``, ``simulate``, ``bench``. Other installed packages add
+commands through the entry-point group ``mas_quant_env.commands`` (a function taking the
+argparse subparsers object); this project's ``baselines`` adds ``train``, ``evaluate`` and
+``results`` that way, so this module imports nothing above it.
+
+Every bad option or input file is answered with one line, ``mas-quant-env <command>: error:
+...``, and exit code 2, before any work starts.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+from importlib.metadata import entry_points
+from pathlib import Path
 
 import numpy as np
+
+COMMAND_GROUP = "mas_quant_env.commands"
+
+
+class CommandError(ValueError):
+    """A bad input found by a command before it starts working (reported as a usage error)."""
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with errors on one line (``prog: error: message``) and exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def positive(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return v
+
+
+def output_path(text: str) -> str:
+    """argparse type: a file path whose folder exists and that is not a folder itself."""
+    p = Path(text)
+    if p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder; give a file name")
+    if not p.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"folder {str(p.parent)!r} does not exist")
+    return text
+
+
+def _scenario_and_controller(args):
+    """(Scenario, controller table) from ``--scenario FILE`` or Section 4's defaults."""
+    from .scenario import Scenario
+    from .scenario_file import load_scenario
+
+    if args.scenario is None:
+        return Scenario.paper(), {"kind": "paper"}
+    try:
+        return load_scenario(args.scenario)
+    except ValueError as e:
+        raise CommandError(f"--scenario: {e}") from None
 
 
 def _cmd_open_loop(args) -> int:
     from .core import open_loop
-    from .scenario import Scenario
 
-    sc = Scenario.paper()
-    t, y = open_loop(sc, args.horizon)
+    sc, _ = _scenario_and_controller(args)
+    horizon = sc.horizon if args.horizon is None else args.horizon
+    if horizon < sc.dt:
+        raise CommandError(f"--horizon must be at least the control period dt = {sc.dt:g} s, got {horizon:g}")
+    t, y = open_loop(sc, horizon)
     r = sc.reference.evaluate(t)[0]
     err = np.abs(y - r[:, None])
-    print(f"Scenario.paper(), zero input (open loop), {t[-1]:.1f} s at dt = {sc.dt} s")
+    print(f"{args.scenario or 'Scenario.paper()'}, zero input (open loop), {t[-1]:.1f} s at dt = {sc.dt} s")
     print("agent  y(0)     y(T)      max|y|   max|y - y_r|")
     for i in range(sc.n_agents):
         print(f"{i:5d}  {y[0, i]:6.3f}  {y[-1, i]:8.4f}  {np.abs(y[:, i]).max():7.4f}  {err[:, i].max():8.4f}")
@@ -26,17 +87,27 @@ def _cmd_open_loop(args) -> int:
 def _cmd_simulate(args) -> int:
     from .closed_loop import simulate
     from .controller import KFilterBackstepping
-    from .scenario import Scenario
 
-    sc = Scenario.paper()
-    if args.practical:
-        ctrl = KFilterBackstepping.practical(sc) if args.tau is None else KFilterBackstepping.practical(sc, tau=args.tau)
-    else:
-        ctrl = KFilterBackstepping.paper(sc, tau=6.0 if args.tau is None else args.tau)
-    res = simulate(sc, ctrl, horizon=args.horizon, dt=args.dt, tol=args.tol,
-                   out_dt=args.out_dt if args.dt is None else max(args.out_dt, args.dt))
+    sc, table = _scenario_and_controller(args)
+    kind = "practical" if args.practical else (args.controller or table["kind"])
+    # the file's gains belong to the file's kind; another kind on the command line starts from its preset
+    gains = {k: v for k, v in table.items() if k != "kind"} if kind == table["kind"] else {}
+    if args.tau is not None:
+        gains["tau"] = args.tau
+    horizon = args.horizon
+    if args.dt is not None and args.dt > horizon:
+        raise CommandError(f"--dt must be at most --horizon ({horizon:g} s), got {args.dt:g}")
+    out_dt = args.out_dt if args.dt is None else max(args.out_dt, args.dt)
+    if out_dt > horizon:
+        raise CommandError(f"--out-dt must be at most --horizon ({horizon:g} s), got {out_dt:g}")
+    build = KFilterBackstepping.practical if kind == "practical" else KFilterBackstepping.paper
+    try:
+        ctrl = build(sc, **gains)
+    except (TypeError, ValueError) as e:  # unknown or bad gains, a graph it cannot serve (E28)
+        raise CommandError(f"controller: {e}") from None
+    res = simulate(sc, ctrl, horizon=horizon, dt=args.dt, tol=args.tol, out_dt=out_dt)
     mode = f"fixed period dt = {args.dt:g} s" if args.dt is not None else f"faithful adaptive period (tol = {args.tol:g})"
-    print(f"Scenario.paper(), {'practical' if args.practical else 'Section 4'} gains, {ctrl!r}")
+    print(f"{args.scenario or 'Scenario.paper()'}, {kind} gains, {ctrl!r}")
     print(f"{mode}: {res.status} at t = {res.t_end:.4g} s, {res.total_steps} samples, {res.wall_time:.1f} s wall")
     print(res.metrics_table())
     if args.csv:
@@ -48,43 +119,56 @@ def _cmd_simulate(args) -> int:
     return 0 if res.bounded else 1
 
 
+def _cmd_bench(args) -> int:
+    from .bench import main as bench_main
+
+    return bench_main(args.bench_args, prog="mas-quant-env bench")
+
+
+def _add_scenario_option(p) -> None:
+    p.add_argument("--scenario", metavar="FILE", default=None,
+                   help="scenario file (.json as Scenario.to_json writes, or .toml with the same keys; "
+                        "default: Scenario.paper(), Section 4)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="mas-quant-env", description=__doc__)
-    sub = p.add_subparsers(dest="command", required=True)
-    ol = sub.add_parser("open-loop", help="simulate Scenario.paper() with zero input and print a summary")
-    ol.add_argument("--horizon", type=float, default=30.0)
+    p = OneLineParser(prog="mas-quant-env", description=__doc__.split("\n\n")[0],
+                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
+    ol = sub.add_parser("open-loop", help="simulate a scenario with zero input and print a summary")
+    _add_scenario_option(ol)
+    ol.add_argument("--horizon", type=positive, default=None, help="seconds (default: the scenario's)")
     ol.set_defaults(func=_cmd_open_loop)
-    sim = sub.add_parser("simulate", help="closed loop of Scenario.paper() under the K-filter backstepping "
+    sim = sub.add_parser("simulate", help="closed loop of a scenario under the K-filter backstepping "
                          "controller (faithful adaptive sampling by default)")
-    sim.add_argument("--tau", type=float, default=None, help="tau_i for every agent (default 6; practical: its preset)")
-    sim.add_argument("--horizon", type=float, default=30.0)
-    sim.add_argument("--dt", type=float, default=None, help="fixed sampling period (s); omit for the faithful mode")
-    sim.add_argument("--tol", type=float, default=0.4, help="adaptive-period tolerance")
-    sim.add_argument("--out-dt", type=float, default=1e-3, help="output grid spacing (s)")
-    sim.add_argument("--practical", action="store_true", help="use KFilterBackstepping.practical gains")
-    sim.add_argument("--csv", default=None, help="write t, y_r, y_i, u_i, Q_i to this CSV file")
-    sim.add_argument("--plot", default=None, help="write outputs, errors and quantized inputs to this PNG")
+    _add_scenario_option(sim)
+    sim.add_argument("--controller", choices=("paper", "practical"), default=None,
+                     help="gain set (default: the scenario file's [controller] kind, else paper)")
+    sim.add_argument("--practical", action="store_true", help="same as --controller practical")
+    sim.add_argument("--tau", type=positive, default=None, help="tau_i for every agent (default 6; practical: its preset)")
+    sim.add_argument("--horizon", type=positive, default=30.0, help="seconds")
+    sim.add_argument("--dt", type=positive, default=None, help="fixed sampling period (s); omit for the faithful mode")
+    sim.add_argument("--tol", type=positive, default=0.4, help="adaptive-period tolerance")
+    sim.add_argument("--out-dt", type=positive, default=1e-3, help="output grid spacing (s)")
+    sim.add_argument("--csv", type=output_path, default=None, help="write t, y_r, y_i, u_i, Q_i to this CSV file")
+    sim.add_argument("--plot", type=output_path, default=None, help="write outputs, errors and quantized inputs to this PNG")
     sim.set_defaults(func=_cmd_simulate)
-    bench = sub.add_parser("bench", help="benchmarks (same as python -m mas_quant_env.bench)",
-                           add_help=False)
-    bench.set_defaults(func=None)
-    try:
-        from baselines.cli import add_commands  # train, evaluate, results
-    except ImportError:  # the baselines package is not installed next to this one
-        pass
-    else:
-        add_commands(sub)
+    bench = sub.add_parser("bench", help="benchmarks (same as python -m mas_quant_env.bench; "
+                           "its options follow)", add_help=False, prefix_chars="\0")
+    bench.add_argument("bench_args", nargs=argparse.REMAINDER)
+    bench.set_defaults(func=_cmd_bench)
+    for ep in entry_points(group=COMMAND_GROUP):
+        ep.load()(sub)
     return p
 
 
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["bench"]:  # forward everything to the benchmark's own parser
-        from .bench import main as bench_main
-
-        return bench_main(argv[1:], prog="mas-quant-env bench")
-    args = build_parser().parse_args(argv)
-    return args.func(args)
+    parser = build_parser()
+    args = parser.parse_args(sys.argv[1:] if argv is None else list(argv))
+    try:
+        return args.func(args)
+    except CommandError as e:
+        parser.exit(2, f"{parser.prog} {args.command}: error: {e}\n")
 
 
 if __name__ == "__main__":

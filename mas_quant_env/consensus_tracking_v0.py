@@ -29,7 +29,7 @@ with 1 substep, 3.7e-11 and 2.2e-9 with 4), below the float32 resolution of the 
 | Observation shape | (7,) by default; (9,) with `observation="state"`; + k with `history=k` |
 | Observation values | float32 Box, bounds below |
 | State shape | (3N + 4,) |
-| State values | float32 Box: x_i1, x_i2 in [-state_bound, state_bound], Q_i^-, y_r, y_r', y_r'', t >= 0 |
+| State values | float32 Box: x_i1, x_i2 in [-state_bound, state_bound], Q_i^-, y_r, y_r', y_r'', t in [0, max_cycles dt] |
 
 ## Observation (agent i; identical layout for every agent, so one policy can serve all)
 
@@ -47,7 +47,10 @@ with 1 substep, 3.7e-11 and 2.2e-9 with 4), below the float32 resolution of the 
 | 7+ or 9+ | `y_prev_1 ... y_prev_k` | (`history=k`) own outputs y_i(t - dt), ..., y_i(t - k dt); y_i(0) before t = 0 | +-state_bound |
 
 Bounds of the reference entries use the analytic bounds of the built-in references (paper:
-1, 3, 9; at least 1) and are inf for a custom reference. ``env.observation_names`` lists the
+1, 3, 9; at least 1); a custom reference is bounded by ``state_bound``, and a value of it
+that is not finite or beyond that bound raises ValueError at the step (or reset) that meets
+it, before any state changes. Every bound fits float32: a configuration whose bounds would not
+(``state_bound``, graph weights or reference amplitudes too large) is refused at construction. ``env.observation_names`` lists the
 names in order.
 
 ## Rewards
@@ -65,7 +68,8 @@ disturbances) is drawn at each reset from the env's own numpy Generator.
 
 ## Episode end
 
-* Truncation after ``max_cycles`` steps (default: horizon / dt = 3000 steps = 30 s): every
+* Truncation after ``max_cycles`` decisions (default: horizon / (dt action_repeat) = 3000
+  steps = 30 s): every
   agent gets ``truncations[agent] = True`` and ``env.agents`` becomes ``[]``.
 * Termination when any state leaves ``[-state_bound, state_bound]`` (default 1e6) or becomes
   non-finite: every agent gets ``terminations[agent] = True`` and ``infos[agent]["diverged"] =
@@ -86,7 +90,7 @@ since reset), ``diverged`` (bool). Deterministic: no timings.
 * any Scenario field (``graph``, ``agents``, ``reference``, ``disturbance``, ``quantizer``,
   ``y0``, ``x2_0``, ``dt`` = 0.01, ``substeps`` = 2, ``horizon`` = 30.0, ``theta_spread``,
   ``y0_spread``, ``state_bound`` = 1e6), applied on top of ``scenario``;
-* ``max_cycles=None``: episode length in control steps (None: horizon / dt);
+* ``max_cycles=None``: episode length in decisions (None: horizon / (dt action_repeat));
 * ``render_mode=None``: "human" or "rgb_array" (needs matplotlib);
 * ``u_max=10.0``: input scale; the actions in [-1, 1] map to u in [-u_max, u_max] and
   out-of-range actions are clipped. 10 leaves a 2x margin over the largest feedforward input
@@ -96,26 +100,43 @@ since reset), ``diverged`` (bool). Deterministic: no timings.
   huge finite inputs, up to the float64 limit, are accepted and, if the state then leaves
   the bound, end the episode);
 * ``observation="output"``: "output" (entries 0-6) or "state" (adds 7-8);
-* ``history=0``: number k of past outputs appended;
+* ``history=0``: number k of past values appended, one per decision;
+* ``history_signal="y"``: what the history holds: own past outputs ``"y"``, or own past local
+  consensus errors ``"z1"`` (entries named ``z1_prev_1 ...``, bounded like entry 1);
 * ``tracking_weight=1.0``, ``input_weight=0.01``: reward weights (with u_max = 10 a
-  saturated input costs about as much as a unit tracking error).
+  saturated input costs about as much as a unit tracking error);
+* ``reward="tracking"``: the reward's error is y_i - y_r; ``"consensus"`` uses the local
+  normalized consensus error z_i1 / (d_i + h_i) instead (infos still report y_i - y_r);
+* ``action_repeat=1``: control periods each action is held for (one decision); the quantizer,
+  zero-order hold and RK4 still run every period, the reward is the mean over the periods,
+  the observation and infos describe the last one, and ``max_cycles`` counts decisions.
 
-NaN or inf actions raise ValueError naming the agent. Unknown keywords raise TypeError.
+The options are fields of :class:`mas_quant_env.EnvOptions` (validated at construction).
+Actions must be real numbers: NaN or inf raise ``NonFiniteActionError`` (a ValueError) naming
+the agent, other types (strings, bools, complex, None) TypeError, wrong shapes ValueError; a
+refused action changes nothing. Unknown keywords raise TypeError.
 
 ## Version history
 
-* v0: initial release.
+* v0: initial release. Kept unchanged (its defaults, reward and observation are frozen; a test
+  replays recorded v0 rollouts bit for bit) so that published v0 numbers stay reproducible.
+* v1 (``consensus_tracking_v1``): the same dynamics with the learnable defaults listed in its
+  module docstring.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 from gymnasium import logger, spaces
 from pettingzoo import ParallelEnv
-from pettingzoo.utils.conversions import parallel_to_aec
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from .engine import TrackingBatch, parse_kwargs
+from .engine import NonFiniteActionError
 from .render import EpisodeView
+from .views import TrackingView, as_actions
 
 INFO_KEYS = ("tracking_error", "consensus_error", "quantized_input", "switches", "diverged")
 
@@ -128,41 +149,34 @@ def make_infos(err, z1, q, switches, diverged: bool) -> list:
             for e, z, u, k in zip(err.tolist(), z1.tolist(), q.tolist(), switches.tolist())]
 
 
-class ConsensusTrackingParallelEnv(ParallelEnv):
+class ConsensusTrackingParallelEnv(TrackingView, ParallelEnv):
     """PettingZoo ParallelEnv of the consensus-tracking task; see the module docstring.
 
     Attributes
     ----------
     scenario : Scenario
     graph : Graph
+    options : EnvOptions
     max_cycles : int
         Episode length in control steps (may be changed between episodes).
     observation_names : tuple of str
     """
 
     metadata = {"name": "consensus_tracking_v0", "render_modes": ["human", "rgb_array"],
-                "is_parallelizable": True, "render_fps": 30}
+                "is_parallelizable": True, "render_fps": 100}
 
     def __init__(self, **kwargs):
-        scenario, opts = parse_kwargs(kwargs)
-        self.scenario = scenario
-        self.graph = scenario.graph
-        self.render_mode = opts["render_mode"]
-        self._batch = TrackingBatch(scenario, 1, opts)
-        n = scenario.n_agents
-        self.possible_agents = [f"agent_{i}" for i in range(n)]
+        self._build(kwargs)
+        self.possible_agents = [f"agent_{i}" for i in range(self.n_agents)]
         self.agents = []
         layout = self._batch.layout
         self.observation_names = layout.names
-        u = opts["u_max"]
-        a_lim = 1.0 if u is not None else np.inf
         self._observation_spaces = {a: spaces.Box(layout.low, layout.high, dtype=np.float32)
                                     for a in self.possible_agents}
-        self._action_spaces = {a: spaces.Box(-a_lim, a_lim, (1,), dtype=np.float32)
-                               for a in self.possible_agents}
-        low, high = self._batch.state_bounds()
-        self.state_space = spaces.Box(low, high, dtype=np.float32)
-        self._view = EpisodeView(self._batch, self.render_mode, self.metadata["render_fps"])
+        self._action_spaces = {a: self._agent_action_space() for a in self.possible_agents}
+        self.state_space = spaces.Box(*self._batch.state_bounds(), dtype=np.float32)
+        self._view = EpisodeView(self._batch, self.render_mode, every=self.options.render_every)
+        self.metadata = {**type(self).metadata, "render_fps": self._view.fps}  # frames in simulated time
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent):
@@ -171,13 +185,10 @@ class ConsensusTrackingParallelEnv(ParallelEnv):
     def action_space(self, agent):
         return self._action_spaces[agent]
 
-    @property
-    def max_cycles(self) -> int:
-        return self._batch.max_cycles
-
-    @max_cycles.setter
+    @TrackingView.max_cycles.setter
     def max_cycles(self, value):
-        self._batch.max_cycles = value  # validated there
+        TrackingView.max_cycles.fset(self, value)
+        self.state_space = spaces.Box(*self._batch.state_bounds(), dtype=np.float32)  # t <= max_cycles dt
 
     @property
     def np_random(self) -> np.random.Generator:
@@ -198,28 +209,39 @@ class ConsensusTrackingParallelEnv(ParallelEnv):
         infos = make_infos(b.err[0], b.z1[0], b.system.q[0], b.system.switches[0], False)
         return dict(zip(self.agents, b.obs[0].copy())), dict(zip(self.agents, infos))
 
+    def check_action(self, agent, action) -> None:
+        """Raise as :meth:`step` would for this one agent's action (used by the AEC form)."""
+        try:
+            a = as_actions(action, (1,), f"the action of {agent}")
+        except ValueError:
+            raise ValueError(f"the action of {agent} must be a single number (shape (1,)), got "
+                             f"shape {np.shape(action)}") from None
+        if not np.isfinite(a[0]):
+            raise NonFiniteActionError(f"action of {agent} is {a[0]}; actions must be finite", 0,
+                                       self.possible_agents.index(agent), float(a[0]))
+
     def step(self, actions):
         """Apply one action per live agent over one control period (ZOH, eq. 2 quantizer)."""
         if not self.agents:
             raise RuntimeError("the episode is over (env.agents is empty): call reset() first")
+        if not isinstance(actions, Mapping):
+            raise TypeError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
         try:
-            a = np.array(list(map(actions.__getitem__, self.possible_agents)), dtype=np.float64)
+            values = list(map(actions.__getitem__, self.possible_agents))
         except KeyError:
             missing = sorted(set(self.possible_agents) - set(actions))
             raise ValueError(f"actions must give one action per agent; missing {missing}") from None
-        if a.size != len(self.possible_agents) or len(actions) != a.size:
+        if len(actions) != len(values):
             extra = sorted(set(actions) - set(self.possible_agents), key=str)
-            raise ValueError(f"each action must be a single number (shape (1,)); unknown agents: {extra}"
-                             if extra else "each action must be a single number (shape (1,))")
-        b = self._batch
+            raise ValueError(f"actions for unknown agents: {extra}")
         try:
-            term, trunc = b.step(a.reshape(1, -1))
-        except ValueError as e:
-            if not hasattr(e, "bad_index"):
-                raise
-            i = e.bad_index[1]
-            raise ValueError(f"action for {self.possible_agents[i]} is {a.ravel()[i]}; "
-                             "actions must be finite") from None
+            a = as_actions(values, (1, self.n_agents), "actions")
+        except (TypeError, ValueError):
+            for agent, value in zip(self.possible_agents, values):  # name the first bad one
+                self.check_action(agent, value)
+            raise
+        b = self._batch
+        term, trunc = self._advance(a)
         agents = self.agents
         term0, trunc0 = bool(term[0]), bool(trunc[0])
         obs = dict(zip(agents, b.obs[0].copy()))
@@ -233,23 +255,6 @@ class ConsensusTrackingParallelEnv(ParallelEnv):
         if term0 or trunc0:
             self.agents = []
         return obs, rewards, terminations, truncations, infos
-
-    def state(self) -> np.ndarray:
-        """Global state (3N + 4,) float32: x_11, x_12, ..., x_N2, Q_1^-..Q_N^-, y_r, y_r', y_r'', t."""
-        return self._batch.state()[0]
-
-    def measurements(self) -> dict:
-        """What each agent measures locally and broadcasts to its out-neighbours (float64 copies).
-
-        Returns
-        -------
-        dict
-            ``t``: float, time; ``y``: (N,) outputs; ``q``: (N,) quantized input applied over
-            the last period; ``reference``: (N, 3) = [y_r, y_r', y_r''] for pinned agents
-            (h_i > 0), zeros for unpinned ones.
-        """
-        m = self._batch.measurements()
-        return {"t": float(m["t"][0]), "y": m["y"][0], "q": m["q"][0], "reference": m["reference"][0]}
 
     def render(self):
         """Outputs vs reference so far and the graph: uint8 HxWx3 (rgb_array) or a window (human)."""
@@ -265,6 +270,18 @@ class ConsensusTrackingParallelEnv(ParallelEnv):
         return self.metadata["name"]
 
 
+class _CheckedAEC(parallel_to_aec_wrapper):
+    """PettingZoo's parallel-to-AEC conversion, with each action checked at its own agent's
+    ``step`` (the conversion only passes the actions on at the last agent's turn), so a
+    refused action raises there and is not recorded."""
+
+    def step(self, action):
+        agent = self.agent_selection
+        if not (self.terminations[agent] or self.truncations[agent]):
+            self.env.check_action(agent, action)
+        super().step(action)
+
+
 raw_env = ConsensusTrackingParallelEnv
 
 
@@ -274,5 +291,6 @@ def parallel_env(**kwargs) -> ConsensusTrackingParallelEnv:
 
 
 def env(**kwargs):
-    """The AEC form, via PettingZoo's ``parallel_to_aec`` conversion (order-enforcing)."""
-    return parallel_to_aec(ConsensusTrackingParallelEnv(**kwargs))
+    """The AEC form: PettingZoo's parallel-to-AEC conversion (order-enforcing), each action
+    checked at its own agent's ``step``."""
+    return OrderEnforcingWrapper(_CheckedAEC(ConsensusTrackingParallelEnv(**kwargs)))

@@ -7,9 +7,12 @@ integrates eq. (1) with ``substeps`` fixed RK4 steps, all inside one compiled ke
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import get_num_threads, njit, prange
 
+from ._checks import integer, nbytes
 from ._compile import serial_and_parallel
 from .models import family_drift
 from .quantizer import level_table, quantize_tabled
@@ -91,15 +94,47 @@ def rk4_agent(x1, x2, q, h, n_steps, code, theta, phi, ws):
     return x1, x2
 
 
+class PlantArrays(NamedTuple):
+    """Everything :func:`advance_copy` reads or updates, as one argument of the kernels.
+
+    One definition of the contents (``BatchedSystem.plant_arrays``), so adding a state array
+    cannot misalign a kernel's positional arguments. Shapes as in :class:`BatchedSystem`;
+    ``levels`` is the quantizer's level table. Python passes it to a compiled kernel as a plain
+    tuple (``tuple(plant_arrays)``, which numba's dispatcher types in C; a named tuple costs
+    microseconds per call) and the kernel names it again with ``PlantArrays(*args)``.
+    """
+
+    steps: np.ndarray
+    x: np.ndarray
+    q: np.ndarray
+    switches: np.ndarray
+    q_code: int
+    q_p0: float
+    q_p1: float
+    levels: np.ndarray
+    dt: float
+    substeps: int
+    family: np.ndarray
+    theta: np.ndarray
+    phi: np.ndarray
+    w_amp: np.ndarray
+    w_freq: np.ndarray
+    w_phase: np.ndarray
+    w_cos: np.ndarray
+    w_sin: np.ndarray
+
+
 @njit(cache=True, inline="always")
-def advance_copy(b, u, steps, x, q_mem, switches, q_code, q_p0, q_p1, levels, dt, substeps,
-                 family, theta, phi_gain, w_amp, w_freq, w_phase, w_cos, w_sin, ws):
+def advance_copy(b, u, p, ws):
     """One control period of copy b, in place: Q = quantize(u, Q^-) (eq. 2) per agent, then
-    eq. (1) over [t, t + dt] with Q held; t = steps[b] * dt. ``ws`` is (2, 2 substeps + 1)
-    scratch."""
-    h = dt / substeps
-    t = steps[b] * dt
-    wa, wf, wp, wc, wsn, th = w_amp[b], w_freq[b], w_phase[b], w_cos[b], w_sin[b], theta[b]
+    eq. (1) over [t, t + dt] with Q held; t = steps[b] * dt. ``p`` is the
+    :class:`PlantArrays`; ``ws`` is (2, 2 substeps + 1) scratch."""
+    # every field read once, outside the loop (a field read inside a loop costs reference counting)
+    steps, x, q_mem, switches, family, phi, levels = p.steps, p.x, p.q, p.switches, p.family, p.phi, p.levels
+    q_code, q_p0, q_p1, substeps = p.q_code, p.q_p0, p.q_p1, p.substeps
+    h = p.dt / substeps
+    t = steps[b] * p.dt
+    wa, wf, wp, wc, wsn, th = p.w_amp[b], p.w_freq[b], p.w_phase[b], p.w_cos[b], p.w_sin[b], p.theta[b]
     for i in range(u.shape[1]):
         qn = quantize_tabled(q_code, u[b, i], q_mem[b, i], q_p0, q_p1, levels)
         if qn != q_mem[b, i]:
@@ -107,32 +142,46 @@ def advance_copy(b, u, steps, x, q_mem, switches, q_code, q_p0, q_p1, levels, dt
         q_mem[b, i] = qn
         disturbance_stages(wa, wf, wp, wc, wsn, i, t, ws)
         x[b, i, 0], x[b, i, 1] = rk4_agent(x[b, i, 0], x[b, i, 1], qn, h, substeps, family[i],
-                                           th[i], phi_gain[b, i], ws)
+                                           th[i], phi[b, i], ws)
     steps[b] += 1
 
 
-def _batch_step(u, active, steps, x, q_mem, switches, q_code, q_p0, q_p1, levels, dt, substeps,
-                family, theta, phi_gain, w_amp, w_freq, w_phase, w_cos, w_sin, n_chunks):
+@njit(cache=True)
+def advance_copies(u, active, plant, first, stop):
+    """:func:`advance_copy` for the active copies b in [first, stop)."""
+    ws = np.empty((2, 2 * plant.substeps + 1))
+    for b in range(first, stop):
+        if active[b]:
+            advance_copy(b, u, plant, ws)
+
+
+def _batch_step(u, active, plant_args, n_chunks):
     """One control period (:func:`advance_copy`) for every active copy b (``active[b]``).
 
     Copies are split into ``n_chunks`` contiguous chunks (run in parallel by
     :data:`batch_step_parallel`); each copy is independent, so results do not depend on the
-    chunking.
+    chunking. The chunk body is a function call: numba's parallel loops lose writes to arrays
+    taken out of a tuple argument inside the loop body itself.
     """
+    plant = PlantArrays(*plant_args)
     nb = u.shape[0]
     size = (nb + n_chunks - 1) // n_chunks
     for chunk in prange(n_chunks):
-        ws = np.empty((2, 2 * substeps + 1))
-        for b in range(chunk * size, min(nb, (chunk + 1) * size)):
-            if active[b]:
-                advance_copy(b, u, steps, x, q_mem, switches, q_code, q_p0, q_p1, levels, dt,
-                             substeps, family, theta, phi_gain, w_amp, w_freq, w_phase, w_cos,
-                             w_sin, ws)
+        advance_copies(u, active, plant, chunk * size, min(nb, (chunk + 1) * size))
 
 
 batch_step, batch_step_parallel = serial_and_parallel(_batch_step)
 #: batches at least this large use the multi-threaded kernel
 PARALLEL_MIN_BATCH = 256
+#: largest allocation a batch may ask for (a larger one is refused with the size it needs)
+MEMORY_LIMIT = 32 * 2**30
+
+
+def check_memory(what: str, n_bytes: float) -> None:
+    """ValueError naming ``what`` if it would allocate more than :data:`MEMORY_LIMIT`."""
+    if n_bytes > MEMORY_LIMIT:
+        raise ValueError(f"{what} would allocate {nbytes(n_bytes)}, more than the limit of "
+                         f"{nbytes(MEMORY_LIMIT)}: use fewer copies, agents or disturbance modes")
 
 
 @njit(cache=True, inline="always")
@@ -174,11 +223,11 @@ class BatchedSystem:
     """
 
     def __init__(self, scenario: Scenario, batch_size: int = 1):
-        if not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
-            raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
-        self.scenario = scenario
-        self.batch_size = b = int(batch_size)
+        b = integer(batch_size, "batch_size", 1)
         n, s, k = scenario.n_agents, scenario.n_params, scenario.disturbance.n_terms
+        check_memory(f"batch_size = {b} copies of {n} agents", 8.0 * b * (n * (5 + s + 10 * k) + 1))
+        self.scenario = scenario
+        self.batch_size = b
         self.family = scenario.family_codes
         self.x = np.zeros((b, n, 2))
         self.q = np.zeros((b, n))
@@ -195,6 +244,12 @@ class BatchedSystem:
         self._q_code = scenario.quantizer.code
         self._q_p0, self._q_p1 = scenario.quantizer.params
         self._levels = level_table(self._q_code, self._q_p0, self._q_p1)
+        #: the kernels' view of this system (the same arrays, updated in place)
+        self.plant_arrays = PlantArrays(
+            self.steps, self.x, self.q, self.switches, self._q_code, self._q_p0, self._q_p1,
+            self._levels, scenario.dt, scenario.substeps, self.family, self.theta, self.phi,
+            self.w_amp, self.w_freq, self.w_phase, self.w_cos, self.w_sin)
+        self.plant_args = tuple(self.plant_arrays)  # what the kernels receive (see PlantArrays)
 
     @property
     def t(self) -> np.ndarray:
@@ -236,15 +291,7 @@ class BatchedSystem:
             raise ValueError(f"u must have shape {self.q.shape}, got {u.shape}")
         kernel, chunks = self.kernel_choice(batch_step, batch_step_parallel)
         active = self._all if active is None else np.ascontiguousarray(active, dtype=np.bool_)
-        kernel(u, active, *self.kernel_state, chunks)
-
-    @property
-    def kernel_state(self) -> tuple:
-        """The arguments of :func:`advance_copy` between ``u`` and the scratch ``ws``."""
-        sc = self.scenario
-        return (self.steps, self.x, self.q, self.switches, self._q_code, self._q_p0, self._q_p1,
-                self._levels, sc.dt, sc.substeps, self.family, self.theta, self.phi, self.w_amp,
-                self.w_freq, self.w_phase, self.w_cos, self.w_sin)
+        kernel(u, active, self.plant_args, chunks)
 
     def kernel_choice(self, serial, parallel):
         """(kernel, n_chunks): the multi-threaded variant for B >= PARALLEL_MIN_BATCH."""

@@ -11,7 +11,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._checks import boolean, choice, integer, mapping, nbytes, real
+
 KINDS = ("paper", "none", "random")
+#: most sinusoids per component; the tables take 5 x 2 x n_modes float64 per agent and copy
+MAX_MODES = 1024
+#: largest w_bar (Assumption 3) and largest angular frequency (rad/s)
+MAX_BOUND = 1e6
+MAX_FREQUENCY = 1e6
+
+
+def _table_bytes(k: int) -> int:
+    return 5 * 2 * 8 * k  # amp, freq, phase, cos, sin: (2, K) float64 each, per agent and copy
 
 
 @dataclass(frozen=True)
@@ -26,13 +37,14 @@ class Disturbance:
         ``(0, max_frequency]`` and random phases and weights, scaled so that
         ``||w_i(t)|| <= bound`` for all t (Assumption 3), drawn anew at each reset.
     bound : float
-        w_bar of Assumption 3 for ``"random"`` (>= 0).
+        w_bar of Assumption 3 for ``"random"``, in ``[0, MAX_BOUND]``.
     n_modes : int
-        Sinusoids per component for ``"random"`` (>= 1).
+        Sinusoids per component for ``"random"``, in ``[1, MAX_MODES]``.
     max_frequency : float
-        Highest angular frequency (rad/s) for ``"random"`` (> 0).
+        Highest angular frequency (rad/s) for ``"random"``, in ``(0, MAX_FREQUENCY]``.
     randomize_phase : bool
-        For ``"paper"``: draw the phase of each sinusoid uniformly at each reset.
+        For ``"paper"``: draw the phase of each sinusoid uniformly at each reset (a real bool;
+        the strings ``"false"``/``"true"`` are refused).
     """
 
     kind: str = "paper"
@@ -42,14 +54,16 @@ class Disturbance:
     randomize_phase: bool = False
 
     def __post_init__(self):
-        if self.kind not in KINDS:
-            raise ValueError(f"Disturbance.kind must be one of {KINDS}, got {self.kind!r}")
-        if not (np.isfinite(self.bound) and self.bound >= 0):
-            raise ValueError(f"Disturbance.bound must be finite and >= 0, got {self.bound}")
-        if not (isinstance(self.n_modes, (int, np.integer)) and self.n_modes >= 1):
-            raise ValueError(f"Disturbance.n_modes must be an integer >= 1, got {self.n_modes!r}")
-        if not (np.isfinite(self.max_frequency) and self.max_frequency > 0):
-            raise ValueError(f"Disturbance.max_frequency must be > 0, got {self.max_frequency}")
+        choice(self.kind, "Disturbance.kind", KINDS)
+        bound = real(self.bound, "Disturbance.bound", 0.0, MAX_BOUND)
+        n_modes = integer(self.n_modes, "Disturbance.n_modes", 1, MAX_MODES,
+                          memory=lambda k: f"{nbytes(_table_bytes(k))} per agent and copy")
+        max_frequency = real(self.max_frequency, "Disturbance.max_frequency", 0.0, MAX_FREQUENCY,
+                             low_open=True)
+        randomize_phase = boolean(self.randomize_phase, "Disturbance.randomize_phase")
+        for name, v in (("bound", bound), ("n_modes", n_modes), ("max_frequency", max_frequency),
+                        ("randomize_phase", randomize_phase)):
+            object.__setattr__(self, name, v)
 
     @property
     def is_random(self) -> bool:
@@ -92,8 +106,6 @@ class Disturbance:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Disturbance":
-        allowed = {"kind", "bound", "n_modes", "max_frequency", "randomize_phase"}
-        unknown = set(d) - allowed
-        if unknown:
-            raise ValueError(f"unknown Disturbance keys {sorted(unknown)}; allowed: {sorted(allowed)}")
-        return cls(**d)
+        """Inverse of :meth:`to_dict` (missing keys take their defaults)."""
+        return cls(**mapping(d, "Disturbance",
+                             ("kind", "bound", "n_modes", "max_frequency", "randomize_phase")))

@@ -9,82 +9,28 @@ compiled observation kernel of :mod:`mas_quant_env.observation`.
 
 from __future__ import annotations
 
-import dataclasses
-import numbers
-
 import numpy as np
 
-from .core import BatchedSystem
-from .observation import OBSERVATION_MODES, ObservationLayout, evaluate, reference_bounds
+from .core import BatchedSystem, check_memory
+from .observation import ObservationArrays, ObservationLayout, evaluate, reference_limits
+from .options import EnvOptions, check_max_cycles
 from .scenario import Scenario
-from .step import env_step, env_step_parallel
-
-#: Environment options (not Scenario fields) and their defaults.
-ENV_DEFAULTS = {
-    "max_cycles": None,  # None: the scenario horizon, 30 s / dt = 3000 steps by default
-    "render_mode": None,
-    "u_max": 10.0,
-    "observation": "output",
-    "history": 0,
-    "tracking_weight": 1.0,
-    "input_weight": 0.01,
-}
-SCENARIO_FIELDS = tuple(f.name for f in dataclasses.fields(Scenario))
-RENDER_MODES = ("human", "rgb_array")
+from .step import EpisodeArrays, env_step, env_step_parallel
 
 
-def parse_kwargs(kwargs: dict, extra: dict | None = None):
-    """Split constructor keywords into a validated Scenario and a dict of env options.
+class NonFiniteActionError(ValueError):
+    """A NaN or infinite action; nothing was changed by the step that refused it.
 
-    Accepts ``scenario`` (a whole :class:`Scenario`), any Scenario field (applied on top of
-    it), the keys of :data:`ENV_DEFAULTS` and those of ``extra``. Unknown keys raise TypeError.
+    Attributes
+    ----------
+    copy, agent : int
+        Index of the environment copy and of the agent whose action was refused.
+    value : float
     """
-    defaults = dict(ENV_DEFAULTS, **(extra or {}))
-    allowed = set(defaults) | set(SCENARIO_FIELDS) | {"scenario"}
-    unknown = sorted(set(kwargs) - allowed)
-    if unknown:
-        raise TypeError(f"unknown keyword argument(s) {unknown}; allowed: scenario, any Scenario "
-                        f"field {list(SCENARIO_FIELDS)}, and {sorted(defaults)}")
-    base = kwargs.get("scenario")
-    if base is not None and not isinstance(base, Scenario):
-        raise TypeError(f"scenario must be a mas_quant_env.Scenario, got {type(base).__name__}")
-    fields = {k: v for k, v in kwargs.items() if k in SCENARIO_FIELDS}
-    if base is None:
-        scenario = Scenario(**fields)
-    else:
-        scenario = base.replace(**fields) if fields else base
-    opts = {k: kwargs.get(k, v) for k, v in defaults.items()}
-    _validate(opts, scenario)
-    return scenario, opts
 
-
-def _is_int(v) -> bool:
-    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
-
-
-def _validate(o: dict, scenario: Scenario) -> None:
-    if o["max_cycles"] is None:
-        o["max_cycles"] = scenario.max_steps
-    if not (_is_int(o["max_cycles"]) and o["max_cycles"] >= 1):
-        raise ValueError(f"max_cycles must be an integer >= 1 (control steps), got {o['max_cycles']!r}")
-    o["max_cycles"] = int(o["max_cycles"])
-    if o["render_mode"] is not None and o["render_mode"] not in RENDER_MODES:
-        raise ValueError(f"render_mode must be None or one of {list(RENDER_MODES)}, got {o['render_mode']!r}")
-    u = o["u_max"]
-    if u is not None:
-        if not (isinstance(u, numbers.Real) and not isinstance(u, bool) and np.isfinite(u) and u > 0):
-            raise ValueError(f"u_max must be a finite number > 0 or None (unscaled actions), got {u!r}")
-        o["u_max"] = float(u)
-    if o["observation"] not in OBSERVATION_MODES:
-        raise ValueError(f"observation must be one of {list(OBSERVATION_MODES)}, got {o['observation']!r}")
-    if not (_is_int(o["history"]) and o["history"] >= 0):
-        raise ValueError(f"history must be an integer >= 0 (past outputs appended), got {o['history']!r}")
-    o["history"] = int(o["history"])
-    for name in ("tracking_weight", "input_weight"):
-        w = o[name]
-        if not (isinstance(w, numbers.Real) and not isinstance(w, bool) and np.isfinite(w) and w >= 0):
-            raise ValueError(f"{name} must be a finite number >= 0, got {w!r}")
-        o[name] = float(w)
+    def __init__(self, message: str, copy: int, agent: int, value: float):
+        super().__init__(message)
+        self.copy, self.agent, self.value = copy, agent, value
 
 
 class TrackingBatch:
@@ -94,8 +40,7 @@ class TrackingBatch:
     ----------
     scenario : Scenario
     batch_size : int
-    options : dict
-        Validated env options from :func:`parse_kwargs`.
+    options : EnvOptions
 
     Attributes
     ----------
@@ -107,49 +52,54 @@ class TrackingBatch:
         Results of the last reset/step (overwritten in place; copy before keeping).
     """
 
-    def __init__(self, scenario: Scenario, batch_size: int, options: dict):
+    def __init__(self, scenario: Scenario, batch_size: int, options: EnvOptions):
         self.scenario = scenario
-        self.graph = scenario.graph
+        self.graph = g = scenario.graph
         self.options = options
         self.system = BatchedSystem(scenario, batch_size)
         self.batch_size = b = self.system.batch_size
         self.n_agents = n = scenario.n_agents
-        self.u_max = options["u_max"]
-        self._max_cycles = options["max_cycles"]
-        self.layout = ObservationLayout.build(scenario, options["observation"], options["history"],
-                                              self.u_max)
+        self.u_max = options.u_max
+        self.layout = ObservationLayout.build(scenario, options.observation, options.history,
+                                              self.u_max, options.history_signal)
+        check_memory(f"{b} copies of {n} observations of {self.layout.dim} entries",
+                     b * n * (4.0 * self.layout.dim + 8.0 * (options.history + 5)))
         self.rngs = [None] * b
-        self.obs = np.zeros((b, n, self.layout.dim), dtype=np.float32)
-        self.err = np.zeros((b, n))
-        self.z1 = np.zeros((b, n))
-        self.reward = np.zeros((b, n))
-        self.ref = np.zeros((b, 3))
-        self.hist = np.zeros((b, options["history"], n))
         self.diverged = np.zeros(b, dtype=bool)
         self._all_rows = np.arange(b, dtype=np.int64)
-        self._pinned = (self.graph.pinning > 0).astype(np.float64)
-        g = self.graph
-        self._csr = (g.indptr, g.indices, g.weights, np.ascontiguousarray(g.pinning))
-        self._u = np.zeros((b, n))
-        self._u_scale = -1.0 if self.u_max is None else self.u_max  # <= 0: unscaled
-        self._truncated = np.zeros(b, dtype=bool)
+        self._pinned = (g.pinning > 0).astype(np.float64)
         ref = scenario.reference
         self._custom_reference = ref.kind == "custom"
-        self._ref_code = ref.code
-        self._ref_params = np.asarray(ref.params, dtype=np.float64)
-        self._step_args = None
+        #: the kernels' arguments: arrays updated in place, so built once
+        self._observed = ObservationArrays(
+            ref=np.zeros((b, 3)), hist=np.zeros((b, options.history, n)), indptr=g.indptr,
+            indices=g.indices, weights=g.weights, pinning=np.ascontiguousarray(g.pinning),
+            state_mode=options.observation == "state", bound=scenario.state_bound,
+            w_track=options.tracking_weight, w_input=options.input_weight,
+            history_z1=options.history_signal == "z1", hist_bound=self.layout.history_bound,
+            consensus_reward=options.reward == "consensus", z1_scale=1.0 / (g.in_degree + g.pinning),
+            obs=np.zeros((b, n, self.layout.dim), dtype=np.float32), err=np.zeros((b, n)),
+            z1=np.zeros((b, n)), reward=np.zeros((b, n)))
+        self.action_repeat = k = options.action_repeat
+        self._episode = EpisodeArrays(
+            u=np.zeros((b, n)), action_bound=options.action_bound, input_scale=options.input_scale,
+            repeat=k, ref_code=ref.code, ref_params=np.asarray(ref.params, dtype=np.float64),
+            ref_seq=np.zeros((b, k if self._custom_reference else 0, 3)),
+            max_cycles=options.episode_steps(scenario), diverged=self.diverged,
+            truncated=np.zeros(b, dtype=bool))
+        self._kernel_args = None  # (episode, plant, observed) as plain tuples, built on first use
+        o = self._observed
+        self.obs, self.err, self.z1, self.reward, self.ref, self.hist = o.obs, o.err, o.z1, o.reward, o.ref, o.hist
 
     @property
     def max_cycles(self) -> int:
-        """Episode length in control steps (may be changed between episodes)."""
-        return self._max_cycles
+        """Episode length in decisions (may be changed between episodes)."""
+        return self._episode.max_cycles
 
     @max_cycles.setter
     def max_cycles(self, value):
-        if not (_is_int(value) and value >= 1):
-            raise ValueError(f"max_cycles must be an integer >= 1 (control steps), got {value!r}")
-        self._max_cycles = int(value)
-        self._step_args = None
+        self._episode = self._episode._replace(max_cycles=check_max_cycles(value))
+        self._kernel_args = None
 
     # ------------------------------------------------------------------ episode control
     def reset(self, indices=None) -> None:
@@ -159,13 +109,18 @@ class TrackingBatch:
             if self.rngs[b] is None:
                 self.rngs[b] = np.random.default_rng()
         self.system.reset([self.rngs[b] for b in rows], rows)
-        self.hist[rows] = self.system.x[rows, None, :, 0]  # pad the past with y(0)
         self.diverged[rows] = False
+        if self.options.history_signal == "z1":  # pad the past with z1(0)
+            self._evaluate(rows)
+            self.hist[rows] = self.z1[rows, None, :]
+        else:  # pad the past with y(0)
+            self.hist[rows] = self.system.x[rows, None, :, 0]
         self._evaluate(rows)
 
     def step(self, actions: np.ndarray):
-        """Advance every copy one control period with actions (B, N): clipped to [-1, 1] and
-        scaled by ``u_max`` into the plant inputs u of eq. (2) (unscaled if ``u_max`` is None).
+        """Advance every copy one decision (``action_repeat`` control periods) with actions
+        (B, N): clipped to [-1, 1] and scaled by ``u_max`` into the plant inputs u of eq. (2)
+        (unscaled if ``u_max`` is None).
 
         One compiled call (:func:`~mas_quant_env.step.env_step`) does the whole step. Returns
         (terminated, truncated) as (B,) bool arrays; results in obs/err/z1/reward. Raises
@@ -178,35 +133,44 @@ class TrackingBatch:
         sysm, sc = self.system, self.scenario
         if self._custom_reference:  # a Python callable: evaluated here, at the new times
             ref_now = self.ref.copy()
-            r, rd, rdd = sc.reference.evaluate((sysm.steps + 1) * sc.dt)
-            self.ref[:, 0], self.ref[:, 1], self.ref[:, 2] = r, rd, rdd
+            seq = self._episode.ref_seq
+            for j in range(self.action_repeat):
+                self._set_custom_reference((sysm.steps + 1 + j) * sc.dt, ref_now)
+                seq[:, j] = self.ref
         kernel, chunks = sysm.kernel_choice(env_step, env_step_parallel)
-        if self._step_args is None:  # every array is updated in place, so built once
-            o = self.options
-            self._step_args = (self._u_scale, self._u, self.hist, *sysm.kernel_state,
-                               sc.state_bound, self._ref_code, self._ref_params, self.ref,
-                               *self._csr, o["observation"] == "state", o["tracking_weight"],
-                               o["input_weight"], self._max_cycles, self.obs, self.err, self.z1,
-                               self.reward, self.diverged, self._truncated)
-        bad = kernel(a, *self._step_args, chunks)
+        if self._kernel_args is None:
+            self._kernel_args = (tuple(self._episode), sysm.plant_args, tuple(self._observed))
+        bad = kernel(a, *self._kernel_args, chunks)
         if bad >= 0:
             if self._custom_reference:
                 self.ref[:] = ref_now  # a rejected step changes nothing
             b, i = divmod(bad, self.n_agents)
-            err = ValueError(f"non-finite action {a[b, i]} (copy {b}, agent_{i})")
-            err.bad_index = (b, i)
-            raise err
-        return self.diverged.copy(), self._truncated.copy()
+            raise NonFiniteActionError(f"non-finite action {a[b, i]} (copy {b}, agent_{i})",
+                                       b, i, float(a[b, i]))
+        return self.diverged.copy(), self._episode.truncated.copy()
+
+    def _set_custom_reference(self, t, previous) -> None:
+        """Evaluate a custom (Python) reference at times t (B,) into ``ref``; values that are not
+        finite or beyond ``state_bound`` raise ValueError with ``ref`` restored to ``previous``."""
+        r = np.array(self.scenario.reference.evaluate(t), dtype=np.float64).T  # (B, 3)
+        bound = self.scenario.state_bound
+        bad = ~(np.abs(r) <= bound).all(axis=1)
+        if bad.any():
+            b = int(np.flatnonzero(bad)[0])
+            self.ref[:] = previous
+            raise ValueError(f"the custom reference returned (y_r, y_r', y_r'') = {tuple(r[b].tolist())} "
+                             f"at t = {t[b]:g} s (copy {b}); its values must be finite and within "
+                             f"state_bound = {bound:g}")
+        self.ref[:] = r
 
     def _evaluate(self, rows) -> None:
         sysm = self.system
-        r, rd, rdd = self.scenario.reference.evaluate(sysm.t)
-        self.ref[:, 0], self.ref[:, 1], self.ref[:, 2] = r, rd, rdd
-        o = self.options
-        indptr, indices, weights, pinning = self._csr
-        evaluate(rows, sysm.x, sysm.q, self.ref, self.hist, indptr, indices, weights, pinning,
-                 o["observation"] == "state", self.scenario.state_bound, o["tracking_weight"],
-                 o["input_weight"], self.obs, self.err, self.z1, self.reward)
+        if self._custom_reference:
+            self._set_custom_reference(sysm.t, self.ref.copy())
+        else:
+            r, rd, rdd = self.scenario.reference.evaluate(sysm.t)
+            self.ref[:, 0], self.ref[:, 1], self.ref[:, 2] = r, rd, rdd
+        evaluate(rows, sysm.x, sysm.q, tuple(self._observed))
 
     # ------------------------------------------------------------------ accessors
     def measurements(self) -> dict:
@@ -234,11 +198,13 @@ class TrackingBatch:
         return np.concatenate([x, q, self.ref, sysm.t[:, None]], axis=1).astype(np.float32)
 
     def state_bounds(self):
+        """(low, high) float32 of :meth:`state`; t is bounded by the episode length."""
         n = self.n_agents
         bound = self.scenario.state_bound
         qb = self.layout.high[6]
-        rb = reference_bounds(self.scenario.reference)
-        high = np.concatenate([np.full(2 * n, bound), np.full(n, qb), rb, [np.inf]])
+        rb = reference_limits(self.scenario)
+        t_max = self.max_cycles * self.action_repeat * self.scenario.dt
+        high = np.concatenate([np.full(2 * n, bound), np.full(n, qb), rb, [t_max]])
         low = -high
         low[-1] = 0.0
         return low.astype(np.float32), high.astype(np.float32)

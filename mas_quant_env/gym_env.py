@@ -1,15 +1,55 @@
 """Centralized single-agent Gymnasium view: one controller sets all N inputs at once.
 
-``gymnasium.make("mas_quant_env/ConsensusTracking-v0", **kwargs)`` (registered on
-``import mas_quant_env``) takes the keywords of
-:func:`mas_quant_env.consensus_tracking_v0.parallel_env`.
+## Description
 
-* Observation: the N per-agent observations concatenated, shape (N * D,) float32 (agent i's
-  entries at ``[i * D, (i + 1) * D)``, layout as in the ``consensus_tracking_v0`` index table).
-* Action: Box(-1, 1, (N,), float32), entry i scaled to agent i's input u_i in
-  [-u_max, u_max] (clipped); ``u_max=None``: the raw inputs, unbounded.
-* Reward: the sum of the N agents' rewards.
-* Episode end, seeding and infos as in the ParallelEnv; the info arrays are (N,).
+The task of :mod:`mas_quant_env.consensus_tracking_v0` (N heterogeneous second-order agents of
+eq. 1 tracking y_r through the hysteresis quantizer of eq. 2 on a directed graph), seen by one
+controller that observes every agent and sets every input: the view for single-agent
+algorithms and for centralized baselines. Same engine, so copy for copy the same numbers as
+the ParallelEnv.
+
+| Property | Value |
+|---|---|
+| Ids | `mas_quant_env/ConsensusTracking-v0`, `mas_quant_env/ConsensusTracking-v1` (v1 defaults of `consensus_tracking_v1`) |
+| Make | `gymnasium.make(id, **kwargs)`; batched: `gymnasium.make_vec(id, num_envs=B, vectorization_mode="vector_entry_point")` (:mod:`mas_quant_env.gym_vector_env`) |
+| Action space | Box(-1, 1, (N,), float32), entry i scaled to agent i's input u_i in [-u_max, u_max] (clipped); `u_max=None`: Box(-inf, inf), the raw inputs |
+| Observation space | Box((N * D,), float32): the N per-agent observations concatenated, agent i's entries at `[i * D, (i + 1) * D)` (layout and bounds: the index table of `consensus_tracking_v0`; `observation_names` lists `agent_i/<entry>`) |
+| Spec | `max_episode_steps` = the default horizon in decisions (3000 for v0, 600 for v1), applied by `gymnasium.make` as a TimeLimit |
+
+## Rewards
+
+The sum over agents of the per-agent rewards of `consensus_tracking_v0` (e_i = y_i - y_r, or
+z_i1 / (d_i + h_i) with ``reward="consensus"``, as in v1), at least -1e308.
+
+## Starting state
+
+As in `consensus_tracking_v0`; ``reset(seed=s)`` re-seeds ``np_random``, which drives every
+random draw (parameter spreads, initial outputs, disturbance phases).
+
+## Episode end
+
+``truncated`` after ``max_cycles`` decisions; ``terminated`` when a state leaves
+``state_bound`` or becomes non-finite, with ``info["diverged"] = True``; observations and
+rewards stay finite.
+
+## Infos
+
+``tracking_error`` (y_i - y_r), ``consensus_error`` (z_i1), ``quantized_input`` (Q_i),
+``switches`` as (N,) arrays, ``diverged`` (bool).
+
+## Arguments
+
+The keywords of ``consensus_tracking_v0.parallel_env``: ``scenario`` and any Scenario field,
+and the :class:`~mas_quant_env.options.EnvOptions` fields (``max_cycles``, ``render_mode``,
+``render_every``, ``u_max``, ``observation``, ``history``, ``history_signal``, ``tracking_weight``,
+``input_weight``, ``reward``, ``action_repeat``). Actions must be real numbers of shape (N,):
+NaN or inf raise ``NonFiniteActionError`` naming the agent, other types TypeError; a refused
+action changes nothing.
+
+## Version history
+
+* v1: the v1 defaults (action_repeat 5, input weight 0.001, consensus reward, z_i1 history).
+* v0: initial release (kept unchanged).
 """
 
 from __future__ import annotations
@@ -18,33 +58,28 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .engine import TrackingBatch, parse_kwargs
 from .render import EpisodeView
+from .views import TrackingView, as_actions
 
 
-class ConsensusTrackingEnv(gym.Env):
+class ConsensusTrackingEnv(TrackingView, gym.Env):
     """Centralized Gymnasium env of the consensus-tracking task (see the module docstring)."""
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
 
     def __init__(self, **kwargs):
-        scenario, opts = parse_kwargs(kwargs)
-        self.scenario = scenario
-        self.graph = scenario.graph
-        self.render_mode = opts["render_mode"]
-        self._batch = TrackingBatch(scenario, 1, opts)
-        n = self.n_agents = scenario.n_agents
+        self._build(kwargs)
+        n = self.n_agents
         layout = self._batch.layout
         self.observation_names = tuple(f"agent_{i}/{name}" for i in range(n) for name in layout.names)
         self.observation_space = spaces.Box(np.tile(layout.low, n), np.tile(layout.high, n),
                                             dtype=np.float32)
-        lim = 1.0 if opts["u_max"] is not None else np.inf
-        self.action_space = spaces.Box(-lim, lim, (n,), dtype=np.float32)
-        self._view = EpisodeView(self._batch, self.render_mode, self.metadata["render_fps"])
+        self.action_space = self._agent_action_space(n)
+        self._view = EpisodeView(self._batch, self.render_mode, every=self.options.render_every)
+        self.metadata = {**type(self).metadata, "render_fps": self._view.fps}  # frames in simulated time
 
-    @property
-    def max_cycles(self) -> int:
-        return self._batch.max_cycles
+    def _action_name(self, copy: int, agent: int) -> str:
+        return f"action[{agent}] (agent_{agent})"
 
     def _info(self, diverged: bool) -> dict:
         b = self._batch
@@ -63,29 +98,15 @@ class ConsensusTrackingEnv(gym.Env):
 
     def step(self, action):
         b = self._batch
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (self.n_agents,):
-            raise ValueError(f"action must have shape ({self.n_agents},), got {a.shape}")
-        try:
-            term, trunc = b.step(a.reshape(1, -1))
-        except ValueError as e:
-            if not hasattr(e, "bad_index"):
-                raise
-            i = e.bad_index[1]
-            raise ValueError(f"action[{i}] (agent_{i}) is {a[i]}; actions must be finite") from None
+        n = self.n_agents
+        if np.shape(action) != (n,):
+            raise ValueError(f"action must have shape ({n},), got {np.shape(action)}")
+        term, trunc = self._advance(as_actions(action, (1, n), "action"))
         if self._view.record():
             self.render()
         reward = float(max(b.reward[0].sum(), -1e308))
         return (b.obs[0].reshape(-1).copy(), reward, bool(term[0]), bool(trunc[0]),
                 self._info(term[0]))
-
-    def measurements(self) -> dict:
-        """Same as ``ConsensusTrackingParallelEnv.measurements()``: t, y (N,), q (N,), reference (N, 3)."""
-        m = self._batch.measurements()
-        return {"t": float(m["t"][0]), "y": m["y"][0], "q": m["q"][0], "reference": m["reference"][0]}
-
-    def state(self) -> np.ndarray:
-        return self._batch.state()[0]
 
     def render(self):
         if self.render_mode is None:

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from ._checks import choice, mapping, num, real, real_array
+
 SHIP = 0
 MANIPULATOR = 1
 
@@ -97,11 +99,26 @@ FAMILIES = {
 }
 
 
+#: largest |theta_k| of an agent model
+MAX_THETA = 1e6
+#: allowed |phi|: the constant input gain of eq. (1) (never 0)
+PHI_RANGE = (1e-6, 1e6)
+
+
 @dataclass(frozen=True)
 class AgentModel:
     """One agent: its family, its (unknown to the controller) theta and its input gain phi.
 
     Use the constructors :meth:`ship` and :meth:`manipulator` for physical parameters.
+
+    Parameters
+    ----------
+    family : str
+        A key of :data:`FAMILIES`.
+    theta : sequence of float
+        The family's ``n_params`` real parameters, each with ``|theta_k| <= MAX_THETA``.
+    phi : float
+        Constant input gain, ``PHI_RANGE[0] <= |phi| <= PHI_RANGE[1]`` (phi(y) != 0, eq. 1).
     """
 
     family: str
@@ -109,25 +126,27 @@ class AgentModel:
     phi: float = 1.0
 
     def __post_init__(self):
-        if self.family not in FAMILIES:
-            raise ValueError(
-                f"AgentModel.family must be one of {sorted(FAMILIES)}, got {self.family!r}"
-            )
-        theta = tuple(float(v) for v in np.atleast_1d(np.asarray(self.theta, dtype=float)))
-        object.__setattr__(self, "theta", theta)
-        object.__setattr__(self, "phi", float(self.phi))
+        choice(self.family, "AgentModel.family", FAMILIES)
         fam = FAMILIES[self.family]
-        if len(theta) != fam.n_params:
+        arr = real_array(self.theta, "AgentModel.theta", ndim=1)
+        if arr.shape != (fam.n_params,):
             raise ValueError(
                 f"AgentModel.theta for family {self.family!r} must have {fam.n_params} entries "
-                f"{fam.param_names}, got {len(theta)}"
+                f"{fam.param_names}, got {arr.size}"
             )
-        if not all(np.isfinite(theta)):
-            raise ValueError(f"AgentModel.theta must be finite, got {theta}")
-        if not np.isfinite(self.phi) or self.phi == 0.0:
-            raise ValueError(
-                f"AgentModel.phi must be finite and nonzero (phi(y) != 0, eq. 1), got {self.phi}"
-            )
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"AgentModel.theta must be finite, got {arr.tolist()}")
+        if np.any(np.abs(arr) > MAX_THETA):
+            raise ValueError(f"AgentModel.theta entries must be in [-{num(MAX_THETA)}, {num(MAX_THETA)}] "
+                             f"(MAX_THETA), got {arr.tolist()}")
+        phi = real(self.phi, "AgentModel.phi")
+        if phi == 0.0:
+            raise ValueError(f"AgentModel.phi must be finite and nonzero (phi(y) != 0, eq. 1), got {phi}")
+        if not PHI_RANGE[0] <= abs(phi) <= PHI_RANGE[1]:
+            raise ValueError(f"AgentModel.phi must satisfy {num(PHI_RANGE[0])} <= |phi| <= "
+                             f"{num(PHI_RANGE[1])} (PHI_RANGE), got {phi:g}")
+        object.__setattr__(self, "theta", tuple(float(v) for v in arr))
+        object.__setattr__(self, "phi", phi)
 
     @property
     def family_spec(self) -> ModelFamily:
@@ -136,7 +155,8 @@ class AgentModel:
     @classmethod
     def ship(cls, omega: float, m: float, l: float) -> "AgentModel":
         """Ship course model (40): y'' + Omega y' + M y^3 + l y = Q(u)."""
-        return cls("ship", (omega, m, l), 1.0)
+        return cls("ship", tuple(real(v, f"AgentModel.ship {k}") for k, v in
+                                 (("omega", omega), ("m", m), ("l", l))), 1.0)
 
     @classmethod
     def manipulator(cls, damping: float, inertia: float, gravity: float) -> "AgentModel":
@@ -145,9 +165,16 @@ class AgentModel:
         ``damping`` is B, ``inertia`` is M (> 0), ``gravity`` is m g l. In the form of eq. (1):
         x2 = q' + (B/M) q, theta = [B/M, mgl/M], f1 = [-y, 0], f2 = [0, -sin y], phi = 1/M.
         """
-        if not inertia > 0:
-            raise ValueError(f"manipulator inertia must be > 0, got {inertia}")
+        damping = real(damping, "AgentModel.manipulator damping")
+        inertia = real(inertia, "AgentModel.manipulator inertia", 0.0, low_open=True)
+        gravity = real(gravity, "AgentModel.manipulator gravity")
         return cls("manipulator", (damping / inertia, gravity / inertia), 1.0 / inertia)
 
     def to_dict(self) -> dict:
         return {"family": self.family, "theta": list(self.theta), "phi": self.phi}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "AgentModel":
+        """Inverse of :meth:`to_dict`: keys ``family``, ``theta`` and (optional) ``phi``."""
+        d = mapping(d, "AgentModel", ("family", "theta", "phi"), required=("family", "theta"))
+        return cls(**d)

@@ -15,6 +15,7 @@ observation and reward are those of the clipped state, so no NaN or inf is ever 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -32,22 +33,17 @@ _Q_CAP = 1e150  # |Q| used in the cost is capped so that Q^2 cannot overflow
 
 
 def reference_bounds(reference: Reference) -> np.ndarray:
-    """Upper bounds on (|y_r|, |y_r'|, |y_r''|), at least 1 each (inf for a custom reference)."""
-    p = reference.params
-    if reference.kind == "paper":
-        b = (1.0, 3.0, 9.0)  # |sin t cos 2t| <= 1, |y_r'| <= 1 + 2, |y_r''| <= 5 + 4 (E23)
-    elif reference.kind == "sinusoid":
-        a, w, _, o = p
-        b = (abs(o) + abs(a), abs(a * w), abs(a * w * w))
-    elif reference.kind == "constant":
-        b = (abs(p[0]), 0.0, 0.0)
-    elif reference.kind == "smooth_step":
-        y0, y1, _, d = p
-        h = abs(y1 - y0)
-        b = (max(abs(y0), abs(y1)), 1.875 * h / d, 5.7736 * h / (d * d))  # max of p', p''
-    else:
-        return np.full(3, np.inf)
-    return np.maximum(np.array(b, dtype=np.float64) * 1.001, 1.0)
+    """Upper bounds on (|y_r|, |y_r'|, |y_r''|), at least 1 each, with a 0.1 % margin (inf for a
+    custom reference; :func:`reference_limits` gives the bounds the environments enforce)."""
+    return np.maximum(reference.bounds() * 1.001, 1.0)
+
+
+def reference_limits(scenario: Scenario) -> np.ndarray:
+    """Bounds on (|y_r|, |y_r'|, |y_r''|) that the environments guarantee: the analytic
+    bounds of a built-in reference, ``state_bound`` for a custom one (checked at every step)."""
+    if scenario.reference.kind == "custom":
+        return np.full(3, float(scenario.state_bound))
+    return reference_bounds(scenario.reference)
 
 
 def quantized_input_bound(scenario: Scenario, u_max: float | None) -> float:
@@ -72,7 +68,10 @@ class ObservationLayout:
         Bounds of each entry (float32, as in the spaces).
     mode : {"output", "state"}
     history : int
-        Number of past outputs appended.
+        Number of past values appended.
+    history_signal : {"y", "z1"}
+        What they are: the agent's own past outputs y_i, or its past local consensus errors
+        z_i1 (eq. 11), one per decision.
     """
 
     names: tuple
@@ -80,16 +79,23 @@ class ObservationLayout:
     high: np.ndarray
     mode: str
     history: int
+    history_signal: str = "y"
 
     @property
     def dim(self) -> int:
         return len(self.names)
 
+    @property
+    def history_bound(self) -> float:
+        """Bound of each history entry (float64): state_bound for y, the z1 bound for z1."""
+        return float(self.high[1]) if self.history_signal == "z1" else float(self.high[0])
+
     @classmethod
-    def build(cls, scenario: Scenario, mode: str, history: int, u_max: float | None):
+    def build(cls, scenario: Scenario, mode: str, history: int, u_max: float | None,
+              history_signal: str = "y"):
         g = scenario.graph
         bound = scenario.state_bound
-        ref = reference_bounds(scenario.reference)
+        ref = reference_limits(scenario)
         hmax = float(g.pinning.max())
         # |z_i1| <= sum_j a_ij (|y_i| + |y_j|) + h_i (|y_i| + |y_r|), eq. (11)
         pinned = g.pinning > 0
@@ -106,15 +112,32 @@ class ObservationLayout:
             names += STATE_FIELDS
             hi += [bound, nb]
             lo += [-bound, -nb]
-        names += [f"y_prev_{k}" for k in range(1, history + 1)]
-        hi += [bound] * history
-        lo += [-bound] * history
+        past = z if history_signal == "z1" else bound
+        names += [f"{history_signal}_prev_{k}" for k in range(1, history + 1)]
+        hi += [past] * history
+        lo += [-past] * history
+        _check_float32(names, hi, scenario, u_max)
         for arr in (lo, hi):  # entries that are identically 0 still get a nonempty interval
             for k, v in enumerate(arr):
                 if v == 0.0 and k != 5:
                     arr[k] = -1.0 if arr is lo else 1.0
         return cls(tuple(names), np.array(lo, dtype=np.float32), np.array(hi, dtype=np.float32),
-                   mode, int(history))
+                   mode, int(history), history_signal)
+
+
+def _check_float32(names, high, scenario: Scenario, u_max) -> None:
+    """Every observation entry must fit float32: ValueError naming the entry and its causes.
+
+    ``q_prev`` with ``u_max=None`` is exempt: its bound is infinite by design and the kernel
+    clips the value to the float32 range.
+    """
+    for name, v in zip(names, high):
+        if not (name == "q_prev" and u_max is None) and not v <= FLOAT32_MAX:
+            cause = {"q_prev": "u_max or the quantizer's rho"}.get(
+                name, "state_bound, the graph's weights and pinning gains, or the reference's amplitude")
+            raise ValueError(f"observation entry {name!r} could reach {v:.3g}, beyond the float32 range "
+                             f"({FLOAT32_MAX:.3g}) of the observations: lower {cause} "
+                             f"(state_bound is {scenario.state_bound:g})")
 
 
 @njit(cache=True, inline="always")
@@ -124,11 +147,44 @@ def _clip(v, bound):
     return min(max(v, -bound), bound)
 
 
+class ObservationArrays(NamedTuple):
+    """Inputs and outputs of :func:`observe_copy`, as one kernel argument (see :func:`evaluate`).
+
+    ``indptr, indices, weights`` are the graph's CSR in-neighbour lists and ``pinning`` its h_i.
+    ``hist`` (B, k, N) holds past y_i or z_i1 (``history_z1``), clipped to ``hist_bound`` when
+    observed. ``consensus_reward``: the reward's error is z_i1 * ``z1_scale[i]``, with
+    ``z1_scale[i] = 1 / (d_i + h_i)`` (the local normalized consensus error), instead of y_i - y_r.
+    """
+
+    ref: np.ndarray
+    hist: np.ndarray
+    indptr: np.ndarray
+    indices: np.ndarray
+    weights: np.ndarray
+    pinning: np.ndarray
+    state_mode: bool
+    bound: float
+    w_track: float
+    w_input: float
+    history_z1: bool
+    hist_bound: float
+    consensus_reward: bool
+    z1_scale: np.ndarray
+    obs: np.ndarray
+    err: np.ndarray
+    z1: np.ndarray
+    reward: np.ndarray
+
+
 @njit(cache=True, inline="always")
-def observe_copy(b, x, q, ref, hist, indptr, indices, weights, pinning, state_mode, bound,
-                 w_track, w_input, obs, err, z1, reward):
+def observe_copy(b, x, q, o):
     """Observations, errors and rewards of copy b, in place (see :func:`evaluate`)."""
     n = x.shape[1]
+    # every field read once, outside the loops (a field read inside a loop costs reference counting)
+    ref, hist, bound, indptr, indices, weights = o.ref, o.hist, o.bound, o.indptr, o.indices, o.weights
+    pinning, z1, err, reward, obs, z1_scale = o.pinning, o.z1, o.err, o.reward, o.obs, o.z1_scale
+    w_track, w_input, consensus, hist_bound, state_mode = (o.w_track, o.w_input, o.consensus_reward,
+                                                           o.hist_bound, o.state_mode)
     k = hist.shape[1]
     off = 9 if state_mode else 7
     yr = ref[b, 0]
@@ -150,32 +206,34 @@ def observe_copy(b, x, q, ref, hist, indptr, indices, weights, pinning, state_mo
         z1[b, i] = zi
         err[b, i] = e
         qa = min(abs(qo), _Q_CAP)
-        cost = w_track * e * e + w_input * qa * qa
+        er = zi * z1_scale[i] if consensus else e
+        cost = w_track * er * er + w_input * qa * qa
         reward[b, i] = -min(cost, COST_MAX)
-        o = obs[b, i]
-        o[0] = yi
-        o[1] = zi
-        o[2] = hi * yr
-        o[3] = hi * ref[b, 1]
-        o[4] = hi * ref[b, 2]
-        o[5] = 1.0 if hi > 0.0 else 0.0
-        o[6] = qo
+        ob = obs[b, i]
+        ob[0] = yi
+        ob[1] = zi
+        ob[2] = hi * yr
+        ob[3] = hi * ref[b, 1]
+        ob[4] = hi * ref[b, 2]
+        ob[5] = 1.0 if hi > 0.0 else 0.0
+        ob[6] = qo
         if state_mode:
-            o[7] = x2i
-            o[8] = s2
+            ob[7] = x2i
+            ob[8] = s2
         for kk in range(k):
-            o[off + kk] = _clip(hist[b, kk, i], bound)
+            ob[off + kk] = _clip(hist[b, kk, i], hist_bound)
 
 
 @njit(cache=True)
-def evaluate(rows, x, q, ref, hist, indptr, indices, weights, pinning, state_mode, bound,
-             w_track, w_input, obs, err, z1, reward):
+def evaluate(rows, x, q, observed_args):
     """Observations, errors and rewards of the copies in ``rows``, in place.
 
-    x (B, N, 2), q (B, N), ref (B, 3) = (y_r, y_r', y_r'') at each copy's time, hist (B, k, N)
-    past outputs (newest first). Outputs: obs (B, N, D) float32, err = y_i - y_r, z1 (eq. 11)
-    and reward = -(w_track err^2 + w_input Q^2) (B, N) float64.
+    x (B, N, 2), q (B, N); ``o`` (:class:`ObservationArrays`): ref (B, 3) = (y_r, y_r', y_r'')
+    at each copy's time, hist (B, k, N) past values (newest first); outputs obs (B, N, D)
+    float32, err = y_i - y_r, z1 (eq. 11) and reward = -(w_track err^2 + w_input Q^2)
+    (B, N) float64, err replaced by z1 / (d_i + h_i) for the consensus reward. ``o`` arrives as
+    a plain tuple (see :class:`~mas_quant_env.core.PlantArrays`).
     """
+    o = ObservationArrays(*observed_args)
     for b in rows:
-        observe_copy(b, x, q, ref, hist, indptr, indices, weights, pinning, state_mode, bound,
-                     w_track, w_input, obs, err, z1, reward)
+        observe_copy(b, x, q, o)

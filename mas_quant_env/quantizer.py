@@ -17,12 +17,21 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from ._checks import choice, mapping, real
+
 NONE = 0
 HYSTERESIS = 1
 UNIFORM = 2
 LOGARITHMIC = 3
 
 KINDS = {"none": NONE, "hysteresis": HYSTERESIS, "uniform": UNIFORM, "logarithmic": LOGARITHMIC}
+#: allowed q_1 = rho (eq. 2), closed interval
+RHO_RANGE = (1e-300, 1e12)
+#: allowed uniform step, closed interval
+STEP_RANGE = (1e-12, 1e12)
+#: allowed level ratio epsilon (eq. 2), the interval (0, 1 - 1e-9]: the margin below 1 keeps the
+#: level index of every float input, l ~ log(|u| / rho) / -log(epsilon) < 1.5e12, an int64
+EPSILON_RANGE = (0.0, 1.0 - 1e-9)
 
 
 @njit(cache=True)
@@ -175,11 +184,13 @@ class QuantizerSpec:
     ----------
     kind : {"hysteresis", "uniform", "logarithmic", "none"}
     rho : float
-        Smallest level q_1 (> 0), hysteresis and logarithmic.
+        Smallest level q_1, in ``RHO_RANGE``; hysteresis and logarithmic.
     epsilon : float
-        Level ratio, 0 < epsilon < 1, hysteresis and logarithmic.
+        Level ratio ``0 < epsilon <= 1 - 1e-9`` (``EPSILON_RANGE``); hysteresis and logarithmic.
     step : float
-        Level spacing (> 0), uniform.
+        Level spacing, in ``STEP_RANGE``; uniform.
+
+    Every field is checked whatever the kind.
     """
 
     kind: str = "hysteresis"
@@ -188,14 +199,11 @@ class QuantizerSpec:
     step: float = 0.1
 
     def __post_init__(self):
-        if self.kind not in KINDS:
-            raise ValueError(f"quantizer kind must be one of {sorted(KINDS)}, got {self.kind!r}")
-        if not (np.isfinite(self.rho) and self.rho > 0):
-            raise ValueError(f"quantizer rho must be > 0, got {self.rho}")
-        if not (0.0 < self.epsilon < 1.0):
-            raise ValueError(f"quantizer epsilon must satisfy 0 < epsilon < 1, got {self.epsilon}")
-        if not (np.isfinite(self.step) and self.step > 0):
-            raise ValueError(f"quantizer step must be > 0, got {self.step}")
+        choice(self.kind, "quantizer kind", KINDS)
+        for name, (lo, hi), low_open in (("rho", RHO_RANGE, False), ("epsilon", EPSILON_RANGE, True),
+                                         ("step", STEP_RANGE, False)):
+            v = real(getattr(self, name), f"quantizer {name}", lo, hi, low_open=low_open)
+            object.__setattr__(self, name, v)
 
     @property
     def code(self) -> int:
@@ -222,11 +230,8 @@ class QuantizerSpec:
 
     @classmethod
     def from_dict(cls, d: dict) -> "QuantizerSpec":
-        allowed = {"kind", "rho", "epsilon", "step"}
-        unknown = set(d) - allowed
-        if unknown:
-            raise ValueError(f"unknown quantizer keys {sorted(unknown)}; allowed: {sorted(allowed)}")
-        return cls(**d)
+        """Inverse of :meth:`to_dict` (missing keys take their defaults)."""
+        return cls(**mapping(d, "quantizer", ("kind", "rho", "epsilon", "step")))
 
 
 class Quantizer:

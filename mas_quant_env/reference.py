@@ -12,6 +12,8 @@ from typing import Callable
 import numpy as np
 from numba import njit
 
+from ._checks import ConfigTypeError, choice, mapping, num, real_array, show
+
 PAPER = 0
 SINUSOID = 1
 CONSTANT = 2
@@ -27,6 +29,9 @@ _PARAMS = {
     "smooth_step": ("start", "end", "t0", "duration"),
     "custom": (),
 }
+#: largest |parameter| of a built-in reference and largest bound on |y_r|, |y_r'|, |y_r''|
+#: (:meth:`Reference.bounds`): times a pinning gain <= 1e6 it stays far inside float32
+MAX_REFERENCE = 1e15
 
 
 @njit(cache=True)
@@ -72,34 +77,81 @@ def _reference_array(kind, params, t):
 @dataclass(frozen=True)
 class Reference:
     """A desired trajectory. Build with :meth:`paper`, :meth:`sinusoid`, :meth:`constant`,
-    :meth:`smooth_step` or :meth:`custom`."""
+    :meth:`smooth_step` or :meth:`custom`.
+
+    Parameters
+    ----------
+    kind : str
+        One of ``"paper"``, ``"sinusoid"``, ``"constant"``, ``"smooth_step"``, ``"custom"``.
+    params : sequence of float
+        The kind's real parameters (names in the constructors), each with
+        ``|p| <= MAX_REFERENCE``, such that every entry of :meth:`bounds` is at most
+        ``MAX_REFERENCE`` too (e.g. ``|amplitude| frequency**2 <= 1e15`` for a sinusoid).
+    fn : callable, optional
+        ``fn(t) -> (y_r, y_r', y_r'')`` for ``kind="custom"`` only.
+    """
 
     kind: str = "paper"
     params: tuple[float, ...] = ()
     fn: Callable | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
-        if self.kind not in _KINDS:
-            raise ValueError(f"Reference.kind must be one of {sorted(_KINDS)}, got {self.kind!r}")
-        params = tuple(float(p) for p in self.params)
-        object.__setattr__(self, "params", params)
+        choice(self.kind, "Reference.kind", _KINDS)
+        arr = real_array(self.params, "Reference.params", ndim=1)
         names = _PARAMS[self.kind]
-        if len(params) != len(names):
-            raise ValueError(f"Reference {self.kind!r} takes params {names}, got {len(params)} values")
-        if not all(np.isfinite(params)):
-            raise ValueError(f"Reference.params must be finite, got {params}")
+        if arr.size != len(names):
+            raise ValueError(f"Reference.params of {self.kind!r} must be {names}, got {arr.size} values")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"Reference.params must be finite, got {arr.tolist()}")
+        if np.any(np.abs(arr) > MAX_REFERENCE):
+            raise ValueError(f"Reference.params must lie in [-{num(MAX_REFERENCE)}, {num(MAX_REFERENCE)}] "
+                             f"(MAX_REFERENCE), got {arr.tolist()}")
+        params = tuple(float(p) for p in arr)
+        object.__setattr__(self, "params", params)
         if self.kind == "smooth_step" and not params[3] > 0:
-            raise ValueError(f"smooth_step duration must be > 0, got {params[3]}")
-        if self.kind == "custom":
-            if not callable(self.fn):
-                raise ValueError("Reference.custom needs a callable fn(t) -> (y_r, y_r', y_r'')")
+            raise ValueError(f"Reference.params: smooth_step duration must be > 0, got {params[3]}")
+        if self.kind != "custom":
+            if self.fn is not None:
+                raise ValueError(f"Reference.fn is only used by kind 'custom', got kind {self.kind!r}")
+            b = self.bounds()
+            if not np.all(b <= MAX_REFERENCE):
+                raise ValueError(
+                    f"Reference.params {dict(zip(names, params))} give bounds (|y_r|, |y_r'|, |y_r''|) "
+                    f"<= ({', '.join(f'{v:.3g}' for v in b)}): each must be <= {num(MAX_REFERENCE)} "
+                    "(MAX_REFERENCE)")
+            return
+        if not callable(self.fn):
+            raise ConfigTypeError(f"Reference.fn of a custom reference must be a callable "
+                                  f"fn(t) -> (y_r, y_r', y_r''), got {show(self.fn)}")
+        try:
             out = self.evaluate(np.zeros(2))
-            if not all(o.shape == (2,) and np.all(np.isfinite(o)) for o in out):
-                raise ValueError("custom reference fn(t) must return three finite arrays shaped like t")
+        except Exception as e:  # the user's function: report any failure as a bad fn
+            raise ValueError(f"Reference.fn failed at t = [0, 0]: {type(e).__name__}: {e}") from e
+        if not all(o.shape == (2,) and np.all(np.isfinite(o)) for o in out):
+            raise ValueError("Reference.fn (custom reference) must return three finite arrays shaped like t")
 
     @property
     def code(self) -> int:
         return _KINDS[self.kind]
+
+    def bounds(self) -> np.ndarray:
+        """Upper bounds on (|y_r|, |y_r'|, |y_r''|) over all t (inf for a custom reference)."""
+        p = self.params
+        if self.kind == "paper":
+            b = (1.0, 3.0, 9.0)  # |sin t cos 2t| <= 1, |y_r'| <= 1 + 2, |y_r''| <= 5 + 4 (E23)
+        elif self.kind == "sinusoid":
+            a, w, _, o = p
+            b = (abs(o) + abs(a), abs(a * w), abs(a * w * w))
+        elif self.kind == "constant":
+            b = (abs(p[0]), 0.0, 0.0)
+        elif self.kind == "smooth_step":
+            y0, y1, _, d = np.float64(p)  # numpy floats: a tiny d gives inf, not an error
+            h = abs(y1 - y0)
+            with np.errstate(over="ignore", divide="ignore"):
+                b = (max(abs(y0), abs(y1)), 1.875 * h / d, 5.7736 * h / (d * d) if h else 0.0)  # max of p', p''
+        else:
+            return np.full(3, np.inf)
+        return np.array(b, dtype=np.float64)
 
     @classmethod
     def paper(cls) -> "Reference":
@@ -131,10 +183,15 @@ class Reference:
         """Return (y_r, y_r', y_r'') with the shape of ``t``."""
         t = np.asarray(t, dtype=np.float64)
         if self.kind == "custom":
-            r, rd, rdd = self.fn(t)
-            return (np.broadcast_to(np.asarray(r, float), t.shape).copy(),
-                    np.broadcast_to(np.asarray(rd, float), t.shape).copy(),
-                    np.broadcast_to(np.asarray(rdd, float), t.shape).copy())
+            out = self.fn(t)
+            try:
+                r, rd, rdd = out
+                return (np.broadcast_to(np.asarray(r, float), t.shape).copy(),
+                        np.broadcast_to(np.asarray(rd, float), t.shape).copy(),
+                        np.broadcast_to(np.asarray(rdd, float), t.shape).copy())
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"Reference.fn(t) must return three real arrays (y_r, y_r', "
+                                 f"y_r'') broadcastable to t's shape {t.shape}, got {show(out)}") from e
         r, rd, rdd = _reference_array(self.code, np.asarray(self.params, dtype=np.float64), t.ravel())
         return r.reshape(t.shape), rd.reshape(t.shape), rdd.reshape(t.shape)
 
@@ -145,7 +202,6 @@ class Reference:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Reference":
-        unknown = set(d) - {"kind", "params"}
-        if unknown:
-            raise ValueError(f"unknown Reference keys {sorted(unknown)}; allowed: kind, params")
-        return cls(d.get("kind", "paper"), tuple(d.get("params", ())))
+        """Inverse of :meth:`to_dict`: keys ``kind`` (default ``"paper"``) and ``params``."""
+        d = mapping(d, "Reference", ("kind", "params"))
+        return cls(d.get("kind", "paper"), d.get("params", ()))

@@ -3,16 +3,28 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._checks import (ConfigTypeError, boolean, integer, mapping, nbytes, num, real, real_array, sequence,
+                      show)
 from .disturbance import Disturbance
 from .models import FAMILIES, AgentModel
 from .quantizer import QuantizerSpec
 from .reference import Reference
 from .topology import Graph
+
+#: shortest control period (s)
+MIN_DT = 1e-9
+#: most control steps in one horizon (horizon / dt): step counters and t = k dt stay exact
+MAX_STEPS = 10**12
+#: most RK4 substeps per control period (the kernel's scratch is 16 (2 substeps + 1) bytes)
+MAX_SUBSTEPS = 10_000
+#: largest state_bound: see "Magnitude limits" in the Scenario docstring
+MAX_STATE_BOUND = 1e15
 
 # Section 4, eq. (40): [Omega_i], [M_i], [l_i]
 PAPER_OMEGA = (0.21, 0.2, 0.23, 0.21)
@@ -67,9 +79,27 @@ class Scenario:
     theta_spread : float
         Per-reset randomization: each theta entry is scaled by U(1 - s, 1 + s), 0 <= s < 1.
     y0_spread : float
-        Per-reset randomization: y_i(0) += U(-s, s), s >= 0.
+        Per-reset randomization: y_i(0) += U(-s, s), s >= 0, with max |y_i(0)| + s < state_bound.
     state_bound : float
-        A state with |x| above this (or non-finite) counts as diverged (> 0).
+        A state with |x| above this (or non-finite) counts as diverged; in
+        ``(0, MAX_STATE_BOUND]``.
+
+    Notes
+    -----
+    Limits. ``MIN_DT <= dt <= horizon`` and ``horizon / dt <= MAX_STEPS`` (so ``max_steps``
+    is an exact integer >= 1); ``1 <= substeps <= MAX_SUBSTEPS``. Numeric fields take real
+    numbers only: bools, strings and None are refused; ``y0`` and ``x2_0`` are 1-D sequences of
+    N numbers (a scalar is refused, not broadcast), each with ``|v| < state_bound``.
+
+    Magnitude limits (every accepted Scenario gives observations that fit float32). The
+    environments clip states to ``state_bound <= MAX_STATE_BOUND = 1e15`` before forming
+    observations; graphs have ``N <= MAX_AGENTS = 4096`` and weights and pinning gains
+    ``<= MAX_WEIGHT = 1e6``, so ``d_i + h_i <= 4.1e9``; built-in references have
+    ``|y_r|, |y_r'|, |y_r''| <= MAX_REFERENCE = 1e15``. Hence the consensus error of eq. (11)
+    obeys ``|z_i1| <= (2 d_i + h_i) state_bound + h_i |y_r| < 1e25`` and the other entries
+    built from states and the reference are smaller, while float32 reaches 3.4e38; their
+    squares (< 1e50) are far inside float64. The input entry q_prev is bounded through the
+    environment's ``u_max``; custom references are checked when they are evaluated.
     """
 
     graph: Graph = field(default_factory=Graph.paper)
@@ -87,50 +117,61 @@ class Scenario:
     state_bound: float = 1e6
 
     def __post_init__(self):
-        if not isinstance(self.graph, Graph):
-            raise ValueError(f"Scenario.graph must be a Graph, got {type(self.graph).__name__}")
+        for name, cls in (("graph", Graph), ("reference", Reference), ("disturbance", Disturbance),
+                          ("quantizer", QuantizerSpec)):
+            if not isinstance(getattr(self, name), cls):
+                raise ConfigTypeError(f"Scenario.{name} must be a {cls.__name__}, got "
+                                      f"{show(getattr(self, name))} ({type(getattr(self, name)).__name__})")
+        set_ = functools.partial(object.__setattr__, self)  # the dataclass is frozen
+        # scalars first: the vectors below are checked against state_bound
+        dt = real(self.dt, "Scenario.dt (seconds)", MIN_DT)
+        horizon = real(self.horizon, "Scenario.horizon (seconds)", 0.0, low_open=True)
+        if horizon < dt:
+            raise ValueError(f"Scenario.horizon must be >= dt = {dt:g} s (at least one control "
+                             f"step), got {horizon:g}")
+        if horizon / dt > MAX_STEPS:
+            raise ValueError(f"Scenario.horizon / dt must be <= {num(MAX_STEPS)} control steps "
+                             f"(MAX_STEPS), got horizon = {horizon:g}, dt = {dt:g}")
+        substeps = integer(self.substeps, "Scenario.substeps", 1, MAX_SUBSTEPS,
+                           memory=lambda k: f"{nbytes(16 * (2 * k + 1))} of scratch per thread")
+        theta_spread = real(self.theta_spread, "Scenario.theta_spread", 0.0, 1.0, high_open=True)
+        state_bound = real(self.state_bound, "Scenario.state_bound", 0.0, MAX_STATE_BOUND,
+                           low_open=True)
+        y0_spread = real(self.y0_spread, "Scenario.y0_spread", 0.0)
+        for name, v in (("dt", dt), ("horizon", horizon), ("substeps", substeps),
+                        ("theta_spread", theta_spread), ("state_bound", state_bound),
+                        ("y0_spread", y0_spread)):
+            set_(name, v)
         n = self.graph.n_agents
         if self.agents is None:
-            object.__setattr__(self, "agents", paper_ships(n))
-        if self.y0 is None:
-            object.__setattr__(self, "y0", tuple((i + 1) / 10 for i in range(n)))
-        if self.x2_0 is None:
-            object.__setattr__(self, "x2_0", (0.0,) * n)
-        agents = tuple(self.agents)
-        if not all(isinstance(a, AgentModel) for a in agents):
-            raise ValueError("Scenario.agents must be a sequence of AgentModel")
+            set_("agents", paper_ships(n))
+        agents = sequence(self.agents, "Scenario.agents (one AgentModel per agent)")
+        for i, a in enumerate(agents):
+            if not isinstance(a, AgentModel):
+                raise ConfigTypeError(f"Scenario.agents must be a sequence of AgentModel, got "
+                                      f"agents[{i}] = {show(a)} ({type(a).__name__})")
         if len(agents) != n:
             raise ValueError(f"Scenario.agents must have one model per agent ({n}), got {len(agents)}")
-        object.__setattr__(self, "agents", agents)
-        for name, types in (("reference", Reference), ("disturbance", Disturbance),
-                            ("quantizer", QuantizerSpec)):
-            if not isinstance(getattr(self, name), types):
-                raise ValueError(f"Scenario.{name} must be a {types.__name__}")
+        set_("agents", agents)
+        if self.y0 is None:
+            set_("y0", tuple((i + 1) / 10 for i in range(n)))
+        if self.x2_0 is None:
+            set_("x2_0", (0.0,) * n)
         for name in ("y0", "x2_0"):
-            v = np.asarray(getattr(self, name), dtype=float).ravel()
+            v = real_array(getattr(self, name), f"Scenario.{name}")
             if v.shape != (n,):
-                raise ValueError(f"Scenario.{name} must have {n} entries, got {v.size}")
+                raise ValueError(f"Scenario.{name} must be a 1-D sequence of N = {n} numbers (one "
+                                 f"per agent), got shape {v.shape}")
             if not np.all(np.isfinite(v)):
                 raise ValueError(f"Scenario.{name} must be finite, got {v.tolist()}")
-            if np.any(np.abs(v) >= self.state_bound):
-                raise ValueError(f"Scenario.{name} must lie inside state_bound={self.state_bound}")
-            object.__setattr__(self, name, tuple(float(x) for x in v))
-        if not (np.isfinite(self.dt) and self.dt > 0):
-            raise ValueError(f"Scenario.dt must be > 0 (seconds), got {self.dt}")
-        if not (isinstance(self.substeps, (int, np.integer)) and not isinstance(self.substeps, bool)
-                and self.substeps >= 1):
-            raise ValueError(f"Scenario.substeps must be an integer >= 1, got {self.substeps!r}")
-        if not (np.isfinite(self.horizon) and self.horizon > 0):
-            raise ValueError(f"Scenario.horizon must be > 0 (seconds), got {self.horizon}")
-        if not (0.0 <= self.theta_spread < 1.0):
-            raise ValueError(f"Scenario.theta_spread must be in [0, 1), got {self.theta_spread}")
-        if not (np.isfinite(self.y0_spread) and self.y0_spread >= 0.0):
-            raise ValueError(f"Scenario.y0_spread must be >= 0, got {self.y0_spread}")
-        if not (np.isfinite(self.state_bound) and self.state_bound > 0):
-            raise ValueError(f"Scenario.state_bound must be > 0, got {self.state_bound}")
-        for name in ("dt", "horizon", "theta_spread", "y0_spread", "state_bound"):
-            object.__setattr__(self, name, float(getattr(self, name)))
-        object.__setattr__(self, "substeps", int(self.substeps))
+            if np.any(np.abs(v) >= state_bound):
+                raise ValueError(f"Scenario.{name} must lie inside state_bound={state_bound:g} "
+                                 f"(|v| < state_bound), got max |v| = {np.abs(v).max():g}")
+            set_(name, tuple(float(x) for x in v))
+        reach = max(abs(v) for v in self.y0) + y0_spread
+        if reach >= state_bound:
+            raise ValueError(f"Scenario.y0_spread must keep y_i(0) inside state_bound: "
+                             f"max |y0| + y0_spread = {reach:g} must be < state_bound = {state_bound:g}")
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -142,7 +183,7 @@ class Scenario:
         (x_i2(0) = Omega_i y_i(0)) instead of x_i2(0) = 0 (errata E21).
         """
         s = cls(**overrides)
-        if ydot_zero:
+        if boolean(ydot_zero, "Scenario.paper ydot_zero"):
             x2 = tuple(a.theta[0] * y for a, y in zip(s.agents, s.y0))  # x2 = y' - f1 theta
             s = s.replace(x2_0=x2)
         return s
@@ -185,8 +226,9 @@ class Scenario:
 
     def sample(self, rng: np.random.Generator | None = None) -> ScenarioDraw:
         """Draw one episode's parameters; ``rng`` is needed only if randomization is on."""
-        if self.is_random and rng is None:
-            raise ValueError("this Scenario randomizes at reset: pass a numpy Generator")
+        if self.is_random and not isinstance(rng, np.random.Generator):
+            err = ValueError if rng is None else ConfigTypeError
+            raise err(f"this Scenario randomizes at reset: pass a numpy Generator as rng, got {show(rng)}")
         n = self.n_agents
         theta = self.nominal_theta()
         if self.theta_spread > 0:
@@ -217,24 +259,22 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Scenario":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise ValueError(f"unknown Scenario key(s) {sorted(unknown)}; allowed: {sorted(names)}")
-        kw = dict(d)
-        if "graph" in kw:
-            kw["graph"] = Graph.from_dict(kw["graph"])
-        if "agents" in kw:
-            kw["agents"] = tuple(AgentModel(**a) for a in kw["agents"])
-        if "reference" in kw:
-            kw["reference"] = Reference.from_dict(kw["reference"])
-        if "disturbance" in kw:
-            kw["disturbance"] = Disturbance.from_dict(kw["disturbance"])
-        if "quantizer" in kw:
-            kw["quantizer"] = QuantizerSpec.from_dict(kw["quantizer"])
-        for k in ("y0", "x2_0"):
-            if k in kw:
-                kw[k] = tuple(kw[k])
+        """Inverse of :meth:`to_dict`; missing keys take their defaults.
+
+        Nested parts are dicts in the form ``to_dict`` writes (or already built objects):
+        ``graph`` needs ``adjacency`` and ``pinning`` (preset names such as ``"paper"`` are
+        refused: build presets with :class:`Graph`), ``agents`` is a list of AgentModel dicts.
+        """
+        kw = mapping(d, "Scenario", [f.name for f in dataclasses.fields(cls)])
+        for key, part in (("graph", Graph), ("reference", Reference), ("disturbance", Disturbance),
+                          ("quantizer", QuantizerSpec)):
+            if key in kw and not isinstance(kw[key], part):
+                kw[key] = _nested(key, part.from_dict, kw[key])
+        if kw.get("agents") is not None:
+            agents = sequence(kw["agents"], "Scenario.agents (a list of AgentModel dicts)")
+            kw["agents"] = tuple(a if isinstance(a, AgentModel)
+                                 else _nested(f"agents[{i}]", AgentModel.from_dict, a)
+                                 for i, a in enumerate(agents))
         return cls(**kw)
 
     def to_json(self, **kw) -> str:
@@ -242,4 +282,23 @@ class Scenario:
 
     @classmethod
     def from_json(cls, text: str) -> "Scenario":
-        return cls.from_dict(json.loads(text))
+        """Inverse of :meth:`to_json`: ``text`` must hold one JSON object."""
+        if not isinstance(text, (str, bytes, bytearray)):
+            raise ConfigTypeError(f"Scenario.from_json needs a JSON text (str), got {type(text).__name__}")
+        try:
+            data = json.loads(text)
+        except ValueError as e:  # JSONDecodeError, UnicodeDecodeError
+            raise ValueError(f"Scenario JSON text is not valid JSON: {e}") from None
+        if not isinstance(data, dict):
+            raise ConfigTypeError(f"Scenario JSON must be an object {{...}} of Scenario fields, "
+                                  f"got a JSON {type(data).__name__}")
+        return cls.from_dict(data)
+
+
+def _nested(key: str, build, value):
+    """``build(value)`` with any configuration error prefixed by ``Scenario.<key>: ``."""
+    try:
+        return build(value)
+    except (TypeError, ValueError) as e:
+        err = ConfigTypeError if isinstance(e, TypeError) else ValueError
+        raise err(f"Scenario.{key}: {e}") from e

@@ -10,59 +10,112 @@ independent: :data:`env_step_parallel` runs them on all numba threads with the s
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
-from numba import prange
+from numba import njit, prange
 
 from ._compile import serial_and_parallel
-from .core import advance_copy, copy_diverged
-from .observation import observe_copy
+from .core import PlantArrays, advance_copy, copy_diverged
+from .observation import ObservationArrays, observe_copy
 from .reference import CUSTOM, reference_eval
 
 
-def _env_step(actions, u_max, u, hist, steps, x, q, switches, q_code, q_p0, q_p1, levels, dt,
-              substeps, family, theta, phi, w_amp, w_freq, w_phase, w_cos, w_sin, bound, ref_code,
-              ref_params, ref, indptr, indices, weights, pinning, state_mode, w_track, w_input,
-              max_cycles, obs, err, z1, reward, diverged, truncated, n_chunks):
+class EpisodeArrays(NamedTuple):
+    """The action and episode-end part of :func:`env_step`'s arguments.
+
+    ``u`` (B, N) receives the plant inputs; actions are clipped to
+    [-action_bound, action_bound] and multiplied by ``input_scale`` (``EnvOptions``) and held
+    for ``repeat`` plant periods (one decision); ``ref_code``, ``ref_params`` select the
+    reference (:func:`reference_eval`); a custom (Python) reference is passed in ``ref_seq``
+    (B, repeat, 3), its values at the ends of the decision's periods; ``diverged``,
+    ``truncated`` (B,) receive the episode ends after ``max_cycles`` decisions.
+    """
+
+    u: np.ndarray
+    action_bound: float
+    input_scale: float
+    repeat: int
+    ref_code: int
+    ref_params: np.ndarray
+    ref_seq: np.ndarray
+    max_cycles: int
+    diverged: np.ndarray
+    truncated: np.ndarray
+
+
+@njit(cache=True)
+def step_copies(actions, e, plant, o, first, stop):
+    """The decision of copies b in [first, stop) (see :func:`_env_step`): ``e.repeat`` plant
+    periods with the action held, each quantized (eq. 2), integrated (eq. 1) and observed;
+    the reward is the mean over the periods, everything else describes the last one. Copies
+    in the chunk share one evaluation of y_r when they are at the same time."""
+    # every field read once, outside the loops (a field read inside a loop costs reference counting)
+    u, lim, scale, k, ref_code, ref_params, ref_seq = (e.u, e.action_bound, e.input_scale, e.repeat,
+                                                       e.ref_code, e.ref_params, e.ref_seq)
+    diverged, truncated, max_steps = e.diverged, e.truncated, e.max_cycles * e.repeat
+    hist, ref, z1, reward, bound, hist_z1 = o.hist, o.ref, o.z1, o.reward, o.bound, o.history_z1
+    x, q, steps, dt = plant.x, plant.q, plant.steps, plant.dt
+    n = actions.shape[1]
+    n_hist = hist.shape[1]
+    ws = np.empty((2, 2 * plant.substeps + 1))
+    total = np.zeros(n)
+    for b in range(first, stop):
+        for i in range(n):
+            u[b, i] = min(max(actions[b, i], -lim), lim) * scale
+            for kk in range(n_hist - 1, 0, -1):
+                hist[b, kk, i] = hist[b, kk - 1, i]
+            if n_hist:
+                hist[b, 0, i] = z1[b, i] if hist_z1 else x[b, i, 0]
+        done = 0
+        out = False
+        while done < k and not out:
+            advance_copy(b, u, plant, ws)
+            done += 1
+            out = copy_diverged(x, b, bound)
+            if ref_code == CUSTOM:
+                ref[b, 0], ref[b, 1], ref[b, 2] = ref_seq[b, done - 1, 0], ref_seq[b, done - 1, 1], ref_seq[b, done - 1, 2]
+            elif b > first and steps[b] == steps[b - 1]:
+                ref[b, 0], ref[b, 1], ref[b, 2] = ref[b - 1, 0], ref[b - 1, 1], ref[b - 1, 2]
+            else:
+                ref[b, 0], ref[b, 1], ref[b, 2] = reference_eval(ref_code, ref_params, steps[b] * dt)
+            observe_copy(b, x, q, o)
+            if k > 1:
+                for i in range(n):
+                    total[i] = reward[b, i] if done == 1 else total[i] + reward[b, i]
+        if k > 1:
+            for i in range(n):
+                reward[b, i] = total[i] / done
+        diverged[b] = out
+        truncated[b] = steps[b] >= max_steps and not out
+
+
+def _env_step(actions, episode_args, plant_args, observed_args, n_chunks):
     """Advance every copy one control period; returns -1, or the flat index b * N + i of the
     first non-finite action (then nothing has changed).
 
-    ``actions`` (B, N) are clipped to [-1, 1] and scaled by ``u_max`` into ``u`` (the plant
-    input of eq. 2); ``u_max <= 0`` means unscaled. ``ref`` (B, 3) holds the reference at the
-    new times on entry when ``ref_code`` is CUSTOM (a Python callable); otherwise it is
-    evaluated here. ``diverged`` (B,): a state left ``bound`` or became non-finite;
-    ``truncated`` (B,): the episode reached ``max_cycles`` steps without diverging.
+    The three groups arrive as plain tuples (see :class:`~mas_quant_env.core.PlantArrays`)
+    and are named here. ``e`` (:class:`EpisodeArrays`): actions (B, N) are clipped and scaled into ``e.u``, the
+    plant input of eq. (2), held for ``e.repeat`` plant periods (a diverging copy stops at the
+    period that diverged). ``plant`` (:class:`~mas_quant_env.core.PlantArrays`) is advanced
+    by :func:`~mas_quant_env.core.advance_copy`. ``o``
+    (:class:`~mas_quant_env.observation.ObservationArrays`): the reference is evaluated here
+    at the new times (read from ``e.ref_seq`` when ``ref_code`` is CUSTOM); ``o.hist`` is
+    shifted before the step. ``e.diverged`` (B,):
+    a state left ``o.bound`` or became non-finite; ``e.truncated`` (B,): the episode reached
+    ``max_cycles`` decisions without diverging. The chunks of copies run in parallel in
+    :data:`env_step_parallel` (a function call per chunk, as in
+    :func:`~mas_quant_env.core._batch_step`).
     """
+    e, plant, o = EpisodeArrays(*episode_args), PlantArrays(*plant_args), ObservationArrays(*observed_args)
     nb, n = actions.shape
     for b in range(nb):
         for i in range(n):
             if not np.isfinite(actions[b, i]):
                 return b * n + i
-    n_hist = hist.shape[1]
     size = (nb + n_chunks - 1) // n_chunks
     for chunk in prange(n_chunks):
-        ws = np.empty((2, 2 * substeps + 1))
-        first = chunk * size
-        for b in range(first, min(nb, first + size)):
-            for i in range(n):
-                a = actions[b, i]
-                u[b, i] = min(max(a, -1.0), 1.0) * u_max if u_max > 0.0 else a
-                for k in range(n_hist - 1, 0, -1):
-                    hist[b, k, i] = hist[b, k - 1, i]
-                if n_hist:
-                    hist[b, 0, i] = x[b, i, 0]
-            advance_copy(b, u, steps, x, q, switches, q_code, q_p0, q_p1, levels, dt, substeps,
-                         family, theta, phi, w_amp, w_freq, w_phase, w_cos, w_sin, ws)
-            out = copy_diverged(x, b, bound)
-            diverged[b] = out
-            truncated[b] = steps[b] >= max_cycles and not out
-            if ref_code != CUSTOM:
-                if b > first and steps[b] == steps[b - 1]:  # copies in step share y_r(t)
-                    ref[b, 0], ref[b, 1], ref[b, 2] = ref[b - 1, 0], ref[b - 1, 1], ref[b - 1, 2]
-                else:
-                    ref[b, 0], ref[b, 1], ref[b, 2] = reference_eval(ref_code, ref_params,
-                                                                     steps[b] * dt)
-            observe_copy(b, x, q, ref, hist, indptr, indices, weights, pinning, state_mode,
-                         bound, w_track, w_input, obs, err, z1, reward)
+        step_copies(actions, e, plant, o, chunk * size, min(nb, (chunk + 1) * size))
     return -1
 
 

@@ -12,6 +12,19 @@ from collections import deque
 
 import numpy as np
 
+from ._checks import (ConfigTypeError, boolean, integer, mapping, nbytes, num, real, real_array,
+                      sequence, show)
+
+#: most agents a Graph holds (dense (N, N) adjacency and Laplacian: 256 MiB at the limit)
+MAX_AGENTS = 4096
+#: largest adjacency weight a_ij and pinning gain h_i. With N <= MAX_AGENTS and
+#: |x| <= MAX_STATE_BOUND (scenario.py) every observation entry stays below 1e26, far inside float32.
+MAX_WEIGHT = 1e6
+
+
+def _graph_bytes(n: int) -> int:
+    return 2 * 8 * n * n  # adjacency and Laplacian, float64
+
 
 class Graph:
     """Weighted digraph with pinning gains.
@@ -19,9 +32,10 @@ class Graph:
     Parameters
     ----------
     adjacency : array_like, shape (N, N)
-        ``a_ij >= 0``; zero diagonal. Row i lists the weights of i's in-neighbours.
+        Real ``a_ij`` in ``[0, MAX_WEIGHT]``; zero diagonal; ``1 <= N <= MAX_AGENTS``. Row i
+        lists the weights of i's in-neighbours.
     pinning : array_like, shape (N,)
-        ``h_i >= 0``; at least one positive.
+        Real ``h_i`` in ``[0, MAX_WEIGHT]``; at least one positive.
 
     Attributes
     ----------
@@ -34,24 +48,38 @@ class Graph:
     """
 
     def __init__(self, adjacency, pinning):
-        a = np.array(adjacency, dtype=np.float64)
-        h = np.array(pinning, dtype=np.float64)
+        a = real_array(adjacency, "Graph adjacency")
+        h = real_array(pinning, "Graph pinning")
         if a.ndim != 2 or a.shape[0] != a.shape[1] or a.shape[0] < 1:
-            raise ValueError(f"adjacency must be a square (N, N) matrix with N >= 1, got shape {a.shape}")
+            raise ValueError(f"Graph adjacency must be a square (N, N) matrix with N >= 1, got shape {a.shape}")
         n = a.shape[0]
+        if n > MAX_AGENTS:
+            raise ValueError(f"Graph adjacency must have N <= {MAX_AGENTS} agents, got N = {n} "
+                             f"(it would allocate {nbytes(_graph_bytes(n))})")
         if h.shape != (n,):
-            raise ValueError(f"pinning must have shape ({n},) to match adjacency, got {h.shape}")
-        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(h))):
-            raise ValueError("adjacency and pinning must be finite")
+            raise ValueError(f"Graph pinning must have shape ({n},) to match adjacency, got {h.shape}")
+        for name, arr, sym in (("adjacency", a, "a"), ("pinning", h, "h")):
+            bad = ~np.isfinite(arr)
+            if np.any(bad):
+                idx = ",".join(map(str, np.argwhere(bad)[0]))
+                raise ValueError(f"Graph {name} must be finite, got {sym}[{idx}] = {arr[bad][0]}")
         if np.any(a < 0):
             i, j = np.argwhere(a < 0)[0]
-            raise ValueError(f"adjacency weights must be >= 0, got a[{i},{j}] = {a[i, j]}")
+            raise ValueError(f"Graph adjacency weights must be >= 0, got a[{i},{j}] = {a[i, j]}")
+        if np.any(a > MAX_WEIGHT):
+            i, j = np.argwhere(a > MAX_WEIGHT)[0]
+            raise ValueError(f"Graph adjacency weights must be in [0, {num(MAX_WEIGHT)}] (MAX_WEIGHT), "
+                             f"got a[{i},{j}] = {a[i, j]:g}")
         if np.any(np.diag(a) != 0):
             i = int(np.flatnonzero(np.diag(a))[0])
-            raise ValueError(f"adjacency must have a zero diagonal (no self-loops), got a[{i},{i}] = {a[i, i]}")
+            raise ValueError(f"Graph adjacency must have a zero diagonal (no self-loops), got a[{i},{i}] = {a[i, i]}")
         if np.any(h < 0):
             i = int(np.flatnonzero(h < 0)[0])
-            raise ValueError(f"pinning gains must be >= 0, got h[{i}] = {h[i]}")
+            raise ValueError(f"Graph pinning gains must be >= 0, got h[{i}] = {h[i]}")
+        if np.any(h > MAX_WEIGHT):
+            i = int(np.flatnonzero(h > MAX_WEIGHT)[0])
+            raise ValueError(f"Graph pinning gains must be in [0, {num(MAX_WEIGHT)}] (MAX_WEIGHT), "
+                             f"got h[{i}] = {h[i]:g}")
         unreachable = _unreachable_from_pinned(a, h)
         if unreachable:
             raise ValueError(
@@ -97,6 +125,26 @@ class Graph:
                     queue.append(i)
         return seen == self.n_agents
 
+    def depth(self) -> int:
+        """Longest chain of in-neighbour hops (0 for a graph without edges); -1 if cyclic.
+
+        Through beta_i (errata E25, E27) every hop multiplies the initial input spike by about
+        |mu_hat_i| / c_i, so deep graphs have very large transients."""
+        receives = self.adjacency > 0  # receives[i, j]: a_ij > 0, i hears j
+        indeg = receives.sum(axis=1)
+        depth = np.zeros(self.n_agents, dtype=np.int64)
+        queue = deque(np.flatnonzero(indeg == 0))
+        seen = 0
+        while queue:
+            j = queue.popleft()
+            seen += 1
+            for i in np.flatnonzero(receives[:, j]):
+                depth[i] = max(depth[i], depth[j] + 1)
+                indeg[i] -= 1
+                if indeg[i] == 0:
+                    queue.append(i)
+        return int(depth.max()) if seen == self.n_agents else -1
+
     # ------------------------------------------------------------------ presets
     @classmethod
     def paper(cls) -> "Graph":
@@ -131,12 +179,15 @@ class Graph:
         ``acyclic=True`` extra edges only go forward in that order, so the graph is a DAG.
         ``rng`` is a ``numpy.random.Generator`` or an int seed.
         """
-        _check_n(n)
-        if not 1.0 <= mean_in_degree <= max(n - 1, 1):
-            raise ValueError(f"mean_in_degree must be in [1, {max(n - 1, 1)}], got {mean_in_degree}")
-        if not 1 <= n_pinned <= n:
-            raise ValueError(f"n_pinned must be in [1, {n}], got {n_pinned}")
-        rng = np.random.default_rng(rng)
+        n = _check_n(n)
+        mean_in_degree = real(mean_in_degree, "Graph.random mean_in_degree", 1.0, max(n - 1, 1))
+        acyclic = boolean(acyclic, "Graph.random acyclic")
+        n_pinned = integer(n_pinned, "Graph.random n_pinned", 1, n)
+        try:
+            rng = np.random.default_rng(rng)
+        except (TypeError, ValueError):
+            raise ConfigTypeError(f"Graph.random rng must be a numpy Generator or an int seed >= 0, "
+                                  f"got {show(rng)}") from None
         order = rng.permutation(n)
         edges = {(int(order[rng.integers(0, k)]), int(order[k])) for k in range(1, n)}
         target = int(round(mean_in_degree * n)) - (n - 1)
@@ -162,21 +213,22 @@ class Graph:
         ``pinned`` lists the agents with ``h_i = pinning_gain``; ``weights`` (optional) gives
         ``a_ij`` per edge (default 1, binary weights as in the paper).
         """
-        _check_n(n)
-        edges = list(edges)
-        w = np.ones(len(edges)) if weights is None else np.asarray(weights, dtype=float)
+        n = _check_n(n)
+        edges = [_edge(e, n) for e in sequence(edges, "Graph.from_edges edges")]
+        w = np.ones(len(edges)) if weights is None else real_array(weights, "Graph.from_edges weights")
         if w.shape != (len(edges),):
-            raise ValueError(f"weights must have one entry per edge ({len(edges)}), got shape {w.shape}")
+            raise ValueError(f"Graph.from_edges weights must have one entry per edge ({len(edges)}), "
+                             f"got shape {w.shape}")
+        gain = real(pinning_gain, "Graph.from_edges pinning_gain", 0.0, MAX_WEIGHT, low_open=True)
         a = np.zeros((n, n))
         for (j, i), wij in zip(edges, w):
-            if not (0 <= i < n and 0 <= j < n):
-                raise ValueError(f"edge ({j}, {i}) names an agent outside [0, {n - 1}]")
             a[i, j] = wij
         h = np.zeros(n)
-        for i in pinned:
+        for i in sequence(pinned, "Graph.from_edges pinned"):
+            i = integer(i, "Graph.from_edges pinned agent")
             if not 0 <= i < n:
-                raise ValueError(f"pinned agent {i} outside [0, {n - 1}]")
-            h[i] = pinning_gain
+                raise ValueError(f"Graph.from_edges pinned agent {i} outside [0, {n - 1}]")
+            h[i] = gain
         return cls(a, h)
 
     # ------------------------------------------------------------------ serialization
@@ -185,9 +237,8 @@ class Graph:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Graph":
-        unknown = set(d) - {"adjacency", "pinning"}
-        if unknown:
-            raise ValueError(f"unknown Graph keys {sorted(unknown)}; allowed: adjacency, pinning")
+        """Inverse of :meth:`to_dict`: a dict with keys ``adjacency`` and ``pinning``."""
+        d = mapping(d, "Graph", ("adjacency", "pinning"), required=("adjacency", "pinning"))
         return cls(d["adjacency"], d["pinning"])
 
     def __eq__(self, other):
@@ -201,9 +252,18 @@ class Graph:
         return f"Graph(n_agents={self.n_agents}, n_edges={self.n_edges}, pinned={np.flatnonzero(self.pinned).tolist()})"
 
 
-def _check_n(n, minimum=1):
-    if not isinstance(n, (int, np.integer)) or n < minimum:
-        raise ValueError(f"number of agents n must be an integer >= {minimum}, got {n!r}")
+def _check_n(n, minimum=1) -> int:
+    return integer(n, "number of agents n", minimum, MAX_AGENTS, memory=_graph_bytes)
+
+
+def _edge(e, n: int) -> tuple[int, int]:
+    """An edge ``(j, i)`` as two agent indices in ``[0, n - 1]``."""
+    if isinstance(e, (str, bytes)) or not hasattr(e, "__len__") or len(e) != 2:
+        raise ConfigTypeError(f"Graph.from_edges edges must be pairs (j, i) of agent indices, got {show(e)}")
+    j, i = (integer(v, "Graph.from_edges edge index") for v in e)
+    if not (0 <= i < n and 0 <= j < n):
+        raise ValueError(f"Graph.from_edges edge ({j}, {i}) names an agent outside [0, {n - 1}]")
+    return j, i
 
 
 def _unreachable_from_pinned(a: np.ndarray, h: np.ndarray) -> list[int]:

@@ -26,11 +26,11 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from .engine import TrackingBatch, parse_kwargs
 from .observation import FLOAT32_MAX
+from .views import TrackingView, as_actions
 
 
-class ConsensusVecEnv(VecEnv):
+class ConsensusVecEnv(TrackingView, VecEnv):
     """B copies of the consensus-tracking task, one SB3 slot per agent per copy.
 
     Parameters
@@ -48,41 +48,22 @@ class ConsensusVecEnv(VecEnv):
     """
 
     def __init__(self, batch_size: int = 1, **kwargs):
-        scenario, opts = parse_kwargs(kwargs)
-        if opts["render_mode"] is not None:
+        if kwargs.get("render_mode") is not None:
             raise ValueError("ConsensusVecEnv does not render: render_mode must be None "
                              "(use consensus_tracking_v0.parallel_env(render_mode=...))")
-        if not (isinstance(batch_size, (int, np.integer)) and not isinstance(batch_size, bool)
-                and batch_size >= 1):
-            raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
-        self.scenario = scenario
-        self.graph = scenario.graph
-        self.render_mode = None
-        self._batch = TrackingBatch(scenario, int(batch_size), opts)
+        self._build(kwargs, batch_size)  # batch_size is checked by the core
         self.batch_size = self._batch.batch_size
-        self.n_agents = scenario.n_agents
         layout = self._batch.layout
         self.observation_names = layout.names
-        lim = 1.0 if opts["u_max"] is not None else np.inf
         super().__init__(self.batch_size * self.n_agents,
                          spaces.Box(layout.low, layout.high, dtype=np.float32),
-                         spaces.Box(-lim, lim, (1,), dtype=np.float32))
+                         self._agent_action_space())
         self._actions = None
         self._needs_reset = True
         self._empty_infos = [{} for _ in range(self.num_envs)]
 
-    # ------------------------------------------------------------------ properties
-    @property
-    def max_cycles(self) -> int:
-        return self._batch.max_cycles
-
-    @max_cycles.setter
-    def max_cycles(self, value):
-        self._batch.max_cycles = value  # validated there
-
-    def _slot(self, k: int) -> str:
-        b, i = divmod(int(k), self.n_agents)
-        return f"slot {k} (copy {b}, agent_{i})"
+    def _action_name(self, copy: int, agent: int) -> str:
+        return f"slot {copy * self.n_agents + agent} (copy {copy}, agent_{agent})"
 
     # ------------------------------------------------------------------ VecEnv API
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
@@ -112,18 +93,11 @@ class ConsensusVecEnv(VecEnv):
     def step_wait(self):
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(self._actions, dtype=np.float64)
-        if a.size != self.num_envs:
+        if np.size(self._actions) != self.num_envs:
             raise ValueError(f"actions must have shape ({self.num_envs}, 1) or ({self.num_envs},), "
-                             f"got {a.shape}")
+                             f"got {np.shape(self._actions)}")
         b = self._batch
-        try:
-            term, trunc = b.step(a.reshape(self.batch_size, self.n_agents))
-        except ValueError as e:
-            if not hasattr(e, "bad_index"):
-                raise
-            k = e.bad_index[0] * self.n_agents + e.bad_index[1]
-            raise ValueError(f"action of {self._slot(k)} is {a.ravel()[k]}; actions must be finite") from None
+        term, trunc = self._advance(as_actions(self._actions, (self.batch_size, self.n_agents)))
         n, nd = self.n_agents, self.num_envs
         # float32 like SB3's DummyVecEnv; costs beyond the float32 range are clamped to it
         rewards = np.maximum(b.reward.reshape(nd), -FLOAT32_MAX).astype(np.float32)

@@ -16,13 +16,16 @@ import pytest
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("sb3_contrib")
 
-from baselines.__main__ import main as cli_main  # noqa: E402
-from baselines.config import (ConfigError, EvalConfig, ResultsConfig, TrainConfig,  # noqa: E402
+from mas_quant_baselines.__main__ import main as cli_main  # noqa: E402
+from mas_quant_baselines.config import (ConfigError, EvalConfig, ResultsConfig, TrainConfig,  # noqa: E402
                               apply_overrides, dump_toml, load_config, read_toml)
-from baselines.evaluate import evaluate, evaluate_config, metrics_table, rollout  # noqa: E402
-from baselines.metrics import METRICS, Trajectory, aggregate, episode_metrics  # noqa: E402
-from baselines.policies import PDConsensus, SB3Policy, ZeroInput, build_policy  # noqa: E402
-from baselines.scenarios import build_scenario, default_eval_scenarios  # noqa: E402
+from mas_quant_baselines.evaluate import evaluate, evaluate_config, rollout  # noqa: E402
+from mas_quant_baselines.report import metrics_table  # noqa: E402
+from mas_quant_baselines.metrics import METRICS, Trajectory, aggregate, episode_metrics  # noqa: E402
+from mas_quant_baselines.evaluate import build_policy  # noqa: E402
+from mas_quant_baselines.policies import PDConsensus, ZeroInput  # noqa: E402
+from mas_quant_baselines.sb3 import SB3Policy  # noqa: E402
+from mas_quant_baselines.scenarios import build_scenario, default_eval_scenarios  # noqa: E402
 
 TINY_ENV = ["env.max_cycles=50", "n_copies=2", "progress_bar=false"]
 TINY = {
@@ -169,7 +172,7 @@ def test_train_writes_run_folder(trained, algo):
 
 @pytest.mark.parametrize("algo", list(TINY))
 def test_reloaded_model_gives_identical_actions(trained, algo):
-    from baselines.train import make_vec_env, probe_actions
+    from mas_quant_baselines.sb3 import make_vec_env, probe_actions
 
     d = trained[algo]
     # actions recorded in-process right after training == actions of the reloaded model
@@ -209,6 +212,29 @@ def test_evaluate_saved_model_with_analytic_baselines(trained, tmp_path):
     y0 = {p: np.array([tr.y[0] for tr in res.trajectories[p]["params"]]) for p in res.policies}
     for p in res.policies:
         np.testing.assert_array_equal(y0[p], y0["zero input"])
+    # every policy describes itself in the results; learned ones with their input scale
+    desc = {d["name"]: d for d in json.loads((tmp_path / "eval" / "results.json").read_text())["settings"]["policies"]}
+    assert desc["ppo"]["class"] == "SB3Policy" and desc["ppo"]["algo"] == "ppo" and desc["ppo"]["u_max"] == 10.0
+    assert desc["recurrent_ppo"]["env_options"]["observation"] == "output"
+    assert (desc["PD consensus"]["kp"], desc["PD consensus"]["kd"]) == (100.0, 15.0)
+    assert desc["K-filter (practical)"]["tuning"] == "practical"
+    assert desc["zero input"] == {"name": "zero input", "class": "ZeroInput", "raw": True}
+
+
+def test_evaluate_refuses_corrupt_run_folders(trained, tmp_path, capsys):
+    """A corrupt config, model or VecNormalize file: one line naming the file, exit 2, nothing written."""
+    import shutil
+
+    for f, content in (("model.zip", b"not a zip"), ("vecnormalize.pkl", b"not a pickle"),
+                       ("config.toml", b"algo = [")):
+        d = tmp_path / f.replace(".", "_")
+        shutil.copytree(trained["ppo"], d)
+        (d / f).write_bytes(content)
+        out = tmp_path / f"eval_{d.name}"
+        assert cli_main(["evaluate", str(d), "--baselines", "zero", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("error: ") and f in err, err
+        assert not out.exists()
 
 
 def test_evaluate_cli(trained, tmp_path, capsys):
@@ -221,8 +247,8 @@ def test_evaluate_cli(trained, tmp_path, capsys):
 
 
 def test_kfilter_on_cyclic_graph_is_reported_not_applicable():
-    from baselines.evaluate import results_markdown
-    from baselines.policies import KFilterPolicy
+    from mas_quant_baselines.report import results_markdown
+    from mas_quant_baselines.policies import KFilterPolicy
 
     res = evaluate([KFilterPolicy(), PDConsensus()], {"ring": build_scenario({"graph": "ring"})},
                    [0], horizon=0.5, settle=0.2)
@@ -278,11 +304,12 @@ def test_results_command_tiny(tmp_path):
     for row in ("PPO", "SAC", "TD3", "RecurrentPPO", "K-filter (practical)", "PD consensus", "zero input"):
         assert f"| {row} |" in text, row
     assert "(img/tracking_error.png)" in text
+    assert "(u_max = 10.0)" in text  # the learned policies' input scale, from their descriptions
     assert (tmp_path / "docs" / "img" / "metrics.png").is_file()
 
 
 def test_results_replaces_only_run_folders(tmp_path):
-    from baselines.run_results import _fresh_run_dir
+    from mas_quant_baselines.run_results import _fresh_run_dir
 
     run = tmp_path / "PPO"
     run.mkdir()

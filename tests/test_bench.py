@@ -1,12 +1,19 @@
-"""The benchmark sections run and report what they claim (tiny sizes; no timing is asserted)."""
+"""The benchmark sections run and report what they claim (tiny sizes; no timing is asserted),
+and the ``bench`` extra's packages import and run under the names the bench uses."""
 
+import importlib
+import importlib.metadata
 import json
+import re
+import sys
+from pathlib import Path
 
 import pytest
 
-pytest.importorskip("stable_baselines3")
+from mas_quant_env import bench
 
-from mas_quant_env import bench  # noqa: E402
+#: import name of each distribution of the ``bench`` extra
+BENCH_IMPORTS = {"mpe2": "mpe2", "vmas": "vmas", "stable-baselines3": "stable_baselines3"}
 
 
 def _rates_positive(rows):
@@ -16,7 +23,15 @@ def _rates_positive(rows):
                 assert 0 < v["min"] <= v["median"] <= v["max"], (k, v)
 
 
+def _bench_extra():
+    tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
+    pyproject = Path(__file__).resolve().parents[1] / "pyproject.toml"
+    extras = tomllib.loads(pyproject.read_text())["project"]["optional-dependencies"]
+    return [re.split(r"[<>=!~\[; ]", spec, maxsplit=1)[0].lower() for spec in extras["bench"]]
+
+
 def test_sections_at_tiny_sizes():
+    pytest.importorskip("stable_baselines3")  # the VecEnv
     rows = (bench.bench_parallel(1, sizes=(4, 16), steps=20)
             + bench.bench_vec(1, batches=(1, 4), agent_steps=64)
             + bench.bench_core(1, batches=(1, 4), agent_steps=64, substeps=(1, 2))
@@ -25,7 +40,7 @@ def test_sections_at_tiny_sizes():
     assert {r["variant"] for r in rows if r["bench"] == "breakdown"} == {
         "default", "no disturbance", "no quantizer", "neither", "1 RK4 substep"}
     ratios = bench.ratios({"parallel": rows[:2], "vec": rows[2:4],
-                           "compare": [{"bench": "compare", "env": "mpe2 simple_spread_v3",
+                           "compare": [{"bench": "compare", "env": "mpe2 simple_spread_v4",
                                         "env_steps_per_s":
                                         {"median": 10.0, "min": 10.0, "max": 10.0}}]})
     assert ratios["parallel_N4_over_mpe2"] == pytest.approx(
@@ -33,8 +48,60 @@ def test_sections_at_tiny_sizes():
 
 
 def test_cli_writes_json(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")  # the memory section builds the VecEnv
     out = tmp_path / "b.json"
     assert bench.main(["--only", "memory", "--repeats", "1", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
     assert data["machine"]["cpus"] >= 1 and data["sections"]["memory"][0]["peak_rss_mib"] > 0
-    assert "peak_rss_mib" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "peak_rss_mib" in printed
+    assert f"numpy={importlib.metadata.version('numpy')}" in printed
+    packages = data["machine"]["packages"]
+    assert set(packages) == set(bench.RECORDED_PACKAGES)
+    assert packages["gymnasium"] == importlib.metadata.version("gymnasium")
+
+
+def test_package_version():
+    assert bench.package_version("numpy") == importlib.metadata.version("numpy")
+    assert bench.package_version("surely-not-a-distribution-name") is None
+
+
+@pytest.mark.parametrize("dist", sorted(BENCH_IMPORTS))
+def test_bench_extra_imports(dist):
+    """Every package of the ``bench`` extra imports (skipped only where it is not installed)."""
+    assert set(_bench_extra()) == set(BENCH_IMPORTS), "update BENCH_IMPORTS with the bench extra"
+    if bench.package_version(dist) is None:
+        pytest.skip(f"{dist} is not installed (pip install 'mas_quant_env[bench]')")
+    importlib.import_module(BENCH_IMPORTS[dist])
+
+
+def test_compare_runs_mpe2_and_vmas():
+    """With the bench extra installed, compare measures both (no "not installed") and records
+    their versions; the MPE2 env is whichever simple_spread module this mpe2 has."""
+    pytest.importorskip("mpe2")
+    pytest.importorskip("vmas")
+    module, name = bench.simple_spread_module()
+    assert name in bench.SIMPLE_SPREAD_MODULES and callable(module.parallel_env)
+    rows = bench.bench_compare(1, batches=(2,), steps=5, agent_steps=12)
+    assert [r.get("env") for r in rows] == [f"mpe2 {name} N=3", "vmas simple_spread (cpu)"]
+    assert rows[0]["mpe2_version"] == importlib.metadata.version("mpe2")
+    assert rows[1]["vmas_version"] == importlib.metadata.version("vmas") and rows[1]["B"] == 2
+    _rates_positive(rows)
+
+
+def test_simple_spread_module_names(monkeypatch):
+    pytest.importorskip("mpe2")
+    _, name = bench.simple_spread_module()
+    monkeypatch.setattr(bench, "SIMPLE_SPREAD_MODULES", ("simple_spread_v99", name))
+    assert bench.simple_spread_module()[1] == name  # falls back to the next name
+    monkeypatch.setattr(bench, "SIMPLE_SPREAD_MODULES", ("simple_spread_v99",))
+    with pytest.raises(ImportError, match=r"mpe2 .* has none of \['simple_spread_v99'\]"):
+        bench.simple_spread_module()
+
+
+def test_compare_without_the_packages(monkeypatch):
+    for mod in ("mpe2", "vmas"):
+        monkeypatch.setitem(sys.modules, mod, None)  # import raises ImportError
+    assert bench.simple_spread_module() == (None, None)
+    assert bench.bench_compare(1, batches=(1,), steps=2) == [
+        {"bench": "compare", "mpe2": "not installed"}, {"bench": "compare", "vmas": "not installed"}]

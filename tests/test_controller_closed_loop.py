@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from mas_quant_env import Disturbance, Graph, KFilterBackstepping, Scenario, simulate
-from mas_quant_env.closed_loop import rollout_policy
+from mas_quant_env.closed_loop import (SimulationResult, SimulationResults, random_scenario,
+                                       rollout_policy, theorem1_sweep)
 
 
 @pytest.fixture(scope="module")
@@ -76,9 +77,7 @@ def test_fixed_mode_grid_and_zoh_semantics():
     assert np.all(r.n_steps[1:] == 1)
     # Q is the hysteresis-quantized u (eq. 2, E1): every value is a quantizer level or 0
     q = np.abs(r.q[np.isfinite(r.q)])
-    rho, eps = sc.quantizer.rho, sc.quantizer.epsilon
-    delta = (1 - eps) / (1 + eps)
-    levels = np.concatenate([[0.0], rho * eps ** (-np.arange(40.0)), (1 + delta) * rho * eps ** (-np.arange(40.0))])
+    levels = np.concatenate([[0.0], sc.quantizer.build().levels(40)])  # q_l, (1 + delta) q_l
     assert np.all(np.min(np.abs(q[:, None] - levels[None, :]), axis=1) < 1e-9 * (1 + q))
 
 
@@ -123,8 +122,6 @@ def test_invalid_parameters_raise():
 
 
 def test_small_theorem1_sweep():
-    from mas_quant_env.controller.sweep import random_scenario, theorem1_sweep
-
     rows = theorem1_sweep(3, seed=0, tau=2.0, horizon=4.0)
     assert len(rows) == 3
     for r in rows:
@@ -133,3 +130,61 @@ def test_small_theorem1_sweep():
     fams = {a.family for k in range(6) for a in random_scenario(k).agents}
     assert fams == {"ship", "manipulator"}
     assert not random_scenario(3, acyclic=False).graph.is_acyclic()
+
+
+def test_step_limit_is_its_own_status_not_divergence():
+    sc = Scenario.paper()
+    r = simulate(sc, KFilterBackstepping(sc, tau=6.0), horizon=0.3, max_steps=500)
+    assert r.status == "step limit" and r.total_steps == 500 and r.t_end < 0.3
+    assert r.step_limited and not r.diverged and not r.bounded
+    d = simulate(sc, KFilterBackstepping(sc, tau=6.0), horizon=0.2, dt=1e-3)
+    assert d.diverged and not d.step_limited and not d.bounded
+    with pytest.raises(ValueError, match="status"):
+        SimulationResult(**{**d.__dict__, "status": "exploded"})
+
+
+def test_batch_size_none_gives_one_result_an_integer_a_list(tmp_path):
+    sc = Scenario.paper(theta_spread=0.3)
+    ctrl = KFilterBackstepping.practical(sc)
+    one = simulate(sc, ctrl, horizon=0.05, dt=0.01, rng=3)
+    assert isinstance(one, SimulationResult)
+    listed = simulate(sc, ctrl, horizon=0.05, dt=0.01, batch_size=1, rng=3)
+    assert isinstance(listed, SimulationResults) and len(listed) == 1
+    np.testing.assert_array_equal(listed[0].y, one.y)
+    two = simulate(sc, ctrl, horizon=0.05, dt=0.01, batch_size=2, rng=3)
+    assert isinstance(two, SimulationResults) and len(two) == 2
+    assert two.status == ["ok", "ok"] and two.bounded.tolist() == [True, True]
+    assert two.diverged.tolist() == [False, False]
+    for bad in (0, True, 1.5, "2"):
+        with pytest.raises(ValueError, match="batch_size"):
+            simulate(sc, ctrl, horizon=0.05, dt=0.01, batch_size=bad)
+    assert isinstance(rollout_policy(sc, ctrl, horizon=0.05, rng=3), SimulationResult)
+    pol = rollout_policy(sc, ctrl, horizon=0.05, batch_size=2, rng=3)
+    assert isinstance(pol, SimulationResults) and len(pol) == 2
+    pytest.importorskip("matplotlib")
+    path = two.plot(tmp_path / "batch.png", what="both", title="two copies")
+    assert path.stat().st_size > 0
+    assert one.plot(tmp_path / "one.png", what="inputs").stat().st_size > 0
+    with pytest.raises(ValueError, match="what"):
+        two.plot(tmp_path / "x.png", what="everything")
+
+
+def _depth_by_definition(g):
+    depth = [None] * g.n_agents
+    while any(d is None for d in depth):
+        for i in range(g.n_agents):
+            nb = g.in_neighbors[i]
+            if depth[i] is None and all(depth[j] is not None for j in nb):
+                depth[i] = 1 + max((depth[j] for j in nb), default=-1)
+    return max(depth)
+
+
+def test_graph_depth():
+    assert Graph.paper().depth() == 2  # 4 <- 2, 3 <- 1 (errata E20)
+    assert Graph.chain(5).depth() == 4
+    assert Graph.star(5).depth() == 1
+    assert Graph([[0.0]], [1.0]).depth() == 0
+    assert Graph.ring(4).depth() == -1
+    for seed in range(8):
+        g = Graph.random(int(3 + seed), seed, mean_in_degree=1.8)
+        assert g.depth() == _depth_by_definition(g)

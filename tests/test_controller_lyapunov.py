@@ -14,8 +14,9 @@ import pytest
 from mas_quant_env import AgentModel, Disturbance, Graph, KFilterBackstepping, Scenario
 from mas_quant_env.controller.backstepping import (agent_terms, alpha1_core, alpha1_partials,
                                                     controller_rhs, pack_all, pack_message)
-from mas_quant_env.controller.layout import ETA, P_H, THE, TH, XI, ZETA, msg_width
-from mas_quant_env.controller.kernels import reference_rows
+from mas_quant_env.closed_loop.kernel import reference_rows
+from mas_quant_env.controller.layout import (ETA, P_H, THE, TH, XI, ZETA, controller_scratch,
+                                             msg_width)
 from mas_quant_env.core import plant_rhs
 
 
@@ -97,9 +98,7 @@ def test_lyapunov_derivative_matches_derivation(kind, seed):
         pack_message(i, y[i], q[i], C, ctrl.prm, ctrl.family, ctrl.phi, s, n, msg)
     dC = np.zeros(ctrl.n_state)
     info = np.zeros((n, 7))
-    controller_rhs(y, q, C, ref, ctrl.prm, ctrl.family, ctrl.phi, ctrl.Gamma, ctrl.Gamma_ij,
-                   ctrl.indptr, ctrl.indices, ctrl.weights, s, n, np.zeros((n, msg_width(s))), dC,
-                   np.empty(s), np.empty(s), info)
+    controller_rhs(y, q, C, ref, ctrl.arrays, controller_scratch(n, s), dC, info)
     np.testing.assert_allclose(ctrl.phi * q, -info[:, 3], rtol=1e-12)  # consistent alpha_i2
     dx = np.zeros((n, 2))
     z = np.zeros((n, 2, 1))

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from mas_quant_env import KFilterBackstepping, Scenario
+from mas_quant_env.controller import ControllerDivergedError
 from mas_quant_env.closed_loop import rollout_policy
 from mas_quant_env.controller.layout import msg_width
 
@@ -103,3 +104,72 @@ def test_only_in_neighbour_messages_are_read():
     m2 = msg.copy()
     m2[0, 5] += 1.0  # agent 0's applied input enters beta_1 (errata E8, E25)
     assert terms(m2)[0][3] != base[3]
+
+
+def _meas(t, y, n=4):
+    b = np.shape(y)[0] if np.ndim(y) == 2 else None
+    shape = (n,) if b is None else (b, n)
+    return {"t": t, "y": np.asarray(y, dtype=float), "q": np.zeros(shape),
+            "reference": np.zeros(shape + (3,))}
+
+
+def test_unbatched_divergence_raises_and_never_returns_nonfinite_u():
+    """Issue 13 defect 7: an overflowing controller reports itself instead of handing NaN on."""
+    sc = Scenario.paper()
+    ctrl = KFilterBackstepping.practical(sc)
+    ctrl.reset()
+    a = ctrl.act(_meas(0.0, [0.1, 0.2, 0.3, 0.4]))
+    assert all(np.isfinite(v).all() for v in a.values()) and not ctrl.diverged[0]
+    with pytest.raises(ControllerDivergedError, match="diverged at t = 0.01") as exc:
+        ctrl.act(_meas(0.01, [1e300, 0.2, 0.3, 0.4]))  # overflows inside (32)
+    assert isinstance(exc.value, RuntimeError) and exc.value.t == pytest.approx(0.01)
+    assert ctrl.diverged[0]
+    with pytest.raises(ControllerDivergedError):  # same episode: still refused
+        ctrl.act(_meas(0.02, [0.1, 0.2, 0.3, 0.4]))
+    a = ctrl.act(_meas(0.0, [0.1, 0.2, 0.3, 0.4]))  # a new episode clears it
+    assert not ctrl.diverged[0] and all(np.isfinite(v).all() for v in a.values())
+
+
+def test_batched_divergence_flags_the_copy_and_leaves_the_others_alone():
+    sc = Scenario.paper()
+    ctrl = KFilterBackstepping.practical(sc)
+    solo = KFilterBackstepping.practical(sc)
+    ctrl.reset(2)
+    solo.reset(1)
+    good = np.array([0.1, 0.2, 0.3, 0.4])
+    for k in range(5):
+        y = np.stack([good + 0.01 * k, np.full(4, 1e300) if k == 2 else good])
+        u = ctrl.act(_meas(np.full(2, 0.01 * k), y))
+        u_solo = solo.act(_meas(np.full(1, 0.01 * k), y[:1]))
+        assert np.all(np.isfinite(u))
+        np.testing.assert_array_equal(u[0], u_solo[0])
+        assert ctrl.diverged.tolist() == [False, k >= 2]
+        if k >= 2:
+            assert np.all(u[1] == 0.0)
+    ctrl.act(_meas(np.zeros(2), np.stack([good, good])))
+    assert ctrl.diverged.tolist() == [False, False]
+
+
+def test_practical_tuning_diverging_on_a_random_graph_in_a_user_loop():
+    """Issue 13 defect 7 as reported: the practical gains on a random 8-agent graph blow up
+    within 0.3 s; a plain user loop on the ParallelEnv gets ControllerDivergedError (never a
+    non-finite action, which the env would refuse with ValueError), and rollout_policy ends
+    the run as diverged."""
+    from mas_quant_env.closed_loop import random_scenario
+
+    sc = random_scenario(0, n_agents=8)
+    env = consensus_tracking_v0.parallel_env(scenario=sc, u_max=None)
+    env.reset(seed=0)
+    ctrl = KFilterBackstepping.practical(env.scenario)
+    with pytest.raises(ControllerDivergedError):
+        for _ in range(100):
+            actions = ctrl.act(env)
+            assert all(np.isfinite(a).all() for a in actions.values())
+            _, _, term, _, _ = env.step(actions)
+            assert not any(term.values())
+    assert ctrl.diverged[0] and env.measurements()["t"] < 0.3
+    ctrl2 = KFilterBackstepping.practical(sc)
+    r = rollout_policy(sc, ctrl2, horizon=1.0)
+    assert r.diverged and r.t_end < 0.3 and ctrl2.diverged[0]
+    last = int(round(r.t_end / sc.dt))
+    assert np.all(np.isfinite(r.u[:last])) and np.all(np.isnan(r.u[last]))

@@ -22,9 +22,13 @@ RANDOM = dict(theta_spread=0.3, y0_spread=0.5, disturbance=Disturbance("random",
 
 @pytest.mark.parametrize("kw", [{}, dict(observation="state", history=2, **RANDOM)])
 def test_gymnasium_check_env_without_warnings(kw):
+    with pytest.warns(DeprecationWarning, match="upgrading to version `v1`"):  # Gymnasium's own note
+        env = gymnasium.make(mas_quant_env.GYM_ID, **kw)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        env = gymnasium.make(mas_quant_env.GYM_ID, **kw)
+        check_env(env.unwrapped)
+        env.close()
+        env = gymnasium.make(mas_quant_env.GYM_IDS["v1"], **kw)  # the latest version: no warning
         check_env(env.unwrapped)
         env.close()
 

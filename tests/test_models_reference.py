@@ -99,3 +99,29 @@ def test_drift_agrees_with_regressors(family):
         d1, d2 = family_drift(fam.code, y[k], theta)
         assert d1 == pytest.approx(f1[k] @ theta, rel=1e-14, abs=1e-14)
         assert d2 == pytest.approx(f2[k] @ theta, rel=1e-14, abs=1e-14)
+
+
+@pytest.mark.parametrize("ref", REFERENCES + [Reference.sinusoid(-3.0, 40.0, 1.0, 2.0),
+                                              Reference.smooth_step(2.0, -5.0, 0.5, 0.3)],
+                         ids=lambda r: f"{r.kind}{r.params}")
+def test_reference_bounds_hold_and_are_nearly_reached(ref):
+    """Reference.bounds() bounds (|y_r|, |y_r'|, |y_r''|) over all t; within 1 % for the
+    sinusoid and smooth step (their maxima are attained), inf for a custom reference."""
+    t = np.linspace(-1.0, 12.0, 200_001)
+    vals = np.abs(np.stack(ref.evaluate(t)))
+    b = ref.bounds()
+    assert b.shape == (3,)
+    if ref.kind == "custom":
+        assert np.all(np.isinf(b))
+        return
+    assert np.all(vals.max(axis=1) <= b * (1 + 1e-12))
+    if ref.kind in ("sinusoid", "smooth_step"):
+        np.testing.assert_allclose(vals.max(axis=1), b, rtol=1e-2)
+
+
+def test_manipulator_limits_follow_phi_range():
+    from mas_quant_env.models import PHI_RANGE
+
+    assert AgentModel.manipulator(0.0, 1.0 / PHI_RANGE[1], 0.0).phi == pytest.approx(PHI_RANGE[1])
+    with pytest.raises(ValueError, match="phi"):
+        AgentModel.manipulator(0.0, 1e-7, 0.0)  # phi = 1/M = 1e7

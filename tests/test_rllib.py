@@ -1,6 +1,6 @@
-"""Ray RLlib path (baselines/rllib_ppo.py).
+"""Ray RLlib path (the baselines/rllib/ sub-package).
 
-Config, CLI and resource-check tests run everywhere (the module imports without Ray). The
+Config, CLI and resource-check tests run everywhere (the package imports without Ray). The
 training tests run only where the ``rllib`` extra is installed next to the ``train`` extra
 (``pip install ".[train,rllib]"``; the evaluation's batched env is an SB3 VecEnv):
 one PPO iteration with 0 EnvRunners and one with 2, each producing a checkpoint that the
@@ -22,10 +22,10 @@ os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
 import numpy as np
 import pytest
 
-from baselines.config import ConfigError
-from baselines.rllib_ppo import (POLICY_ID, RLlibTrainConfig, add_rllib_train_args,
-                                 check_env_runner_cpus, config_from_args, find_checkpoint,
-                                 make_parallel_env, shared_policy_mapping)
+from mas_quant_baselines.errors import ConfigError
+from mas_quant_baselines.rllib import POLICY_ID, RLlibTrainConfig, find_checkpoint, make_parallel_env, shared_policy_mapping
+from mas_quant_baselines.rllib.cli import add_rllib_train_args, config_from_args
+from mas_quant_baselines.rllib.cluster import check_env_runner_cpus
 
 
 def _has_rllib() -> bool:
@@ -100,15 +100,23 @@ def test_cli_flags_and_overrides():
         config_from_args(p.parse_args(["--num-env-runners", "-2"]))
 
 
-def test_train_command_backend_switch(monkeypatch, capsys):
-    """``mas-quant-env train --backend rllib``: the SB3 train command plus add_backend_options."""
-    import baselines.rllib_ppo as rp
-    from baselines.train import add_train_command
+def _cli_parser():
+    from mas_quant_baselines.cli import add_commands
 
     parser = argparse.ArgumentParser(prog="mas-quant-env")
-    rp.add_backend_options(add_train_command(parser.add_subparsers(dest="command", required=True)))
+    add_commands(parser.add_subparsers(dest="command", required=True))
+    return parser
+
+
+def test_train_command_backend_switch(monkeypatch, capsys):
+    """``mas-quant-env train --backend rllib``: one train command, two backends."""
+    import mas_quant_baselines.cli as cli
+    import mas_quant_baselines.rllib.cli as rcli
+
+    parser = _cli_parser()
     seen = {}
-    monkeypatch.setattr(rp, "train", lambda cfg, **kw: seen.update(cfg=cfg, **kw) or (_ for _ in ()).throw(
+    monkeypatch.setattr(cli, "RLLIB_NEEDS", ())  # runs without Ray: train itself is replaced
+    monkeypatch.setattr(rcli, "train", lambda cfg, **kw: seen.update(cfg=cfg, **kw) or (_ for _ in ()).throw(
         ConfigError("stop here")))
     args = parser.parse_args(["train", "--backend", "rllib", "--num-env-runners", "2", "--address", "auto",
                               "iterations=3", "env.max_cycles=20"])
@@ -118,21 +126,32 @@ def test_train_command_backend_switch(monkeypatch, capsys):
     # Ray options are refused with the SB3 backend, before any training starts
     args = parser.parse_args(["train", "--num-env-runners", "2"])
     assert args.func(args) == 2 and "--num-env-runners only apply to --backend rllib" in capsys.readouterr().err
-    # --backend sb3 (default) still reaches the SB3 command with its own --config default
-    p = argparse.ArgumentParser()
-    p.add_argument("--config", default="ppo")
-    p.add_argument("overrides", nargs="*")
-    p.set_defaults(func=lambda a: seen.update(sb3_config=a.config) or 0)
-    rp.add_backend_options(p)
-    a = p.parse_args(["seed=1"])
-    assert a.func(a) == 0 and seen["sb3_config"] == "ppo"
-    a = p.parse_args(["--config", "sac"])
-    assert a.func(a) == 0 and seen["sb3_config"] == "sac"
+    # --backend sb3 (default) trains the SB3 config named by --config, ppo by default
+    monkeypatch.setattr(cli, "train_sb3", lambda cfg, **kw: seen.update(sb3=cfg) or (_ for _ in ()).throw(
+        ConfigError("stop sb3")))
+    for argv, algo in ((["train", "seed=1"], "ppo"), (["train", "--config", "sac"], "sac")):
+        a = parser.parse_args(argv)
+        assert a.func(a) == 2 and "stop sb3" in capsys.readouterr().err
+        assert seen["sb3"].algo == algo
+
+
+def test_rllib_commands_old_and_new_names(tmp_path):
+    """``python -m mas_quant_baselines.rllib`` and its former name ``...rllib_ppo`` run the
+    same command; a bad value is one line and exit code 2, before Ray is imported."""
+    import subprocess
+    import sys
+
+    for mod in ("mas_quant_baselines.rllib", "mas_quant_baselines.rllib_ppo"):
+        r = subprocess.run([sys.executable, "-m", mod, "iterations=0", "--out-dir", str(tmp_path)],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2, (mod, r.stderr)
+        assert r.stderr.strip() == "error: rllib.iterations must be an integer >= 1, got 0", r.stderr
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_builtin_config_loads_builds_its_env_and_round_trips(tmp_path):
-    from baselines.config import dump_toml
-    from baselines.rllib_ppo import load_rllib_config
+    from mas_quant_baselines.rllib import load_rllib_config
+    from mas_quant_baselines.tomlio import dump_toml
 
     cfg = load_rllib_config("rllib_ppo")
     env = make_parallel_env(cfg.env_config())
@@ -145,7 +164,7 @@ def test_builtin_config_loads_builds_its_env_and_round_trips(tmp_path):
 
 
 def test_progress_row_and_empty_iteration_warning():
-    from baselines.rllib_ppo import empty_iteration_warning, progress_row
+    from mas_quant_baselines.rllib.train import empty_iteration_warning, progress_row
 
     cfg = RLlibTrainConfig(sample_timeout_s=60)
     ok = {"training_iteration": 2, "num_env_steps_sampled_lifetime": 400,
@@ -186,10 +205,7 @@ def ray_tmp(monkeypatch):
 
 def _evaluate_command(run, out):
     """``mas-quant-env evaluate RUN --baselines zero ...`` through the evaluate command itself."""
-    from baselines.evaluate import add_evaluate_command
-
-    parser = argparse.ArgumentParser(prog="mas-quant-env")
-    add_evaluate_command(parser.add_subparsers(dest="command", required=True))
+    parser = _cli_parser()
     args = parser.parse_args(["evaluate", str(run), "--baselines", "zero", "--out", str(out),
                               "--set", "first_seed=7", "--set", "n_seeds=2", "--set", "horizon=0.5", "--set", "settle=0.25"])
     assert args.func(args) == 0
@@ -232,8 +248,8 @@ def _check_scored(res, name):
 def test_one_iteration_no_env_runners_then_evaluate(tmp_path, ray_tmp):
     import ray
 
-    from baselines.evaluate import rollout
-    from baselines.rllib_ppo import RLlibPolicy, train
+    from mas_quant_baselines.evaluate import rollout
+    from mas_quant_baselines.rllib import RLlibPolicy, train
     from mas_quant_env import consensus_tracking_v0
     from mas_quant_env.scenario import Scenario
 
@@ -256,6 +272,10 @@ def test_one_iteration_no_env_runners_then_evaluate(tmp_path, ray_tmp):
 
     res = _evaluate_command(run, tmp_path / "eval")
     _check_scored(res, "rl0")
+    # the RLlib row carries its own description (checkpoint, module, input scale)
+    desc = res["settings"]["policies"][0]
+    assert desc["class"] == "RLlibPolicy" and desc["algo"] == "rllib_ppo" and desc["module_id"] == POLICY_ID
+    assert desc["checkpoint"] == str(run / "checkpoint") and desc["u_max"] == 10.0
     assert res["summary"]["rl0"]["train"]["rms_error"] != res["summary"]["zero input"]["train"]["rms_error"]
 
     # the adapter acts on the batched evaluation env exactly as on the PettingZoo env RLlib
@@ -289,7 +309,7 @@ def test_one_iteration_no_env_runners_then_evaluate(tmp_path, ray_tmp):
 
 @requires_rllib
 def test_one_iteration_two_env_runners_then_evaluate(tmp_path, ray_tmp):
-    from baselines.rllib_ppo import train
+    from mas_quant_baselines.rllib import train
 
     # 2 runners x 0.5 CPU + 1 CPU for the driver = 2 CPUs: fits on 2 cores
     cfg = RLlibTrainConfig(name="rl2", num_env_runners=2, num_cpus_per_env_runner=0.5,
@@ -307,7 +327,7 @@ def test_one_iteration_two_env_runners_then_evaluate(tmp_path, ray_tmp):
 def test_too_many_env_runners_fail_fast_instead_of_hanging(tmp_path, ray_tmp):
     import ray
 
-    from baselines.rllib_ppo import train
+    from mas_quant_baselines.rllib import train
 
     cfg = RLlibTrainConfig(name="too_many", num_env_runners=2, out_dir=str(tmp_path), **SMALL)
     t0 = time.perf_counter()

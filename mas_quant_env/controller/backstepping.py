@@ -214,16 +214,20 @@ def pack_all(y, q, C, prm, family, phi_gain, S, N, msg):
 
 
 @njit(cache=True)
-def controller_rhs(y, q, C, ref, prm, family, phi_gain, gam, gamE, indptr, indices, weights,
-                   S, N, msg, dC, w1, v, info):
+def controller_rhs(y, q, C, ref, ca, scratch, dC, info):
     """d/dt of the whole controller state for given outputs y (N,), held inputs q (N,) and
-    reference rows ref (N, 3). ``info`` (N, 7) receives
+    reference rows ref (N, 3). ``ca`` is the :class:`~.layout.ControllerArrays`, ``scratch``
+    a :class:`~.layout.ControllerScratch`. ``info`` (N, 7) receives
     (z1, z2, alpha1, alpha2, beta, gain, d alpha1/d y_i)."""
-    pack_all(y, q, C, prm, family, phi_gain, S, N, msg)  # one message per agent
+    prm, family, phi, gam, gamE = ca.prm, ca.family, ca.phi, ca.gam, ca.gamE
+    indptr, indices, weights = ca.indptr, ca.indices, ca.weights
+    msg, w1, v = scratch.msg, scratch.w1, scratch.v
+    N, S = prm.shape[0], gam.shape[1]
+    pack_all(y, q, C, prm, family, phi, S, N, msg)  # one message per agent
     for i in range(N):
         k_filter_rhs(i, C, msg, prm, S, N, dC)  # eq. (3)
-        z1, z2, a1, a2, beta, gain, dyi = agent_terms(i, C, msg, ref, prm, gam, gamE, indptr, indices,
-                                                 weights, S, N, dC, w1, v)
+        z1, z2, a1, a2, beta, gain, dyi = agent_terms(i, C, msg, ref, prm, gam, gamE, indptr,
+                                                      indices, weights, S, N, dC, w1, v)
         info[i, 0] = z1
         info[i, 1] = z2
         info[i, 2] = a1
@@ -234,19 +238,18 @@ def controller_rhs(y, q, C, ref, prm, family, phi_gain, gam, gamE, indptr, indic
 
 
 @njit(cache=True)
-def sample_inputs(y, q_prev, C, ref, prm, family, phi_gain, gam, gamE, indptr, indices, weights,
-                  S, N, msg, dC, w1, v, info, u):
+def sample_inputs(y, q_prev, C, ref, ca, scratch, dC, info, u):
     """Control law (32) at a sampling instant for every agent.
 
     Messages carry the neighbours' input over the previous step, ``q_prev`` (errata E25).
     Fills ``u`` (N,) and ``info``; ``dC`` gets the adaptive-law rates at this instant.
     """
-    E = weights.shape[0]
-    controller_rhs(y, q_prev, C, ref, prm, family, phi_gain, gam, gamE, indptr, indices, weights,
-                   S, N, msg, dC, w1, v, info)
+    prm, msg = ca.prm, scratch.msg
+    N, S, E = prm.shape[0], ca.gam.shape[1], ca.weights.shape[0]
+    controller_rhs(y, q_prev, C, ref, ca, scratch, dC, info)
     mu0 = MU(N, S, E)
     for i in range(N):
-        u[i] = control_law(info[i, 1], C[mu0 + i], info[i, 3], msg[i, M_PHI], prm[i, P_VARRHO])
+        u[i] = control_law(info[i, 1], C[mu0 + i], info[i, 3], msg[i, M_PHI], prm[i, P_VARRHO])  # eq. (32)
 
 
 @njit(cache=True)

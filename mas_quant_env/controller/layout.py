@@ -29,7 +29,35 @@ what agent j transmits to every agent that has j as an in-neighbour::
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import numpy as np
 from numba import njit
+
+class ControllerArrays(NamedTuple):
+    """The controller's compiled design data, one argument of every kernel.
+
+    Built once by :class:`~mas_quant_env.controller.KFilterBackstepping` (its ``arrays``), so
+    adding a design array cannot misalign a kernel's positional arguments.
+    """
+
+    prm: np.ndarray  # (N, NP) per-agent design parameters, columns P_*
+    family: np.ndarray  # (N,) model family codes (known structure f_i1, f_i2)
+    phi: np.ndarray  # (N,) known input gains phi_i
+    gam: np.ndarray  # (N, S, S) Gamma_i of (19), (29)
+    gamE: np.ndarray  # (E, S, S) Gamma_ij of (20), (29), graph CSR edge order
+    indptr: np.ndarray  # (N + 1,) CSR row pointers of the in-edges
+    indices: np.ndarray  # (E,) in-neighbour j of each edge
+    weights: np.ndarray  # (E,) a_ij of each edge
+
+
+class ControllerScratch(NamedTuple):
+    """Work arrays of :func:`~.backstepping.controller_rhs` (:func:`controller_scratch`)."""
+
+    msg: np.ndarray  # (N, msg_width(S)) messages, errata E8
+    w1: np.ndarray  # (S,)
+    v: np.ndarray  # (S,)
+
 
 # design-parameter columns
 P_TAU, P_G1, P_G2, P_K1, P_K2, P_GAMMA, P_SIG1, P_SIG2, P_SIG3, P_VARRHO, P_H = range(11)
@@ -98,3 +126,9 @@ def MU(N, S, E):
 @njit(cache=True)
 def n_ctrl_state(N, S, E):
     return 5 * N + 3 * N * S + E * S
+
+
+@njit(cache=True)
+def controller_scratch(N, S):
+    """Fresh :class:`ControllerScratch` for N agents with S parameters each."""
+    return ControllerScratch(np.zeros((N, msg_width(S))), np.empty(S), np.empty(S))

@@ -38,6 +38,14 @@ Through beta_i every u_i contains about (|mu_hat_i| / c_i) Q_j of each neighbour
 directed cycle this algebraic loop has gain prod |mu_hat_i| / c_i > 1 and the design is
 ill-posed at any sampling period. A cyclic graph therefore raises ``ValueError`` unless
 ``allow_cyclic=True`` (then a ``UserWarning`` is issued).
+
+Divergence
+----------
+A design that does not suit the control period (the Section 4 gains at 0.01 s, errata E26, or
+the practical gains on a large random graph) can blow up. :meth:`KFilterBackstepping.act`
+never returns a non-finite input: a copy whose inputs or state become non-finite is marked in
+``diverged`` and gets u = 0 from then on (batched call), or :class:`ControllerDivergedError`
+is raised (unbatched call), until its next episode starts.
 """
 
 from __future__ import annotations
@@ -50,8 +58,8 @@ import numpy as np
 
 from ..models import FAMILIES
 from ..scenario import Scenario
-from .kernels import policy_kernel
-from .layout import (ETA, MU, NP, P_G1, P_G2, P_GAMMA, P_H, P_K1, P_K2, P_SIG1, P_SIG2, P_SIG3,
+from .kernels import PolicySamples, policy_kernel
+from .layout import (ETA, MU, NP, ControllerArrays, P_G1, P_G2, P_GAMMA, P_H, P_K1, P_K2, P_SIG1, P_SIG2, P_SIG3,
                      P_TAU, P_VARRHO, TH, THE, XI, ZETA, n_ctrl_state)
 
 
@@ -72,6 +80,20 @@ class AgentMessage:
     f1: np.ndarray  # f_j1(y_j) (S,)
     f2: np.ndarray  # f_j2(y_j) (S,)
     df1: np.ndarray  # f_j1'(y_j) (S,)
+
+
+class ControllerDivergedError(RuntimeError):
+    """The controller's inputs or states became non-finite (unbatched :meth:`KFilterBackstepping.act`).
+
+    ``t`` is the sample time at which it was detected. The controller keeps refusing until a
+    new episode starts (a sample time not after the previous one, or ``reset()``).
+    """
+
+    def __init__(self, t: float):
+        self.t = float(t)
+        super().__init__(f"KFilterBackstepping diverged at t = {self.t:g} s: its control inputs or "
+                         "states became non-finite (the gains do not suit this scenario or control "
+                         "period, errata E26); start a new episode or call reset()")
 
 
 _POSITIVE = ("g1", "g2", "k1", "k2", "gamma", "sigma1", "sigma2", "sigma3", "varrho")
@@ -141,6 +163,19 @@ class KFilterBackstepping:
         Largest internal RK4 step (s) when acting on an environment. Default 1e-3.
     allow_cyclic : bool
         Accept a cyclic graph (errata E28) with a warning instead of raising.
+
+    Attributes
+    ----------
+    arrays : ControllerArrays
+        The compiled design data (``prm``, ``family``, ``phi``, ``Gamma``, ``Gamma_ij`` and the
+        graph's CSR arrays) as one kernel argument.
+    diverged : (B,) bool
+        Copies whose control inputs or states became non-finite in :meth:`act` during their
+        current episode. :meth:`act` never returns a non-finite input: a batched call returns
+        u = 0 for these copies (check ``diverged`` after each call); an unbatched call raises
+        :class:`ControllerDivergedError` (a ``RuntimeError``), again on every later call of
+        the same episode. A new episode (a sample time not after the previous one, or
+        :meth:`reset`) clears the flag.
     """
 
     def __init__(self, scenario: Scenario, tau=6.0, g1=4.0, g2=4.0, k1=2.0, k2=2.0, Gamma=1.0,
@@ -205,6 +240,9 @@ class KFilterBackstepping:
             raise ValueError(f"max_substep must be > 0 (seconds), got {max_substep}")
         self.max_substep = float(max_substep)
         self.n_state = n_ctrl_state(n, s, e)
+        self.arrays = ControllerArrays(prm=self.prm, family=self.family, phi=self.phi,
+                                       gam=self.Gamma, gamE=self.Gamma_ij, indptr=self.indptr,
+                                       indices=self.indices, weights=self.weights)
         self._C = None
         self.reset()
 
@@ -247,6 +285,7 @@ class KFilterBackstepping:
         self._y_prev = np.zeros((b, self.n_agents))
         self._ref_prev = np.zeros((b, self.n_agents, 3))
         self.last_info = np.zeros((b, self.n_agents, 7))
+        self.diverged = np.zeros(b, dtype=np.bool_)
         return self
 
     def state(self, b: int = 0) -> dict:
@@ -261,6 +300,12 @@ class KFilterBackstepping:
             "theta_hat_ij": c[THE(n, s):THE(n, s) + e * s].reshape(e, s).copy(),
             "mu_hat": c[MU(n, s, e):MU(n, s, e) + n].copy(),
         }
+
+    @property
+    def mu_hat(self) -> np.ndarray:
+        """(B, N) mu_hat_i of every copy (a copy)."""
+        n, s, e = self.n_agents, self.n_params, self.n_edges
+        return self._C[:, MU(n, s, e):MU(n, s, e) + n].copy()
 
     def messages(self, y, q, b: int = 0) -> list[AgentMessage]:
         """The messages every agent j sends given outputs y (N,) and applied inputs q (N,)."""
@@ -298,7 +343,12 @@ class KFilterBackstepping:
         -------
         dict ``{agent: np.array([u_i], dtype=float32)}`` for an unbatched input, or a (B, N)
         float64 array for a batched one. u is the raw (unscaled) input of eq. (32); use the
-        environment with ``u_max=None``.
+        environment with ``u_max=None``. Always finite: see ``diverged``.
+
+        Raises
+        ------
+        ControllerDivergedError
+            Unbatched input only, when the controller has diverged in this episode.
         """
         src = env_or_measurements
         meas = src.measurements() if hasattr(src, "measurements") else src
@@ -321,19 +371,21 @@ class KFilterBackstepping:
         fresh = ~np.isfinite(self._t_prev) | (t <= self._t_prev)
         if np.any(fresh):  # first sample of an episode (or the env was reset)
             self._C[fresh] = self.initial_state()
+            self.diverged[fresh] = False
         span[~fresh] = t[~fresh] - self._t_prev[~fresh]
         n_sub = max(1, int(math.ceil(span.max() / self.max_substep - 1e-9))) if span.max() > 0 else 1
         u = np.zeros((bsz, n))
-        active = np.ones(bsz, dtype=np.bool_)
-        policy_kernel(self._C, self._y_prev, np.ascontiguousarray(y), self._ref_prev,
-                      np.ascontiguousarray(ref), np.ascontiguousarray(q), span, n_sub, active,
-                      self.prm, self.family, self.phi, self.Gamma, self.Gamma_ij, self.indptr,
-                      self.indices, self.weights, u, self.last_info)
+        samples = PolicySamples(y_prev=self._y_prev, y_now=np.ascontiguousarray(y),
+                                ref_prev=self._ref_prev, ref_now=np.ascontiguousarray(ref),
+                                q=np.ascontiguousarray(q), span=span)
+        policy_kernel(self._C, samples, n_sub, self.arrays, self.diverged, u, self.last_info)
         self._t_prev = t.copy()
         self._y_prev = y.copy()
         self._ref_prev = ref.copy()
         if batched:
             return u
+        if self.diverged[0]:
+            raise ControllerDivergedError(t[0])
         names = list(agents) if agents is not None else [f"agent_{i}" for i in range(n)]
         return {names[i]: np.array([u[0, i]], dtype=np.float32) for i in range(n)}
 

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..controller import KFilterBackstepping
 from ..disturbance import Disturbance
 from ..models import AgentModel
 from ..scenario import PAPER_L, PAPER_M, PAPER_OMEGA, Scenario
 from ..topology import Graph
+from .driver import simulate
 
 MANIPULATOR_NOMINAL = (0.5, 1.0, 2.0)  # B, M, m g l
 
@@ -60,10 +62,8 @@ def theorem1_sweep(n_scenarios: int = 20, seed: int = 0, tau: float = 2.0, horiz
     ``n_agents``, ``families``, ``status`` ("ok", "diverged", or "step limit" when the
     adaptive period needed more than ``max_steps`` samples), ``bounded``, ``t_end``,
     ``max_err_late`` (max |y_i - y_r| over the last third of the horizon, worst agent),
-    ``rms_late``, ``max_u`` and ``depth`` (longest path from a pinned agent)."""
-    from ..closed_loop import simulate
-    from .policy import KFilterBackstepping
-
+    ``rms_late``, ``max_u`` and ``depth`` (:meth:`Graph.depth`, longest path from a pinned
+    agent)."""
     root = np.random.default_rng(seed)
     out = []
     for k in range(n_scenarios):
@@ -77,7 +77,7 @@ def theorem1_sweep(n_scenarios: int = 20, seed: int = 0, tau: float = 2.0, horiz
         kr = [key for key in m if key.startswith("rms")][0]
         out.append(dict(index=k, n_agents=sc.n_agents, n_edges=sc.graph.n_edges,
                         families="".join(a.family[0] for a in sc.agents),
-                        acyclic=sc.graph.is_acyclic(), depth=graph_depth(sc.graph), status=r.status,
+                        acyclic=sc.graph.is_acyclic(), depth=sc.graph.depth(), status=r.status,
                         bounded=r.bounded, t_end=r.t_end,
                         max_err_late=float(np.nanmax(m[ke])) if r.bounded else np.nan,
                         rms_late=float(np.nanmax(m[kr])) if r.bounded else np.nan,
@@ -85,19 +85,3 @@ def theorem1_sweep(n_scenarios: int = 20, seed: int = 0, tau: float = 2.0, horiz
                         wall=r.wall_time))
     return out
 
-
-def graph_depth(graph) -> int:
-    """Longest chain of in-neighbour hops from a pinned agent (acyclic graphs); -1 if cyclic.
-
-    Through beta_i (errata E25, E27) every hop multiplies the initial input spike by about
-    |mu_hat_i| / c_i, so deep graphs have very large transients."""
-    if not graph.is_acyclic():
-        return -1
-    n = graph.n_agents
-    depth = [None] * n
-    while any(d is None for d in depth):
-        for i in range(n):
-            nb = graph.in_neighbors[i]
-            if depth[i] is None and all(depth[j] is not None for j in nb):
-                depth[i] = 1 + max((depth[j] for j in nb), default=-1)
-    return int(max(depth))

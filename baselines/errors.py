@@ -1,0 +1,52 @@
+"""Errors of the baselines, and the import of optional extras with a message naming the extra.
+
+Every check of a configuration value raises :class:`ConfigError` (a ``ValueError``) naming
+the field and its allowed range; the command line turns it into one ``error: ...`` line and
+exit code 2. A missing optional dependency (stable-baselines3, torch, Ray, matplotlib) raises
+:class:`MissingExtra`, a ConfigError that is also an ``ImportError``, whose message says
+which extra of ``mas_quant_env`` to install.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+#: distribution whose extras provide the optional dependencies
+DISTRIBUTION = "mas_quant_env"
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown or out of range."""
+
+
+class MissingExtra(ConfigError, ImportError):
+    """An optional dependency is not installed; the message names the extra that provides it."""
+
+
+def install_hint(extra: str) -> str:
+    """``pip install "mas_quant_env[<extra>]"``."""
+    return f'pip install "{DISTRIBUTION}[{extra}]"'
+
+
+def require(module: str, extra: str, what: str):
+    """Import ``module`` or raise :class:`MissingExtra` naming ``extra``.
+
+    Parameters
+    ----------
+    module : str
+        Dotted module name (``"stable_baselines3"``, ``"ray.rllib"``).
+    extra : str
+        The optional extra of ``mas_quant_env`` that installs it (``"train"``, ``"rllib"``,
+        ``"plot"``).
+    what : str
+        What needs it, for the message (``"SB3 training"``).
+
+    Returns
+    -------
+    module
+    """
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        raise MissingExtra(f"{what} needs {module.split('.')[0]}, which is not installed ({exc}); "
+                           f"install the {extra!r} extra: {install_hint(extra)}") from exc

@@ -1,0 +1,238 @@
+"""SB3 training into a run folder, and the trained model as an evaluation policy.
+
+:func:`train` (``mas-quant-env train``) trains one PPO / SAC / TD3 / RecurrentPPO policy
+shared by all agents on the batched :class:`mas_quant_env.vec_env.ConsensusVecEnv`;
+:class:`SB3Policy` loads the result for :mod:`baselines.evaluate`. stable-baselines3,
+sb3-contrib and torch (the ``train`` extra) are imported when a function needs them.
+
+A run folder holds everything needed to reproduce and reuse the run::
+
+    config.toml          resolved configuration (feed it back to ``train --config``)
+    versions.json        Python, packages, platform, CPU, git commit, torch threads
+    model.zip            the trained SB3 model
+    vecnormalize.pkl     VecNormalize statistics (when ``normalize = true``)
+    tb/                  TensorBoard logs
+    train_info.json      budget, wall time, throughput
+    eval/                evaluation results (``train --evaluate`` or ``mas-quant-env evaluate``)
+
+``model.zip`` and ``vecnormalize.pkl`` are pickles: loading a run folder executes code from
+it, so only load run folders you trust.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .config import TrainConfig
+from .errors import ConfigError, require
+from .policies import LearnedPolicy
+from .runs import cpu_name, new_run_dir, prepare_dir, versions
+from .scenarios import build_scenario
+from .threads import set_threads
+from .tomlio import dump_toml, read_toml
+
+ALGO_CLASSES = {
+    "ppo": ("stable_baselines3", "PPO"),
+    "sac": ("stable_baselines3", "SAC"),
+    "td3": ("stable_baselines3", "TD3"),
+    "recurrent_ppo": ("sb3_contrib", "RecurrentPPO"),
+}
+#: seed and size of the probe whose actions ``train_info.json`` records
+PROBE_SEED = 12345
+
+
+def algo_class(algo: str):
+    """The SB3 / sb3-contrib class of an algorithm name."""
+    if algo not in ALGO_CLASSES:
+        raise ConfigError(f"algo must be one of {sorted(ALGO_CLASSES)}, got {algo!r}")
+    mod, cls = ALGO_CLASSES[algo]
+    return getattr(require(mod, "train", f"the {algo} algorithm"), cls)
+
+
+def make_vec_env(config: TrainConfig, scenario=None, n_copies=None, **env_overrides):
+    """The batched ConsensusVecEnv of a config (one slot per agent per copy), seeded."""
+    vec_env = require("mas_quant_env.vec_env", "train", "the batched VecEnv")
+    sc = build_scenario(config.scenario) if scenario is None else scenario
+    kw = {**config.env, **env_overrides}
+    try:
+        venv = vec_env.ConsensusVecEnv(n_copies or config.n_copies, scenario=sc, **kw)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"train.env {kw}: {exc}") from exc
+    venv.seed(config.seed)
+    return venv
+
+
+def venv_dt(venv) -> float:
+    """The control period of a VecEnv's scenario (NaN if it has none)."""
+    sc = getattr(venv, "scenario", None)
+    return float(sc.dt) if sc is not None else float("nan")
+
+
+def read_run_config(run_dir) -> TrainConfig:
+    """The TrainConfig saved in an SB3 run folder."""
+    path = Path(run_dir) / "config.toml"
+    if not path.is_file():
+        raise ConfigError(f"{run_dir} is not a run folder (no config.toml)")
+    return TrainConfig.from_dict(read_toml(path))
+
+
+class ObsNormalizer:
+    """The observation part of saved VecNormalize statistics (identity when absent)."""
+
+    def __init__(self, obs_rms=None, clip_obs: float = 10.0, epsilon: float = 1e-8):
+        self.obs_rms, self.clip_obs, self.epsilon = obs_rms, float(clip_obs), float(epsilon)
+
+    def __call__(self, obs):
+        if self.obs_rms is None:
+            return obs
+        return np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon),
+                       -self.clip_obs, self.clip_obs)
+
+
+def load_model(run_dir):
+    """(model, ObsNormalizer) from a run folder, on CPU (the folder must be trusted: pickles)."""
+    run_dir = Path(run_dir)
+    cfg = read_run_config(run_dir)
+    cls = algo_class(cfg.algo)
+    try:
+        model = cls.load(run_dir / "model.zip", device="cpu")
+    except Exception as exc:  # a corrupt or foreign file: zipfile, pickle, torch or SB3 errors
+        raise ConfigError(f"{run_dir}/model.zip: cannot load the {cfg.algo} model: "
+                          f"{type(exc).__name__}: {exc}") from exc
+    vn = run_dir / "vecnormalize.pkl"
+    if vn.is_file():
+        try:
+            with open(vn, "rb") as fh:
+                norm = pickle.load(fh)
+            return model, ObsNormalizer(norm.obs_rms, norm.clip_obs, norm.epsilon)
+        except Exception as exc:  # a corrupt or foreign pickle
+            raise ConfigError(f"{vn}: cannot load the VecNormalize statistics: "
+                              f"{type(exc).__name__}: {exc}") from exc
+    return model, ObsNormalizer()
+
+
+def probe_actions(config: TrainConfig, model, normalizer) -> list:
+    """Deterministic actions on the first observations of 2 copies seeded PROBE_SEED.
+
+    Stored in ``train_info.json`` right after training; a reloaded model must reproduce them
+    exactly (tested).
+    """
+    venv = make_vec_env(config, n_copies=2)
+    venv.seed(PROBE_SEED)
+    obs = normalizer(venv.reset())
+    kw = {"episode_start": np.ones(len(obs), dtype=bool)} if config.algo == "recurrent_ppo" else {}
+    a, _ = model.predict(obs, deterministic=True, **kw)
+    return [float(v) for v in np.asarray(a).ravel()]
+
+
+def build_model(config: TrainConfig, venv, tb_dir=None):
+    """The SB3 algorithm of a config on ``venv`` (bad ``algo_kwargs`` raise ConfigError)."""
+    cls = algo_class(config.algo)
+    kw = dict(config.algo_kwargs)
+    try:
+        return cls(config.policy, venv, seed=config.seed, device=config.device, verbose=0,
+                   tensorboard_log=None if tb_dir is None else str(tb_dir), **kw)
+    except (TypeError, ValueError, AssertionError) as exc:
+        raise ConfigError(f"train.algo_kwargs for {config.algo}: {exc}") from exc
+
+
+def train(config: TrainConfig, run_dir=None) -> Path:
+    """Train one model; returns the run folder (see the module docstring for its layout).
+
+    Parameters
+    ----------
+    config : TrainConfig
+    run_dir : path, optional
+        Use this (new or empty) folder instead of ``<out_dir>/<name>``.
+    """
+    torch = require("torch", "train", "SB3 training")
+    vec = require("stable_baselines3.common.vec_env", "train", "SB3 training")
+    set_threads(config.threads)
+    np.random.seed(config.seed)
+    venv = make_vec_env(config)  # validates env options and algo_kwargs before any folder is made
+    mon = vec.VecMonitor(venv)  # episode returns/lengths per slot -> rollout/ep_rew_mean in TensorBoard
+    env = vec.VecNormalize(mon, norm_obs=True, norm_reward=config.norm_reward) if config.normalize else mon
+    model = build_model(config, env)
+    if run_dir is None:
+        run_dir = new_run_dir(config.out_dir, config.name)
+    else:
+        run_dir = prepare_dir(run_dir, what="run_dir")
+    (run_dir / "config.toml").write_text(dump_toml(config.to_dict()))
+    info = {"versions": versions(), "torch_threads": torch.get_num_threads()}
+    (run_dir / "versions.json").write_text(json.dumps(info, indent=2))
+
+    model.tensorboard_log = str(run_dir / "tb")  # read by learn()
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=config.total_timesteps, progress_bar=config.progress_bar,
+                tb_log_name=config.name)
+    wall = time.perf_counter() - t0
+    model.save(run_dir / "model.zip")
+    if config.normalize:
+        env.save(str(run_dir / "vecnormalize.pkl"))
+    steps = int(model.num_timesteps)
+    slots = venv.num_envs
+    train_info = {
+        "algo": config.algo, "seed": config.seed, "agent_steps": steps,
+        "env_steps": steps // slots, "slots": slots,
+        "simulated_seconds_per_copy": steps / slots * venv_dt(venv),
+        "wall_seconds": round(wall, 2), "agent_steps_per_second": round(steps / wall, 1),
+        "torch_threads": torch.get_num_threads(), "cpu": cpu_name(),
+        "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "probe": {"seed": PROBE_SEED, "n_copies": 2, "actions": probe_actions(
+            config, model, ObsNormalizer(env.obs_rms, env.clip_obs, env.epsilon)
+            if config.normalize else ObsNormalizer())},
+    }
+    (run_dir / "train_info.json").write_text(json.dumps(train_info, indent=2))
+    env.close()
+    return run_dir
+
+
+def is_sb3_run(path) -> bool:
+    """True if ``path`` is an SB3 run folder (holds ``model.zip``)."""
+    return (Path(path) / "model.zip").is_file()
+
+
+class SB3Policy(LearnedPolicy):
+    """A trained model from a run folder (``model.zip`` + optional ``vecnormalize.pkl``).
+
+    Parameters
+    ----------
+    run_dir : path
+        A folder written by :func:`train` (trusted: it holds pickles).
+    deterministic : bool
+        Deterministic actions (the policy mean).
+    name : str, optional
+        Row label (default: the run's ``name``).
+    """
+
+    def __init__(self, run_dir, deterministic: bool = True, name: str | None = None):
+        self.run_dir = Path(run_dir)
+        self.config = read_run_config(self.run_dir)
+        self.algo = self.config.algo
+        self.name = name or self.config.name
+        self.deterministic = deterministic
+        self.model, self.normalize = load_model(self.run_dir)
+        self.recurrent = self.config.algo == "recurrent_ppo"
+        self.env_options = self.pick_env_options(dict(self.config.env))
+        self._state = None
+        self._start = None
+
+    def reset(self, scenario, batch_size):
+        n = batch_size * scenario.n_agents
+        self._state = None
+        self._start = np.ones(n, dtype=bool)
+
+    def act(self, obs, meas):
+        o = self.normalize(np.asarray(obs))
+        if self.recurrent:
+            a, self._state = self.model.predict(o, state=self._state, episode_start=self._start,
+                                                deterministic=self.deterministic)
+            self._start = np.zeros_like(self._start)
+        else:
+            a, _ = self.model.predict(o, deterministic=self.deterministic)
+        return np.asarray(a, dtype=np.float64).reshape(meas["y"].shape)

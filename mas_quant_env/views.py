@@ -1,0 +1,114 @@
+"""What the three environment views (ParallelEnv, Gymnasium, SB3 VecEnv) share.
+
+:class:`TrackingView` builds the :class:`~mas_quant_env.engine.TrackingBatch` from a view's
+keywords, owns ``max_cycles``, the single-copy ``measurements()`` and ``state()``, and turns a
+refused action into a message in the view's own names. :func:`as_actions` is the one check of
+what counts as an action.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from gymnasium import spaces
+
+from .engine import NonFiniteActionError, TrackingBatch
+from .options import split_kwargs
+
+
+def as_actions(values, shape: tuple, what: str = "actions") -> np.ndarray:
+    """``values`` as a float64 array of ``shape``; real numbers only.
+
+    Raises TypeError for anything that is not an array of real numbers (strings, bytes, bools,
+    complex numbers, None, integers beyond float64) and ValueError for a wrong shape, each
+    naming ``what`` and what was expected. Non-finite values pass (the step refuses them,
+    naming the agent).
+    """
+    try:
+        a = np.asarray(values)
+    except ValueError:  # ragged nesting
+        raise ValueError(f"{what} must have shape {shape}; got entries of different shapes") from None
+    if a.dtype.kind not in "fiu":
+        raise TypeError(f"{what} must be real numbers (a float or integer array of shape {shape}), "
+                        f"got {_describe(values, a)}")
+    if a.shape != shape:
+        if a.size != math.prod(shape):
+            raise ValueError(f"{what} must have shape {shape}, got {a.shape}")
+        a = a.reshape(shape)
+    return a.astype(np.float64, copy=False)
+
+
+def _describe(values, a) -> str:
+    if a.dtype.kind == "O":
+        kinds = sorted({type(v).__name__ for v in np.ravel(a)}) if a.ndim else [type(values).__name__]
+        if "int" in kinds:
+            return "an integer too large for float64" if a.size == 1 else "integers too large for float64"
+        return f"{', '.join(kinds)} values"
+    return f"dtype {a.dtype}"
+
+
+class TrackingView:
+    """Base of the views: one :class:`TrackingBatch` of ``batch_size`` copies.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    graph : Graph
+    options : EnvOptions
+    n_agents : int
+    render_mode : str or None
+    """
+
+    #: option defaults of the task version (``consensus_tracking_v1`` sets its own)
+    task_defaults: dict = {}
+
+    def _build(self, kwargs: dict, batch_size: int = 1) -> None:
+        scenario, options = split_kwargs({**self.task_defaults, **kwargs})
+        self.scenario = scenario
+        self.graph = scenario.graph
+        self.options = options
+        self.render_mode = options.render_mode
+        self.n_agents = scenario.n_agents
+        self._batch = TrackingBatch(scenario, batch_size, options)
+
+    def _agent_action_space(self, n: int = 1) -> spaces.Box:
+        lim = self.options.action_bound
+        return spaces.Box(-lim, lim, (n,), dtype=np.float32)
+
+    @property
+    def max_cycles(self) -> int:
+        """Episode length in control steps (may be changed between episodes)."""
+        return self._batch.max_cycles
+
+    @max_cycles.setter
+    def max_cycles(self, value):
+        self._batch.max_cycles = value  # validated there
+
+    def _action_name(self, copy: int, agent: int) -> str:
+        return f"agent_{agent}"
+
+    def _advance(self, actions: np.ndarray):
+        """Step the batch with (B, N) actions; a refused action is named in the view's terms."""
+        try:
+            return self._batch.step(actions)
+        except NonFiniteActionError as e:
+            raise NonFiniteActionError(f"action of {self._action_name(e.copy, e.agent)} is {e.value}; "
+                                       "actions must be finite", e.copy, e.agent, e.value) from None
+
+    def measurements(self) -> dict:
+        """What each agent measures locally and broadcasts to its out-neighbours (float64 copies).
+
+        Returns
+        -------
+        dict
+            ``t``: float, time; ``y``: (N,) outputs; ``q``: (N,) quantized input applied over
+            the last period; ``reference``: (N, 3) = [y_r, y_r', y_r''] for pinned agents
+            (h_i > 0), zeros for unpinned ones.
+        """
+        m = self._batch.measurements()
+        return {"t": float(m["t"][0]), "y": m["y"][0], "q": m["q"][0], "reference": m["reference"][0]}
+
+    def state(self) -> np.ndarray:
+        """Global state (3N + 4,) float32: x_11, x_12, ..., x_N2, Q_1^-..Q_N^-, y_r, y_r', y_r'', t."""
+        return self._batch.state()[0]

@@ -1,0 +1,83 @@
+"""What counts as an action, in every view: real numbers only, refused at the offending agent's own
+step with a message that says what was expected, and a refused action changes nothing."""
+
+import numpy as np
+import pytest
+
+from mas_quant_env import NonFiniteActionError, consensus_tracking_v0
+from mas_quant_env.gym_env import ConsensusTrackingEnv
+from mas_quant_env.gym_vector_env import ConsensusTrackingVectorEnv
+from mas_quant_env.vec_env import ConsensusVecEnv
+
+NOT_REAL = ["0.5", b"0.5", True, np.bool_(False), 1 + 2j, np.complex128(1.0), None, 10**400, object()]
+
+
+def test_aec_nan_is_refused_at_its_own_agent_and_not_recorded():
+    e = consensus_tracking_v0.env()
+    e.reset(seed=0)
+    with pytest.raises(NonFiniteActionError, match="agent_0"):
+        e.step(np.array([np.nan]))
+    assert e.agent_selection == "agent_0"
+    for _ in range(4):  # the env stays usable: a full round of finite actions goes through
+        e.step(np.array([0.1]))
+    assert e.agent_selection == "agent_0"
+    obs, reward, term, trunc, info = e.last()
+    assert np.isfinite(obs).all() and not term and not trunc
+    e.step(np.array([0.1]))
+    with pytest.raises(NonFiniteActionError, match="agent_1"):
+        e.step(np.array([np.inf]))
+    with pytest.raises(TypeError, match="agent_1"):
+        e.step("0.5")
+    with pytest.raises(ValueError, match="agent_1.*shape"):
+        e.step(np.zeros(2))
+
+
+@pytest.mark.parametrize("value", NOT_REAL, ids=repr)
+def test_parallel_env_refuses_non_real_actions(value):
+    e = consensus_tracking_v0.parallel_env()
+    e.reset(seed=0)
+    before = e.state().copy()
+    acts = {a: np.array([0.0]) for a in e.agents}
+    acts["agent_2"] = value
+    with pytest.raises(TypeError, match="agent_2.*real numbers"):
+        e.step(acts)
+    np.testing.assert_array_equal(e.state(), before)
+
+
+def test_parallel_env_messages():
+    e = consensus_tracking_v0.parallel_env()
+    e.reset(seed=0)
+    with pytest.raises(TypeError, match="dict"):
+        e.step(None)
+    acts = {a: np.array([0.0]) for a in e.agents}
+    with pytest.raises(ValueError, match="agent_3.*shape"):
+        e.step({**acts, "agent_3": [[0.0], [1.0]]})
+    with pytest.raises(ValueError, match="unknown agents.*bogus"):
+        e.step({**acts, "bogus": 0.0})
+    with pytest.raises(TypeError, match="too large for float64"):
+        e.step({**acts, "agent_0": 10**400})
+    e.step({a: 0 for a in e.agents})  # plain ints and floats are numbers
+    e.step({a: np.float16(0.1) for a in e.agents})
+
+
+@pytest.mark.parametrize("value", ["0.5", True, 1j, None], ids=repr)
+def test_gym_and_vector_views_refuse_non_real_actions(value):
+    env = ConsensusTrackingEnv()
+    env.reset(seed=0)
+    with pytest.raises(TypeError, match="real numbers"):
+        env.step(np.array([0.0, 0.0, value, 0.0], dtype=object))
+    venv = ConsensusTrackingVectorEnv(2)
+    venv.reset(seed=0)
+    with pytest.raises(TypeError, match="real numbers"):
+        venv.step(np.full((2, 4), value, dtype=object))
+    sb3 = ConsensusVecEnv(2)
+    sb3.reset()
+    with pytest.raises(TypeError, match="real numbers"):
+        sb3.step(np.full((8, 1), value, dtype=object))
+
+
+def test_complex_actions_keep_no_silent_imaginary_part():
+    env = ConsensusTrackingEnv()
+    env.reset(seed=0)
+    with pytest.raises(TypeError, match="complex"):
+        env.step(np.array([0.5 + 1j, 0, 0, 0]))
