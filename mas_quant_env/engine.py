@@ -124,8 +124,8 @@ class TrackingBatch:
 
         One compiled call (:func:`~mas_quant_env.step.env_step`) does the whole step. Returns
         (terminated, truncated) as (B,) bool arrays; results in obs/err/z1/reward. Raises
-        ValueError with ``bad_index`` (b, i) set on the error for the first NaN/inf action,
-        before any state changes (the views turn it into a message naming the agent).
+        :class:`NonFiniteActionError` for the first NaN/inf action, and ValueError for a custom
+        reference value that is not finite or beyond ``state_bound``, before any state changes.
         """
         a = np.ascontiguousarray(actions, dtype=np.float64)
         if a.shape != (self.batch_size, self.n_agents):

@@ -4,7 +4,7 @@ step with a message that says what was expected, and a refused action changes no
 import numpy as np
 import pytest
 
-from mas_quant_env import NonFiniteActionError, consensus_tracking_v0
+from mas_quant_env import Graph, NonFiniteActionError, Reference, consensus_tracking_v0
 from mas_quant_env.gym_env import ConsensusTrackingEnv
 from mas_quant_env.gym_vector_env import ConsensusTrackingVectorEnv
 from mas_quant_env.vec_env import ConsensusVecEnv
@@ -81,3 +81,38 @@ def test_complex_actions_keep_no_silent_imaginary_part():
     env.reset(seed=0)
     with pytest.raises(TypeError, match="complex"):
         env.step(np.array([0.5 + 1j, 0, 0, 0]))
+
+
+def test_custom_reference_that_turns_nan_is_refused_at_that_step():
+    """Issue 13, defect 1: a custom reference finite at t = 0 and NaN later raises at the step
+    that meets it, naming the time, and the step changes nothing; its observation bounds are
+    finite (the env enforces |y_r|, |y_r'|, |y_r''| <= state_bound)."""
+    def fn(t):
+        bad = np.where(t > 0.025, np.nan, 1.0)
+        return np.sin(t) * bad, np.cos(t) * bad, -np.sin(t) * bad
+
+    for k in (1, 3):
+        e = consensus_tracking_v0.parallel_env(reference=Reference.custom(fn), action_repeat=k)
+        assert np.isfinite(e.observation_space("agent_0").high).all()
+        assert np.isfinite(e.state_space.high).all()
+        e.reset(seed=0)
+        acts = {a: np.array([0.1]) for a in e.agents}
+        for _ in range(2 // k):
+            e.step(acts)
+        before = (e.state().copy(), e.measurements())
+        with pytest.raises(ValueError, match="custom reference.*t = 0.03"):
+            e.step(acts)
+        np.testing.assert_array_equal(e.state(), before[0])
+        np.testing.assert_array_equal(e.measurements()["reference"], before[1]["reference"])
+
+
+@pytest.mark.parametrize("build, word", [
+    (lambda: consensus_tracking_v0.parallel_env(graph=Graph([[0, 0], [1, 0]], [1e300, 0])), "pinning"),
+    (lambda: consensus_tracking_v0.parallel_env(graph=Graph([[0, 0], [1e40, 0]], [1, 0])), "adjacency"),
+    (lambda: consensus_tracking_v0.parallel_env(reference=Reference.sinusoid(1e308, 1e308)), "amplitude|Reference"),
+    (lambda: consensus_tracking_v0.parallel_env(state_bound=1e300), "state_bound"),
+], ids=["pinning-1e300", "weight-1e40", "sinusoid-1e308", "state_bound-1e300"])
+def test_issue13_defect1_configurations_are_refused(build, word):
+    """The configurations that used to return inf observations are refused at construction."""
+    with pytest.raises(ValueError, match=word):
+        build()

@@ -19,6 +19,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from test_import_graph import _find_cycle  # the cycle finder of the whole-project import test
 
 ROOT = Path(__file__).resolve().parent.parent
 PKG = ROOT / "baselines"
@@ -68,43 +69,12 @@ def import_graph(pkg_dir: Path, pkg: str) -> tuple[dict, list]:
     return graph, offenders
 
 
-def find_cycle(graph: dict):
-    """One import cycle as a list of modules, or None."""
-    state, stack = {}, []
-
-    def visit(m):
-        state[m] = 1
-        stack.append(m)
-        for d in sorted(graph.get(m, ())):
-            if state.get(d) == 1:
-                return stack[stack.index(d):] + [d]
-            if d not in state:
-                found = visit(d)
-                if found:
-                    return found
-        stack.pop()
-        state[m] = 2
-        return None
-
-    for m in sorted(graph):
-        if m not in state:
-            found = visit(m)
-            if found:
-                return found
-    return None
-
-
-def test_import_graph_walker_finds_cycles():
-    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
-    assert find_cycle({"a": {"b"}, "b": set(), "c": {"a", "b"}}) is None
-
-
 def test_baselines_imports_point_down_only():
     """No import cycle among baselines' modules (function-local imports counted too), and every
     intra-package import is relative and at module level (none hides a cycle)."""
     graph, offenders = import_graph(PKG, "baselines")
     assert len(graph) > 20 and graph["baselines.cli"]  # the walker saw the package
-    assert find_cycle(graph) is None, find_cycle(graph)
+    assert _find_cycle(graph) is None, _find_cycle(graph)
     assert offenders == []
 
 

@@ -56,7 +56,7 @@ def _find_cycle(graph: dict):
     def visit(node, stack):
         state[node] = 1
         stack.append(node)
-        for nxt in graph[node]:
+        for nxt in sorted(graph[node]):
             if state.get(nxt) == 1:
                 return stack[stack.index(nxt):] + [nxt]
             if nxt not in state:
