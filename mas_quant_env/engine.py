@@ -59,9 +59,8 @@ class TrackingBatch:
         self.system = BatchedSystem(scenario, batch_size)
         self.batch_size = b = self.system.batch_size
         self.n_agents = n = scenario.n_agents
-        self.u_max = options.u_max
         self.layout = ObservationLayout.build(scenario, options.observation, options.history,
-                                              self.u_max, options.history_signal)
+                                              options.u_max, options.history_signal)
         check_memory(f"{b} copies of {n} observations of {self.layout.dim} entries",
                      b * n * (4.0 * self.layout.dim + 8.0 * (options.history + 5)))
         self.rngs = [None] * b
