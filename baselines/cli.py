@@ -296,7 +296,7 @@ def _cmd_results(args) -> int:
     check_folder_path(cfg.out_dir, "results.out_dir")
     if cfg.docs_dir:
         check_folder_path(cfg.docs_dir, "results.docs_dir")
-    recurrent = any(tc.algo == "recurrent_ppo" for tc in rows.values())
+    recurrent = any(tc.algo == "recurrent_ppo" for tcs in rows.values() for tc in tcs)
     require_all(SB3_NEEDS + EVALUATE_NEEDS + ((("sb3_contrib", "train"),) if recurrent else ()),
                 "mas-quant-env results")
     run_results(cfg, config_name=args.config)

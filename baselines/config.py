@@ -15,7 +15,10 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mas_quant_env.options import TASK_DEFAULTS
+
 from .errors import ConfigError
+from .policies import analytic_policy
 from .tomlio import apply_overrides, deep_merge, dump_toml, parse_value, read_toml, resolve_config_path
 
 ALGOS = ("ppo", "sac", "td3", "recurrent_ppo")
@@ -103,6 +106,21 @@ def check_algo_kwargs(algo: str, kwargs: dict) -> None:
             check_num(where, name, v, lo, strict, hi)
 
 
+def check_residual(spec: dict) -> None:
+    """``train.residual``: ``base`` an analytic controller other than zero input, ``gains`` a table."""
+    unknown = set(spec) - {"base", "gains"}
+    if unknown:
+        raise ConfigError(f"train.residual: unknown key(s) {sorted(unknown)}; allowed: ['base', 'gains']")
+    base, gains = spec.get("base"), spec.get("gains", {})
+    check_table("train.residual", "gains", gains)
+    if not isinstance(base, str) or base == "zero":
+        raise ConfigError(f"train.residual.base must be 'pd', 'kfilter' or 'kfilter:<tuning>', got {base!r}")
+    try:
+        analytic_policy(base, gains)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"train.residual ({base!r} with gains {gains}): {exc}") from exc
+
+
 @dataclass
 class TrainConfig:
     """One training run.
@@ -112,6 +130,10 @@ class TrainConfig:
     name : str
         Run name; the run folder is ``<out_dir>/<name>`` (``<name>-<n>`` if it exists).
     algo : {"ppo", "sac", "td3", "recurrent_ppo"}
+    version : {"v0", "v1"}
+        Task version whose option defaults (``mas_quant_env.options.TASK_DEFAULTS``) lie under
+        ``env``: "v1" is ``consensus_tracking_v1`` (a decision per 5 plant periods, consensus
+        reward, z_i1 history).
     seed : int
         Seeds torch, numpy and the environment.
     total_timesteps : int
@@ -133,7 +155,8 @@ class TrainConfig:
         ``policy_kwargs = {net_arch = [64, 64]}``...).
     env : dict
         Keyword arguments of the environment besides the scenario (``max_cycles``, ``u_max``,
-        reward weights, observation mode...); passed through and validated by the env.
+        reward weights, observation mode...), on top of the ``version`` defaults; passed
+        through and validated by the env.
     scenario : dict
         Scenario spec, see :func:`baselines.scenarios.build_scenario`.
     out_dir : str
@@ -142,10 +165,19 @@ class TrainConfig:
         Torch device (``"cpu"``).
     eval : dict
         Evaluation settings (an :class:`EvalConfig` table) used by ``train --evaluate``.
+    curve_points : int
+        Evaluations of the model during training, evenly spaced in agent-steps (plus one at
+        the start), with the ``eval`` protocol on the training scenario: the learning curve
+        (``learning_curve.json``); 0: none.
+    residual : dict
+        Empty, or ``{base = "pd" | "kfilter" | "kfilter:<tuning>", gains = {...}}``: learn a
+        correction on top of that analytic controller (:mod:`baselines.residual`; ``u_max``
+        then scales the correction).
     """
 
     name: str = ""
     algo: str = "ppo"
+    version: str = "v0"
     seed: int = 0
     total_timesteps: int = 100_000
     n_copies: int = 4
@@ -160,11 +192,15 @@ class TrainConfig:
     out_dir: str = "runs"
     device: str = "cpu"
     eval: dict = field(default_factory=dict)
+    curve_points: int = 0
+    residual: dict = field(default_factory=dict)
 
     def __post_init__(self):
         w = "train"
         if self.algo not in ALGOS:
             raise ConfigError(f"train.algo must be one of {list(ALGOS)}, got {self.algo!r}")
+        if self.version not in TASK_DEFAULTS:
+            raise ConfigError(f"train.version must be one of {sorted(TASK_DEFAULTS)}, got {self.version!r}")
         if not self.name:
             self.name = self.algo
         if not isinstance(self.name, str) or "/" in self.name:
@@ -175,11 +211,15 @@ class TrainConfig:
         check_int(w, "total_timesteps", self.total_timesteps, 1)
         check_int(w, "n_copies", self.n_copies, 1, MAX_COPIES)
         check_int(w, "threads", self.threads, 1)
+        check_int(w, "curve_points", self.curve_points, 0, 1000)
         for b in ("normalize", "norm_reward", "progress_bar"):
             check_bool(w, b, getattr(self, b))
         for t in ("algo_kwargs", "env", "scenario", "eval"):
             check_table(w, t, getattr(self, t))
         check_algo_kwargs(self.algo, self.algo_kwargs)
+        check_table(w, "residual", self.residual)
+        if self.residual:
+            check_residual(self.residual)
         if self.device not in ("cpu", "cuda", "auto"):
             raise ConfigError(f"train.device must be cpu, cuda or auto, got {self.device!r}")
         EvalConfig.from_dict(self.eval)  # validate early
@@ -190,6 +230,11 @@ class TrainConfig:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+    @property
+    def env_options(self) -> dict:
+        """The environment keywords of the task: the ``version`` defaults under ``env``."""
+        return {**TASK_DEFAULTS[self.version], **self.env}
 
 
 @dataclass
@@ -213,8 +258,9 @@ class EvalConfig:
         The training scenario spec, used for the ``train`` column when ``scenarios`` is
         empty (filled in from the run's config).
     env : dict
-        Environment keyword arguments for the learned policies (u_max, observation mode...),
-        taken from the run's training config when empty.
+        Environment keyword arguments for learned policies that their run does not set
+        (each run's own task options come first); ``tracking_weight`` / ``input_weight`` here
+        set the weights of the ``mean_reward`` metric instead (default: the v0 weights).
     pd : dict
         Gains of the PD consensus controller (``kp``, ``kd``).
     kfilter : dict
@@ -284,9 +330,13 @@ class ResultsConfig:
     Attributes
     ----------
     train : dict
-        Row name -> table with ``config`` (a built-in name or path) plus field overrides.
+        Row name -> table with ``config`` (a built-in name or path), ``seeds`` (training
+        seeds, default ``[<config's seed>]``) and field overrides. Each seed is one run.
+    baselines : list of str
+        Analytic rows (:func:`~.policies.analytic_policy` names, ``@k`` for a decision every
+        k plant periods).
     eval : dict
-        An :class:`EvalConfig` table.
+        An :class:`EvalConfig` table (also the protocol of the learning curves).
     out_dir : str
         Folder of the results run (training runs go below it).
     docs_dir : str
@@ -295,9 +345,14 @@ class ResultsConfig:
     reuse_trained : bool
         Keep existing trained run folders (with ``model.zip``) instead of retraining; only the
         evaluation and the documents are redone.
+    jobs : int
+        Training runs at a time, each in its own process (each run uses ``threads`` torch
+        threads: jobs x threads should not exceed the cores).
     """
 
     train: dict = field(default_factory=dict)
+    jobs: int = 1
+    baselines: list = field(default_factory=lambda: ["kfilter", "pd", "zero"])
     eval: dict = field(default_factory=dict)
     out_dir: str = "runs/results"
     docs_dir: str = "docs"
@@ -311,24 +366,42 @@ class ResultsConfig:
             check_table("results", f"train.{name}", spec)
             if "config" not in spec:
                 raise ConfigError(f"results.train.{name} needs config = \"<built-in name or path>\"")
+            seeds = spec.get("seeds", [0])
+            if not isinstance(seeds, list) or not seeds or len(set(map(str, seeds))) != len(seeds):
+                raise ConfigError(f"results.train.{name}.seeds must be a nonempty list of distinct "
+                                  f"integers >= 0, got {seeds!r}")
+            for s in seeds:
+                check_int(f"results.train.{name}", "seeds[]", s, 0)
+        if not isinstance(self.baselines, list) or not all(isinstance(b, str) for b in self.baselines):
+            raise ConfigError(f"results.baselines must be a list of analytic policy names, got {self.baselines!r}")
         EvalConfig.from_dict(self.eval)
         check_bool("results", "reuse_trained", self.reuse_trained)
+        check_int("results", "jobs", self.jobs, 1, 256)
 
     @classmethod
     def from_dict(cls, data: dict) -> "ResultsConfig":
         return from_dict(cls, data, "results")
 
-    def train_configs(self) -> dict[str, TrainConfig]:
-        """Row name -> resolved TrainConfig (base file + overrides, ``name`` = row name)."""
+    def train_configs(self) -> dict[str, list[TrainConfig]]:
+        """Row name -> one resolved TrainConfig per training seed (base file + overrides,
+        ``name`` = row name, ``eval`` = the results' eval table under the row's own)."""
         out = {}
         for name, spec in self.train.items():
             spec = dict(spec)
             base = read_toml(spec.pop("config"))
+            seeds = spec.pop("seeds", [base.get("seed", 0)])
             merged = deep_merge(base, spec)
             merged["name"] = name
-            merged["out_dir"] = str(Path(self.out_dir) / "train")
-            out[name] = TrainConfig.from_dict(merged)
+            merged["out_dir"] = str(Path(self.out_dir) / "train" / slug(name))
+            merged["eval"] = deep_merge(self.eval, spec.get("eval", {}))
+            out[name] = [TrainConfig.from_dict({**merged, "seed": s}) for s in seeds]
         return out
+
+
+def slug(name: str) -> str:
+    """A folder name for a row name: lowercase letters, digits and single dashes."""
+    out = "".join(c if c.isalnum() else "-" for c in name.lower())
+    return "-".join(p for p in out.split("-") if p) or "row"
 
 
 def load_config(cls, path=None, overrides=()):

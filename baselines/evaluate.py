@@ -1,11 +1,12 @@
-"""Evaluation: any set of policies on the same seeds, scenarios and control period.
+"""Evaluation: any set of policies on the same seeds and scenarios, measured at the plant period.
 
-:func:`evaluate` runs every policy through :class:`mas_quant_env.vec_env.ConsensusVecEnv`
-with one copy per seed (copy b is seeded ``first_seed + b``, so each policy sees exactly the
-same episode draws: parameters, initial states, disturbance phases), for ``horizon`` seconds
-at the scenario's control period. Analytic controllers act on the raw input (env
-``u_max=None``; with ``saturate_analytic`` their input is clipped to the learners' ``u_max``),
-learned policies through their own observation options. Reward weights are the same for all.
+:func:`evaluate` runs every policy (:func:`~.rollout.rollout`) in the env it acts in, with
+one copy per seed (copy b is seeded ``first_seed + b``, so each policy sees exactly the same
+episode draws: parameters, initial states, disturbance phases), for ``horizon`` seconds.
+Each policy decides at its own period (``action_repeat`` plant periods) and every plant
+period is recorded, so the metrics (:mod:`.metrics`) compare across task versions. Analytic
+controllers act on the raw input (env ``u_max=None``; with ``saturate_analytic`` their input
+is clipped to the learners' ``u_max``), learned policies in their own run's task.
 
 :func:`evaluate_config` builds the policies (:func:`build_policy`: the analytic controllers
 by name, SB3 and RLlib run folders, each implementation imported only when asked for) and the
@@ -22,20 +23,17 @@ from pathlib import Path
 import numpy as np
 
 from .config import EvalConfig
-from .errors import ConfigError, require
-from .metrics import METRICS, Trajectory, aggregate, episode_metrics
-from .policies import DEFAULT_U_MAX, KFilterPolicy, PDConsensus, Policy, ZeroInput
+from .errors import ConfigError
+from .metrics import METRICS, SCORE_WEIGHTS, aggregate, episode_metrics
+from .policies import ANALYTIC, DEFAULT_U_MAX, Policy, analytic_policy
 from .report import metrics_table, write_results
+from .rollout import NotApplicable, policy_options, rollout
 from .rllib.policy import RLlibPolicy, is_rllib_run
 from .sb3 import SB3Policy, is_sb3_run
 from .scenarios import build_scenario, default_eval_scenarios
 from .threads import set_threads
 
 REWARD_KEYS = ("tracking_weight", "input_weight")
-
-
-class NotApplicable(ValueError):
-    """A policy refuses a scenario (e.g. the K-filter design on a cyclic graph, errata E28)."""
 
 
 @dataclass
@@ -75,74 +73,6 @@ class EvalResult:
                 "settings": self.settings, "summary": self.summary, "per_seed": self.per_seed}
 
 
-def rollout(policy: Policy, scenario, seeds: list, horizon: float, env_options: dict | None = None,
-            reward_weights: dict | None = None, saturate_u_max: float | None = None) -> list:
-    """Run ``policy`` on one copy per seed for ``horizon`` seconds; one Trajectory per seed.
-
-    Seeds must be consecutive (copy b is seeded ``seeds[0] + b``). An episode ends early only
-    if it diverges, or if the policy returns a non-finite input (counted as divergence).
-    """
-    vec_env = require("mas_quant_env.vec_env", "train", "the evaluation's batched VecEnv")
-    seeds = list(seeds)
-    if seeds != list(range(seeds[0], seeds[0] + len(seeds))):
-        raise ValueError(f"seeds must be consecutive integers, got {seeds}")
-    b, n, dt = len(seeds), scenario.n_agents, scenario.dt
-    n_steps = int(round(horizon / dt))
-    if n_steps < 1:
-        raise ValueError(f"horizon must cover at least one control period ({dt} s), got {horizon}")
-    opts = dict(env_options or {})
-    if policy.raw:
-        opts.pop("observation", None)
-        opts.pop("history", None)
-        opts["u_max"] = None
-    for k in ("observation", "history", "u_max"):
-        if k in policy.env_options and not policy.raw:
-            opts[k] = policy.env_options[k]
-    opts.update(reward_weights or {})
-    try:
-        policy.reset(scenario, b)
-    except ValueError as exc:
-        raise NotApplicable(f"{policy.name}: {exc}") from exc
-    venv = vec_env.ConsensusVecEnv(b, scenario=scenario, max_cycles=n_steps + 1, **opts)
-    venv.seed(seeds[0])
-    obs = venv.reset()
-    policy.reset(scenario, b)
-    t = np.arange(n_steps) * dt
-    y = np.full((b, n_steps, n), np.nan)
-    q = np.full((b, n_steps, n), np.nan)
-    rew = np.full((b, n_steps, n), np.nan)
-    length = np.full(b, n_steps)
-    alive = np.ones(b, dtype=bool)
-    for k in range(n_steps):
-        meas = venv.measurements()
-        y[alive, k] = meas["y"][alive]
-        a = np.asarray(policy.act(obs, meas), dtype=np.float64).reshape(b, n)
-        if policy.raw and saturate_u_max is not None:
-            a = np.clip(a, -saturate_u_max, saturate_u_max)
-        bad = alive & ~np.all(np.isfinite(a), axis=1)
-        if bad.any():  # controller blew up: the episode counts as diverged at this step
-            length[bad] = k
-            alive &= ~bad
-        a = np.where(alive[:, None] & np.isfinite(a), a, 0.0)
-        obs, r, done, _ = venv.step(a.reshape(b * n, 1))
-        sm = venv.step_metrics()
-        q[alive, k] = sm["quantized_input"][alive]
-        rew[alive, k] = r.reshape(b, n)[alive]
-        ended = alive & done.reshape(b, n).any(axis=1)
-        length[ended] = k + 1
-        alive &= ~ended
-        if not alive.any():
-            break
-    ref = scenario.reference.evaluate(t)[0]
-    out = []
-    for c in range(b):
-        m = length[c]
-        out.append(Trajectory(t[:m], y[c, :m], ref[:m], q[c, :m], rew[c, :m], dt,
-                              diverged=bool(m < n_steps)))
-    venv.close()
-    return out
-
-
 def evaluate(policies: list, scenarios: dict, seeds: list, horizon: float = 10.0, settle: float = 5.0,
              env_options: dict | None = None, reward_weights: dict | None = None,
              saturate_u_max: float | None = None, threads: int = 1) -> EvalResult:
@@ -161,7 +91,9 @@ def evaluate(policies: list, scenarios: dict, seeds: list, horizon: float = 10.0
     env_options : dict
         Environment options for the learned policies not set by the policy itself.
     reward_weights : dict
-        ``tracking_weight`` / ``input_weight`` for every policy (mean reward comparable).
+        ``tracking_weight`` / ``input_weight`` of the ``mean_reward`` metric, the same for
+        every policy (default: the v0 defaults, :data:`~.metrics.SCORE_WEIGHTS`); each
+        policy's own env reward is ``train_reward``.
     saturate_u_max : float, optional
         Clip the analytic controllers' input to this bound.
     threads : int
@@ -178,13 +110,15 @@ def evaluate(policies: list, scenarios: dict, seeds: list, horizon: float = 10.0
         raise ValueError(f"every scenario must use the same control period dt, got {sorted(dts)}")
     if not 0 <= settle < horizon:
         raise ValueError(f"settle must be in [0, horizon={horizon}), got {settle}")
+    rw = dict(reward_weights or {})
+    weights = (rw.get("tracking_weight", SCORE_WEIGHTS[0]), rw.get("input_weight", SCORE_WEIGHTS[1]))
     per_seed, summary, trajs, wall, skipped = {}, {}, {}, {}, {}
     for p in policies:
         per_seed[p.name], summary[p.name], trajs[p.name], wall[p.name] = {}, {}, {}, {}
         for sname, sc in scenarios.items():
             t0 = time.perf_counter()
             try:
-                tr = rollout(p, sc, seeds, horizon, env_options, reward_weights, saturate_u_max)
+                tr = rollout(p, sc, seeds, horizon, env_options, saturate_u_max)
             except NotApplicable as exc:  # reported as "n/a" in the tables
                 skipped.setdefault(p.name, {})[sname] = str(exc)
                 per_seed[p.name][sname] = []
@@ -192,12 +126,15 @@ def evaluate(policies: list, scenarios: dict, seeds: list, horizon: float = 10.0
                 trajs[p.name][sname] = []
                 continue
             wall[p.name][sname] = round(time.perf_counter() - t0, 2)
-            ms = [episode_metrics(x, settle) for x in tr]
+            ms = [episode_metrics(x, settle, weights) for x in tr]
             per_seed[p.name][sname] = ms
             summary[p.name][sname] = aggregate(ms)
             trajs[p.name][sname] = tr
-    settings = {"horizon": horizon, "settle": settle, "dt": dts.pop(), "seeds": list(seeds),
-                "env_options": env_options or {}, "reward_weights": reward_weights or {},
+    dt = dts.pop()
+    settings = {"horizon": horizon, "settle": settle, "dt": dt, "seeds": list(seeds),
+                "env_options": env_options or {}, "score_weights": list(weights),
+                "decision_period": {p.name: dt * policy_options(p, env_options).get("action_repeat", 1)
+                                    for p in policies},
                 "saturate_u_max": saturate_u_max, "policies": [p.describe() for p in policies],
                 "scenarios": {k: v.to_dict() for k, v in scenarios.items()},
                 "rollout_wall_seconds": wall, "not_applicable": skipped}
@@ -205,34 +142,33 @@ def evaluate(policies: list, scenarios: dict, seeds: list, horizon: float = 10.0
 
 
 # ---------------------------------------------------------------------------- policies by name
-#: the analytic policies by name (``kfilter:<tuning>`` picks a K-filter tuning)
-ANALYTIC = ("zero", "pd", "kfilter")
 
 
 def build_policy(spec, eval_cfg=None) -> Policy:
     """A policy from a name or a run folder.
 
     ``"zero"``, ``"pd"``, ``"kfilter"`` (practical tuning), ``"kfilter:<tuning>"``, the path
-    of an SB3 run folder (with ``model.zip``) or of an RLlib run folder or checkpoint. Gains
-    come from ``eval_cfg.pd`` / ``eval_cfg.kfilter``; a Policy object is returned as is.
+    of an SB3 run folder (with ``model.zip``) or of an RLlib run folder or checkpoint. An
+    analytic name may end in ``@k``: a decision every k plant periods (``"pd@5"``), the row
+    named with the suffix. Gains come from ``eval_cfg.pd`` / ``eval_cfg.kfilter``; a Policy
+    object is returned as is.
     SB3 and RLlib load only when a run folder of theirs is asked for.
     """
     if isinstance(spec, Policy):
         return spec
-    pd = dict(getattr(eval_cfg, "pd", {}) or {})
-    kf = dict(getattr(eval_cfg, "kfilter", {}) or {})
     s = str(spec)
-    try:
-        if s == "zero":
-            return ZeroInput()
-        if s == "pd":
-            return PDConsensus(**pd)
-        if s == "kfilter" or s.startswith("kfilter:"):
-            tuning = s.split(":", 1)[1] if ":" in s else kf.pop("tuning", "practical")
-            kf.pop("tuning", None)
-            return KFilterPolicy(tuning, **kf)
-    except (TypeError, ValueError) as exc:  # unknown or out-of-range gains in eval.pd / eval.kfilter
-        raise ConfigError(f"policy {s!r} (eval.pd / eval.kfilter): {exc}") from exc
+    name, at, repeat = s.partition("@")
+    if name in ANALYTIC or name.startswith("kfilter:"):
+        try:
+            k = int(repeat) if at else None
+        except ValueError:
+            raise ConfigError(f"policy {s!r}: the number after '@' is the decision period in plant "
+                              f"periods (an integer in [1, 1000]), got {repeat!r}") from None
+        gains = dict(getattr(eval_cfg, "pd" if name == "pd" else "kfilter", {}) or {}) if name != "zero" else {}
+        try:
+            return analytic_policy(name, gains, k)
+        except (TypeError, ValueError) as exc:  # unknown or out-of-range gains in eval.pd / eval.kfilter
+            raise ConfigError(f"policy {s!r} (eval.pd / eval.kfilter): {exc}") from exc
     p = Path(s)
     det = getattr(eval_cfg, "deterministic", True)
     if is_sb3_run(p):
@@ -250,10 +186,11 @@ def build_policy(spec, eval_cfg=None) -> Policy:
 def evaluate_config(cfg: EvalConfig, policy_specs: list, out_dir=None, title="Evaluation"):
     """Build policies and scenarios from an EvalConfig, evaluate, optionally write results.
 
-    ``policy_specs``: names (``zero``, ``pd``, ``kfilter``...) or run folders. Learned
-    policies take env options from their own run config; ``cfg.env`` applies on top for
-    reward weights. The ``train`` scenario column comes from ``cfg.train_scenario``, else
-    from the first run folder's training scenario.
+    ``policy_specs``: names (``zero``, ``pd``, ``kfilter``, ``pd@5``...), run folders or
+    Policy objects. Learned policies act in their own run's task (version, options);
+    ``cfg.env`` fills options a run leaves out, and its reward weights are those of the
+    ``mean_reward`` metric. The ``train`` scenario column comes from ``cfg.train_scenario``,
+    else from the first run folder's training scenario.
     """
     policies = [build_policy(s, cfg) for s in policy_specs]
     train_spec = dict(cfg.train_scenario)
@@ -283,10 +220,12 @@ def record_video(policy: Policy, scenario, path, seed: int, horizon: float, ever
     from mas_quant_env import consensus_tracking_v0
     from mas_quant_env.render import record_episode
 
-    opts = {"u_max": None} if policy.raw else {k: v for k, v in policy.env_options.items()
-                                               if k in ("observation", "history", "u_max")}
-    env = consensus_tracking_v0.parallel_env(render_mode="rgb_array", scenario=scenario,
-                                             max_cycles=max(int(round(horizon / scenario.dt)), 1), **opts)
+    if getattr(getattr(policy, "config", None), "residual", None):
+        raise ConfigError(f"{policy.name}: videos of residual policies are not supported (their "
+                          "observation is built by the residual VecEnv, not by the ParallelEnv)")
+    opts = policy_options(policy)
+    n_dec = max(int(round(horizon / (scenario.dt * opts.get("action_repeat", 1)))), 1)
+    env = consensus_tracking_v0.parallel_env(render_mode="rgb_array", scenario=scenario, max_cycles=n_dec, **opts)
     agents = env.possible_agents
     policy.reset(scenario, 1)
 

@@ -1,14 +1,20 @@
 """Episode metrics from recorded trajectories, and their aggregation over seeds.
 
 All metrics are per agent and averaged over agents, so scenarios with the same N compare
-directly:
+directly. Samples are taken at every plant period whatever the policy's decision period, and
+the metrics do not depend on the task version a policy was trained on, so every row compares:
 
 ``rms_error``
     sqrt(mean of (y_i - y_r)^2 over agents and samples with t >= settle).
 ``max_error``
     max |y_i - y_r| over agents and samples with t >= settle.
 ``mean_reward``
-    environment reward per agent per step, averaged over the episode.
+    the v0 default reward -(e_i^2 + 0.01 Q_i^2) (:data:`SCORE_WEIGHTS`) of every plant period
+    but the last, as the v0 env computes it (e_i = y_i - y_r at the period's end, Q_i held over
+    it), averaged over agents and periods.
+``train_reward``
+    the reward of the env the policy acts in (its own training task: version, weights, reward
+    mode), per agent per decision, averaged over the episode.
 ``energy``
     control energy: (1/N) sum_i integral Q_i(t)^2 dt, with Q held over each period (exact for
     the zero-order hold).
@@ -24,17 +30,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-METRICS = ("rms_error", "max_error", "mean_reward", "energy", "switch_rate", "diverged")
+from mas_quant_env.options import EnvOptions
+
+METRICS = ("rms_error", "max_error", "mean_reward", "train_reward", "energy", "switch_rate", "diverged")
+#: (tracking, input) weights of ``mean_reward``: the v0 defaults, whatever the policy trained on
+SCORE_WEIGHTS = (EnvOptions().tracking_weight, EnvOptions().input_weight)
 METRIC_LABELS = {
     "rms_error": "RMS err",
     "max_error": "max err",
-    "mean_reward": "mean reward",
+    "mean_reward": "reward (v0 weights)",
+    "train_reward": "own reward",
     "energy": "energy ∫Q²",
     "switch_rate": "switches/s",
     "diverged": "diverged",
 }
 # which direction is better, for "best in column" marking
-HIGHER_IS_BETTER = {"mean_reward"}
+HIGHER_IS_BETTER = {"mean_reward", "train_reward"}
 
 
 @dataclass
@@ -43,13 +54,14 @@ class Trajectory:
 
     Attributes
     ----------
-    t : (T,) sample times t_k = k dt, k = 0..T-1 (the state before step k)
+    t : (T,) sample times t_k = k dt, k = 0..T-1 (the state before plant period k)
     y : (T, N) outputs at t_k
     r : (T,) reference y_r(t_k)
     q : (T, N) quantized input applied over [t_k, t_k + dt)
-    reward : (T, N) reward of step k per agent
-    dt : control period
+    reward : (D, N) reward of the policy's env per decision per agent (D = T / action_repeat)
+    dt : plant period
     diverged : whether the episode ended by divergence
+    decision_period : the policy's decision period (default dt)
     """
 
     t: np.ndarray
@@ -59,10 +71,13 @@ class Trajectory:
     reward: np.ndarray
     dt: float
     diverged: bool = False
+    decision_period: float | None = None
 
     def __post_init__(self):
         t_len = len(self.t)
-        for name in ("y", "r", "q", "reward"):
+        if self.decision_period is None:
+            self.decision_period = self.dt
+        for name in ("y", "r", "q"):
             if len(getattr(self, name)) != t_len:
                 raise ValueError(f"Trajectory.{name} has {len(getattr(self, name))} samples, t has {t_len}")
         if not self.dt > 0:
@@ -73,10 +88,11 @@ class Trajectory:
         return self.y - self.r[:, None]
 
 
-def episode_metrics(traj: Trajectory, settle: float) -> dict[str, float]:
+def episode_metrics(traj: Trajectory, settle: float, weights=SCORE_WEIGHTS) -> dict[str, float]:
     """The metrics of :data:`METRICS` for one episode (see the module docstring).
 
-    The tracking metrics of an episode that diverged before ``settle`` are NaN.
+    ``weights`` = (tracking, input) weights of ``mean_reward``. The tracking metrics of an
+    episode that diverged before ``settle`` are NaN.
     """
     if settle < 0:
         raise ValueError(f"settle must be >= 0, got {settle}")
@@ -89,10 +105,13 @@ def episode_metrics(traj: Trajectory, settle: float) -> dict[str, float]:
     q = np.where(np.isfinite(traj.q), traj.q, 0.0)
     prev = np.vstack([np.zeros((1, n)), q[:-1]])
     switches = np.count_nonzero(q != prev)
+    w_track, w_input = weights
+    score = -(w_track * e[1:] ** 2 + w_input * q[:-1] ** 2)
     return {
         "rms_error": float(np.sqrt(np.mean(tail ** 2))) if tail.size else float("nan"),
         "max_error": float(np.max(np.abs(tail))) if tail.size else float("nan"),
-        "mean_reward": float(np.mean(traj.reward)) if steps else float("nan"),
+        "mean_reward": float(np.mean(score)) if steps > 1 else float("nan"),
+        "train_reward": float(np.mean(traj.reward)) if len(traj.reward) else float("nan"),
         "energy": float(np.sum(q ** 2) * traj.dt / n),
         "switch_rate": float(switches / (n * steps * traj.dt)) if steps else float("nan"),
         "diverged": float(bool(traj.diverged)),

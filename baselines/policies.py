@@ -1,8 +1,9 @@
 """Policies behind one small interface, all acting on the same batched environment.
 
-A policy sees, at every control step, the VecEnv observations (B*N, D) and the
+A policy sees, at every decision, the VecEnv observations (B*N, D) and the
 environment's ``measurements()`` (float64 ``t``, ``y``, ``q``, ``reference`` with a leading
-batch axis B). It returns a (B, N) array:
+batch axis B). Its decision period is ``action_repeat`` plant periods (its env option, 1
+unless it says otherwise). It returns a (B, N) array:
 
 - ``raw = True``: plant inputs u (analytic controllers), fed to an env built with
   ``u_max=None`` (or divided by ``u_max`` when the evaluation saturates them);
@@ -26,12 +27,23 @@ import json
 
 import numpy as np
 
+from mas_quant_env.options import OPTION_FIELDS
 from mas_quant_env.scenario import Scenario
 
+from .errors import require
 from .kfilter import build_kfilter
 
 #: the environment's default input scale (``u_max``) for learned policies that do not set it
 DEFAULT_U_MAX = 10.0
+#: env options a learned policy's evaluation reproduces: all but the episode length and rendering
+POLICY_OPTIONS = tuple(k for k in OPTION_FIELDS if k not in ("max_cycles", "render_mode", "render_every"))
+
+
+def _check_repeat(action_repeat) -> int:
+    if isinstance(action_repeat, bool) or not isinstance(action_repeat, int) or not 1 <= action_repeat <= 1000:
+        raise ValueError(f"action_repeat (plant periods per decision) must be an integer in [1, 1000], "
+                         f"got {action_repeat!r}")
+    return action_repeat
 
 
 class Policy:
@@ -44,13 +56,23 @@ class Policy:
     raw : bool
         True if :meth:`act` returns plant inputs u, False for normalized actions in [-1, 1].
     env_options : dict
-        Environment options the policy needs (observation mode, history, u_max): the
-        evaluation builds the policy's env with them.
+        Environment options the policy needs (observation mode, history, u_max,
+        action_repeat...): the evaluation builds the policy's env with them.
     """
 
     name = "policy"
     raw = True
     env_options: dict = {}
+
+    @property
+    def action_repeat(self) -> int:
+        """Plant periods per decision (the policy's decision period is ``action_repeat * dt``)."""
+        return int(self.env_options.get("action_repeat", 1))
+
+    def make_env(self, scenario: Scenario, batch_size: int, **options):
+        """The batched env the policy acts in (default: a ConsensusVecEnv with ``options``)."""
+        vec_env = require("mas_quant_env.vec_env", "train", "the evaluation's batched VecEnv")
+        return vec_env.ConsensusVecEnv(batch_size, scenario=scenario, **options)
 
     def reset(self, scenario: Scenario, batch_size: int) -> None:
         """Called once after the env reset, before the first :meth:`act`."""
@@ -61,14 +83,15 @@ class Policy:
 
     def describe(self) -> dict:
         """JSON-ready description for the results files (subclasses add their settings)."""
-        return {"name": self.name, "class": type(self).__name__, "raw": self.raw}
+        return {"name": self.name, "class": type(self).__name__, "raw": self.raw,
+                "action_repeat": self.action_repeat}
 
 
 class LearnedPolicy(Policy):
     """Base of trained models: normalized actions in [-1, 1], scaled by the env's ``u_max``.
 
     Subclasses set ``name``, ``run_dir`` (or None), ``algo`` and ``env_options`` (the
-    ``observation`` / ``history`` / ``u_max`` entries of the run's env table).
+    :data:`POLICY_OPTIONS` entries of the run's task options).
     """
 
     raw = False
@@ -77,8 +100,8 @@ class LearnedPolicy(Policy):
 
     @staticmethod
     def pick_env_options(env: dict) -> dict:
-        """The entries of a run's env table that the evaluation must reproduce."""
-        return {k: env[k] for k in ("observation", "history", "u_max") if k in env}
+        """The entries of a run's env options that the evaluation must reproduce."""
+        return {k: env[k] for k in POLICY_OPTIONS if k in env}
 
     @property
     def u_max(self) -> float:
@@ -106,20 +129,25 @@ class PDConsensus(Policy):
     With the local consensus error of eq. (11),
     ``z_i = sum_j a_ij (y_i - y_j) + h_i (y_i - y_r)`` (only pinned agents see y_r),
     the input is ``u_i = -(kp z_i + kd dz_i/dt) / (d_i + h_i)``, ``d_i`` the in-degree, with
-    dz_i/dt the backward difference over one control period (0 at the first step). It uses
+    dz_i/dt the backward difference over one decision period (0 at an episode's first step,
+    detected per copy by its time going back). It uses
     only outputs that agent i measures or receives; no model knowledge.
 
     Parameters
     ----------
     kp, kd : float
         Proportional and derivative gains (>= 0).
+    action_repeat : int
+        Plant periods per decision (1: the plant period).
     """
 
-    def __init__(self, kp: float = 100.0, kd: float = 15.0, name: str = "PD consensus"):
+    def __init__(self, kp: float = 100.0, kd: float = 15.0, name: str = "PD consensus",
+                 action_repeat: int = 1):
         for k, v in (("kp", kp), ("kd", kd)):
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise ValueError(f"PDConsensus {k} must be a finite number >= 0, got {v!r}")
         self.kp, self.kd, self.name = float(kp), float(kd), name
+        self.env_options = {"action_repeat": _check_repeat(action_repeat)}
         self._prev = None
 
     def reset(self, scenario, batch_size):
@@ -127,15 +155,19 @@ class PDConsensus(Policy):
         self._a = np.asarray(g.adjacency)
         self._h = np.asarray(g.pinning)
         self._norm = self._a.sum(axis=1) + self._h
-        self._dt = scenario.dt
+        self._dt = scenario.dt * self.action_repeat
         self._prev = None
 
     def act(self, obs, meas):
         y = meas["y"]  # (B, N)
         yr = meas["reference"][..., 0]  # (B, N), y_r for pinned agents, 0 elsewhere
-        z = self._a.sum(axis=1) * y - y @ self._a.T + self._h * (y - yr)
-        dz = np.zeros_like(z) if self._prev is None else (z - self._prev) / self._dt
-        self._prev = z
+        t = np.asarray(meas["t"], dtype=np.float64).reshape(-1)
+        z = self._a.sum(axis=1) * y - y @ self._a.T + self._h * (y - yr)  # eq. (11)
+        if self._prev is None:
+            dz = np.zeros_like(z)
+        else:  # a copy whose time went back has started a new episode: no derivative yet
+            dz = np.where((t > self._t_prev)[:, None], (z - self._prev) / self._dt, 0.0)
+        self._prev, self._t_prev = z, t
         return -(self.kp * z + self.kd * dz) / self._norm
 
     def describe(self) -> dict:
@@ -152,14 +184,19 @@ class KFilterPolicy(Policy):
         for the env's control period), or ``"paper"`` for the constructor with the paper's
         design parameters.
     name : str
+    action_repeat : int
+        Plant periods per decision (1: the plant period; the controller integrates its filters
+        over the measured time step, so a tuning for a longer period can run there).
     **kwargs
         Passed to the controller constructor.
     """
 
-    def __init__(self, tuning: str = "practical", name: str | None = None, **kwargs):
+    def __init__(self, tuning: str = "practical", name: str | None = None, action_repeat: int = 1,
+                 **kwargs):
         self.tuning = tuning
         self.kwargs = kwargs
         self.name = name or f"K-filter ({tuning})"
+        self.env_options = {"action_repeat": _check_repeat(action_repeat)}
         self._ctrl = None
 
     def reset(self, scenario, batch_size):
@@ -171,3 +208,30 @@ class KFilterPolicy(Policy):
     def describe(self) -> dict:
         return {**super().describe(), "tuning": self.tuning,
                 "kwargs": json.loads(json.dumps(self.kwargs, default=str))}
+
+
+#: the analytic policies by name (``kfilter:<tuning>`` picks a K-filter tuning)
+ANALYTIC = ("zero", "pd", "kfilter")
+
+
+def analytic_policy(name: str, gains: dict | None = None, action_repeat: int | None = None) -> Policy:
+    """An analytic policy by name: ``"zero"``, ``"pd"``, ``"kfilter"`` (practical tuning) or
+    ``"kfilter:<tuning>"``, with ``gains`` passed to its constructor and, if given, a decision
+    every ``action_repeat`` plant periods (the row name then ends in ``@<k>``).
+
+    Raises ValueError for an unknown name and TypeError / ValueError for bad gains.
+    """
+    kw = dict(gains or {})
+    suffix = ""
+    if action_repeat is not None:
+        kw["action_repeat"] = action_repeat
+        suffix = f" @{action_repeat}"
+    if name == "zero":
+        return ZeroInput()
+    if name == "pd":
+        return PDConsensus(**{"name": "PD consensus" + suffix, **kw})
+    if name == "kfilter" or name.startswith("kfilter:"):
+        tuning = name.partition(":")[2] or kw.pop("tuning", "practical")
+        kw.pop("tuning", None)
+        return KFilterPolicy(tuning, **{"name": f"K-filter ({tuning}){suffix}", **kw})
+    raise ValueError(f"analytic policy must be one of {list(ANALYTIC)} or 'kfilter:<tuning>', got {name!r}")

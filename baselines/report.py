@@ -20,7 +20,7 @@ from .metrics import HIGHER_IS_BETTER, METRIC_LABELS, METRICS
 from .runs import json_default
 
 
-def _pyplot():
+def pyplot():
     """matplotlib.pyplot on the Agg backend (files only), or MissingExtra naming ``plot``."""
     matplotlib = require("matplotlib", "plot", "the evaluation plots")
     matplotlib.use("Agg")
@@ -102,7 +102,7 @@ def results_markdown(result, title: str = "Evaluation") -> str:
            f"horizon {st['horizon']:g} s at dt = {st['dt']:g} s, RMS / max error over "
            f"t ≥ {st['settle']:g} s; mean ± std over seeds (divergence: rate over seeds; other "
            f"metrics over non-diverged seeds). Best mean per column in bold.", ""]
-    out += [f"## Generalization: RMS tracking error per scenario", "", generalization_table(result), ""]
+    out += ["## Generalization: RMS tracking error per scenario", "", generalization_table(result), ""]
     for s in result.scenarios:
         out += [f"## Scenario `{s}`", "", metrics_table(result, s), ""]
     for p, d in result.settings.get("not_applicable", {}).items():
@@ -118,7 +118,7 @@ def plot_tracking_error(result, path, scenario: str | None = None, seed: int | N
     Each panel has its own y range (errors differ by orders of magnitude between policies);
     the panel title gives the episode's RMS error after the settling window.
     """
-    plt = _pyplot()
+    plt = pyplot()
 
     scenario = scenario or result.scenarios[0]
     seed = result.seeds[0] if seed is None else seed
@@ -157,7 +157,7 @@ def plot_tracking_error(result, path, scenario: str | None = None, seed: int | N
 def plot_metrics(result, path, metrics=("rms_error", "max_error", "energy", "switch_rate",
                                                     "mean_reward", "diverged")):
     """Bar chart: one panel per metric, grouped by scenario, one bar per policy (± std)."""
-    plt = _pyplot()
+    plt = pyplot()
 
     n_m = len(metrics)
     cols = 3

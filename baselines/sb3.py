@@ -13,6 +13,7 @@ A run folder holds everything needed to reproduce and reuse the run::
     vecnormalize.pkl     VecNormalize statistics (when ``normalize = true``)
     tb/                  TensorBoard logs
     train_info.json      budget, wall time, throughput
+    learning_curve.json  evaluations during training (when ``curve_points`` > 0)
     eval/                evaluation results (``train --evaluate`` or ``mas-quant-env evaluate``)
 
 ``model.zip`` and ``vecnormalize.pkl`` are pickles: loading a run folder executes code from
@@ -21,6 +22,7 @@ it, so only load run folders you trust.
 
 from __future__ import annotations
 
+import copy
 import json
 import pickle
 import time
@@ -28,9 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import TrainConfig
+from .config import EvalConfig, TrainConfig
+from .metrics import METRICS, aggregate, episode_metrics
 from .errors import ConfigError, require
-from .policies import LearnedPolicy
+from .policies import LearnedPolicy, analytic_policy
+from .residual import ResidualVecEnv
+from .rollout import rollout
 from .runs import cpu_name, new_run_dir, prepare_dir, versions
 from .scenarios import build_scenario
 from .threads import set_threads
@@ -54,13 +59,22 @@ def algo_class(algo: str):
     return getattr(require(mod, "train", f"the {algo} algorithm"), cls)
 
 
-def make_vec_env(config: TrainConfig, scenario=None, n_copies=None, **env_overrides):
-    """The batched ConsensusVecEnv of a config (one slot per agent per copy), seeded."""
+def task_env(config: TrainConfig, batch_size: int, scenario, **options):
+    """The env a config's policy acts in: a ConsensusVecEnv, or a ResidualVecEnv over it when
+    ``config.residual`` names a base controller."""
+    if config.residual:
+        base = analytic_policy(config.residual["base"], config.residual.get("gains"))
+        return ResidualVecEnv(batch_size, base, scenario=scenario, **options)
     vec_env = require("mas_quant_env.vec_env", "train", "the batched VecEnv")
+    return vec_env.ConsensusVecEnv(batch_size, scenario=scenario, **options)
+
+
+def make_vec_env(config: TrainConfig, scenario=None, n_copies=None, **env_overrides):
+    """The batched training VecEnv of a config (one slot per agent per copy), seeded."""
     sc = build_scenario(config.scenario) if scenario is None else scenario
-    kw = {**config.env, **env_overrides}
+    kw = {**config.env_options, **env_overrides}
     try:
-        venv = vec_env.ConsensusVecEnv(n_copies or config.n_copies, scenario=sc, **kw)
+        venv = task_env(config, n_copies or config.n_copies, sc, **kw)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"train.env {kw}: {exc}") from exc
     venv.seed(config.seed)
@@ -141,6 +155,49 @@ def build_model(config: TrainConfig, venv, tb_dir=None):
         raise ConfigError(f"train.algo_kwargs for {config.algo}: {exc}") from exc
 
 
+def _normalizer_of(env) -> ObsNormalizer:
+    """A frozen copy of a (VecNormalize-wrapped) training env's observation statistics."""
+    rms = getattr(env, "obs_rms", None)
+    if rms is None:
+        return ObsNormalizer()
+    return ObsNormalizer(copy.deepcopy(rms), env.clip_obs, env.epsilon)
+
+
+def learning_curve_callback(config: TrainConfig, env):
+    """SB3 callback evaluating the model in training ``config.curve_points`` times (and at the
+    start) with the evaluation protocol of ``config.eval`` on the training scenario; the points
+    (agent-steps, wall seconds, and the :data:`~.metrics.METRICS` means over the seeds) are in
+    its ``points``. Deterministic actions on a separate env: the training run is unchanged."""
+    callbacks = require("stable_baselines3.common.callbacks", "train", "the learning curves")
+    ev = EvalConfig.from_dict(config.eval)
+    scenario = build_scenario(config.scenario)
+    every = max(config.total_timesteps // config.curve_points, 1)
+
+    class LearningCurve(callbacks.BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.points, self.next, self.t0 = [], every, time.perf_counter()
+
+        def _measure(self):
+            policy = SB3Policy.from_model(config, self.model, _normalizer_of(env))
+            ms = [episode_metrics(tr, ev.settle) for tr in rollout(policy, scenario, ev.seeds, ev.horizon)]
+            agg = aggregate(ms)
+            self.points.append({"agent_steps": int(self.num_timesteps),
+                                "wall_seconds": round(time.perf_counter() - self.t0, 2),
+                                **{m: agg[m][0] for m in METRICS}})
+
+        def _on_training_start(self):
+            self._measure()
+
+        def _on_step(self):
+            if self.num_timesteps >= self.next:
+                self.next += every
+                self._measure()
+            return True
+
+    return LearningCurve()
+
+
 def train(config: TrainConfig, run_dir=None) -> Path:
     """Train one model; returns the run folder (see the module docstring for its layout).
 
@@ -167,10 +224,13 @@ def train(config: TrainConfig, run_dir=None) -> Path:
     (run_dir / "versions.json").write_text(json.dumps(info, indent=2))
 
     model.tensorboard_log = str(run_dir / "tb")  # read by learn()
+    curve = learning_curve_callback(config, env) if config.curve_points else None
     t0 = time.perf_counter()
     model.learn(total_timesteps=config.total_timesteps, progress_bar=config.progress_bar,
-                tb_log_name=config.name)
+                tb_log_name=config.name, callback=curve)
     wall = time.perf_counter() - t0
+    if curve is not None:
+        (run_dir / "learning_curve.json").write_text(json.dumps(curve.points, indent=1))
     model.save(run_dir / "model.zip")
     if config.normalize:
         env.save(str(run_dir / "vecnormalize.pkl"))
@@ -211,16 +271,35 @@ class SB3Policy(LearnedPolicy):
     """
 
     def __init__(self, run_dir, deterministic: bool = True, name: str | None = None):
+        config = read_run_config(run_dir)
+        model, normalize = load_model(run_dir)
+        self._setup(config, model, normalize, deterministic, name)
         self.run_dir = Path(run_dir)
-        self.config = read_run_config(self.run_dir)
-        self.algo = self.config.algo
-        self.name = name or self.config.name
+
+    @classmethod
+    def from_model(cls, config: TrainConfig, model, normalize, deterministic: bool = True,
+                   name: str | None = None) -> "SB3Policy":
+        """A policy from a model in memory (the learning curves evaluate the model in training)."""
+        self = cls.__new__(cls)
+        self._setup(config, model, normalize, deterministic, name)
+        return self
+
+    def _setup(self, config, model, normalize, deterministic, name):
+        self.config = config
+        self.algo = config.algo
+        self.name = name or config.name
         self.deterministic = deterministic
-        self.model, self.normalize = load_model(self.run_dir)
-        self.recurrent = self.config.algo == "recurrent_ppo"
-        self.env_options = self.pick_env_options(dict(self.config.env))
+        self.model, self.normalize = model, normalize
+        self.recurrent = config.algo == "recurrent_ppo"
+        self.env_options = self.pick_env_options(config.env_options)
         self._state = None
         self._start = None
+
+    def make_env(self, scenario, batch_size, **options):
+        return task_env(self.config, batch_size, scenario, **options)
+
+    def describe(self) -> dict:
+        return {**super().describe(), "version": self.config.version, "residual": self.config.residual}
 
     def reset(self, scenario, batch_size):
         n = batch_size * scenario.n_agents

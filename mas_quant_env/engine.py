@@ -85,7 +85,7 @@ class TrackingBatch:
             repeat=k, ref_code=ref.code, ref_params=np.asarray(ref.params, dtype=np.float64),
             ref_seq=np.zeros((b, k if self._custom_reference else 0, 3)),
             max_cycles=options.episode_steps(scenario), diverged=self.diverged,
-            truncated=np.zeros(b, dtype=bool))
+            truncated=np.zeros(b, dtype=bool), period_y=np.zeros((0, 0, 0)), period_q=np.zeros((0, 0, 0)))
         self._kernel_args = None  # (episode, plant, observed) as plain tuples, built on first use
         o = self._observed
         self.obs, self.err, self.z1, self.reward, self.ref, self.hist = o.obs, o.err, o.z1, o.reward, o.ref, o.hist
@@ -99,6 +99,21 @@ class TrackingBatch:
     def max_cycles(self, value):
         self._episode = self._episode._replace(max_cycles=check_max_cycles(value))
         self._kernel_args = None
+
+    def record_periods(self, on: bool = True) -> None:
+        """Record y_i and Q_i after every plant period of a decision (read by
+        :meth:`period_metrics`); off by default, as it costs memory traffic on every step."""
+        shape = (self.batch_size, self.action_repeat, self.n_agents) if on else (0, 0, 0)
+        self._episode = self._episode._replace(period_y=np.full(shape, np.nan), period_q=np.full(shape, np.nan))
+        self._kernel_args = None
+
+    def period_metrics(self) -> dict:
+        """``y`` and ``q`` (B, action_repeat, N): the outputs and quantized inputs after each plant
+        period of the last decision (NaN after a diverging period); needs :meth:`record_periods`."""
+        e = self._episode
+        if e.period_y.shape[0] == 0:
+            raise RuntimeError("period_metrics() needs record_periods(True) before the step")
+        return {"y": e.period_y.copy(), "q": e.period_q.copy()}
 
     # ------------------------------------------------------------------ episode control
     def reset(self, indices=None) -> None:

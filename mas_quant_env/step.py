@@ -30,6 +30,9 @@ class EpisodeArrays(NamedTuple):
     reference (:func:`reference_eval`); a custom (Python) reference is passed in ``ref_seq``
     (B, repeat, 3), its values at the ends of the decision's periods; ``diverged``,
     ``truncated`` (B,) receive the episode ends after ``max_cycles`` decisions.
+    ``period_y``, ``period_q`` (B, repeat, N), when recording (B > 0; else (0, 0, 0)),
+    receive y_i and Q_i after each plant period of the decision (NaN after a diverging
+    period), so that evaluations see every period.
     """
 
     u: np.ndarray
@@ -42,6 +45,8 @@ class EpisodeArrays(NamedTuple):
     max_cycles: int
     diverged: np.ndarray
     truncated: np.ndarray
+    period_y: np.ndarray
+    period_q: np.ndarray
 
 
 @njit(cache=True)
@@ -55,6 +60,8 @@ def step_copies(actions, e, plant, o, first, stop):
                                                        e.ref_code, e.ref_params, e.ref_seq)
     diverged, truncated, max_steps = e.diverged, e.truncated, e.max_cycles * e.repeat
     hist, ref, z1, reward, bound, hist_z1 = o.hist, o.ref, o.z1, o.reward, o.bound, o.history_z1
+    period_y, period_q = e.period_y, e.period_q
+    record = period_y.shape[0] > 0
     x, q, steps, dt = plant.x, plant.q, plant.steps, plant.dt
     n = actions.shape[1]
     n_hist = hist.shape[1]
@@ -67,6 +74,9 @@ def step_copies(actions, e, plant, o, first, stop):
                 hist[b, kk, i] = hist[b, kk - 1, i]
             if n_hist:
                 hist[b, 0, i] = z1[b, i] if hist_z1 else x[b, i, 0]
+        if record:
+            period_y[b] = np.nan
+            period_q[b] = np.nan
         done = 0
         out = False
         while done < k and not out:
@@ -80,6 +90,10 @@ def step_copies(actions, e, plant, o, first, stop):
             else:
                 ref[b, 0], ref[b, 1], ref[b, 2] = reference_eval(ref_code, ref_params, steps[b] * dt)
             observe_copy(b, x, q, o)
+            if record:
+                for i in range(n):
+                    period_y[b, done - 1, i] = x[b, i, 0]
+                    period_q[b, done - 1, i] = q[b, i]
             if k > 1:
                 for i in range(n):
                     total[i] = reward[b, i] if done == 1 else total[i] + reward[b, i]

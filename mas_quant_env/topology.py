@@ -267,7 +267,6 @@ def _edge(e, n: int) -> tuple[int, int]:
 
 
 def _unreachable_from_pinned(a: np.ndarray, h: np.ndarray) -> list[int]:
-    n = a.shape[0]
     reached = h > 0
     queue = deque(np.flatnonzero(reached))
     while queue:

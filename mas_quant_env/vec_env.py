@@ -172,6 +172,16 @@ class ConsensusVecEnv(TrackingView, VecEnv):
         return {"tracking_error": b.err.copy(), "consensus_error": b.z1.copy(),
                 "quantized_input": b.system.q.copy(), "switches": b.system.switches.copy()}
 
+    def record_periods(self, on: bool = True) -> None:
+        """Record every plant period of a decision for :meth:`period_metrics` (evaluations of
+        policies with ``action_repeat`` > 1 measure at the plant period; off by default)."""
+        self._batch.record_periods(on)
+
+    def period_metrics(self) -> dict:
+        """(B, action_repeat, N) float64 ``y`` (outputs) and ``q`` (quantized inputs) after each
+        plant period of the last step (NaN after a diverging period); see :meth:`record_periods`."""
+        return self._batch.period_metrics()
+
     def state(self) -> np.ndarray:
         """(B, 3N + 4) global states, as ``ParallelEnv.state()`` per copy."""
         return self._batch.state()

@@ -80,9 +80,21 @@ def test_builtin_configs_load_and_round_trip(name, tmp_path):
 def test_results_config_resolves_rows():
     cfg = load_config(ResultsConfig, "results")
     rows = cfg.train_configs()
-    assert set(rows) >= {"PPO", "SAC", "TD3", "RecurrentPPO"}
-    assert {r.algo for r in rows.values()} == {"ppo", "sac", "td3", "recurrent_ppo"}
-    assert all(r.name == k for k, r in rows.items())
+    algos = {r.algo for runs in rows.values() for r in runs}
+    assert algos == {"ppo", "sac", "td3", "recurrent_ppo"}
+    for name, runs in rows.items():
+        assert [r.seed for r in runs] == [0, 1, 2], name  # 3 training seeds per row (issue 12)
+        assert all(r.name == name and r.version == "v1" for r in runs)
+        assert len({r.out_dir for r in runs}) == 1 and " " not in runs[0].out_dir
+        assert runs[0].eval["horizon"] == cfg.eval["horizon"]  # curves use the results' protocol
+    assert {r.residual.get("base") for runs in rows.values() for r in runs} >= {"pd", "kfilter"}
+
+
+def test_results_seeds_are_checked():
+    with pytest.raises(ConfigError, match="seeds must be a nonempty list"):
+        ResultsConfig.from_dict({"train": {"a": {"config": "ppo", "seeds": [1, 1]}}})
+    with pytest.raises(ConfigError, match="jobs must be an integer"):
+        ResultsConfig.from_dict({"train": {"a": {"config": "ppo"}}, "jobs": 0})
 
 
 # ---------------------------------------------------------------------------- scenarios
@@ -115,7 +127,11 @@ def test_metrics_on_synthetic_trajectory():
     assert m["rms_error"] == pytest.approx(0.1) and m["max_error"] == pytest.approx(0.1)
     assert m["energy"] == pytest.approx(4.0 * 500 * dt / n)
     assert m["switch_rate"] == pytest.approx(n_steps / (n * n_steps * dt))
-    assert m["mean_reward"] == -1.0 and m["diverged"] == 0.0
+    # v0-weight score over periods j = 0..998 (error at the period's end, Q held over it):
+    # e^2 = 1 for t_{j+1} < 5 (499 periods), 0.01 after (500), both agents; 0.01 Q^2 = 0.04 on
+    # agent 0's 500 even periods
+    assert m["mean_reward"] == pytest.approx(-(2 * (499 + 500 * 0.01) + 500 * 0.04) / (999 * n))
+    assert m["train_reward"] == -1.0 and m["diverged"] == 0.0
     agg = aggregate([m, {**m, "rms_error": 0.3}, {**m, "diverged": 1.0, "rms_error": 99.0}])
     assert agg["diverged"][0] == pytest.approx(1 / 3)
     assert agg["rms_error"] == pytest.approx((0.2, 0.1))  # diverged seed excluded
@@ -218,7 +234,7 @@ def test_evaluate_saved_model_with_analytic_baselines(trained, tmp_path):
     assert desc["recurrent_ppo"]["env_options"]["observation"] == "output"
     assert (desc["PD consensus"]["kp"], desc["PD consensus"]["kd"]) == (100.0, 15.0)
     assert desc["K-filter (practical)"]["tuning"] == "practical"
-    assert desc["zero input"] == {"name": "zero input", "class": "ZeroInput", "raw": True}
+    assert desc["zero input"] == {"name": "zero input", "class": "ZeroInput", "raw": True, "action_repeat": 1}
 
 
 def test_evaluate_refuses_corrupt_run_folders(trained, tmp_path, capsys):
@@ -268,44 +284,47 @@ def test_evaluate_rejects_mismatched_settings():
 
 # ---------------------------------------------------------------------------- slow
 @pytest.mark.slow
-def test_ppo_beats_zero_and_pd_on_nominal(tmp_path):
-    """PPO (baselines/configs/ppo.toml, its full budget) trained on the nominal scenario beats the
-    zero-input and PD baselines on mean reward, and zero input on RMS error.
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_ppo_v1_beats_pd_on_every_training_seed(tmp_path, seed):
+    """What the README results claim (issue 12): PPO on consensus_tracking_v1 (the built-in
+    ``ppo_v1`` config, its full budget) beats PD consensus on both the RMS tracking error and
+    the v0-weight reward, on each of the 3 training seeds, under the results protocol (scenario
+    ``train``, evaluation seeds 1000-1004, 20 s, RMS over t >= 5 s).
 
-    Budget: 10M agent-steps (128 copies x 4 agents, 65k-transition rollouts). Measured on the
-    2 shared cores (AMD EPYC, torch 1 thread): the whole test 5.5 min. Run with
-    ``pytest -m slow tests/test_baselines.py -k beats``. That run (same training as
-    ``mas-quant-env train --config ppo "scenario={}"``): mean reward PPO -0.129, PD -0.159,
-    zero -0.284; RMS error PPO 0.298, PD 0.070, zero 0.414. PPO finds a low-input policy
-    (energy 16 against PD's 153): with the reward's 0.01 Q^2 term that scores better than PD's
-    tight tracking, so RMS is only asserted against zero input. The outcome depends on the
-    training seed: seed 1 ends below zero input (mean reward -0.343, README "Results").
+    Run with ``pytest -m slow tests/test_baselines.py -k ppo_v1`` (one training per seed; the
+    wall time per seed is in the README's budgets table).
     """
     d = tmp_path / "ppo"
-    rc = cli_main(["train", "--config", "ppo", "--run-dir", str(d), "progress_bar=false", "scenario={}"])
+    rc = cli_main(["train", "--config", "ppo_v1", "--run-dir", str(d), "progress_bar=false", f"seed={seed}"])
     assert rc == 0
-    sc = {"nominal": build_scenario({})}
-    res = evaluate([SB3Policy(d), PDConsensus(), ZeroInput()], sc, [0, 1, 2], horizon=10.0, settle=5.0)
-    r = {p: res.summary[p]["nominal"]["mean_reward"][0] for p in res.policies}
-    assert res.summary["ppo"]["nominal"]["diverged"][0] == 0.0
-    assert r["ppo"] > r["PD consensus"] and r["ppo"] > r["zero input"], r
-    rms = {p: res.summary[p]["nominal"]["rms_error"][0] for p in res.policies}
-    assert rms["ppo"] < rms["zero input"], rms
+    cfg = load_config(ResultsConfig, "results")
+    ev = EvalConfig.from_dict(cfg.eval)
+    sc = {"train": build_scenario(load_config(TrainConfig, "ppo_v1").scenario)}
+    res = evaluate([SB3Policy(d), PDConsensus()], sc, ev.seeds, horizon=ev.horizon, settle=ev.settle)
+    ppo, pd = res.summary["ppo_v1"]["train"], res.summary["PD consensus"]["train"]
+    assert ppo["diverged"][0] == 0.0
+    assert ppo["rms_error"][0] < pd["rms_error"][0], (ppo["rms_error"], pd["rms_error"])
+    assert ppo["mean_reward"][0] > pd["mean_reward"][0], (ppo["mean_reward"], pd["mean_reward"])
 
 
 def test_results_command_tiny(tmp_path):
-    """The README results route end to end with tiny budgets (same code path as the docs run)."""
-    over = [f"out_dir={tmp_path / 'res'}", f"docs_dir={tmp_path / 'docs'}", "eval.n_seeds=1",
-            "eval.horizon=0.6", "eval.settle=0.3"]
-    for row, algo in (("PPO", "ppo"), ("SAC", "sac"), ("TD3", "td3"), ("RecurrentPPO", "recurrent_ppo")):
-        over += [f"train.{row}.{kv}" for kv in TINY[algo] + TINY_ENV]
+    """The README results route end to end with tiny budgets (same code path as the docs run,
+    two trainings at a time in worker processes, learning curves on)."""
+    cfg = load_config(ResultsConfig, "results")
+    over = [f"out_dir={tmp_path / 'res'}", f"docs_dir={tmp_path / 'docs'}", "eval.n_seeds=2",
+            "eval.horizon=0.6", "eval.settle=0.3", "jobs=2"]
+    for row, runs in cfg.train_configs().items():
+        over += [f"train.{row}.{kv}" for kv in TINY[runs[0].algo] + TINY_ENV + ["seeds=[0, 1]", "curve_points=2"]]
     assert cli_main(["results", "--config", "results", *over]) == 0
     text = (tmp_path / "docs" / "results.md").read_text()
-    for row in ("PPO", "SAC", "TD3", "RecurrentPPO", "K-filter (practical)", "PD consensus", "zero input"):
+    for row in [*cfg.train_configs(), "K-filter (practical)", "K-filter (practical_v1) @5", "PD consensus",
+                "PD consensus @5", "zero input"]:
         assert f"| {row} |" in text, row
-    assert "(img/tracking_error.png)" in text
-    assert "(u_max = 10.0)" in text  # the learned policies' input scale, from their descriptions
-    assert (tmp_path / "docs" / "img" / "metrics.png").is_file()
+    assert "| 0.05 s | 2 |" in text and "| 0.01 s | 1 |" in text  # decision periods, runs per row
+    for img in ("learning_curves", "reward_vs_rms", "tracking_error"):
+        assert f"(img/{img}.png)" in text and (tmp_path / "docs" / "img" / f"{img}.png").is_file()
+    curve = json.loads(next((tmp_path / "res" / "train").glob("ppo-state/seed1/learning_curve.json")).read_text())
+    assert [p["agent_steps"] for p in curve][0] == 0 and len(curve) >= 2
 
 
 def test_results_replaces_only_run_folders(tmp_path):

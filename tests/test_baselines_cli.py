@@ -110,7 +110,9 @@ print(builtin_configs())
 """
     r = _run(code, tmp_path)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == str(["ppo", "recurrent_ppo", "results", "rllib_ppo", "sac", "td3"])
+    assert r.stdout.strip() == str(["ablation_v1", "ppo", "ppo_v1", "ppo_v1_output", "recurrent_ppo", "recurrent_ppo_v1",
+                                    "residual_kfilter_v1", "residual_pd_v1", "results", "rllib_ppo",
+                                    "rllib_ppo_v1", "sac", "sac_v1", "td3", "td3_v1"])
 
 
 def test_python_310_reads_toml_with_tomli(tmp_path):
@@ -279,7 +281,9 @@ def _cases(tmp: Path):
         (["evaluate", "--baselines", ""], ["nothing to evaluate"]),
         (["evaluate", "--config", "nope", "--baselines", "zero"], ["config 'nope'"]),
         (["evaluate", "--baselines", "pd", "--set", "pd={kp=-1}"], ["kp", ">= 0"]),
-        (["results", "train.PPO.n_copies=0"], ["train.n_copies", "in [1, 1000000]"]),
+        (["results", "train.PPO (state).n_copies=0"], ["train.n_copies", "in [1, 1000000]"]),
+        (["results", "train.PPO (state).seeds=[0, -1]"], ["seeds[]", ">= 0"]),
+        (["results", "train.PPO (state).residual={base=\"lqr\"}"], ["train.residual", "lqr"]),
         (["results", "train.X.seed=1"], ["results.train.X needs config"]),
     ]
 

@@ -52,8 +52,6 @@ def test_v1_defaults_and_overrides():
 
 
 def test_sb3_vec_env_of_v1():
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env  # noqa: F401
-
     venv = consensus_tracking_v1.vec_env(3)
     obs = venv.reset()
     assert obs.shape == (12, 9) and venv.options.reward == "consensus"
@@ -92,6 +90,50 @@ def test_action_repeat_stops_at_the_diverging_period():
     assert all(term.values()) and all(i["diverged"] for i in infos.values())
     assert env.measurements()["t"] < 50 * 0.01
     assert all(np.isfinite(r) for r in rewards.values())
+
+
+@pytest.mark.parametrize("k", [1, 5])
+def test_period_record_is_every_plant_period_and_changes_nothing(k):
+    """record_periods: y and Q after each of a decision's k periods, bit for bit those of k
+    plain steps; observations and rewards are the same with and without recording."""
+    from mas_quant_env.vec_env import ConsensusVecEnv
+
+    kw = dict(RANDOM, **TASK_DEFAULTS["v1"])
+    kw["action_repeat"] = k
+    rec, quiet = ConsensusVecEnv(3, **kw), ConsensusVecEnv(3, **kw)
+    plain = ConsensusVecEnv(3, **{**kw, "action_repeat": 1})
+    for v in (rec, quiet, plain):
+        v.seed(7)
+        v.reset()
+    rec.record_periods(True)
+    with pytest.raises(RuntimeError, match="record_periods"):
+        quiet.period_metrics()
+    rng = np.random.default_rng(1)
+    for _ in range(6):
+        a = rng.uniform(-1, 1, (12, 1))
+        o1, r1, d1, _ = rec.step(a)
+        o2, r2, d2, _ = quiet.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_array_equal(r1, r2)
+        pm = rec.period_metrics()
+        assert pm["y"].shape == pm["q"].shape == (3, k, 4)
+        for j in range(k):
+            plain.step(a)
+            m = plain.measurements()
+            np.testing.assert_array_equal(pm["y"][:, j], m["y"])
+            np.testing.assert_array_equal(pm["q"][:, j], m["q"])
+
+
+def test_period_record_is_nan_after_a_diverging_period():
+    from mas_quant_env.vec_env import ConsensusVecEnv
+
+    v = ConsensusVecEnv(1, u_max=None, action_repeat=50, state_bound=10.0)
+    v.reset()
+    v.record_periods(True)
+    v.step(np.full((4, 1), 1e6))
+    y = v.period_metrics()["y"][0]
+    ended = np.flatnonzero(np.isnan(y[:, 0]))
+    assert 0 < ended[0] < 50 and np.isnan(y[ended[0]:]).all() and np.isfinite(y[:ended[0]]).all()
 
 
 # ---------------------------------------------------------------- reward modes by hand

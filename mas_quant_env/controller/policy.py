@@ -265,6 +265,21 @@ class KFilterBackstepping:
         kw.update(overrides)
         return cls(scenario, **kw)
 
+    #: Gains of :meth:`practical_v1`, found by ``examples/practical_tuning.py --dt 0.05
+    #: --samples 300 --refine 150 --margin 1.5`` (seed 0): bounded on Scenario.paper() sampled
+    #: at 0.05 s and at 0.075 s, and on 8 of 8 randomized draws.
+    PRACTICAL_V1 = dict(tau=1.5, g1=4.1, g2=8.0, k1=0.5, k2=0.1, gamma=0.0011, sigma1=0.97,
+                        sigma2=0.97, sigma3=0.082, varrho=0.04, mu_hat0=1.1)
+
+    @classmethod
+    def practical_v1(cls, scenario: Scenario, **overrides) -> "KFilterBackstepping":
+        """Gains that stay bounded when the controller is sampled at ``consensus_tracking_v1``'s
+        decision period (0.05 s = 5 plant periods), so that it can be compared with learned
+        policies at their rate."""
+        kw = dict(cls.PRACTICAL_V1)
+        kw.update(overrides)
+        return cls(scenario, **kw)
+
     # ------------------------------------------------------------------ state
     def initial_state(self) -> np.ndarray:
         """Flat controller state at t = 0: filters zero, estimates at their initial values."""

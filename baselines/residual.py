@@ -1,0 +1,174 @@
+"""Residual learning: a learned correction on top of an analytic controller.
+
+:class:`ResidualVecEnv` is the SB3 VecEnv of a residual learner. Every plant period the base
+controller (PD consensus or the K-filter, :func:`~.policies.analytic_policy`) computes u_base from the
+measurements; the learner decides every ``action_repeat`` periods and its action a in [-1, 1]
+is held, so the plant input is
+
+    u_i = u_base,i + u_max * a_i.
+
+The base runs at the plant period whatever the decision period, so a residual on the
+K-filter's practical tuning keeps the rate at which that tuning is stable. Observations are
+those of the inner env (entries 0-6, or 0-8 for ``"state"``), then the last ``history``
+values of z_i1 (or y_i) at previous decisions, then u_base,i / u_max (clipped to
+[-BASE_CLIP, BASE_CLIP]). The reward is the inner env's, averaged over the decision's periods.
+Needs stable-baselines3 (the ``train`` extra) to be built.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+
+from .errors import require
+from .policies import Policy
+
+try:  # SB3 is the optional ``train`` extra: without it the class exists but refuses to build
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+except ImportError:  # pragma: no cover - exercised only without the extra
+    VecEnvWrapper = object
+
+#: bound of the observed base input u_base / u_max
+BASE_CLIP = 100.0
+
+
+class ResidualVecEnv(VecEnvWrapper):
+    """VecEnv of a learned residual on top of ``base`` (see the module docstring).
+
+    Parameters
+    ----------
+    batch_size : int
+        Copies B (B * N slots).
+    base : Policy
+        A raw analytic policy acting at the plant period (:func:`~.policies.analytic_policy`).
+    **kwargs
+        Env keywords: ``action_repeat`` (decision period in plant periods), ``u_max`` (scale
+        of the residual), ``history`` / ``history_signal`` (past values at decisions),
+        ``max_cycles`` (decisions per episode), and the inner ConsensusVecEnv's scenario,
+        observation and reward options.
+
+    Notes
+    -----
+    Episodes end on decision boundaries when they are truncated. A copy that diverges within
+    a decision is reset by the inner env at once; the rest of that decision runs its new
+    episode under the base alone, and its reward is the mean over the periods before the end.
+    """
+
+    def __init__(self, batch_size: int, base: Policy, **kwargs):
+        if not base.raw or base.action_repeat != 1:
+            raise ValueError(f"the residual base must be an analytic policy at the plant period, got {base.name!r}")
+        kw = dict(kwargs)
+        self.repeat = k = int(kw.pop("action_repeat", 1))
+        self.u_max = float(kw.pop("u_max", 10.0) or 10.0)
+        self.history = int(kw.pop("history", 0))
+        self.history_signal = kw.pop("history_signal", "y")
+        max_cycles = kw.pop("max_cycles", None)
+        vec_env = require("mas_quant_env.vec_env", "train", "the residual VecEnv")
+        inner = vec_env.ConsensusVecEnv(batch_size, action_repeat=1, u_max=None, history=0,
+                          max_cycles=None if max_cycles is None else max_cycles * k, **kw)
+        if max_cycles is None:
+            inner.max_cycles = max(inner.max_cycles // k, 1) * k
+        self.base = base
+        self.scenario, self.batch_size, self.n_agents = inner.scenario, inner.batch_size, inner.n_agents
+        lay = inner._batch.layout
+        past = lay.history_bound if self.history_signal == "y" else float(lay.high[1])
+        low = np.concatenate([lay.low, np.full(self.history, -past), [-BASE_CLIP]]).astype(np.float32)
+        high = np.concatenate([lay.high, np.full(self.history, past), [BASE_CLIP]]).astype(np.float32)
+        self.observation_names = lay.names + tuple(f"{self.history_signal}_prev_{j}"
+                                                    for j in range(1, self.history + 1)) + ("u_base",)
+        super().__init__(inner, spaces.Box(low, high, dtype=np.float32),
+                         spaces.Box(-1.0, 1.0, (1,), dtype=np.float32))
+        b, n = self.batch_size, self.n_agents
+        self._hist = np.zeros((b, self.history, n))
+        self._u_base = np.zeros((b, n))
+        self._record = False
+        self._period = {"y": np.full((b, k, n), np.nan), "q": np.full((b, k, n), np.nan)}
+
+    # ------------------------------------------------------------------ VecEnv API
+    def seed(self, seed=None):
+        return self.venv.seed(seed)
+
+    def _signal(self):
+        m = self.venv.step_metrics()
+        return m["consensus_error"] if self.history_signal == "z1" else self.venv.measurements()["y"]
+
+    def _observe(self, inner_obs):
+        b, n = self.batch_size, self.n_agents
+        base = np.clip(self._u_base / self.u_max, -BASE_CLIP, BASE_CLIP)
+        parts = [inner_obs.reshape(b, n, -1), np.moveaxis(self._hist, 1, 2), base[..., None]]
+        return np.concatenate(parts, axis=2).reshape(b * n, -1).astype(np.float32)
+
+    def _restart(self, copies):
+        """Pad the history of copies that start an episode and compute their first u_base."""
+        self._hist[copies] = self._signal()[copies, None, :]
+        self._u_base[copies] = self.base.act(None, self.venv.measurements())[copies]
+
+    def reset(self):
+        obs = self.venv.reset()
+        self.base.reset(self.scenario, self.batch_size)
+        self._restart(np.arange(self.batch_size))
+        return self._observe(obs)
+
+    def step_async(self, actions):
+        self._actions = actions
+
+    def step_wait(self):
+        b, n, k = self.batch_size, self.n_agents, self.repeat
+        a = np.clip(np.asarray(self._actions, dtype=np.float64).reshape(b, n), -1.0, 1.0) * self.u_max
+        if self.history:
+            self._hist[:, 1:] = self._hist[:, :-1]
+            self._hist[:, 0] = self._signal()
+        total = np.zeros((b, n))
+        counted = np.zeros(b)
+        ended = np.zeros(b, dtype=bool)
+        infos = [{} for _ in range(b * n)]
+        if self._record:
+            for v in self._period.values():
+                v[:] = np.nan
+        for j in range(k):
+            if j:  # the first period's u_base was computed at the end of the previous decision
+                self._u_base = self.base.act(None, self.venv.measurements())
+            u = self._u_base + np.where(ended[:, None], 0.0, a)
+            obs, r, dones, step_infos = self.venv.step(u.reshape(b * n, 1))
+            live = ~ended
+            total[live] += r.reshape(b, n)[live]
+            counted[live] += 1
+            if self._record:  # the inner env's own record: taken before it resets an ended copy
+                m = self.venv.period_metrics()
+                self._period["y"][live, j] = m["y"][live, 0]
+                self._period["q"][live, j] = m["q"][live, 0]
+            done_now = dones.reshape(b, n).any(axis=1) & live
+            for c in np.flatnonzero(done_now):
+                for i in range(n):
+                    info = infos[c * n + i] = dict(step_infos[c * n + i])
+                    info["terminal_observation"] = self._terminal(info["terminal_observation"], c, i)
+            ended |= done_now
+        self._u_base = self.base.act(None, self.venv.measurements())
+        fresh = np.flatnonzero(ended)
+        if fresh.size:
+            self._restart(fresh)
+        rewards = (total / counted[:, None]).reshape(b * n).astype(np.float32)
+        return self._observe(obs), rewards, np.repeat(ended, n), infos
+
+    def _terminal(self, inner_obs, c: int, i: int) -> np.ndarray:
+        """The last observation of slot (c, i): the inner env's, the history, and u_base / u_max
+        of the last period (the inner env has already reset the copy)."""
+        base = np.clip(self._u_base[c, i] / self.u_max, -BASE_CLIP, BASE_CLIP)
+        return np.concatenate([np.asarray(inner_obs, dtype=np.float32), self._hist[c, :, i],
+                               [base]]).astype(np.float32)
+
+    # ------------------------------------------------------------------ evaluation hooks
+    def measurements(self):
+        return self.venv.measurements()
+
+    def step_metrics(self):
+        return self.venv.step_metrics()
+
+    def record_periods(self, on: bool = True):
+        self._record = bool(on)
+        self.venv.record_periods(on)
+
+    def period_metrics(self):
+        if not self._record:
+            raise RuntimeError("period_metrics() needs record_periods(True) before the step")
+        return {key: v.copy() for key, v in self._period.items()}

@@ -1,0 +1,207 @@
+"""The v1 baselines stack: statistics over training seeds, version-independent evaluation,
+decision periods of the analytic rows, residual learning (issue 12)."""
+
+import os
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+pytest.importorskip("stable_baselines3")
+
+from mas_quant_baselines.config import ConfigError, TrainConfig, slug  # noqa: E402
+from mas_quant_baselines.evaluate import build_policy, evaluate  # noqa: E402
+from mas_quant_baselines.policies import PDConsensus, analytic_policy  # noqa: E402
+from mas_quant_baselines.residual import ResidualVecEnv  # noqa: E402
+from mas_quant_baselines.rollout import policy_options, rollout  # noqa: E402
+from mas_quant_baselines.stats import bootstrap_ci, iqm, seed_summary  # noqa: E402
+from mas_quant_env import Scenario  # noqa: E402
+from mas_quant_env.options import TASK_DEFAULTS  # noqa: E402
+
+SCENARIO = Scenario.paper(theta_spread=0.2, y0_spread=0.1)
+
+
+# ---------------------------------------------------------------------------- statistics
+def test_iqm_by_hand_and_against_scipy():
+    assert iqm([1, 2, 3, 4, 100, -50, 5, 6]) == pytest.approx((2 + 3 + 4 + 5) / 4)  # 2 cut each side
+    assert iqm([3.0]) == 3.0 and np.isnan(iqm([np.nan]))
+    assert iqm([1, 2, 3, np.nan]) == 2.0  # NaN dropped; 3 values: nothing cut
+    scipy_stats = pytest.importorskip("scipy.stats")
+    rng = np.random.default_rng(0)
+    for n in range(1, 40):
+        x = rng.standard_cauchy(n)
+        assert iqm(x) == pytest.approx(scipy_stats.trim_mean(x, 0.25))  # rliable's aggregate_iqm
+
+
+def test_bootstrap_interval_edge_cases():
+    assert bootstrap_ci([2.0]) == (2.0, 2.0)
+    assert all(np.isnan(bootstrap_ci([np.nan])))
+    assert bootstrap_ci([1.0, 2.0, 3.0]) == bootstrap_ci([1.0, 2.0, 3.0])  # fixed resampling seed
+    lo, hi = bootstrap_ci([1.0, 2.0, 3.0])
+    assert lo == pytest.approx(1.0) and hi == pytest.approx(3.0)  # 3 seeds: all-1 and all-3 resamples
+    with pytest.raises(ValueError, match="level"):
+        bootstrap_ci([1.0, 2.0], level=1.0)
+    s = seed_summary([0.1, 0.2, np.nan], [0.1, 0.1, 0.2, 0.2])
+    assert s["n_runs"] == 2 and s["mean"] == pytest.approx(0.15) and s["iqm"] == pytest.approx(0.15)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-1e6, 1e6), min_size=2, max_size=12))
+def test_bootstrap_interval_brackets_the_mean_within_the_range(values):
+    lo, hi = bootstrap_ci(values, n_boot=2000)
+    mean = float(np.mean(values))
+    tol = 1e-9 * (1 + abs(mean))
+    assert min(values) - tol <= lo <= mean + tol and mean - tol <= hi <= max(values) + tol
+    assert min(values) - tol <= iqm(values) <= max(values) + tol
+
+
+# ---------------------------------------------------------------------------- analytic rows
+def test_analytic_policy_names_and_decision_periods():
+    assert analytic_policy("pd").action_repeat == 1 and analytic_policy("pd", {"kp": 5.0}).kp == 5.0
+    pd5 = build_policy("pd@5")
+    assert pd5.name == "PD consensus @5" and pd5.action_repeat == 5
+    kf = build_policy("kfilter:practical_v1@5")
+    assert kf.name == "K-filter (practical_v1) @5" and kf.tuning == "practical_v1"
+    with pytest.raises(ConfigError, match="decision period in plant periods"):
+        build_policy("pd@x")
+    with pytest.raises(ConfigError, match="action_repeat"):
+        build_policy("pd@0")
+    with pytest.raises(ValueError, match="analytic policy must be one of"):
+        analytic_policy("lqr")
+
+
+def test_pd_derivative_uses_the_decision_period_and_restarts_per_copy():
+    pd = PDConsensus(kp=0.0, kd=1.0, action_repeat=5)
+    pd.reset(SCENARIO, 2)
+    meas = {"t": np.array([0.0, 0.0]), "y": np.zeros((2, 4)), "reference": np.zeros((2, 4, 3))}
+    assert np.array_equal(pd.act(None, meas), np.zeros((2, 4)))
+    y = np.zeros((2, 4))
+    y[:, 0] = 0.05
+    u = pd.act(None, {**meas, "t": np.array([0.05, 0.0]), "y": y})  # copy 1 restarted (t went back)
+    # E20 graph: agent 0 pinned (h = 1), 0 -> 1, 0 -> 2, {1, 2} -> 3. z = (0.05, -0.05, -0.05, 0)
+    # changed over one decision of 5 x 0.01 s: dz/dt = (1, -1, -1, 0); u = -kd dz / (d_i + h_i)
+    np.testing.assert_allclose(u[0], [-1.0, 1.0, 1.0, 0.0])
+    assert np.all(u[1] == 0.0)
+
+
+def test_evaluation_measures_every_plant_period_for_any_decision_period():
+    """The same PD controller deciding every period or holding for 5: both trajectories have
+    one sample per plant period; rows carry their decision periods."""
+    res = evaluate([analytic_policy("pd"), analytic_policy("pd", action_repeat=5)], {"train": SCENARIO},
+                   [0, 1], horizon=1.0, settle=0.5)
+    for p in res.policies:
+        tr = res.trajectories[p]["train"][0]
+        assert len(tr.t) == 100 and np.allclose(np.diff(tr.t), 0.01)
+    assert res.settings["decision_period"] == {"PD consensus": 0.01, "PD consensus @5": 0.05}
+    assert len(res.trajectories["PD consensus @5"]["train"][0].reward) == 20  # one reward per decision
+    # analytic rows act in a v0 env: their own reward is the v0-weight reward (up to the last period)
+    s = res.summary["PD consensus"]["train"]
+    assert s["train_reward"][0] == pytest.approx(s["mean_reward"][0], rel=0.02)
+
+
+# ---------------------------------------------------------------------------- learned policies
+def test_trained_v1_run_is_evaluated_in_its_own_task(tmp_path):
+    """A v1 run's evaluation env has the run's options (action repeat, reward, history)."""
+    from mas_quant_baselines.sb3 import SB3Policy, make_vec_env, train
+
+    cfg = TrainConfig.from_dict({"algo": "ppo", "version": "v1", "total_timesteps": 64, "n_copies": 2,
+                                 "progress_bar": False, "env": {"max_cycles": 20},
+                                 "algo_kwargs": {"n_steps": 8, "batch_size": 16, "n_epochs": 1}})
+    run = train(cfg, run_dir=tmp_path / "run")
+    policy = SB3Policy(run)
+    opts = policy_options(policy)
+    assert {k: opts[k] for k in TASK_DEFAULTS["v1"]} == TASK_DEFAULTS["v1"]
+    venv = policy.make_env(SCENARIO, 2, max_cycles=20, **opts)
+    assert venv.options == make_vec_env(cfg).options
+    (tr,) = rollout(policy, SCENARIO, [5], horizon=0.5)
+    assert len(tr.t) == 50 and len(tr.reward) == 10 and tr.decision_period == pytest.approx(0.05)
+    assert policy.describe()["version"] == "v1"
+
+
+def test_train_config_checks_version_and_residual():
+    with pytest.raises(ConfigError, match="train.version must be one of"):
+        TrainConfig.from_dict({"version": "v2"})
+    with pytest.raises(ConfigError, match="train.residual.base must be"):
+        TrainConfig.from_dict({"residual": {"base": "zero"}})
+    with pytest.raises(ConfigError, match="unknown key"):
+        TrainConfig.from_dict({"residual": {"base": "pd", "scale": 1}})
+    with pytest.raises(ConfigError, match="PDConsensus kp"):
+        TrainConfig.from_dict({"residual": {"base": "pd", "gains": {"kp": -1}}})
+    with pytest.raises(ConfigError, match="curve_points"):
+        TrainConfig.from_dict({"curve_points": -1})
+    assert slug("residual PPO on K-filter") == "residual-ppo-on-k-filter"
+
+
+# ---------------------------------------------------------------------------- residual
+def test_residual_with_zero_correction_is_the_base_controller():
+    """u = u_base + u_max a with a = 0 is the base at the plant period, bit for bit; the reward is
+    the mean of the inner env's rewards over the decision's periods."""
+    k = 5
+    base = analytic_policy("pd")
+    (ref,) = rollout(base, SCENARIO, [3], horizon=1.0)
+    env = ResidualVecEnv(1, analytic_policy("pd"), scenario=SCENARIO, **TASK_DEFAULTS["v1"], max_cycles=20)
+    env.seed(3)
+    obs = env.reset()
+    assert obs.shape == (4, 7 + 2 + 1) and env.observation_space.contains(obs[0])
+    assert env.observation_names[-3:] == ("z1_prev_1", "z1_prev_2", "u_base")
+    env.record_periods(True)
+    ys = [env.measurements()["y"][0]]
+    for _ in range(20):
+        obs, r, done, infos = env.step(np.zeros((4, 1)))
+        ys += list(env.period_metrics()["y"][0])
+    m = env.venv._batch
+    np.testing.assert_array_equal(np.array(ys[:100]), ref.y)
+    assert done.all() and all("terminal_observation" in i for i in infos)  # 20 decisions = 100 periods
+    assert infos[0]["terminal_observation"].shape == (10,)
+    assert m.options.action_repeat == 1 and m.options.u_max is None
+
+
+def test_residual_reward_is_the_mean_over_the_periods():
+    from mas_quant_env.vec_env import ConsensusVecEnv
+
+    opts = dict(TASK_DEFAULTS["v1"])
+    env = ResidualVecEnv(2, analytic_policy("pd"), scenario=SCENARIO, **opts, max_cycles=4)
+    inner = ConsensusVecEnv(2, scenario=SCENARIO, **{**opts, "action_repeat": 1, "u_max": None, "history": 0})
+    pd = analytic_policy("pd")
+    for v in (env, inner):
+        v.seed(11)
+    env.reset()
+    inner.reset()
+    pd.reset(SCENARIO, 2)
+    a = np.linspace(-1, 1, 8).reshape(8, 1)
+    _, r, _, _ = env.step(a)
+    rewards = []
+    for _ in range(5):
+        u = pd.act(None, inner.measurements()) + 10.0 * a.reshape(2, 4)
+        _, ri, _, _ = inner.step(u.reshape(8, 1))
+        rewards.append(ri)
+    np.testing.assert_allclose(r, np.mean(rewards, axis=0), rtol=1e-6)
+
+
+def test_residual_refuses_a_learned_or_slow_base():
+    with pytest.raises(ValueError, match="analytic policy at the plant period"):
+        ResidualVecEnv(1, analytic_policy("pd", action_repeat=5), scenario=SCENARIO)
+
+
+def test_ablation_rows_each_put_back_one_v0_default():
+    """ablation_v1.toml: every row but the references differs from its v1 reference row in
+    exactly one option, set to its v0 value (max_cycles follows action_repeat)."""
+    from mas_quant_baselines.config import ResultsConfig, load_config
+    from mas_quant_env.options import EnvOptions
+
+    rows = {k: v[0] for k, v in load_config(ResultsConfig, "ablation_v1").train_configs().items()}
+    refs = {"state": rows["v1 defaults"].env_options, "output": rows["v1 defaults, output observation"].env_options}
+    v0 = EnvOptions()
+    for name, cfg in rows.items():
+        if name.startswith("v1 defaults"):
+            continue
+        opts = cfg.env_options
+        ref = refs[opts["observation"]]
+        changed = {k for k in set(opts) | set(ref) if opts.get(k) != ref.get(k)} - {"max_cycles"}
+        assert len(changed) == 1, (name, changed)
+        (k,) = changed
+        assert opts[k] == getattr(v0, k), (name, k)
+        assert cfg.total_timesteps == rows["v1 defaults"].total_timesteps
