@@ -8,17 +8,20 @@ is relative (it can be installed under another top-level name) and points down t
 ==================  ===========================================================================
 ``errors``          ConfigError, MissingExtra, ``require`` (optional imports)
 ``tomlio``          TOML reading (tomllib / tomli), ``key=value`` overrides, built-in configs
-``config``          shared validators; TrainConfig, EvalConfig, ResultsConfig
-``runs``            run folders, versions and git commit, JSON coercion
-``metrics``         episode metrics and their aggregation
-``scenarios``       scenario specs -> Scenario; the generalization split
-``threads``         torch threads next to numba's
 ``kfilter``         the K-filter controller adapter
 ``policies``        Policy (with ``describe``), zero input, PD, K-filter, LearnedPolicy
-``sb3``             SB3 training and SB3Policy
+``metrics``         episode metrics and their aggregation
+``config``          shared validators; TrainConfig, EvalConfig, ResultsConfig
+``runs``            run folders, versions and git commit, JSON coercion
+``scenarios``       scenario specs -> Scenario; the generalization split
+``threads``         torch threads next to numba's
+``stats``           bootstrap intervals and the interquartile mean over training seeds
+``rollout``         one policy on a batch of seeds, recorded at the plant period
+``residual``        ResidualVecEnv: a learned correction on top of an analytic policy
+``sb3``             SB3 training (learning curves included) and SB3Policy
 ``rllib/``          RLlib: config, env, cluster, train, policy, cli
 ``report``          Markdown tables, results files, plots
-``evaluate``        rollouts, evaluation, policies by name
+``evaluate``        evaluation, policies by name
 ``run_results``     the README results run
 ``cli``             the train / evaluate / results commands, train then evaluate
 ==================  ===========================================================================

@@ -18,6 +18,7 @@ from pathlib import Path
 from mas_quant_env.options import TASK_DEFAULTS
 
 from .errors import ConfigError
+from .metrics import SCORE_WEIGHTS
 from .policies import analytic_policy
 from .tomlio import apply_overrides, deep_merge, dump_toml, parse_value, read_toml, resolve_config_path
 
@@ -315,6 +316,12 @@ class EvalConfig:
     def seeds(self) -> list[int]:
         return list(range(self.first_seed, self.first_seed + self.n_seeds))
 
+    def split_env(self) -> tuple[dict, tuple]:
+        """(env options for learned policies, (tracking, input) weights of ``mean_reward``)."""
+        env = dict(self.env)
+        weights = (env.pop("tracking_weight", SCORE_WEIGHTS[0]), env.pop("input_weight", SCORE_WEIGHTS[1]))
+        return env, weights
+
     @classmethod
     def from_dict(cls, data: dict) -> "EvalConfig":
         return from_dict(cls, data, "eval")
@@ -331,7 +338,8 @@ class ResultsConfig:
     ----------
     train : dict
         Row name -> table with ``config`` (a built-in name or path), ``seeds`` (training
-        seeds, default ``[<config's seed>]``) and field overrides. Each seed is one run.
+        seeds, default ``[<the row's or its config's seed>]``) and field overrides. Each seed
+        is one run.
     baselines : list of str
         Analytic rows (:func:`~.policies.analytic_policy` names, ``@k`` for a decision every
         k plant periods).
@@ -343,8 +351,10 @@ class ResultsConfig:
         Where the README table and images are copied (``<docs_dir>/results.md``,
         ``<docs_dir>/img/*.png``); empty string: do not copy.
     reuse_trained : bool
-        Keep existing trained run folders (with ``model.zip``) instead of retraining; only the
-        evaluation and the documents are redone.
+        Keep existing finished run folders trained with the same resolved config instead of
+        retraining them (a run whose config differs is retrained); only the
+        evaluation and the documents are redone. The check compares configs, not code: a
+        reused run was trained by the code of the commit in its ``versions.json``.
     jobs : int
         Training runs at a time, each in its own process (each run uses ``threads`` torch
         threads: jobs x threads should not exceed the cores).
@@ -389,7 +399,7 @@ class ResultsConfig:
         for name, spec in self.train.items():
             spec = dict(spec)
             base = read_toml(spec.pop("config"))
-            seeds = spec.pop("seeds", [base.get("seed", 0)])
+            seeds = spec.pop("seeds", [spec.get("seed", base.get("seed", 0))])
             merged = deep_merge(base, spec)
             merged["name"] = name
             merged["out_dir"] = str(Path(self.out_dir) / "train" / slug(name))

@@ -33,7 +33,6 @@ from .sb3 import SB3Policy, is_sb3_run
 from .scenarios import build_scenario, default_eval_scenarios
 from .threads import set_threads
 
-REWARD_KEYS = ("tracking_weight", "input_weight")
 
 
 @dataclass
@@ -199,8 +198,8 @@ def evaluate_config(cfg: EvalConfig, policy_specs: list, out_dir=None, title="Ev
         train_spec = dict(runs[0].config.scenario)
     specs = cfg.scenarios or default_eval_scenarios(train_spec)
     scenarios = {k: build_scenario(v) for k, v in specs.items()}
-    env = dict(cfg.env)
-    weights = {k: env.pop(k) for k in REWARD_KEYS if k in env}
+    env, (w_track, w_input) = cfg.split_env()
+    weights = {"tracking_weight": w_track, "input_weight": w_input}
     u_max = None
     if cfg.saturate_analytic:
         caps = {p.u_max for p in runs} or {env.get("u_max", DEFAULT_U_MAX)}

@@ -116,8 +116,9 @@ class LearnedPolicy(Policy):
 class ZeroInput(Policy):
     """u = 0 for every agent (open loop)."""
 
-    def __init__(self, name: str = "zero input"):
+    def __init__(self, name: str = "zero input", action_repeat: int = 1):
         self.name = name
+        self.env_options = {"action_repeat": _check_repeat(action_repeat)}
 
     def act(self, obs, meas):
         return np.zeros_like(meas["y"])
@@ -139,14 +140,19 @@ class PDConsensus(Policy):
         Proportional and derivative gains (>= 0).
     action_repeat : int
         Plant periods per decision (1: the plant period).
+    u_max : float, optional
+        Saturate the input at +-u_max (the bound the learned policies act within).
     """
 
     def __init__(self, kp: float = 100.0, kd: float = 15.0, name: str = "PD consensus",
-                 action_repeat: int = 1):
+                 action_repeat: int = 1, u_max: float | None = None):
         for k, v in (("kp", kp), ("kd", kd)):
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise ValueError(f"PDConsensus {k} must be a finite number >= 0, got {v!r}")
+        if u_max is not None and not (isinstance(u_max, (int, float)) and np.isfinite(u_max) and u_max > 0):
+            raise ValueError(f"PDConsensus u_max must be a finite number > 0 or None, got {u_max!r}")
         self.kp, self.kd, self.name = float(kp), float(kd), name
+        self.u_max = None if u_max is None else float(u_max)
         self.env_options = {"action_repeat": _check_repeat(action_repeat)}
         self._prev = None
 
@@ -168,10 +174,11 @@ class PDConsensus(Policy):
         else:  # a copy whose time went back has started a new episode: no derivative yet
             dz = np.where((t > self._t_prev)[:, None], (z - self._prev) / self._dt, 0.0)
         self._prev, self._t_prev = z, t
-        return -(self.kp * z + self.kd * dz) / self._norm
+        u = -(self.kp * z + self.kd * dz) / self._norm
+        return u if self.u_max is None else np.clip(u, -self.u_max, self.u_max)
 
     def describe(self) -> dict:
-        return {**super().describe(), "kp": self.kp, "kd": self.kd}
+        return {**super().describe(), "kp": self.kp, "kd": self.kd, "u_max": self.u_max}
 
 
 class KFilterPolicy(Policy):
@@ -227,7 +234,7 @@ def analytic_policy(name: str, gains: dict | None = None, action_repeat: int | N
         kw["action_repeat"] = action_repeat
         suffix = f" @{action_repeat}"
     if name == "zero":
-        return ZeroInput()
+        return ZeroInput(**{"name": "zero input" + suffix, **kw})
     if name == "pd":
         return PDConsensus(**{"name": "PD consensus" + suffix, **kw})
     if name == "kfilter" or name.startswith("kfilter:"):

@@ -20,6 +20,8 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
+from mas_quant_env.options import EnvOptions
+
 from .errors import require
 from .policies import Policy
 
@@ -49,29 +51,33 @@ class ResidualVecEnv(VecEnvWrapper):
 
     Notes
     -----
-    Episodes end on decision boundaries when they are truncated. A copy that diverges within
-    a decision is reset by the inner env at once; the rest of that decision runs its new
-    episode under the base alone, and its reward is the mean over the periods before the end.
+    Episodes start and end on decision boundaries. A copy whose episode ends within a decision
+    (the plant diverged, or the base returned a non-finite input, which counts as divergence)
+    gets zero input for the rest of that decision, its reward is the mean over the periods
+    before the end, and it restarts at the decision's end.
     """
 
     def __init__(self, batch_size: int, base: Policy, **kwargs):
         if not base.raw or base.action_repeat != 1:
             raise ValueError(f"the residual base must be an analytic policy at the plant period, got {base.name!r}")
         kw = dict(kwargs)
-        self.repeat = k = int(kw.pop("action_repeat", 1))
-        self.u_max = float(kw.pop("u_max", 10.0) or 10.0)
-        self.history = int(kw.pop("history", 0))
-        self.history_signal = kw.pop("history_signal", "y")
+        own = {key: kw.pop(key) for key in ("action_repeat", "u_max", "history", "history_signal") if key in kw}
+        if own.get("u_max", 10.0) is None:
+            raise ValueError("u_max (the scale of the residual correction) must be a number > 0, got None")
+        opts = EnvOptions(**own)  # checks each value, naming the option and its range
+        self.repeat, self.u_max, self.history, self.history_signal = (opts.action_repeat, opts.u_max,
+                                                                      opts.history, opts.history_signal)
+        k = self.repeat
         max_cycles = kw.pop("max_cycles", None)
         vec_env = require("mas_quant_env.vec_env", "train", "the residual VecEnv")
         inner = vec_env.ConsensusVecEnv(batch_size, action_repeat=1, u_max=None, history=0,
-                          max_cycles=None if max_cycles is None else max_cycles * k, **kw)
+                                        max_cycles=None if max_cycles is None else max_cycles * k, **kw)
         if max_cycles is None:
             inner.max_cycles = max(inner.max_cycles // k, 1) * k
         self.base = base
         self.scenario, self.batch_size, self.n_agents = inner.scenario, inner.batch_size, inner.n_agents
         lay = inner._batch.layout
-        past = lay.history_bound if self.history_signal == "y" else float(lay.high[1])
+        self._past = past = float(lay.high[1]) if self.history_signal == "z1" else float(lay.high[0])
         low = np.concatenate([lay.low, np.full(self.history, -past), [-BASE_CLIP]]).astype(np.float32)
         high = np.concatenate([lay.high, np.full(self.history, past), [BASE_CLIP]]).astype(np.float32)
         self.observation_names = lay.names + tuple(f"{self.history_signal}_prev_{j}"
@@ -81,6 +87,7 @@ class ResidualVecEnv(VecEnvWrapper):
         b, n = self.batch_size, self.n_agents
         self._hist = np.zeros((b, self.history, n))
         self._u_base = np.zeros((b, n))
+        self._inner_obs = None
         self._record = False
         self._period = {"y": np.full((b, k, n), np.nan), "q": np.full((b, k, n), np.nan)}
 
@@ -89,25 +96,28 @@ class ResidualVecEnv(VecEnvWrapper):
         return self.venv.seed(seed)
 
     def _signal(self):
+        """The history signal now, clipped to its bound as in the env's own history."""
         m = self.venv.step_metrics()
-        return m["consensus_error"] if self.history_signal == "z1" else self.venv.measurements()["y"]
+        v = m["consensus_error"] if self.history_signal == "z1" else self.venv.measurements()["y"]
+        return np.clip(v, -self._past, self._past)
+
+    def _base_input(self):
+        """u_base of every copy for the coming period: one call of the base per period (the
+        K-filter restarts a copy whose time went back, i.e. whose episode restarted)."""
+        self._u_base = np.asarray(self.base.act(None, self.venv.measurements()), dtype=np.float64)
 
     def _observe(self, inner_obs):
         b, n = self.batch_size, self.n_agents
-        base = np.clip(self._u_base / self.u_max, -BASE_CLIP, BASE_CLIP)
+        base = np.clip(np.nan_to_num(self._u_base / self.u_max), -BASE_CLIP, BASE_CLIP)
         parts = [inner_obs.reshape(b, n, -1), np.moveaxis(self._hist, 1, 2), base[..., None]]
         return np.concatenate(parts, axis=2).reshape(b * n, -1).astype(np.float32)
 
-    def _restart(self, copies):
-        """Pad the history of copies that start an episode and compute their first u_base."""
-        self._hist[copies] = self._signal()[copies, None, :]
-        self._u_base[copies] = self.base.act(None, self.venv.measurements())[copies]
-
     def reset(self):
-        obs = self.venv.reset()
+        self._inner_obs = self.venv.reset()
         self.base.reset(self.scenario, self.batch_size)
-        self._restart(np.arange(self.batch_size))
-        return self._observe(obs)
+        self._hist[:] = self._signal()[:, None, :]
+        self._base_input()
+        return self._observe(self._inner_obs)
 
     def step_async(self, actions):
         self._actions = actions
@@ -115,6 +125,7 @@ class ResidualVecEnv(VecEnvWrapper):
     def step_wait(self):
         b, n, k = self.batch_size, self.n_agents, self.repeat
         a = np.clip(np.asarray(self._actions, dtype=np.float64).reshape(b, n), -1.0, 1.0) * self.u_max
+        start_obs = self._observe(self._inner_obs)
         if self.history:
             self._hist[:, 1:] = self._hist[:, :-1]
             self._hist[:, 0] = self._signal()
@@ -125,10 +136,18 @@ class ResidualVecEnv(VecEnvWrapper):
         if self._record:
             for v in self._period.values():
                 v[:] = np.nan
+        obs = self._inner_obs
         for j in range(k):
             if j:  # the first period's u_base was computed at the end of the previous decision
-                self._u_base = self.base.act(None, self.venv.measurements())
-            u = self._u_base + np.where(ended[:, None], 0.0, a)
+                self._base_input()
+            failed = ~ended & ~np.isfinite(self._u_base).all(axis=1)
+            for c in np.flatnonzero(failed):  # the base diverged: the episode ends before this period
+                for i in range(n):
+                    infos[c * n + i] = {"terminal_observation": start_obs[c * n + i] if j == 0 else
+                                        self._terminal(obs.reshape(b, n, -1)[c, i], c, i),
+                                        "TimeLimit.truncated": False, "diverged": True}
+            ended |= failed
+            u = np.where(ended[:, None], 0.0, np.nan_to_num(self._u_base) + a)
             obs, r, dones, step_infos = self.venv.step(u.reshape(b * n, 1))
             live = ~ended
             total[live] += r.reshape(b, n)[live]
@@ -143,17 +162,20 @@ class ResidualVecEnv(VecEnvWrapper):
                     info = infos[c * n + i] = dict(step_infos[c * n + i])
                     info["terminal_observation"] = self._terminal(info["terminal_observation"], c, i)
             ended |= done_now
-        self._u_base = self.base.act(None, self.venv.measurements())
         fresh = np.flatnonzero(ended)
-        if fresh.size:
-            self._restart(fresh)
-        rewards = (total / counted[:, None]).reshape(b * n).astype(np.float32)
-        return self._observe(obs), rewards, np.repeat(ended, n), infos
+        if fresh.size:  # restart on the decision boundary
+            obs = obs.reshape(b, n, -1).copy()
+            obs[fresh] = self.venv.restart(fresh).reshape(fresh.size, n, -1)
+            self._hist[fresh] = self._signal()[fresh, None, :]
+        self._inner_obs = obs.reshape(b * n, -1)
+        self._base_input()
+        rewards = np.divide(total, counted[:, None], out=np.zeros_like(total), where=counted[:, None] > 0)
+        return self._observe(self._inner_obs), rewards.reshape(b * n).astype(np.float32), np.repeat(ended, n), infos
 
     def _terminal(self, inner_obs, c: int, i: int) -> np.ndarray:
         """The last observation of slot (c, i): the inner env's, the history, and u_base / u_max
-        of the last period (the inner env has already reset the copy)."""
-        base = np.clip(self._u_base[c, i] / self.u_max, -BASE_CLIP, BASE_CLIP)
+        of the last period that ran (the base's input for the final state is not computed)."""
+        base = np.clip(np.nan_to_num(self._u_base[c, i] / self.u_max), -BASE_CLIP, BASE_CLIP)
         return np.concatenate([np.asarray(inner_obs, dtype=np.float32), self._hist[c, :, i],
                                [base]]).astype(np.float32)
 

@@ -63,6 +63,7 @@ def rollout(policy: Policy, scenario, seeds: list, horizon: float, env_options: 
     q = np.full((b, n_steps, n), np.nan)
     rew = np.full((b, n_dec, n), np.nan)
     length = np.full(b, n_steps)
+    diverged = np.zeros(b, dtype=bool)
     alive = np.ones(b, dtype=bool)
     y[:, 0] = venv.measurements()["y"]
     for d in range(n_dec):
@@ -73,16 +74,21 @@ def rollout(policy: Policy, scenario, seeds: list, horizon: float, env_options: 
         bad = alive & ~np.all(np.isfinite(a), axis=1)
         if bad.any():  # controller blew up: the episode counts as diverged at this decision
             length[bad] = d * k
+            diverged |= bad
             alive &= ~bad
         a = np.where(alive[:, None] & np.isfinite(a), a, 0.0)
-        obs, r, done, _ = venv.step(a.reshape(b * n, 1))
+        obs, r, done, infos = venv.step(a.reshape(b * n, 1))
         pm = venv.period_metrics()
         span = slice(d * k, (d + 1) * k)
         y[alive, d * k + 1:(d + 1) * k + 1] = pm["y"][alive]
         q[alive, span] = pm["q"][alive]
         rew[alive, d] = r.reshape(b, n)[alive]
         ended = alive & done.reshape(b, n).any(axis=1)
-        length[ended] = (d + 1) * k
+        # the periods that ran (Q is recorded for exactly those): a copy that diverged within
+        # the decision keeps its states up to the diverging period, as with action_repeat 1
+        ran = np.isfinite(pm["q"]).all(axis=2).sum(axis=1)
+        length[ended] = d * k + ran[ended]
+        diverged |= ended & np.array([bool(infos[c * n].get("diverged")) for c in range(b)])
         alive &= ~ended
         if not alive.any():
             break
@@ -91,6 +97,6 @@ def rollout(policy: Policy, scenario, seeds: list, horizon: float, env_options: 
     for c in range(b):
         m = length[c]
         out.append(Trajectory(t[:m], y[c, :m], ref[:m], q[c, :m], rew[c, :-(-m // k)], dt,
-                              diverged=bool(m < n_steps), decision_period=dt * k))
+                              diverged=bool(diverged[c]), decision_period=dt * k))
     venv.close()
     return out

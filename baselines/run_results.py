@@ -47,6 +47,15 @@ def _fresh_run_dir(path: Path) -> Path:
     return path
 
 
+def reusable(run_dir: Path, config) -> bool:
+    """A finished run folder trained with exactly ``config`` (where it was written and the
+    progress bar aside)."""
+    if not ((run_dir / "model.zip").is_file() and (run_dir / "train_info.json").is_file()):
+        return False
+    ignored = {"progress_bar": None, "out_dir": None}
+    return {**read_run_config(run_dir).to_dict(), **ignored} == {**config.to_dict(), **ignored}
+
+
 def run_label(row: str, seed: int) -> str:
     """Policy name of one training seed of a row in the evaluation files."""
     return f"{row} (seed {seed})"
@@ -93,13 +102,13 @@ def _g(v: float) -> str:
     return f"{v:.3g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.2e}"
 
 
-def _cell(s: dict, metric: str) -> str:
+def _cell(s: dict, metric: str, n_runs: int = 1) -> str:
+    """Mean [95 % interval]; ``(k/n runs)`` when only k of the row's n runs have a value (the
+    others diverged on every evaluation episode)."""
     if metric == "diverged":
         return f"{s['mean']:.0%}" if math.isfinite(s["mean"]) else "—"
-    if s["n_runs"] <= 1:
-        return _g(s["mean"])
-    lo, hi = s["ci"]
-    return f"{_g(s['mean'])} [{_g(lo)}, {_g(hi)}]"
+    cell = _g(s["mean"]) if s["n_runs"] <= 1 else f"{_g(s['mean'])} [{_g(s['ci'][0])}, {_g(s['ci'][1])}]"
+    return cell + (f" ({s['n_runs']}/{n_runs} runs)" if 0 < s["n_runs"] < n_runs else "")
 
 
 def main_table(summ: dict, rows: dict, res, scenario: str) -> str:
@@ -113,8 +122,9 @@ def main_table(summ: dict, rows: dict, res, scenario: str) -> str:
         s = summ[row]
         learned = any(not d["raw"] for d in res.settings["policies"] if d["name"] in names)
         b = beats(res, names, scenario, PD_ROW) if learned else None
-        cells = [row, f"{period[names[0]]:g} s", str(len(names)), _cell(s["rms_error"], "rms_error"),
-                 _g(s["rms_error"]["iqm"]), *[_cell(s[m], m) for m in TABLE_METRICS[1:]],
+        n = len(names)
+        cells = [row, f"{period[names[0]]:g} s", str(n), _cell(s["rms_error"], "rms_error", n),
+                 _g(s["rms_error"]["iqm"]), *[_cell(s[m], m, n) for m in TABLE_METRICS[1:]],
                  "—" if b is None else f"{b}/{len(names)}"]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -128,7 +138,7 @@ def generalization_rows(res, rows: dict, metric: str = "rms_error") -> str:
         cells = []
         for s in res.scenarios:
             na = all(s in res.settings["not_applicable"].get(p, {}) for p in names)
-            c = "n/a" if na else _cell(per[s][row][metric], metric)
+            c = "n/a" if na else _cell(per[s][row][metric], metric, len(names))
             div = per[s][row]["diverged"]["mean"]
             if not na and div > 0:
                 c += f" ({div:.0%} div.)"
@@ -246,8 +256,10 @@ def results_section(cfg: ResultsConfig, res, rows: dict, run_dirs: dict, img_pre
         f"Machine: {v['cpu']}, {v['cpu_count']} cores (shared with other jobs, so wall times are "
         f"noisy), torch {v['torch']} CPU, stable-baselines3 {v['stable-baselines3']}, "
         f"sb3-contrib {v['sb3-contrib']}. Wall time: training {wall['runs'] / 60:.1f} min summed over "
-        f"the runs ({wall['train'] / 60:.1f} min elapsed, {cfg.jobs} at a time), evaluation "
-        f"{wall['eval'] / 60:.1f} min.",
+        f"the runs (from their `train_info.json`; {wall['trained']} trained in this invocation, "
+        f"{wall['train'] / 60:.1f} min elapsed, {cfg.jobs} at a time"
+        f"{'; ' + str(wall['reused']) + ' reused from an earlier one' if wall['reused'] else ''}), "
+        f"evaluation {wall['eval'] / 60:.1f} min.",
         "",
         "Training budgets (agent-steps = decisions summed over all agent slots):",
         "",
@@ -339,13 +351,13 @@ def run_results(cfg: ResultsConfig, config_name: str = "results") -> Path:
     todo = []
     for row, tc in jobs:
         d = Path(tc.out_dir) / f"seed{tc.seed}"
-        if cfg.reuse_trained and (d / "model.zip").is_file() and (d / "train_info.json").is_file():
+        if cfg.reuse_trained and reusable(d, tc):
             print(f"[results] reusing trained {row} seed {tc.seed} in {d}", flush=True)
         else:
             todo.append((row, tc, _fresh_run_dir(d)))
     t0 = time.perf_counter()
     train_all(todo, cfg.jobs)
-    wall = {"train": time.perf_counter() - t0,
+    wall = {"train": time.perf_counter() - t0, "trained": len(todo), "reused": len(jobs) - len(todo),
             "runs": sum(json.loads((d / "train_info.json").read_text())["wall_seconds"]
                         for dirs in run_dirs.values() for d in dirs)}
     ev = EvalConfig.from_dict(cfg.eval)

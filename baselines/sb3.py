@@ -170,6 +170,7 @@ def learning_curve_callback(config: TrainConfig, env):
     its ``points``. Deterministic actions on a separate env: the training run is unchanged."""
     callbacks = require("stable_baselines3.common.callbacks", "train", "the learning curves")
     ev = EvalConfig.from_dict(config.eval)
+    options, weights = ev.split_env()
     scenario = build_scenario(config.scenario)
     every = max(config.total_timesteps // config.curve_points, 1)
 
@@ -179,8 +180,9 @@ def learning_curve_callback(config: TrainConfig, env):
             self.points, self.next, self.t0 = [], every, time.perf_counter()
 
         def _measure(self):
-            policy = SB3Policy.from_model(config, self.model, _normalizer_of(env))
-            ms = [episode_metrics(tr, ev.settle) for tr in rollout(policy, scenario, ev.seeds, ev.horizon)]
+            policy = SB3Policy.from_model(config, self.model, _normalizer_of(env), ev.deterministic)
+            ms = [episode_metrics(tr, ev.settle, weights)
+                  for tr in rollout(policy, scenario, ev.seeds, ev.horizon, options)]
             agg = aggregate(ms)
             self.points.append({"agent_steps": int(self.num_timesteps),
                                 "wall_seconds": round(time.perf_counter() - self.t0, 2),

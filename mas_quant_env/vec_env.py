@@ -87,6 +87,16 @@ class ConsensusVecEnv(TrackingView, VecEnv):
         self._needs_reset = False
         return self._batch.obs.reshape(self.num_envs, -1).copy()
 
+    def restart(self, copies) -> np.ndarray:
+        """Start new episodes in ``copies`` now, each with its own Generator (as an auto-reset
+        does); returns their first observations (len(copies) * N, D). For wrappers that end
+        episodes themselves (``baselines.residual``)."""
+        rows = np.atleast_1d(np.asarray(copies, dtype=np.int64))
+        if rows.size and not (0 <= rows.min() and rows.max() < self.batch_size):
+            raise IndexError(f"copies must be in [0, {self.batch_size - 1}], got {rows.tolist()}")
+        self._batch.reset(rows)
+        return self._batch.obs[rows].reshape(rows.size * self.n_agents, -1).copy()
+
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
 

@@ -287,7 +287,8 @@ def test_evaluate_rejects_mismatched_settings():
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_ppo_v1_beats_pd_on_every_training_seed(tmp_path, seed):
     """What the README results claim (issue 12): PPO on consensus_tracking_v1 (the built-in
-    ``ppo_v1`` config, its full budget) beats PD consensus on both the RMS tracking error and
+    ``ppo_v1`` config, its full budget) beats PD consensus (saturated at u_max, the results'
+    reference row) on both the RMS tracking error and
     the v0-weight reward, on each of the 3 training seeds, under the results protocol (scenario
     ``train``, evaluation seeds 1000-1004, 20 s, RMS over t >= 5 s).
 
@@ -300,7 +301,9 @@ def test_ppo_v1_beats_pd_on_every_training_seed(tmp_path, seed):
     cfg = load_config(ResultsConfig, "results")
     ev = EvalConfig.from_dict(cfg.eval)
     sc = {"train": build_scenario(load_config(TrainConfig, "ppo_v1").scenario)}
-    res = evaluate([SB3Policy(d), PDConsensus()], sc, ev.seeds, horizon=ev.horizon, settle=ev.settle)
+    pd_gains = dict(ev.pd)  # the results' PD reference: saturated at u_max as the learned policies are
+    assert pd_gains.get("u_max") == load_config(TrainConfig, "ppo_v1").env["u_max"]
+    res = evaluate([SB3Policy(d), PDConsensus(**pd_gains)], sc, ev.seeds, horizon=ev.horizon, settle=ev.settle)
     ppo, pd = res.summary["ppo_v1"]["train"], res.summary["PD consensus"]["train"]
     assert ppo["diverged"][0] == 0.0
     assert ppo["rms_error"][0] < pd["rms_error"][0], (ppo["rms_error"], pd["rms_error"])
@@ -325,6 +328,20 @@ def test_results_command_tiny(tmp_path):
         assert f"(img/{img}.png)" in text and (tmp_path / "docs" / "img" / f"{img}.png").is_file()
     curve = json.loads(next((tmp_path / "res" / "train").glob("ppo-state/seed1/learning_curve.json")).read_text())
     assert [p["agent_steps"] for p in curve][0] == 0 and len(curve) >= 2
+
+
+def test_results_reuses_only_runs_of_the_same_config(tmp_path):
+    from mas_quant_baselines.run_results import reusable
+    from mas_quant_baselines.sb3 import train
+
+    cfg = TrainConfig.from_dict({"algo": "ppo", "total_timesteps": 64, "n_copies": 2, "progress_bar": False,
+                                 "env": {"max_cycles": 20},
+                                 "algo_kwargs": {"n_steps": 8, "batch_size": 16, "n_epochs": 1}})
+    run = train(cfg, run_dir=tmp_path / "run")
+    assert reusable(run, cfg) and reusable(run, TrainConfig.from_dict({**cfg.to_dict(), "progress_bar": True}))
+    assert not reusable(run, TrainConfig.from_dict({**cfg.to_dict(), "seed": 1}))
+    (run / "model.zip").unlink()
+    assert not reusable(run, cfg)
 
 
 def test_results_replaces_only_run_folders(tmp_path):

@@ -139,7 +139,6 @@ def test_train_config_checks_version_and_residual():
 def test_residual_with_zero_correction_is_the_base_controller():
     """u = u_base + u_max a with a = 0 is the base at the plant period, bit for bit; the reward is
     the mean of the inner env's rewards over the decision's periods."""
-    k = 5
     base = analytic_policy("pd")
     (ref,) = rollout(base, SCENARIO, [3], horizon=1.0)
     env = ResidualVecEnv(1, analytic_policy("pd"), scenario=SCENARIO, **TASK_DEFAULTS["v1"], max_cycles=20)
@@ -154,7 +153,7 @@ def test_residual_with_zero_correction_is_the_base_controller():
         ys += list(env.period_metrics()["y"][0])
     m = env.venv._batch
     np.testing.assert_array_equal(np.array(ys[:100]), ref.y)
-    assert done.all() and all("terminal_observation" in i for i in infos)  # 20 decisions = 100 periods
+    assert env.repeat == 5 and done.all() and all("terminal_observation" in i for i in infos)  # 20 x 5 periods
     assert infos[0]["terminal_observation"].shape == (10,)
     assert m.options.action_repeat == 1 and m.options.u_max is None
 
@@ -205,3 +204,77 @@ def test_ablation_rows_each_put_back_one_v0_default():
         (k,) = changed
         assert opts[k] == getattr(v0, k), (name, k)
         assert cfg.total_timesteps == rows["v1 defaults"].total_timesteps
+
+
+def test_residual_copy_ending_leaves_the_other_copies_alone():
+    """Copy 0 diverges (a large correction against a small state_bound); copy 1 (no correction)
+    runs exactly as a single copy with its seed, the K-filter base included; the diverged copy
+    restarts on a decision boundary."""
+    kw = dict(TASK_DEFAULTS["v1"], scenario=SCENARIO.replace(state_bound=3.0), max_cycles=40, u_max=1000.0)
+    base = {"max_substep": 0.01}
+    pair = ResidualVecEnv(2, analytic_policy("kfilter", base), **kw)
+    alone = ResidualVecEnv(1, analytic_policy("kfilter", base), **kw)
+    pair.seed(20)
+    alone.seed(21)
+    pair.reset()
+    alone.reset()
+    pair.record_periods(True)
+    alone.record_periods(True)
+    a = np.zeros((8, 1))
+    a[:4] = 1.0  # copy 0: +1000 on every agent
+    ended = False
+    for _ in range(30):
+        obs, r, done, infos = pair.step(a)
+        o1, r1, _, _ = alone.step(np.zeros((4, 1)))
+        np.testing.assert_array_equal(pair.period_metrics()["y"][1], alone.period_metrics()["y"][0])
+        np.testing.assert_array_equal(obs[4:], o1)
+        assert np.isfinite(obs).all() and np.isfinite(r).all()
+        if done[0]:
+            ended = True
+            assert infos[0]["diverged"] and not infos[0]["TimeLimit.truncated"]
+            assert pair.measurements()["t"][0] == 0.0  # restarted at the decision's end
+            term = infos[0]["terminal_observation"]
+            assert term.shape == (10,) and np.isfinite(term).all()
+    assert ended
+
+
+class _FailingBase(PDConsensus):
+    """PD whose input turns NaN for copy 0 from t = 0.1 s on (as a diverged K-filter reports)."""
+
+    def act(self, obs, meas):
+        u = super().act(obs, meas)
+        u[0] = np.where(meas["t"][0] >= 0.1, np.nan, u[0])
+        return u
+
+
+def test_residual_base_failure_ends_the_episode_as_divergence():
+    env = ResidualVecEnv(2, _FailingBase(), scenario=SCENARIO, **TASK_DEFAULTS["v1"], max_cycles=40)
+    env.seed(0)
+    env.reset()
+    for step in range(4):
+        obs, r, done, infos = env.step(np.zeros((8, 1)))
+        assert np.isfinite(obs).all() and np.isfinite(r).all()
+        if done[0]:
+            break
+    assert step == 2 and done[:4].all() and not done[4:].any()  # t = 0.1 s is within decision 3
+    assert all(infos[i]["diverged"] for i in range(4)) and np.isfinite(infos[0]["terminal_observation"]).all()
+    assert env.measurements()["t"][0] == 0.0 and env.measurements()["t"][1] == pytest.approx(0.15)
+
+
+def test_residual_options_are_checked_by_name():
+    for kw, words in (({"history_signal": "z"}, "history_signal"), ({"u_max": -5.0}, "u_max"),
+                      ({"u_max": None}, "u_max"), ({"history": -1}, "history"), ({"action_repeat": 0}, "action_repeat")):
+        with pytest.raises(ValueError, match=words):
+            ResidualVecEnv(1, analytic_policy("pd"), scenario=SCENARIO, **kw)
+
+
+@pytest.mark.parametrize("k", [1, 5])
+def test_rollout_stops_at_the_diverging_period_for_any_decision_period(k):
+    """A PD with a gain far beyond stability diverges: the trajectory keeps the states before
+    the diverging period (finite, within state_bound) and the same number of them whether the
+    policy decides every period or every 5."""
+    sc = SCENARIO.replace(state_bound=50.0)
+    (tr,) = rollout(analytic_policy("pd", {"kp": 5e4, "kd": 0.0}, action_repeat=k), sc, [0], horizon=2.0)
+    assert tr.diverged and 0 < len(tr.t) < 200
+    assert np.isfinite(tr.y).all() and np.abs(tr.y).max() <= 50.0 and np.isfinite(tr.q).all()
+    assert len(tr.reward) == -(-len(tr.t) // k)
