@@ -350,6 +350,12 @@ class ResultsConfig:
     docs_dir : str
         Where the README table and images are copied (``<docs_dir>/results.md``,
         ``<docs_dir>/img/*.png``); empty string: do not copy.
+    readme : str
+        A Markdown file (the project README) whose block between the lines
+        ``<!-- results: begin -->`` and ``<!-- results: end -->`` is replaced by the section
+        (images under ``docs_dir``); empty string (the default): leave it alone. A file that
+        does not exist (a run outside the checkout) is skipped with a message; one without the
+        two marker lines is refused before training.
     reuse_trained : bool
         Keep existing finished run folders trained with the same resolved config instead of
         retraining them (a run whose config differs is retrained); only the
@@ -366,6 +372,7 @@ class ResultsConfig:
     eval: dict = field(default_factory=dict)
     out_dir: str = "runs/results"
     docs_dir: str = "docs"
+    readme: str = ""
     reuse_trained: bool = False
 
     def __post_init__(self):
@@ -387,6 +394,10 @@ class ResultsConfig:
         EvalConfig.from_dict(self.eval)
         check_bool("results", "reuse_trained", self.reuse_trained)
         check_int("results", "jobs", self.jobs, 1, 256)
+        if not isinstance(self.readme, str):
+            raise ConfigError(f"results.readme must be a path string ('' for none), got {self.readme!r}")
+        if self.readme and not self.docs_dir:
+            raise ConfigError("results.readme needs results.docs_dir (where its images are copied)")
 
     @classmethod
     def from_dict(cls, data: dict) -> "ResultsConfig":

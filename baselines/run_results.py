@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import shutil
 import time
 from pathlib import Path
@@ -23,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import EvalConfig, ResultsConfig
+from .errors import ConfigError
 from .evaluate import build_policy, evaluate_config
 from .metrics import METRIC_LABELS, METRICS
 from .report import plot_tracking_error, pyplot
@@ -34,6 +36,8 @@ from .tomlio import dump_toml
 COMMAND = "mas-quant-env results --config results"
 #: the analytic row the learned rows are counted against
 PD_ROW = "PD consensus"
+#: the lines around the README block that ``results.readme`` replaces
+README_BEGIN, README_END = "<!-- results: begin -->", "<!-- results: end -->"
 #: metrics of the main table
 TABLE_METRICS = ("rms_error", "max_error", "mean_reward", "train_reward", "energy", "diverged")
 
@@ -59,6 +63,18 @@ def reusable(run_dir: Path, config) -> bool:
 def run_label(row: str, seed: int) -> str:
     """Policy name of one training seed of a row in the evaluation files."""
     return f"{row} (seed {seed})"
+
+
+def readme_block(path: Path, text: str) -> str:
+    """``path``'s content with the block between README_BEGIN and README_END replaced by
+    ``text``; ConfigError if either marker (once, in order) is missing."""
+    doc = path.read_text(encoding="utf-8")
+    head, sep1, rest = doc.partition(README_BEGIN + "\n")
+    _, sep2, tail = rest.partition(README_END)
+    if not (sep1 and sep2) or README_BEGIN in rest or README_END in tail:
+        raise ConfigError(f"results.readme: {path} needs one line {README_BEGIN!r} followed by one line "
+                          f"{README_END!r} around the block to replace")
+    return head + sep1 + text.rstrip("\n") + "\n" + sep2 + tail
 
 
 # ---------------------------------------------------------------------------- aggregation
@@ -233,7 +249,7 @@ def plot_scatter(res, rows: dict, summ: dict, scenario: str, path) -> None:
 
 # ---------------------------------------------------------------------------- document
 def results_section(cfg: ResultsConfig, res, rows: dict, run_dirs: dict, img_prefix: str, wall: dict,
-                    config_name: str, images: list) -> str:
+                    config_name: str, images: list, heading: str = "## Results") -> str:
     ev = EvalConfig.from_dict(cfg.eval)
     v = versions()
     st = res.settings
@@ -241,8 +257,7 @@ def results_section(cfg: ResultsConfig, res, rows: dict, run_dirs: dict, img_pre
     sc0 = res.scenarios[0]
     summ = row_summaries(res, rows, sc0)
     lines = [
-        "## Results",
-        "",
+        *([heading, ""] if heading else []),
         f"Learned policies (SB3, one policy shared by all agents; each row trained on several "
         f"training seeds) and the analytic controllers on the same {len(seeds)} evaluation seeds "
         f"({seeds[0]}–{seeds[-1]}) and scenarios. Every row is measured at the plant period "
@@ -402,5 +417,15 @@ def run_results(cfg: ResultsConfig, config_name: str = "results") -> Path:
         shutil.copy(eval_dir / "results.md", docs / "results_all_scenarios.md")
         shutil.copy(eval_dir / "results.json", docs / "results.json")
         (docs / "results.md").write_text(results_section(cfg, res, rows, run_dirs, "img/", wall, config_name, images))
+    path = Path(cfg.readme)
+    if cfg.readme and not path.is_file():  # e.g. run outside a checkout
+        print(f"[results] {path} not found: its results block is not updated", flush=True)
+    elif cfg.readme:
+        img = Path(os.path.relpath(Path(cfg.docs_dir) / "img", path.resolve().parent)).as_posix() + "/"
+        text = results_section(cfg, res, rows, run_dirs, img, wall, config_name, images, heading="")
+        path.write_text(readme_block(path, f"<!-- written by `mas-quant-env results --config {config_name}`; "
+                                           f"edit baselines/run_results.py, not this block -->\n\n{text}"),
+                        encoding="utf-8")
+        print(f"[results] README block replaced in {path}", flush=True)
     print(section)
     return out

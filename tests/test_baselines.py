@@ -314,8 +314,10 @@ def test_results_command_tiny(tmp_path):
     """The README results route end to end with tiny budgets (same code path as the docs run,
     two trainings at a time in worker processes, learning curves on)."""
     cfg = load_config(ResultsConfig, "results")
-    over = [f"out_dir={tmp_path / 'res'}", f"docs_dir={tmp_path / 'docs'}", "eval.n_seeds=2",
-            "eval.horizon=0.6", "eval.settle=0.3", "jobs=2"]
+    readme = tmp_path / "README.md"
+    readme.write_text("# title\n\n<!-- results: begin -->\nold\n<!-- results: end -->\n\nafter\n")
+    over = [f"out_dir={tmp_path / 'res'}", f"docs_dir={tmp_path / 'docs'}", f"readme={readme}",
+            "eval.n_seeds=2", "eval.horizon=0.6", "eval.settle=0.3", "jobs=2"]
     for row, runs in cfg.train_configs().items():
         over += [f"train.{row}.{kv}" for kv in TINY[runs[0].algo] + TINY_ENV + ["seeds=[0, 1]", "curve_points=2"]]
     assert cli_main(["results", "--config", "results", *over]) == 0
@@ -326,8 +328,25 @@ def test_results_command_tiny(tmp_path):
     assert "| 0.05 s | 2 |" in text and "| 0.01 s | 1 |" in text  # decision periods, runs per row
     for img in ("learning_curves", "reward_vs_rms", "tracking_error"):
         assert f"(img/{img}.png)" in text and (tmp_path / "docs" / "img" / f"{img}.png").is_file()
+    block = readme.read_text()
+    assert block.startswith("# title\n\n<!-- results: begin -->\n<!-- written by") and block.endswith(
+        "<!-- results: end -->\n\nafter\n") and "old" not in block
+    assert "(docs/img/reward_vs_rms.png)" in block and "| PD consensus |" in block and "## Results" not in block
     curve = json.loads(next((tmp_path / "res" / "train").glob("ppo-state/seed1/learning_curve.json")).read_text())
     assert [p["agent_steps"] for p in curve][0] == 0 and len(curve) >= 2
+
+
+def test_readme_block_is_replaced_only_between_its_markers(tmp_path):
+    from mas_quant_baselines.run_results import readme_block
+
+    p = tmp_path / "R.md"
+    p.write_text("a\n<!-- results: begin -->\nx\ny\n<!-- results: end -->\nb\n")
+    assert readme_block(p, "new\n") == "a\n<!-- results: begin -->\nnew\n<!-- results: end -->\nb\n"
+    for bad in ("a\n", "<!-- results: end -->\n<!-- results: begin -->\n",
+                "<!-- results: begin -->\n<!-- results: begin -->\n<!-- results: end -->\n"):
+        p.write_text(bad)
+        with pytest.raises(ConfigError, match="results.readme"):
+            readme_block(p, "new")
 
 
 def test_results_reuses_only_runs_of_the_same_config(tmp_path):

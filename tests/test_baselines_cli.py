@@ -285,6 +285,8 @@ def _cases(tmp: Path):
         (["results", "train.PPO (state).seeds=[0, -1]"], ["seeds[]", ">= 0"]),
         (["results", "train.PPO (state).residual={base=\"lqr\"}"], ["train.residual", "lqr"]),
         (["results", "train.X.seed=1"], ["results.train.X needs config"]),
+        (["results", f"readme={json.dumps(str(afile))}"], ["results.readme", "needs one line"]),
+        (["results", "readme=1"], ["results.readme", "path string"]),
     ]
 
 
