@@ -210,6 +210,7 @@ def plot_learning_curves(run_dirs: dict, summ: dict, path) -> bool:
     axes[0].set_yscale("log")
     axes[0].set_ylabel("eval RMS error (t ≥ settle)")
     axes[1].set_yscale("symlog", linthresh=0.1)
+    axes[1].set_ylim(top=0.0)  # rewards are costs
     axes[1].set_ylabel("eval reward, v0 weights")
     for ax in axes:
         ax.set_xlabel("agent-steps (decisions)")
@@ -226,7 +227,7 @@ def plot_learning_curves(run_dirs: dict, summ: dict, path) -> bool:
 def plot_scatter(res, rows: dict, summ: dict, scenario: str, path) -> None:
     """Reward (v0 weights) against RMS error: one small marker per run, a large one per row."""
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4.6))
+    fig, ax = plt.subplots(figsize=(9, 4.6))
     for k, (row, names) in enumerate(rows.items()):
         xs = [res.summary[p][scenario]["rms_error"][0] for p in names]
         ys = [res.summary[p][scenario]["mean_reward"][0] for p in names]
@@ -239,7 +240,7 @@ def plot_scatter(res, rows: dict, summ: dict, scenario: str, path) -> None:
     ax.set_xlabel("RMS tracking error (t ≥ settle)")
     ax.set_ylabel("mean reward, v0 weights −(e² + 0.01 Q²)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))  # outside: no point hidden
     ax.set_title(f"Reward vs tracking error, scenario '{scenario}' (stars: analytic; small dots: training seeds)",
                  fontsize=9)
     fig.tight_layout()
@@ -248,6 +249,17 @@ def plot_scatter(res, rows: dict, summ: dict, scenario: str, path) -> None:
 
 
 # ---------------------------------------------------------------------------- document
+def _saturation_note(settings: dict) -> str:
+    """How the analytic rows' input is bounded (the evaluation's clip, or a policy's own u_max)."""
+    if settings["saturate_u_max"] is not None:
+        return f" clipped to ±{settings['saturate_u_max']:g}"
+    own = sorted({d["name"]: d["u_max"] for d in settings["policies"]
+                  if d["raw"] and d.get("u_max") is not None}.items())
+    if not own:
+        return " (unsaturated)"
+    return (", unsaturated except " + ", ".join(f"{name} (clipped to ±{u:g})" for name, u in own))
+
+
 def results_section(cfg: ResultsConfig, res, rows: dict, run_dirs: dict, img_prefix: str, wall: dict,
                     config_name: str, images: list, heading: str = "## Results") -> str:
     ev = EvalConfig.from_dict(cfg.eval)
@@ -288,8 +300,7 @@ def results_section(cfg: ResultsConfig, res, rows: dict, run_dirs: dict, img_pre
         "evaluation seeds; a row gives the mean over its runs with a 95 % percentile-bootstrap "
         "interval over training seeds in brackets, and the interquartile mean (IQM) of the RMS "
         "error over all its episodes. Learned policies act through u = u_max·a; the analytic "
-        "controllers act on the raw input"
-        f"{' clipped to u_max' if st['saturate_u_max'] is not None else ' (unsaturated)'}.",
+        "controllers act on the raw input" + _saturation_note(st) + ".",
         "",
         ("Scenarios: `train` = the training distribution (new seeds); held out: `params` (θ × "
          "U(0.6, 1.4), y(0) ± 0.3, random disturbance phases), `topology` (star graph), `mixed` "

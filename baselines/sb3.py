@@ -147,7 +147,7 @@ def probe_actions(config: TrainConfig, model, normalizer) -> list:
 def build_model(config: TrainConfig, venv, tb_dir=None):
     """The SB3 algorithm of a config on ``venv`` (bad ``algo_kwargs`` raise ConfigError)."""
     cls = algo_class(config.algo)
-    kw = dict(config.algo_kwargs)
+    kw = copy.deepcopy(config.algo_kwargs)  # SB3 writes into policy_kwargs (SAC adds use_sde)
     try:
         return cls(config.policy, venv, seed=config.seed, device=config.device, verbose=0,
                    tensorboard_log=None if tb_dir is None else str(tb_dir), **kw)

@@ -6,12 +6,12 @@ The dynamics, graph, quantizer, disturbances, observation entries, starting stat
 ``consensus_tracking_v0`` (read its docstring: index table, bounds, arguments), with the
 defaults that make the task learnable by model-free agents:
 
-| Option | v0 | v1 | Why (issue 12's PPO measurements: README protocol, 2M decisions, one training seed; made outside the repo, not yet rerun by a command here) |
+| Option | v0 | v1 | Why (PPO, 5M decisions, 2 training seeds, RMS of y_i - y_r; ``mas-quant-env results --config ablation_v1``, README "Why these v1 defaults") |
 |---|---|---|---|
-| ``action_repeat`` | 1 | 5 | one decision per 0.01 s barely moves the output; 100 Hz exploration noise is filtered out by the plant and a small action bias becomes a large offset. Held for 5 periods (a decision every 0.05 s) PPO's RMS error went from 0.52 to 0.26 |
-| ``input_weight`` | 0.01 | 0.001 | with 0.01 the reward optimum tracks with RMS about 0.13: following y_r's 3 rad/s half costs as much input penalty as it saves in error (0.264 -> 0.133 RMS) |
-| ``reward`` | "tracking" | "consensus" | a follower's y_i - y_r mostly depends on agents upstream that it neither sees nor controls; z_i1 / (d_i + h_i) depends on its own input and its in-neighbours' outputs (0.133 -> 0.054 / 0.070 RMS on two training seeds) |
-| ``history``, ``history_signal`` | 0, "y" | 2, "z1" | the output observation cannot express a derivative; z_i1 at the two previous decisions gives its first and second differences over the decision period (output alone: 0.52 RMS; output + a derivative of z_i1: 0.10) |
+| ``action_repeat`` | 1 | 5 | one decision per 0.01 s barely moves the output; 100 Hz exploration noise is filtered out by the plant and a small action bias becomes a large offset. RMS 0.128 with 1, 0.035 with 5 |
+| ``input_weight`` | 0.01 | 0.001 | with 0.01 the reward's optimum tracks loosely: following y_r's 3 rad/s half costs as much input penalty as it saves in error. RMS 0.219 with 0.01, 0.035 with 0.001 |
+| ``reward`` | "tracking" | "consensus" | a follower's y_i - y_r mostly depends on agents upstream that it neither sees nor controls; z_i1 / (d_i + h_i) depends on its own input and its in-neighbours' outputs. RMS 0.051 with "tracking", 0.035 with "consensus" |
+| ``history``, ``history_signal`` | 0, "y" | 2, "z1" | the output observation cannot express a derivative; z_i1 at the two previous decisions gives its first and second differences over the decision period. Output observation: RMS 0.428 without, 0.064 with |
 
 Time is in decisions: ``max_cycles`` defaults to horizon / (dt action_repeat) = 600 decisions =
 30 s; ``state()`` bounds t by ``max_cycles * action_repeat * dt``. Evaluation tables compare

@@ -326,6 +326,7 @@ def test_results_command_tiny(tmp_path):
                 "PD consensus @5", "zero input"]:
         assert f"| {row} |" in text, row
     assert "| 0.05 s | 2 |" in text and "| 0.01 s | 1 |" in text  # decision periods, runs per row
+    assert "unsaturated except PD consensus (clipped to ±10), PD consensus @5 (clipped to ±10)." in text
     for img in ("learning_curves", "reward_vs_rms", "tracking_error"):
         assert f"(img/{img}.png)" in text and (tmp_path / "docs" / "img" / f"{img}.png").is_file()
     block = readme.read_text()
@@ -349,14 +350,20 @@ def test_readme_block_is_replaced_only_between_its_markers(tmp_path):
             readme_block(p, "new")
 
 
-def test_results_reuses_only_runs_of_the_same_config(tmp_path):
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_results_reuses_only_runs_of_the_same_config(tmp_path, algo):
+    """A run is reused only under its own config (SAC writes use_sde into the policy_kwargs it is
+    given: the run's config.toml must still be the config as asked for)."""
     from mas_quant_baselines.run_results import reusable
     from mas_quant_baselines.sb3 import train
 
-    cfg = TrainConfig.from_dict({"algo": "ppo", "total_timesteps": 64, "n_copies": 2, "progress_bar": False,
+    kw = ({"n_steps": 8, "batch_size": 16, "n_epochs": 1} if algo == "ppo" else
+          {"learning_starts": 16, "batch_size": 16})
+    cfg = TrainConfig.from_dict({"algo": algo, "total_timesteps": 64, "n_copies": 2, "progress_bar": False,
                                  "env": {"max_cycles": 20},
-                                 "algo_kwargs": {"n_steps": 8, "batch_size": 16, "n_epochs": 1}})
+                                 "algo_kwargs": {**kw, "policy_kwargs": {"net_arch": [8]}}})
     run = train(cfg, run_dir=tmp_path / "run")
+    assert cfg.algo_kwargs["policy_kwargs"] == {"net_arch": [8]}
     assert reusable(run, cfg) and reusable(run, TrainConfig.from_dict({**cfg.to_dict(), "progress_bar": True}))
     assert not reusable(run, TrainConfig.from_dict({**cfg.to_dict(), "seed": 1}))
     (run / "model.zip").unlink()

@@ -299,6 +299,11 @@ def test_one_iteration_no_env_runners_then_evaluate(tmp_path, ray_tmp):
     np.testing.assert_array_equal(a, policy.predict(o)[0])
     with pytest.raises(ValueError, match="observation must have shape"):
         policy.predict(np.zeros((4, 9), np.float32))
+    # a path relative to the working directory loads the same module (Ray alone would read it
+    # as a URI without a scheme)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(run.parent)
+        np.testing.assert_array_equal(RLlibPolicy(type(run)(run.name)).predict(o)[0], a)
     # the intermediate checkpoint finds its run's config and holds the weights before the
     # last update: its actions differ from the final ones
     early = RLlibPolicy(run / "checkpoints" / "iter_1")

@@ -80,7 +80,7 @@ class RLlibPolicy(LearnedPolicy):
             found = sorted(d.name for d in mdir.parent.iterdir() if d.is_dir()) if mdir.parent.is_dir() else []
             raise FileNotFoundError(f"checkpoint {str(self.checkpoint)!r} has no module {module_id!r}; "
                                     f"modules: {found}")
-        self.module = RLModule.from_checkpoint(mdir)
+        self.module = RLModule.from_checkpoint(mdir.resolve())  # Ray reads a relative path as a bad URI
         self.module.eval()
         self.module_id = module_id
         self.observation_space = self.module.observation_space
