@@ -24,7 +24,7 @@ from .scenarios import build_scenario
 from .rllib.cli import (RLLIB_ONLY_OPTIONS, add_ray_options, add_rllib_train_args, config_from_args,
                         train_from_args)
 from .report import write_results
-from .run_results import readme_block, run_results
+from .run_results import run_results
 from .runs import check_empty_or_absent, check_folder_path, prepare_dir
 from .sb3 import train as train_sb3
 from .tomlio import apply_overrides, read_toml
@@ -296,8 +296,6 @@ def _cmd_results(args) -> int:
     check_folder_path(cfg.out_dir, "results.out_dir")
     if cfg.docs_dir:
         check_folder_path(cfg.docs_dir, "results.docs_dir")
-    if cfg.readme and Path(cfg.readme).is_file():
-        readme_block(Path(cfg.readme), "")  # its markers are checked before training starts
     recurrent = any(tc.algo == "recurrent_ppo" for tcs in rows.values() for tc in tcs)
     require_all(SB3_NEEDS + EVALUATE_NEEDS + ((("sb3_contrib", "train"),) if recurrent else ()),
                 "mas-quant-env results")

@@ -59,7 +59,9 @@ class ResidualVecEnv(VecEnvWrapper):
 
     def __init__(self, batch_size: int, base: Policy, **kwargs):
         if not base.raw or base.action_repeat != 1:
-            raise ValueError(f"the residual base must be an analytic policy at the plant period, got {base.name!r}")
+            raise ValueError(f"train.residual.base must be an analytic policy (pd, kfilter, kfilter:<tuning>) "
+                             f"acting every plant period (action_repeat 1), got {base.name!r} "
+                             f"(raw input: {base.raw}, action_repeat: {base.action_repeat})")
         kw = dict(kwargs)
         own = {key: kw.pop(key) for key in ("action_repeat", "u_max", "history", "history_signal") if key in kw}
         if own.get("u_max", 10.0) is None:
@@ -174,7 +176,8 @@ class ResidualVecEnv(VecEnvWrapper):
 
     def _terminal(self, inner_obs, c: int, i: int) -> np.ndarray:
         """The last observation of slot (c, i): the inner env's, the history, and u_base / u_max
-        of the last period that ran (the base's input for the final state is not computed)."""
+        of the last period (0 where the base failed; the base's input for the final state is
+        not computed)."""
         base = np.clip(np.nan_to_num(self._u_base[c, i] / self.u_max), -BASE_CLIP, BASE_CLIP)
         return np.concatenate([np.asarray(inner_obs, dtype=np.float32), self._hist[c, :, i],
                                [base]]).astype(np.float32)

@@ -56,8 +56,12 @@ def reusable(run_dir: Path, config) -> bool:
     progress bar aside)."""
     if not ((run_dir / "model.zip").is_file() and (run_dir / "train_info.json").is_file()):
         return False
+    try:
+        trained = read_run_config(run_dir).to_dict()
+    except ConfigError:  # written by an older version whose keys no longer all exist
+        return False
     ignored = {"progress_bar": None, "out_dir": None}
-    return {**read_run_config(run_dir).to_dict(), **ignored} == {**config.to_dict(), **ignored}
+    return {**trained, **ignored} == {**config.to_dict(), **ignored}
 
 
 def run_label(row: str, seed: int) -> str:
@@ -66,15 +70,18 @@ def run_label(row: str, seed: int) -> str:
 
 
 def readme_block(path: Path, text: str) -> str:
-    """``path``'s content with the block between README_BEGIN and README_END replaced by
-    ``text``; ConfigError if either marker (once, in order) is missing."""
-    doc = path.read_text(encoding="utf-8")
-    head, sep1, rest = doc.partition(README_BEGIN + "\n")
-    _, sep2, tail = rest.partition(README_END)
-    if not (sep1 and sep2) or README_BEGIN in rest or README_END in tail:
+    """``path``'s content with the lines between the README_BEGIN line and the README_END line
+    replaced by ``text``; ConfigError unless each marker is a whole line once, in that order."""
+    with open(path, encoding="utf-8", newline="") as f:  # keep the file's line endings
+        lines = f.read().splitlines(keepends=True)
+    begin = [k for k, line in enumerate(lines) if line.strip() == README_BEGIN]
+    end = [k for k, line in enumerate(lines) if line.strip() == README_END]
+    if len(begin) != 1 or len(end) != 1 or end[0] < begin[0]:
         raise ConfigError(f"results.readme: {path} needs one line {README_BEGIN!r} followed by one line "
                           f"{README_END!r} around the block to replace")
-    return head + sep1 + text.rstrip("\n") + "\n" + sep2 + tail
+    nl = "\r\n" if lines[begin[0]].endswith("\r\n") else "\n"
+    body = nl.join(text.rstrip("\n").split("\n")) + nl
+    return "".join(lines[:begin[0] + 1]) + body + "".join(lines[end[0]:])
 
 
 # ---------------------------------------------------------------------------- aggregation
@@ -249,6 +256,14 @@ def plot_scatter(res, rows: dict, summ: dict, scenario: str, path) -> None:
 
 
 # ---------------------------------------------------------------------------- document
+def _training_note(wall: dict, jobs: int) -> str:
+    """Which runs this invocation trained, and how long that took."""
+    if not wall["trained"]:
+        return f"all {wall['reused']} reused from earlier invocations"
+    note = f"{wall['trained']} trained in this invocation, {wall['train'] / 60:.1f} min elapsed, {jobs} at a time"
+    return note + (f"; {wall['reused']} reused from an earlier one" if wall["reused"] else "")
+
+
 def _saturation_note(settings: dict) -> str:
     """How the analytic rows' input is bounded (the evaluation's clip, or a policy's own u_max)."""
     if settings["saturate_u_max"] is not None:
@@ -283,10 +298,8 @@ def results_section(cfg: ResultsConfig, res, rows: dict, run_dirs: dict, img_pre
         f"Machine: {v['cpu']}, {v['cpu_count']} cores (shared with other jobs, so wall times are "
         f"noisy), torch {v['torch']} CPU, stable-baselines3 {v['stable-baselines3']}, "
         f"sb3-contrib {v['sb3-contrib']}. Wall time: training {wall['runs'] / 60:.1f} min summed over "
-        f"the runs (from their `train_info.json`; {wall['trained']} trained in this invocation, "
-        f"{wall['train'] / 60:.1f} min elapsed, {cfg.jobs} at a time"
-        f"{'; ' + str(wall['reused']) + ' reused from an earlier one' if wall['reused'] else ''}), "
-        f"evaluation {wall['eval'] / 60:.1f} min.",
+        f"the runs (from their `train_info.json`; {_training_note(wall, cfg.jobs)}), evaluation "
+        f"{wall['eval'] / 60:.1f} min.",
         "",
         "Training budgets (agent-steps = decisions summed over all agent slots):",
         "",
@@ -295,11 +308,13 @@ def results_section(cfg: ResultsConfig, res, rows: dict, run_dirs: dict, img_pre
         f"Evaluation: {st['horizon']:g} s episodes; RMS / max tracking error |y_i − y_r| over "
         f"t ≥ {st['settle']:g} s; **reward (v0 weights)** −(e² + 0.01 Q²) with e = y_i − y_r at "
         "every plant period, whatever the policy trained on; **own reward**: the reward of the "
-        "task the policy trained on (v1: consensus error, input weight 0.001, per decision); "
+        "task the policy trained on (v1: consensus error, input weight 0.001 unless its config sets "
+        "another, per decision); "
         "control energy (1/N) Σ_i ∫Q_i² dt; divergence rate. A run's value is its mean over the "
         "evaluation seeds; a row gives the mean over its runs with a 95 % percentile-bootstrap "
         "interval over training seeds in brackets, and the interquartile mean (IQM) of the RMS "
-        "error over all its episodes. Learned policies act through u = u_max·a; the analytic "
+        "error over all its episodes. Learned policies act through u = u_max·a (residual rows: "
+        "u = u_base + u_max·a); the analytic "
         "controllers act on the raw input" + _saturation_note(st) + ".",
         "",
         ("Scenarios: `train` = the training distribution (new seeds); held out: `params` (θ × "
@@ -369,6 +384,9 @@ def train_all(todo: list, jobs: int = 1) -> None:
 def run_results(cfg: ResultsConfig, config_name: str = "results") -> Path:
     """Train all rows on all their seeds, evaluate, write the README section; returns the
     results folder."""
+    readme = Path(cfg.readme)
+    if cfg.readme and readme.is_file():
+        readme_block(readme, "")  # its markers are checked before training starts
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "results_config.toml").write_text(dump_toml({k: v for k, v in vars(cfg).items()}))
@@ -428,15 +446,15 @@ def run_results(cfg: ResultsConfig, config_name: str = "results") -> Path:
         shutil.copy(eval_dir / "results.md", docs / "results_all_scenarios.md")
         shutil.copy(eval_dir / "results.json", docs / "results.json")
         (docs / "results.md").write_text(results_section(cfg, res, rows, run_dirs, "img/", wall, config_name, images))
-    path = Path(cfg.readme)
-    if cfg.readme and not path.is_file():  # e.g. run outside a checkout
-        print(f"[results] {path} not found: its results block is not updated", flush=True)
+    if cfg.readme and not readme.is_file():  # e.g. run outside a checkout
+        print(f"[results] {readme} not found: its results block is not updated", flush=True)
     elif cfg.readme:
-        img = Path(os.path.relpath(Path(cfg.docs_dir) / "img", path.resolve().parent)).as_posix() + "/"
+        img = Path(os.path.relpath(Path(cfg.docs_dir).absolute() / "img", readme.absolute().parent)).as_posix() + "/"
         text = results_section(cfg, res, rows, run_dirs, img, wall, config_name, images, heading="")
-        path.write_text(readme_block(path, f"<!-- written by `mas-quant-env results --config {config_name}`; "
-                                           f"edit baselines/run_results.py, not this block -->\n\n{text}"),
-                        encoding="utf-8")
-        print(f"[results] README block replaced in {path}", flush=True)
+        doc = readme_block(readme, f"<!-- written by `mas-quant-env results --config {config_name}`; "
+                                   f"edit baselines/run_results.py, not this block -->\n\n{text}")
+        with open(readme, "w", encoding="utf-8", newline="") as f:
+            f.write(doc)
+        print(f"[results] README block replaced in {readme}", flush=True)
     print(section)
     return out

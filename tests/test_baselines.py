@@ -341,8 +341,11 @@ def test_readme_block_is_replaced_only_between_its_markers(tmp_path):
     from mas_quant_baselines.run_results import readme_block
 
     p = tmp_path / "R.md"
-    p.write_text("a\n<!-- results: begin -->\nx\ny\n<!-- results: end -->\nb\n")
-    assert readme_block(p, "new\n") == "a\n<!-- results: begin -->\nnew\n<!-- results: end -->\nb\n"
+    p.write_text("a\n<!-- results: begin -->\nx\ny\n<!-- results: end -->\nb `<!-- results: end -->`\n")
+    assert readme_block(p, "new\n") == ("a\n<!-- results: begin -->\nnew\n<!-- results: end -->\n"
+                                        "b `<!-- results: end -->`\n")  # a marker inside a line is text
+    p.write_bytes(b"a\r\n<!-- results: begin -->\r\nx\r\n<!-- results: end -->\r\n")
+    assert readme_block(p, "n1\nn2") == "a\r\n<!-- results: begin -->\r\nn1\r\nn2\r\n<!-- results: end -->\r\n"
     for bad in ("a\n", "<!-- results: end -->\n<!-- results: begin -->\n",
                 "<!-- results: begin -->\n<!-- results: begin -->\n<!-- results: end -->\n"):
         p.write_text(bad)

@@ -181,7 +181,7 @@ def test_residual_reward_is_the_mean_over_the_periods():
 
 
 def test_residual_refuses_a_learned_or_slow_base():
-    with pytest.raises(ValueError, match="analytic policy at the plant period"):
+    with pytest.raises(ValueError, match="train.residual.base must be an analytic policy.*every plant period"):
         ResidualVecEnv(1, analytic_policy("pd", action_repeat=5), scenario=SCENARIO)
 
 
