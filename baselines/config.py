@@ -18,7 +18,7 @@ from pathlib import Path
 from mas_quant_env.options import TASK_DEFAULTS
 
 from .errors import ConfigError
-from .metrics import SCORE_WEIGHTS
+from .metrics import score_weights
 from .policies import analytic_policy
 from .tomlio import apply_overrides, deep_merge, dump_toml, parse_value, read_toml, resolve_config_path
 
@@ -318,9 +318,8 @@ class EvalConfig:
 
     def split_env(self) -> tuple[dict, tuple]:
         """(env options for learned policies, (tracking, input) weights of ``mean_reward``)."""
-        env = dict(self.env)
-        weights = (env.pop("tracking_weight", SCORE_WEIGHTS[0]), env.pop("input_weight", SCORE_WEIGHTS[1]))
-        return env, weights
+        weights = score_weights(self.env)
+        return {k: v for k, v in self.env.items() if k not in ("tracking_weight", "input_weight")}, weights
 
     @classmethod
     def from_dict(cls, data: dict) -> "EvalConfig":

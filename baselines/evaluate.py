@@ -24,7 +24,7 @@ import numpy as np
 
 from .config import EvalConfig
 from .errors import ConfigError
-from .metrics import METRICS, SCORE_WEIGHTS, aggregate, episode_metrics
+from .metrics import METRICS, aggregate, episode_metrics, score_weights
 from .policies import ANALYTIC, DEFAULT_U_MAX, Policy, analytic_policy
 from .report import metrics_table, write_results
 from .rollout import NotApplicable, policy_options, rollout
@@ -109,8 +109,7 @@ def evaluate(policies: list, scenarios: dict, seeds: list, horizon: float = 10.0
         raise ValueError(f"every scenario must use the same control period dt, got {sorted(dts)}")
     if not 0 <= settle < horizon:
         raise ValueError(f"settle must be in [0, horizon={horizon}), got {settle}")
-    rw = dict(reward_weights or {})
-    weights = (rw.get("tracking_weight", SCORE_WEIGHTS[0]), rw.get("input_weight", SCORE_WEIGHTS[1]))
+    weights = score_weights(reward_weights or {})
     per_seed, summary, trajs, wall, skipped = {}, {}, {}, {}, {}
     for p in policies:
         per_seed[p.name], summary[p.name], trajs[p.name], wall[p.name] = {}, {}, {}, {}

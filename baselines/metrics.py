@@ -35,6 +35,7 @@ from mas_quant_env.options import EnvOptions
 METRICS = ("rms_error", "max_error", "mean_reward", "train_reward", "energy", "switch_rate", "diverged")
 #: (tracking, input) weights of ``mean_reward``: the v0 defaults, whatever the policy trained on
 SCORE_WEIGHTS = (EnvOptions().tracking_weight, EnvOptions().input_weight)
+
 METRIC_LABELS = {
     "rms_error": "RMS err",
     "max_error": "max err",
@@ -46,6 +47,12 @@ METRIC_LABELS = {
 }
 # which direction is better, for "best in column" marking
 HIGHER_IS_BETTER = {"mean_reward", "train_reward"}
+
+
+def score_weights(weights: dict) -> tuple[float, float]:
+    """(tracking, input) weights of ``mean_reward`` from ``tracking_weight`` / ``input_weight``
+    entries of ``weights``, each defaulting to :data:`SCORE_WEIGHTS`."""
+    return (weights.get("tracking_weight", SCORE_WEIGHTS[0]), weights.get("input_weight", SCORE_WEIGHTS[1]))
 
 
 @dataclass

@@ -90,6 +90,7 @@ class ResidualVecEnv(VecEnvWrapper):
         self._hist = np.zeros((b, self.history, n))
         self._u_base = np.zeros((b, n))
         self._inner_obs = None
+        self._obs = None  # the observation returned last (the start of the coming decision)
         self._record = False
         self._period = {"y": np.full((b, k, n), np.nan), "q": np.full((b, k, n), np.nan)}
 
@@ -119,7 +120,8 @@ class ResidualVecEnv(VecEnvWrapper):
         self.base.reset(self.scenario, self.batch_size)
         self._hist[:] = self._signal()[:, None, :]
         self._base_input()
-        return self._observe(self._inner_obs)
+        self._obs = self._observe(self._inner_obs)
+        return self._obs
 
     def step_async(self, actions):
         self._actions = actions
@@ -127,7 +129,6 @@ class ResidualVecEnv(VecEnvWrapper):
     def step_wait(self):
         b, n, k = self.batch_size, self.n_agents, self.repeat
         a = np.clip(np.asarray(self._actions, dtype=np.float64).reshape(b, n), -1.0, 1.0) * self.u_max
-        start_obs = self._observe(self._inner_obs)
         if self.history:
             self._hist[:, 1:] = self._hist[:, :-1]
             self._hist[:, 0] = self._signal()
@@ -145,7 +146,7 @@ class ResidualVecEnv(VecEnvWrapper):
             failed = ~ended & ~np.isfinite(self._u_base).all(axis=1)
             for c in np.flatnonzero(failed):  # the base diverged: the episode ends before this period
                 for i in range(n):
-                    infos[c * n + i] = {"terminal_observation": start_obs[c * n + i] if j == 0 else
+                    infos[c * n + i] = {"terminal_observation": self._obs[c * n + i] if j == 0 else
                                         self._terminal(obs.reshape(b, n, -1)[c, i], c, i),
                                         "TimeLimit.truncated": False, "diverged": True}
             ended |= failed
@@ -172,7 +173,8 @@ class ResidualVecEnv(VecEnvWrapper):
         self._inner_obs = obs.reshape(b * n, -1)
         self._base_input()
         rewards = np.divide(total, counted[:, None], out=np.zeros_like(total), where=counted[:, None] > 0)
-        return self._observe(self._inner_obs), rewards.reshape(b * n).astype(np.float32), np.repeat(ended, n), infos
+        self._obs = self._observe(self._inner_obs)
+        return self._obs, rewards.reshape(b * n).astype(np.float32), np.repeat(ended, n), infos
 
     def _terminal(self, inner_obs, c: int, i: int) -> np.ndarray:
         """The last observation of slot (c, i): the inner env's, the history, and u_base / u_max

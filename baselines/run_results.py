@@ -390,20 +390,23 @@ def run_results(cfg: ResultsConfig, config_name: str = "results") -> Path:
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "results_config.toml").write_text(dump_toml({k: v for k, v in vars(cfg).items()}))
-    jobs = [(row, tc) for row, tcs in cfg.train_configs().items() for tc in tcs]
-    run_dirs = {row: [Path(tc.out_dir) / f"seed{tc.seed}" for tc in tcs] for row, tcs in cfg.train_configs().items()}
+    configs = cfg.train_configs()
+    run_dirs = {row: [Path(tc.out_dir) / f"seed{tc.seed}" for tc in tcs] for row, tcs in configs.items()}
     todo = []
-    for row, tc in jobs:
-        d = Path(tc.out_dir) / f"seed{tc.seed}"
-        if cfg.reuse_trained and reusable(d, tc):
-            print(f"[results] reusing trained {row} seed {tc.seed} in {d}", flush=True)
-        else:
-            todo.append((row, tc, _fresh_run_dir(d)))
+    for row, tcs in configs.items():
+        for tc, d in zip(tcs, run_dirs[row]):
+            if cfg.reuse_trained and reusable(d, tc):
+                print(f"[results] reusing trained {row} seed {tc.seed} in {d}", flush=True)
+            else:
+                todo.append((row, tc, _fresh_run_dir(d)))
     t0 = time.perf_counter()
     train_all(todo, cfg.jobs)
-    wall = {"train": time.perf_counter() - t0, "trained": len(todo), "reused": len(jobs) - len(todo),
-            "runs": sum(json.loads((d / "train_info.json").read_text())["wall_seconds"]
-                        for dirs in run_dirs.values() for d in dirs)}
+    all_dirs = [d for dirs in run_dirs.values() for d in dirs]
+    for d in all_dirs:
+        if not (d / "model.zip").is_file():
+            raise FileNotFoundError(f"{d}: training did not write model.zip")
+    wall = {"train": time.perf_counter() - t0, "trained": len(todo), "reused": len(all_dirs) - len(todo),
+            "runs": sum(json.loads((d / "train_info.json").read_text())["wall_seconds"] for d in all_dirs)}
     ev = EvalConfig.from_dict(cfg.eval)
     print("[results] evaluating", flush=True)
     eval_dir = out / "eval"
@@ -411,13 +414,9 @@ def run_results(cfg: ResultsConfig, config_name: str = "results") -> Path:
         shutil.rmtree(eval_dir)
     t_eval = time.perf_counter()
     rows, policies = {}, []
-    for dirs in run_dirs.values():
-        for d in dirs:
-            if not (d / "model.zip").is_file():
-                raise FileNotFoundError(f"{d}: training did not write model.zip")
-    for row, dirs in run_dirs.items():
-        pols = [SB3Policy(d, deterministic=ev.deterministic, name=run_label(row, read_run_config(d).seed))
-                for d in dirs]
+    for row, tcs in configs.items():
+        pols = [SB3Policy(d, deterministic=ev.deterministic, name=run_label(row, tc.seed))
+                for tc, d in zip(tcs, run_dirs[row])]
         rows[row] = [p.name for p in pols]
         policies += pols
     for spec in cfg.baselines:
