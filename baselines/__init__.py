@@ -13,7 +13,7 @@ is relative (it can be installed under another top-level name) and points down t
 ``metrics``         episode metrics and their aggregation
 ``config``          shared validators; TrainConfig, EvalConfig, ResultsConfig
 ``runs``            run folders, versions and git commit, JSON coercion
-``scenarios``       scenario specs -> Scenario; the generalization split
+``scenarios``       scenario specs (presets, files, tasks) -> Scenario; the generalization split
 ``threads``         torch threads next to numba's
 ``stats``           bootstrap intervals and the interquartile mean over training seeds
 ``rollout``         one policy on a batch of seeds, recorded at the plant period
@@ -23,7 +23,8 @@ is relative (it can be installed under another top-level name) and points down t
 ``report``          Markdown tables, results files, plots
 ``evaluate``        evaluation, policies by name
 ``run_results``     the README results run
-``cli``             the train / evaluate / results commands, train then evaluate
+``leaderboard``     the task-suite leaderboard (PD search, training, evaluation per task)
+``cli``             the train / evaluate / results / leaderboard commands, train then evaluate
 ==================  ===========================================================================
 
 Entry points
@@ -36,6 +37,8 @@ Entry points
 - :func:`baselines.run_results.run_results` (``mas-quant-env results``): the documented
   README run, trains every configured algorithm and evaluates them side by side with the
   analytic controllers.
+- :func:`baselines.leaderboard.run_leaderboard` (``mas-quant-env leaderboard``): every task of
+  the v1 suite, ``docs/leaderboard.md``.
 """
 
 from .config import EvalConfig, ResultsConfig, TrainConfig, load_config

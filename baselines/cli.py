@@ -1,6 +1,6 @@
-"""The ``train``, ``evaluate`` and ``results`` commands, and "train, then evaluate".
+"""The ``train``, ``evaluate``, ``results`` and ``leaderboard`` commands, and "train, then evaluate".
 
-:func:`add_commands` registers the three commands on an argparse subparsers object (the one
+:func:`add_commands` registers the four commands on an argparse subparsers object (the one
 function ``mas-quant-env`` calls); :func:`rllib_main` is ``python -m baselines.rllib``. The
 modules imported here keep torch, SB3 and Ray out until a command runs.
 
@@ -17,9 +17,13 @@ import sys
 import time
 from pathlib import Path
 
+from mas_quant_env.fanout import ray_requested
+from mas_quant_env.tasks import TASK_NAMES
+
 from .config import EvalConfig, ResultsConfig, TrainConfig, load_config
 from .errors import ConfigError, require
 from .evaluate import build_policy, evaluate_config, evaluate_runs, record_video
+from .leaderboard import LeaderboardConfig, run_leaderboard
 from .scenarios import build_scenario
 from .rllib.cli import (RLLIB_ONLY_OPTIONS, add_ray_options, add_rllib_train_args, config_from_args,
                         train_from_args)
@@ -48,10 +52,11 @@ def cli_errors(fn):
 
 
 def add_commands(subparsers) -> None:
-    """Register ``train``, ``evaluate`` and ``results`` on an argparse subparsers object."""
+    """Register ``train``, ``evaluate``, ``results`` and ``leaderboard`` on an argparse subparsers object."""
     add_train_command(subparsers)
     add_evaluate_command(subparsers)
     add_results_command(subparsers)
+    add_leaderboard_command(subparsers)
 
 
 # ---------------------------------------------------------------------------- extras, up front
@@ -81,19 +86,34 @@ def _print_run(run_dir: Path, evaluated: bool, seconds: float | None = None) -> 
 
 
 # ---------------------------------------------------------------------------- train
-def add_scenario_option(p, text: str) -> None:
+def add_scenario_option(p, text: str, task_text: str) -> None:
     p.add_argument("--scenario", metavar="FILE", default=None,
                    help=f"{text}; .json (Scenario.to_json) or .toml with the same keys")
+    p.add_argument("--task", choices=TASK_NAMES, default=None, help=task_text)
 
 
-def scenario_overrides(args, key: str) -> list:
-    """``--scenario FILE`` as the override ``<key>={file = "<absolute path>"}`` (checked now)."""
+def scenario_spec(args) -> tuple[str, dict] | None:
+    """(column name, scenario spec) of ``--scenario FILE`` (``{file = "<absolute path>"}``,
+    checked now, named after the file) or ``--task NAME`` (``{task = "NAME"}``); None without."""
+    if getattr(args, "scenario", None) and getattr(args, "task", None):
+        raise ConfigError("give either --scenario or --task, not both")
+    if getattr(args, "task", None):
+        return args.task, {"task": args.task}
     if not getattr(args, "scenario", None):
-        return []
+        return None
     path = Path(args.scenario).resolve()
     if not path.is_file():
         raise ConfigError(f"--scenario: no file {args.scenario!r}")
-    return [f"{key}={{file = {json.dumps(str(path))}}}"]
+    return path.stem, {"file": str(path)}
+
+
+def scenario_overrides(args, key: str) -> list:
+    """:func:`scenario_spec` as the override ``<key>={...}`` ([] without --scenario / --task)."""
+    spec = scenario_spec(args)
+    if spec is None:
+        return []
+    (name, value), = spec[1].items()
+    return [f"{key}={{{name} = {json.dumps(value)}}}"]
 
 
 def add_train_command(subparsers):
@@ -114,7 +134,8 @@ def add_train_command(subparsers):
                    help="sb3 (default): Stable-Baselines3 on one machine; rllib: Ray RLlib PPO, local "
                         "or on a Ray cluster (needs the rllib extra)")
     add_ray_options(p)
-    add_scenario_option(p, "train on the system of this scenario file (sets scenario.file)")
+    add_scenario_option(p, "train on the system of this scenario file (sets scenario.file)",
+                        "train on a task of the v1 suite (sets scenario.task)")
     p.add_argument("overrides", nargs="*", metavar="key=value")
     p.set_defaults(func=_cmd_train)
     return p
@@ -127,7 +148,9 @@ def _cmd_train(args) -> int:
     used = [k for k, d in RLLIB_ONLY_OPTIONS.items() if getattr(args, k, d) != d]
     if used:
         raise ConfigError(", ".join("--" + k.replace("_", "-") for k in used) + " only apply to --backend rllib")
-    cfg = load_config(TrainConfig, args.config or "ppo", args.overrides + scenario_overrides(args, "scenario"))
+    # --scenario / --task first, so that scenario.<field>=... overrides apply on top of them
+    default = "ppo_v1" if args.task else "ppo"  # the suite is v1's
+    cfg = load_config(TrainConfig, args.config or default, scenario_overrides(args, "scenario") + args.overrides)
     if args.run_dir is not None:
         check_empty_or_absent(args.run_dir, "--run-dir")
     else:
@@ -144,6 +167,9 @@ def _cmd_train(args) -> int:
 
 
 def _train_rllib(args) -> int:
+    args.overrides = scenario_overrides(args, "scenario") + list(getattr(args, "overrides", None) or [])
+    if getattr(args, "task", None) and not getattr(args, "config", None):
+        args.config = "rllib_ppo_v1"  # the suite is v1's
     cfg = config_from_args(args)
     if getattr(args, "run_dir", None) is not None:
         check_empty_or_absent(args.run_dir, "--run-dir")
@@ -194,7 +220,8 @@ def add_evaluate_command(subparsers):
     p.add_argument("--force", action="store_true", help="replace the contents of an existing output folder")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="key=value",
                    help="override an eval setting (repeatable), e.g. --set horizon=20")
-    add_scenario_option(p, "evaluate on this scenario file only (one column named after the file)")
+    add_scenario_option(p, "evaluate on this scenario file only (one column named after the file)",
+                        "evaluate on a task of the v1 suite only (one column named after the task)")
     p.add_argument("--video", metavar="FILE", default=None,
                    help="also record one episode of the first policy (first scenario, first seed) to "
                         "this .mp4/.mov/.mkv/.m4v (ffmpeg) or .gif file, played in simulated time")
@@ -231,8 +258,10 @@ def eval_out_dir(out, runs, force: bool) -> Path:
 def _cmd_evaluate(args) -> int:
     data = read_toml(args.config) if args.config else {}
     data = data.get("eval", data)
-    column = f"scenarios.{json.dumps(Path(args.scenario).stem)}" if args.scenario else ""
-    cfg = EvalConfig.from_dict(apply_overrides(data, args.overrides + scenario_overrides(args, column)))
+    column = scenario_spec(args)
+    if column is not None:  # that scenario only, in a column named after it
+        data = {**data, "scenarios": {column[0]: column[1]}}
+    cfg = EvalConfig.from_dict(apply_overrides(data, args.overrides))
     specs = list(args.runs) + [s.strip() for s in args.baselines.split(",") if s.strip()]
     if not specs:
         raise ConfigError("nothing to evaluate: give run folders or --baselines")
@@ -300,4 +329,36 @@ def _cmd_results(args) -> int:
     require_all(SB3_NEEDS + EVALUATE_NEEDS + ((("sb3_contrib", "train"),) if recurrent else ()),
                 "mas-quant-env results")
     run_results(cfg, config_name=args.config)
+    return 0
+
+
+# ---------------------------------------------------------------------------- leaderboard
+def add_leaderboard_command(subparsers):
+    """Register ``leaderboard``: ``mas-quant-env leaderboard [--config leaderboard] [--ray] [key=value ...]``."""
+    p = subparsers.add_parser(
+        "leaderboard", help="regenerate docs/leaderboard.md (every task: PD search, training, evaluation)",
+        description="For every task of the v1 suite: tune the PD gains, train the learned baseline on "
+                    "every seed, evaluate zero input, PD, the K-filter and every task's learned runs "
+                    "on every task, and write the leaderboard.")
+    p.add_argument("--config", default="leaderboard", help="TOML file or built-in name (default leaderboard)")
+    p.add_argument("--ray", action="store_true",
+                   help="fan the jobs out over Ray (also when RAY_ADDRESS is set; needs the rllib extra)")
+    p.add_argument("overrides", nargs="*", metavar="key=value",
+                   help='e.g. learned.total_timesteps=50000 tasks=["paper","cyclic"]')
+    p.set_defaults(func=_cmd_leaderboard)
+    return p
+
+
+@cli_errors
+def _cmd_leaderboard(args) -> int:
+    cfg = load_config(LeaderboardConfig, args.config, args.overrides)
+    if args.ray:
+        cfg.ray = True
+    cfg.train_configs()  # every run resolves (config file, keys, ranges) before any job starts
+    check_folder_path(cfg.out_dir, "leaderboard.out_dir")
+    if cfg.docs:
+        check_folder_path(str(Path(cfg.docs).parent), "leaderboard.docs (its folder)")
+    require_all(SB3_NEEDS + EVALUATE_NEEDS + ((("ray", "rllib"),) if ray_requested(cfg.ray or None) else ()),
+                "mas-quant-env leaderboard")
+    run_leaderboard(cfg, config_name=args.config)
     return 0

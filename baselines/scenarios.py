@@ -16,7 +16,13 @@ A spec is a dict; every key is optional::
 or a scenario file (``mas-quant-env train|evaluate --scenario FILE`` writes this key)::
 
     file = "my_system.toml"  # a Scenario file (mas_quant_env.scenario_file); the scalar and
-                             # table keys above may follow and apply on top of it
+                             # table keys above may follow and apply on top of it (a table
+                             # merges into the file's: disturbance = {bound = 0.5})
+
+or a task of the suite (``--task NAME`` writes this key; :mod:`mas_quant_env.tasks`)::
+
+    task = "cyclic"          # paper | mixed | large | coarse | uncertain | cyclic; the scalar and
+                             # table keys above may follow and apply on top of it, as for file
 
 :func:`default_eval_scenarios` gives the generalization split used by the evaluation: the
 training scenario and held-out variations (parameter draws, topology, mixed families).
@@ -32,18 +38,19 @@ from mas_quant_env.quantizer import QuantizerSpec
 from mas_quant_env.reference import Reference
 from mas_quant_env.scenario import Scenario, paper_ships
 from mas_quant_env.scenario_file import load_scenario
+from mas_quant_env.tasks import MANIPULATOR, TASK_NAMES, get_task
 from mas_quant_env.topology import Graph
 
 from .errors import ConfigError
 
 GRAPHS = ("paper", "chain", "ring", "star", "random")
 SPEC_KEYS = ("graph", "n_agents", "graph_seed", "manipulators", "manipulator", "disturbance",
-             "quantizer", "reference", "file")
-PRESET_KEYS = ("graph", "n_agents", "graph_seed", "manipulators", "manipulator")  # not with "file"
+             "quantizer", "reference", "file", "task")
+PRESET_KEYS = ("graph", "n_agents", "graph_seed", "manipulators", "manipulator")  # not with "file" or "task"
 SCALAR_FIELDS = ("theta_spread", "y0_spread", "dt", "substeps", "horizon", "state_bound", "y0", "x2_0")
 #: spec keys that are Scenario fields given as tables, and the class that reads each
 TABLE_FIELDS = {"disturbance": Disturbance, "quantizer": QuantizerSpec, "reference": Reference}
-DEFAULT_MANIPULATOR = {"damping": 0.5, "inertia": 0.5, "gravity": 2.0}
+DEFAULT_MANIPULATOR = dict(MANIPULATOR)  # the `mixed` task's, and the held-out `mixed` column's
 
 
 def build_graph(name: str, n_agents: int = 4, seed: int = 0) -> Graph:
@@ -66,8 +73,10 @@ def build_scenario(spec: dict | None = None) -> Scenario:
     if unknown:
         raise ConfigError(f"scenario: unknown key(s) {sorted(unknown)}; allowed: "
                           f"{sorted(SPEC_KEYS + SCALAR_FIELDS)}")
-    if "file" in spec:
-        return _from_file(spec)
+    if "file" in spec and "task" in spec:
+        raise ConfigError("scenario: give either file or task, not both")
+    if "file" in spec or "task" in spec:
+        return _from_base(spec)
     n = spec.get("n_agents", 4)
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ConfigError(f"scenario.n_agents must be an integer >= 1, got {n!r}")
@@ -97,18 +106,25 @@ def _field_overrides(spec: dict) -> dict:
     return kw
 
 
-def _from_file(spec: dict) -> Scenario:
+def _from_base(spec: dict) -> Scenario:
+    """The Scenario of ``scenario.file`` or ``scenario.task``, the spec's fields on top."""
+    key = "file" if "file" in spec else "task"
     both = [k for k in PRESET_KEYS if k in spec]
     if both:
-        raise ConfigError(f"scenario: {both} cannot be combined with scenario.file (the file defines the system)")
-    if not isinstance(spec["file"], str):
+        raise ConfigError(f"scenario: {both} cannot be combined with scenario.{key} (the {key} defines the system)")
+    if key == "task" and spec["task"] not in TASK_NAMES:
+        raise ConfigError(f"scenario.task must be one of {list(TASK_NAMES)}, got {spec['task']!r}")
+    if key == "file" and not isinstance(spec["file"], str):
         raise ConfigError(f"scenario.file must be a path (string), got {spec['file']!r}")
     try:
-        scenario, _ = load_scenario(spec["file"])
-        kw = _field_overrides(spec)
+        scenario = get_task(spec["task"]).scenario if key == "task" else load_scenario(spec["file"])[0]
+        # a table merges into the base's (as in a scenario file with a task key)
+        merged = {k: ({**getattr(scenario, k).to_dict(), **spec[k]} if k in TABLE_FIELDS and isinstance(spec[k], dict)
+                      else spec[k]) for k in spec}
+        kw = _field_overrides(merged)
         return scenario.replace(**kw) if kw else scenario
     except (ValueError, TypeError) as exc:
-        raise ConfigError(f"scenario.file: {exc}") from exc
+        raise ConfigError(f"scenario.{key}: {exc}") from exc
 
 
 def default_eval_scenarios(train_spec: dict | None = None) -> dict[str, dict]:
@@ -120,8 +136,13 @@ def default_eval_scenarios(train_spec: dict | None = None) -> dict[str, dict]:
     - ``topology``: the star preset instead of the training graph (chain if training used the
       star); both acyclic, so the K-filter design stays well-posed (errata E28).
     - ``mixed``: agents 1 and 3 replaced by single-link manipulators.
+
+    A training spec built on a ``file`` or a ``task`` defines its own system and randomization:
+    its split is ``train`` alone (the leaderboard's task x task matrix is the held-out test).
     """
     base = copy.deepcopy(train_spec or {})
+    if "file" in base or "task" in base:
+        return {"train": base}
     params = {**base, "theta_spread": 0.4, "y0_spread": 0.3,
               "disturbance": {**base.get("disturbance", {}), "randomize_phase": True}}
     topology = {**base, "graph": "chain" if base.get("graph") == "star" else "star"}

@@ -10,9 +10,13 @@ for the whole horizon (``SimulationResult.bounded``).
 
 Usage::
 
-    python examples/stability_boundary.py [--taus 1 2 4 6 10] [--horizon 30] [--refine 3] [--jobs 2]
+    python examples/stability_boundary.py [--taus 1 2 4 6 10] [--horizon 30] [--refine 3] [--jobs 2] [--ray]
 
-Prints a markdown table (and writes it to ``--out``, default out/stability_boundary.md).
+Prints a markdown table (and writes it to ``--out``, default out/stability_boundary.md). One tau
+per job (:func:`mas_quant_env.fanout.fan_out`): ``--jobs`` local processes (default: the
+available cores), or Ray with ``--ray`` or ``$RAY_ADDRESS`` (``pip install "mas_quant_env[rllib]"``);
+the search of each tau is deterministic, so every back end finds the same periods. The job of
+tau = 10 (bounded only near 2e-6 s) takes most of the 36 minutes: more than 5 cores do not help.
 """
 
 from __future__ import annotations
@@ -20,9 +24,10 @@ from __future__ import annotations
 import argparse
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
+
+from mas_quant_env.fanout import available_cores, fan_out, ray_requested
 
 
 def _run(tau, dt, horizon, verbose=True):
@@ -75,19 +80,26 @@ def boundary(tau, horizon, refine, dt_start=1e-2, dt_floor=1e-8, dt_ceiling=1.0)
     return dict(tau=tau, bounded=lo, diverged=(hi, hi_tend), log=log, wall=time.perf_counter() - t0)
 
 
+def boundary_job(item):
+    """:func:`boundary` of one ``(tau, horizon, refine)`` (a fan-out job)."""
+    return boundary(*item)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--taus", type=float, nargs="+", default=[1.0, 2.0, 4.0, 6.0, 10.0])
     p.add_argument("--horizon", type=float, default=30.0)
     p.add_argument("--refine", type=int, default=3)
-    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--jobs", type=int, default=available_cores(), help="local processes (default: the cores)")
+    p.add_argument("--ray", action="store_true", default=None, help="one Ray task per tau (also with $RAY_ADDRESS)")
     p.add_argument("--out", default="out/stability_boundary.md")
     args = p.parse_args(argv)
+    if args.jobs < 1:
+        p.error(f"--jobs must be >= 1, got {args.jobs}")
     t0 = time.perf_counter()
-    _run(1.0, 1e-2, 0.01, verbose=False)  # compile once before forking
-    with ProcessPoolExecutor(max_workers=args.jobs) as ex:
-        futs = [ex.submit(boundary, tau, args.horizon, args.refine) for tau in sorted(args.taus, reverse=True)]
-        results = sorted((f.result() for f in futs), key=lambda r: r["tau"])
+    _run(1.0, 1e-2, 0.01, verbose=False)  # compile (and cache) once before the workers start
+    items = [(tau, args.horizon, args.refine) for tau in sorted(args.taus, reverse=True)]  # longest first
+    results = sorted(fan_out(boundary_job, items, jobs=args.jobs, use_ray=args.ray), key=lambda r: r["tau"])
     lines = [f"Fixed-period ZOH sampling, Scenario.paper(), Section 4 gains, horizon {args.horizon:g} s",
              "", "| tau | largest bounded period (s) | smallest diverging period tried above it (s) | diverged at t (s) | search wall (s) |",
              "|---|---|---|---|---|"]
@@ -100,7 +112,8 @@ def main(argv=None):
     lines.append("Runs: " + "; ".join(f"tau={r['tau']:g}: " + ", ".join(
         f"{dt:.3g}{'+' if ok else '-'}" for dt, ok, _ in r["log"]) for r in results)
         + "  (+ bounded, - diverged)")
-    lines.append(f"Total wall time {time.perf_counter() - t0:.0f} s with {args.jobs} processes.")
+    backend = "Ray" if ray_requested(args.ray) else f"{args.jobs} processes"
+    lines.append(f"Total wall time {time.perf_counter() - t0:.0f} s with {backend}.")
     text = "\n".join(lines)
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out, "w") as f:

@@ -9,6 +9,11 @@ Acyclic graphs are the main sweep; cyclic graphs are reported separately (errata
 Usage::
 
     python examples/theorem1_sweep.py [--n 20] [--n-cyclic 5] [--tau 6] [--horizon 30] [--seed 0]
+                                      [--jobs K] [--ray]
+
+One scenario per job (:func:`mas_quant_env.fanout.fan_out`): ``--jobs`` local processes (default:
+the available cores), or Ray with ``--ray`` or ``$RAY_ADDRESS`` (``pip install
+"mas_quant_env[rllib]"``); every back end prints the same table.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import time
 import numpy as np
 
 from mas_quant_env.closed_loop import theorem1_sweep
+from mas_quant_env.fanout import available_cores
 
 
 def table(rows):
@@ -39,9 +45,15 @@ def main(argv=None):
     p.add_argument("--horizon", type=float, default=20.0)
     p.add_argument("--max-steps", type=int, default=4_000_000)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--jobs", type=int, default=available_cores(), help="local processes (default: the cores)")
+    p.add_argument("--ray", action="store_true", default=None, help="one Ray task per scenario (also with $RAY_ADDRESS)")
     args = p.parse_args(argv)
+    if args.jobs < 1:
+        p.error(f"--jobs must be >= 1, got {args.jobs}")
+    fan = dict(jobs=args.jobs, use_ray=args.ray)
     t0 = time.perf_counter()
-    rows = theorem1_sweep(args.n, seed=args.seed, tau=args.tau, horizon=args.horizon, max_steps=args.max_steps)
+    rows = theorem1_sweep(args.n, seed=args.seed, tau=args.tau, horizon=args.horizon, max_steps=args.max_steps,
+                          **fan)
     ok = [r for r in rows if r["bounded"]]
     lim = sum(r["status"] == "step limit" for r in rows)
     print(f"Acyclic graphs (tau = {args.tau:g}, {args.horizon:g} s): {len(ok)}/{len(rows)} bounded, "
@@ -53,7 +65,7 @@ def main(argv=None):
     print(table(rows))
     if args.n_cyclic:
         cyc = theorem1_sweep(args.n_cyclic, seed=args.seed + 1000, tau=args.tau,
-                             horizon=args.horizon, acyclic=False, max_steps=args.max_steps)
+                             horizon=args.horizon, acyclic=False, max_steps=args.max_steps, **fan)
         okc = [r for r in cyc if r["bounded"]]
         print(f"\nCyclic graphs (errata E28): {len(okc)}/{len(cyc)} bounded")
         print(table(cyc))

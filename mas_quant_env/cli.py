@@ -1,9 +1,9 @@
 """Command-line entry point: ``mas-quant-env <command> ...`` (also ``python -m mas_quant_env``).
 
-Commands of this package: ``open-loop``, ``simulate``, ``bench``. Other installed packages add
+Commands of this package: ``open-loop``, ``simulate``, ``tasks``, ``bench``. Other installed packages add
 commands through the entry-point group ``mas_quant_env.commands`` (a function taking the
-argparse subparsers object); this project's ``baselines`` adds ``train``, ``evaluate`` and
-``results`` that way, so this module imports nothing above it.
+argparse subparsers object); this project's ``baselines`` adds ``train``, ``evaluate``,
+``results`` and ``leaderboard`` that way, so this module imports nothing above it.
 
 Every bad option or input file is answered with one line, ``mas-quant-env <command>: error:
 ...``, and exit code 2, before any work starts.
@@ -55,10 +55,15 @@ def output_path(text: str) -> str:
 
 
 def _scenario_and_controller(args):
-    """(Scenario, controller table) from ``--scenario FILE`` or Section 4's defaults."""
+    """(Scenario, controller table) from ``--scenario FILE``, ``--task NAME`` or Section 4's defaults."""
     from .scenario import Scenario
     from .scenario_file import load_scenario
+    from .tasks import get_task
 
+    if args.scenario is not None and args.task is not None:
+        raise CommandError("give either --scenario or --task, not both")
+    if args.task is not None:
+        return get_task(args.task).scenario, {"kind": "paper"}
     if args.scenario is None:
         return Scenario.paper(), {"kind": "paper"}
     try:
@@ -77,7 +82,7 @@ def _cmd_open_loop(args) -> int:
     t, y = open_loop(sc, horizon)
     r = sc.reference.evaluate(t)[0]
     err = np.abs(y - r[:, None])
-    print(f"{args.scenario or 'Scenario.paper()'}, zero input (open loop), {t[-1]:.1f} s at dt = {sc.dt} s")
+    print(f"{_source(args)}, zero input (open loop), {t[-1]:.1f} s at dt = {sc.dt} s")
     print("agent  y(0)     y(T)      max|y|   max|y - y_r|")
     for i in range(sc.n_agents):
         print(f"{i:5d}  {y[0, i]:6.3f}  {y[-1, i]:8.4f}  {np.abs(y[:, i]).max():7.4f}  {err[:, i].max():8.4f}")
@@ -107,7 +112,7 @@ def _cmd_simulate(args) -> int:
         raise CommandError(f"controller: {e}") from None
     res = simulate(sc, ctrl, horizon=horizon, dt=args.dt, tol=args.tol, out_dt=out_dt)
     mode = f"fixed period dt = {args.dt:g} s" if args.dt is not None else f"faithful adaptive period (tol = {args.tol:g})"
-    print(f"{args.scenario or 'Scenario.paper()'}, {kind} gains, {ctrl!r}")
+    print(f"{_source(args)}, {kind} gains, {ctrl!r}")
     print(f"{mode}: {res.status} at t = {res.t_end:.4g} s, {res.total_steps} samples, {res.wall_time:.1f} s wall")
     print(res.metrics_table())
     if args.csv:
@@ -119,6 +124,29 @@ def _cmd_simulate(args) -> int:
     return 0 if res.bounded else 1
 
 
+def _source(args) -> str:
+    return args.scenario or (f"task {args.task!r}" if args.task else "Scenario.paper()")
+
+
+def _cmd_tasks(args) -> int:
+    from .scenario_file import write_task_files
+    from .tasks import all_tasks
+
+    print("| task | N | graph depth | K-filter | Gymnasium id | purpose |\n|---|---|---|---|---|---|")
+    for name, t in all_tasks().items():
+        depth = t.scenario.graph.depth()
+        kf = "applicable" if t.kfilter == "applicable" else "ill-posed (E28)"
+        print(f"| {name} | {t.scenario.n_agents} | {'cyclic' if depth < 0 else depth} | {kf} | {t.gym_id} | {t.purpose} |")
+    if args.write:
+        try:
+            paths = write_task_files(args.write)
+        except OSError as e:
+            raise CommandError(f"--write {args.write!r}: {e.strerror or e}") from None
+        for p in paths:
+            print(f"wrote {p}")
+    return 0
+
+
 def _cmd_bench(args) -> int:
     from .bench import main as bench_main
 
@@ -126,9 +154,24 @@ def _cmd_bench(args) -> int:
 
 
 def _add_scenario_option(p) -> None:
+    from .tasks import TASK_NAMES
+
     p.add_argument("--scenario", metavar="FILE", default=None,
                    help="scenario file (.json as Scenario.to_json writes, or .toml with the same keys; "
                         "default: Scenario.paper(), Section 4)")
+    p.add_argument("--task", choices=TASK_NAMES, default=None,
+                   help="a task of the v1 suite instead of a file (see `mas-quant-env tasks`)")
+
+
+def folder_path(text: str) -> str:
+    """argparse type: a folder path that is not a file (created when written)."""
+    p = Path(text)
+    for q in (p, *p.absolute().parents):
+        if q.exists():
+            if not q.is_dir():
+                raise argparse.ArgumentTypeError(f"{str(q)!r} is a file, not a folder")
+            break
+    return text
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -153,6 +196,10 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--csv", type=output_path, default=None, help="write t, y_r, y_i, u_i, Q_i to this CSV file")
     sim.add_argument("--plot", type=output_path, default=None, help="write outputs, errors and quantized inputs to this PNG")
     sim.set_defaults(func=_cmd_simulate)
+    tk = sub.add_parser("tasks", help="list the task suite of consensus_tracking_v1 (and write its scenario files)")
+    tk.add_argument("--write", metavar="DIR", type=folder_path, default=None,
+                    help="write <DIR>/<task>.toml for every task (the files in examples/scenarios/tasks)")
+    tk.set_defaults(func=_cmd_tasks)
     bench = sub.add_parser("bench", help="benchmarks (same as python -m mas_quant_env.bench; "
                            "its options follow)", add_help=False, prefix_chars="\0")
     bench.add_argument("bench_args", nargs=argparse.REMAINDER)

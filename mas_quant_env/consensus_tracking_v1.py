@@ -26,6 +26,11 @@ policies across versions by tracking error y_i - y_r and by the reward under the
 | Reward | -(e_i^2 + 0.001 Q_i^2), e_i = z_i1 / (d_i + h_i), mean over the 5 periods |
 | Decision period | 0.05 s (dt = 0.01 s, action_repeat = 5) |
 
+**Task suite.** ``task="<name>"`` picks one of the six named, frozen Scenarios of
+:mod:`mas_quant_env.tasks` (``paper``, the default Scenario, ``mixed``, ``large``, ``coarse``,
+``uncertain``, ``cyclic``); each also has a Gymnasium id ``mas_quant_env/ConsensusTracking-<task>-v1``.
+Per-task baselines: ``docs/leaderboard.md`` (``mas-quant-env leaderboard``).
+
 Every keyword of v0 is accepted and overrides these defaults (``consensus_tracking_v1.parallel_env(
 action_repeat=1)`` gives the v1 reward at the v0 rate). Gymnasium: ``gymnasium.make(
 "mas_quant_env/ConsensusTracking-v1")`` (and ``make_vec`` with ``vectorization_mode=
@@ -33,7 +38,10 @@ action_repeat=1)`` gives the v1 reward at the v0 rate). Gymnasium: ``gymnasium.m
 
 ## Version history
 
-* v1: action_repeat 5, input_weight 0.001, consensus reward, z_i1 history of 2 (issue 12).
+* v1: action_repeat 5, input_weight 0.001, consensus reward, z_i1 history of 2 (issue 12); the
+  task suite (issue 16), frozen with v1: ``examples/scenarios/tasks/*.toml`` are its files and
+  the tests check that the definitions still produce them. Changing, removing or adding a task
+  makes a new version (v2).
 * v0: see ``consensus_tracking_v0`` (kept unchanged).
 """
 

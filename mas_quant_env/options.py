@@ -131,18 +131,25 @@ TASK_DEFAULTS = {
 def split_kwargs(kwargs: dict, allowed_extra=()) -> tuple[Scenario, EnvOptions]:
     """Split a view's keywords into a validated Scenario and :class:`EnvOptions`.
 
-    Accepts ``scenario`` (a whole :class:`Scenario`), any Scenario field (applied on top of
-    it), the fields of :class:`EnvOptions`, and the names in ``allowed_extra`` (options the
-    caller handles itself, ignored here). Unknown keys raise TypeError.
+    Accepts ``scenario`` (a whole :class:`Scenario`) or ``task`` (the name of a task of the
+    suite, :mod:`mas_quant_env.tasks`), any Scenario field (applied on top of either), the
+    fields of :class:`EnvOptions`, and the names in ``allowed_extra`` (options the caller
+    handles itself, ignored here). Unknown keys raise TypeError.
     """
-    allowed = set(OPTION_FIELDS) | set(SCENARIO_FIELDS) | {"scenario"} | set(allowed_extra)
+    allowed = set(OPTION_FIELDS) | set(SCENARIO_FIELDS) | {"scenario", "task"} | set(allowed_extra)
     unknown = sorted(set(kwargs) - allowed, key=str)
     if unknown:
-        raise TypeError(f"unknown keyword argument(s) {unknown}; allowed: scenario, any Scenario "
-                        f"field {list(SCENARIO_FIELDS)}, and {sorted(OPTION_FIELDS)}")
+        raise TypeError(f"unknown keyword argument(s) {unknown}; allowed: scenario or task, any "
+                        f"Scenario field {list(SCENARIO_FIELDS)}, and {sorted(OPTION_FIELDS)}")
     base = kwargs.get("scenario")
     if base is not None and not isinstance(base, Scenario):
         raise TypeError(f"scenario must be a mas_quant_env.Scenario, got {type(base).__name__}")
+    if kwargs.get("task") is not None:
+        from .tasks import get_task
+
+        if base is not None:
+            raise TypeError("give either task (a named Scenario) or scenario, not both")
+        base = get_task(kwargs["task"]).scenario
     fields = {k: v for k, v in kwargs.items() if k in SCENARIO_FIELDS}
     if base is None:
         scenario = Scenario(**fields)

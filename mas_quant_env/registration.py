@@ -12,24 +12,36 @@ GYM_IDS = {"v0": GYM_ID, "v1": "mas_quant_env/ConsensusTracking-v1"}
 PETTINGZOO_IDS = {"v0": PETTINGZOO_ID, "v1": "mas_quant_env/consensus_tracking-v1"}
 
 
+def task_gym_ids() -> dict:
+    """Gymnasium id of every task of the v1 suite (``mas_quant_env/ConsensusTracking-<task>-v1``,
+    in the style of ALE's ``Pong-ram-v5``), by task name."""
+    from .tasks import TASK_NAMES, get_task
+
+    return {name: get_task(name).gym_id for name in TASK_NAMES}
+
+
 def register_envs() -> None:
-    """Register each version's Gymnasium id (``GYM_IDS``, with its vector entry point) and, where
-    pettingzoo has a registry, its PettingZoo id (``PETTINGZOO_IDS``, parallel and aec)."""
+    """Register each version's Gymnasium id (``GYM_IDS``, with its vector entry point), one id per
+    task of the v1 suite (:func:`task_gym_ids`) and, where pettingzoo has a registry, each
+    version's PettingZoo id (``PETTINGZOO_IDS``, parallel and aec)."""
     import gymnasium
 
     from .options import EnvOptions, TASK_DEFAULTS
     from .scenario import Scenario
+    from .tasks import SUITE_VERSION, get_task
 
-    for version, gym_id in GYM_IDS.items():
+    ids = [(gym_id, TASK_DEFAULTS[version], None) for version, gym_id in GYM_IDS.items()]
+    ids += [(gym_id, TASK_DEFAULTS[SUITE_VERSION], name) for name, gym_id in task_gym_ids().items()]
+    for gym_id, defaults, task in ids:
         if gym_id in gymnasium.registry:
             continue
-        defaults = TASK_DEFAULTS[version]
+        scenario = Scenario() if task is None else get_task(task).scenario
         # max_episode_steps: the default horizon in decisions, what tools read from the spec;
         # gymnasium.make applies it as a TimeLimit, so a longer max_cycles needs it raised too
         gymnasium.register(id=gym_id, entry_point="mas_quant_env.gym_env:ConsensusTrackingEnv",
                            vector_entry_point="mas_quant_env.gym_vector_env:ConsensusTrackingVectorEnv",
-                           max_episode_steps=EnvOptions(**defaults).episode_steps(Scenario()),
-                           kwargs=dict(defaults))
+                           max_episode_steps=EnvOptions(**defaults).episode_steps(scenario),
+                           kwargs=dict(defaults) if task is None else dict(defaults, task=task))
     try:  # pettingzoo >= 1.25 has make/register; older releases have no registry
         from pettingzoo import aec_registry, parallel_registry, register
     except ImportError:

@@ -2,7 +2,9 @@
 JSON or TOML.
 
 The keys are those :meth:`Scenario.to_json` writes (``Scenario.to_dict``); a key left out takes
-its default, so a TOML file only lists what differs. One optional table, ``controller``, chooses
+its default, so a TOML file only lists what differs. A ``task = "<name>"`` key starts from a task
+of the suite (:mod:`mas_quant_env.tasks`) instead of ``Scenario()``; the other keys apply on top
+of it. One optional table, ``controller``, chooses
 the K-filter design for the command line (``kind = "paper"`` or ``"practical"`` and any gain of
 :class:`~mas_quant_env.controller.KFilterBackstepping`, e.g. ``tau = 10``). A complete example
 is ``examples/scenarios/paper_section4.toml``.
@@ -14,6 +16,7 @@ import json
 import sys
 from pathlib import Path
 
+from . import tasks
 from .scenario import Scenario
 
 if sys.version_info >= (3, 11):
@@ -49,6 +52,33 @@ def read_table(path) -> dict:
     return data
 
 
+def scenario_toml(scenario: Scenario) -> str:
+    """Every key of ``scenario.to_dict()`` as TOML text that :func:`load_scenario` reads back
+    to an equal Scenario (floats written with ``repr``, so they round-trip exactly)."""
+    d = scenario.to_dict()
+    tables = {k: d.pop(k) for k in ("graph", "reference", "disturbance", "quantizer")}
+    agents = d.pop("agents")
+    lines = [f"{k} = {_toml_value(v)}" for k, v in d.items()]
+    graph = tables.pop("graph")
+    lines += ["", "[graph]", "adjacency = [", *[f"    {_toml_value(row)}," for row in graph["adjacency"]], "]",
+              f"pinning = {_toml_value(graph['pinning'])}"]
+    for a in agents:
+        lines += ["", "[[agents]]", *[f"{k} = {_toml_value(v)}" for k, v in a.items()]]
+    for name, t in tables.items():
+        lines += ["", f"[{name}]", *[f"{k} = {_toml_value(v)}" for k, v in t.items()]]
+    return "\n".join(lines) + "\n"
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(v)  # int, or a finite float (a Scenario holds no others)
+
+
 def load_scenario(path) -> tuple[Scenario, dict]:
     """(Scenario, controller table) from a scenario file; the table is {} when absent.
 
@@ -65,7 +95,32 @@ def load_scenario(path) -> tuple[Scenario, dict]:
         raise ValueError(f"scenario file {str(path)!r}: controller.kind must be one of "
                          f"{list(CONTROLLER_KINDS)}, got {kind!r}")
     try:
+        if "task" in data:  # a task of the suite, the other keys on top
+            base = tasks.get_task(data.pop("task")).scenario.to_dict()
+            data = {**base, **{k: {**base[k], **v} if isinstance(v, dict) and isinstance(base.get(k), dict)
+                               else v for k, v in data.items()}}
         scenario = Scenario.from_dict(data)
     except (TypeError, ValueError) as e:
         raise ValueError(f"scenario file {str(path)!r}: {e}") from None
     return scenario, dict(controller, kind=kind)
+
+
+def task_file_text(name: str) -> str:
+    """The scenario file (TOML) of a task: its purpose as a comment, then every Scenario key."""
+    t = tasks.get_task(name)
+    head = (f"# consensus_tracking_{tasks.SUITE_VERSION} task {name!r}: {t.purpose}.\n"
+            f"# Written by `mas-quant-env tasks --write DIR`; frozen (a change is a new env version).\n"
+            f"# K-filter: {t.kfilter}.\n")
+    return head + scenario_toml(t.scenario)
+
+
+def write_task_files(folder) -> list:
+    """Write ``<folder>/<name>.toml`` for every task; returns the paths."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name in tasks.TASK_NAMES:
+        p = folder / f"{name}.toml"
+        p.write_text(task_file_text(name), encoding="utf-8")
+        paths.append(p)
+    return paths

@@ -110,7 +110,7 @@ print(builtin_configs())
 """
     r = _run(code, tmp_path)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == str(["ablation_v1", "ppo", "ppo_v1", "ppo_v1_output", "recurrent_ppo", "recurrent_ppo_v1",
+    assert r.stdout.strip() == str(["ablation_v1", "leaderboard", "ppo", "ppo_v1", "ppo_v1_output", "recurrent_ppo", "recurrent_ppo_v1",
                                     "residual_kfilter_v1", "residual_pd_v1", "results", "rllib_ppo",
                                     "rllib_ppo_v1", "sac", "sac_v1", "td3", "td3_v1"])
 
@@ -335,7 +335,7 @@ def test_scenario_files_in_specs_and_commands(tmp_path, capsys):
     out = tmp_path / "ev"
     assert main(["evaluate", "--baselines", "zero", "--scenario", str(example), "--set", "n_seeds=1",
                  "--set", "horizon=0.2", "--set", "settle=0.1", "--out", str(out)]) == 0
-    assert "paper_section4" in (out / "results.json").read_text()
+    assert json.loads((out / "results.json").read_text())["scenarios"] == ["paper_section4"]
 
 
 def test_evaluate_records_a_video(tmp_path):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..controller import KFilterBackstepping
+from ..fanout import fan_out
 from ..disturbance import Disturbance
 from ..models import AgentModel
 from ..scenario import PAPER_L, PAPER_M, PAPER_OMEGA, Scenario
@@ -56,32 +57,41 @@ def random_scenario(rng, n_agents: int | None = None, spread: float = 0.5, acycl
 
 
 def theorem1_sweep(n_scenarios: int = 20, seed: int = 0, tau: float = 2.0, horizon: float = 20.0,
-                   acyclic: bool = True, tol: float = 0.4, max_steps: int = 4_000_000,
-                   **controller_kw) -> list[dict]:
+                   acyclic: bool = True, tol: float = 0.4, max_steps: int = 4_000_000, jobs: int = 1,
+                   use_ray: bool | None = False, **controller_kw) -> list[dict]:
     """Run the faithful closed loop on ``n_scenarios`` random scenarios; one dict per run with
     ``n_agents``, ``families``, ``status`` ("ok", "diverged", or "step limit" when the
     adaptive period needed more than ``max_steps`` samples), ``bounded``, ``t_end``,
     ``max_err_late`` (max |y_i - y_r| over the last third of the horizon, worst agent),
     ``rms_late``, ``max_u`` and ``depth`` (:meth:`Graph.depth`, longest path from a pinned
-    agent)."""
-    root = np.random.default_rng(seed)
-    out = []
-    for k in range(n_scenarios):
-        rng = np.random.default_rng(root.integers(2 ** 63))
-        sc = random_scenario(rng, acyclic=acyclic)
-        ctrl = KFilterBackstepping(sc, tau=tau, allow_cyclic=not acyclic, **controller_kw)
-        r = simulate(sc, ctrl, horizon=horizon, tol=tol, rng=rng, max_steps=max_steps)
-        t0 = 2.0 * horizon / 3.0
-        m = r.metrics(windows=((t0, None),), rms_window=(t0, None))
-        ke = [key for key in m if key.startswith("max_err")][0]
-        kr = [key for key in m if key.startswith("rms")][0]
-        out.append(dict(index=k, n_agents=sc.n_agents, n_edges=sc.graph.n_edges,
-                        families="".join(a.family[0] for a in sc.agents),
-                        acyclic=sc.graph.is_acyclic(), depth=sc.graph.depth(), status=r.status,
-                        bounded=r.bounded, t_end=r.t_end,
-                        max_err_late=float(np.nanmax(m[ke])) if r.bounded else np.nan,
-                        rms_late=float(np.nanmax(m[kr])) if r.bounded else np.nan,
-                        max_u=float(np.nanmax(m["max_u"])), steps=r.total_steps,
-                        wall=r.wall_time))
-    return out
+    agent).
 
+    Scenario k draws from its own seed (taken from ``seed`` in order), so the runs are
+    independent jobs: ``jobs`` processes or Ray (``use_ray``, :func:`mas_quant_env.fanout.fan_out`;
+    None: Ray if ``$RAY_ADDRESS`` is set) give the same rows as one process.
+    """
+    root = np.random.default_rng(seed)
+    items = [dict(index=k, seed=int(root.integers(2 ** 63)), tau=tau, horizon=horizon, acyclic=acyclic,
+                  tol=tol, max_steps=max_steps, controller_kw=controller_kw) for k in range(n_scenarios)]
+    return fan_out(theorem1_run, items, jobs=jobs, use_ray=use_ray)
+
+
+def theorem1_run(item: dict) -> dict:
+    """One run of :func:`theorem1_sweep` (its row), from the scenario's own seed."""
+    rng = np.random.default_rng(item["seed"])
+    horizon = item["horizon"]
+    sc = random_scenario(rng, acyclic=item["acyclic"])
+    ctrl = KFilterBackstepping(sc, tau=item["tau"], allow_cyclic=not item["acyclic"], **item["controller_kw"])
+    r = simulate(sc, ctrl, horizon=horizon, tol=item["tol"], rng=rng, max_steps=item["max_steps"])
+    t0 = 2.0 * horizon / 3.0
+    m = r.metrics(windows=((t0, None),), rms_window=(t0, None))
+    ke = [key for key in m if key.startswith("max_err")][0]
+    kr = [key for key in m if key.startswith("rms")][0]
+    return dict(index=item["index"], n_agents=sc.n_agents, n_edges=sc.graph.n_edges,
+                families="".join(a.family[0] for a in sc.agents),
+                acyclic=sc.graph.is_acyclic(), depth=sc.graph.depth(), status=r.status,
+                bounded=r.bounded, t_end=r.t_end,
+                max_err_late=float(np.nanmax(m[ke])) if r.bounded else np.nan,
+                rms_late=float(np.nanmax(m[kr])) if r.bounded else np.nan,
+                max_u=float(np.nanmax(m["max_u"])), steps=r.total_steps,
+                wall=r.wall_time)

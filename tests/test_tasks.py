@@ -1,0 +1,329 @@
+"""The task suite of consensus_tracking_v1 (issue 16): every task in every view, its frozen file,
+the cyclic task's refusal of the K-filter design, and the leaderboard command end to end."""
+
+import hashlib
+import json
+import os
+import warnings
+from pathlib import Path
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from pettingzoo.test import api_test, parallel_api_test
+
+import mas_quant_env
+from mas_quant_env import KFilterBackstepping, Scenario, consensus_tracking_v1
+from mas_quant_env.cli import main as cli_main
+from mas_quant_env.fanout import fan_out
+from mas_quant_env.models import FAMILIES
+from mas_quant_env.options import TASK_DEFAULTS, split_kwargs
+from mas_quant_env.registration import task_gym_ids
+from mas_quant_env.scenario_file import load_scenario, task_file_text
+from mas_quant_env.tasks import TASK_NAMES, all_tasks, get_task
+
+ROOT = Path(__file__).resolve().parents[1]
+TASK_FILES = ROOT / "examples" / "scenarios" / "tasks"
+
+
+# ---------------------------------------------------------------- every task in every view
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_every_view_of_every_task_passes_the_checkers(name):
+    sc = get_task(name).scenario
+    n = sc.n_agents
+    parallel_api_test(consensus_tracking_v1.parallel_env(task=name, max_cycles=30), num_cycles=30)
+    api_test(consensus_tracking_v1.env(task=name, max_cycles=10, observation="state"), num_cycles=10)
+    env = gymnasium.make(task_gym_ids()[name], max_cycles=20)
+    check_env(env.unwrapped, skip_render_check=True)
+    assert env.unwrapped.scenario == sc and env.unwrapped.options.action_repeat == 5
+    assert env.observation_space.shape == (n * 9,)
+    vec = gymnasium.make_vec(task_gym_ids()[name], num_envs=2, vectorization_mode="vector_entry_point")
+    obs, _ = vec.reset(seed=0)
+    assert obs.shape == (2, n * 9) and vec.scenario == sc
+    sb3 = pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # SB3 suggests a symmetric, normalized Box: ours is by design
+        sb3_check_env(env.unwrapped, warn=False)
+    venv = consensus_tracking_v1.vec_env(3, task=name, observation="state")
+    obs = venv.reset()
+    assert sb3 and obs.shape == (3 * n, 11) and venv.scenario == sc  # state layout: 11 entries
+    obs, rew, done, infos = venv.step(np.zeros((3 * n, 1), dtype=np.float32))
+    assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew)) and len(infos) == 3 * n
+
+
+def test_task_keyword_rules():
+    sc, opts = split_kwargs({"task": "large", "horizon": 5.0, **TASK_DEFAULTS["v1"]})
+    assert sc == get_task("large").scenario.replace(horizon=5.0) and opts.reward == "consensus"
+    assert consensus_tracking_v1.parallel_env(task="paper").scenario == Scenario.paper()
+    with pytest.raises(ValueError, match=r"task must be one of \['paper', 'mixed'"):
+        consensus_tracking_v1.parallel_env(task="Paper")
+    with pytest.raises(TypeError, match="either task .* or scenario"):
+        consensus_tracking_v1.parallel_env(task="paper", scenario=Scenario())
+    with pytest.raises(ValueError, match="task must be one of"):
+        gymnasium.make(mas_quant_env.GYM_IDS["v1"], task=3)
+
+
+def test_gym_ids_and_spec_of_every_task():
+    ids = task_gym_ids()
+    assert list(ids) == list(TASK_NAMES)
+    for name, gym_id in ids.items():
+        spec = gymnasium.spec(gym_id)
+        assert spec.kwargs["task"] == name and spec.max_episode_steps == 600
+        assert get_task(name).gym_id == gym_id
+
+
+# ---------------------------------------------------------------- what each task is
+def test_task_definitions_match_the_issue():
+    t = all_tasks()
+    assert t["paper"].scenario == Scenario.paper()
+    fams = {a.family for a in t["mixed"].scenario.agents}
+    assert fams == {"ship", "manipulator"} and t["mixed"].scenario.graph.is_acyclic()
+    large = t["large"].scenario.graph
+    assert large.n_agents >= 16 and large.is_acyclic() and large.depth() >= 4
+    coarse, paper = t["coarse"].scenario, t["paper"].scenario
+    assert coarse.quantizer.rho > paper.quantizer.rho and coarse.quantizer.epsilon < paper.quantizer.epsilon
+    assert coarse.disturbance.kind == "random" and coarse.disturbance.n_modes == 1
+    u = t["uncertain"].scenario
+    assert u.theta_spread == 0.5 and u.y0_spread > 0 and u.disturbance.randomize_phase
+    d1, d2 = u.sample(np.random.default_rng(1)), u.sample(np.random.default_rng(2))
+    assert not np.allclose(d1.theta, d2.theta) and not np.allclose(d1.x0, d2.x0)
+    cyc = t["cyclic"].scenario.graph
+    assert not cyc.is_acyclic() and cyc.pinning.tolist().count(1.0) == 1
+    reach = np.linalg.matrix_power(np.eye(cyc.n_agents) + (cyc.adjacency > 0), cyc.n_agents)
+    assert np.all(reach > 0)  # strongly connected
+    for name in TASK_NAMES:
+        assert all(a.family in FAMILIES for a in t[name].scenario.agents)
+        assert (t[name].kfilter == "applicable") == t[name].scenario.graph.is_acyclic()
+
+
+# ---------------------------------------------------------------- frozen files, round trip
+#: sha256 of each task's Scenario (canonical JSON) as released with v1: a failure here means a
+#: task changed, which needs a new env version (not a new hash)
+FROZEN = {
+    "paper": "5bb8b0747832515d624483f4dd87d55f8307f7bcc3cfd3dcfef3e1541b139a4a",
+    "mixed": "5e42c0a1bbca172fe52c1d4967dca99a09507783baa8512faf83f839a65388f2",
+    "large": "58d31b1ceddcee30357adc90da8cb5455161af28760935525040ebf2e2f7f51f",
+    "coarse": "17e74341a57e4353bdee46ba7886f58aedcc9d3a7ed346bdc87a26823a43bb1b",
+    "uncertain": "be113fbeb3b3311b8413610827792e8c78125247735a3746be0e3487a3e1d68c",
+    "cyclic": "bcebd55644ff9f3a15ae93bd0aa95859183b97897afdb2bb69a7d7e5a050c82b",
+}
+
+
+def test_the_suite_is_frozen():
+    assert list(FROZEN) == list(TASK_NAMES)
+    for name, digest in FROZEN.items():
+        text = get_task(name).scenario.to_json(sort_keys=True).encode()
+        assert hashlib.sha256(text).hexdigest() == digest, f"task {name!r} changed: that is a new env version"
+
+
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_task_file_is_frozen_and_round_trips(name):
+    path = TASK_FILES / f"{name}.toml"
+    assert path.read_text(encoding="utf-8") == task_file_text(name), (
+        f"{path} differs from the definition of task {name!r}: tasks are frozen per env version "
+        "(a change needs a new version; regenerate with `mas-quant-env tasks --write` only then)")
+    scenario, controller = load_scenario(path)
+    assert scenario == get_task(name).scenario and controller == {"kind": "paper"}
+    assert Scenario.from_json(scenario.to_json()) == scenario
+
+
+def test_scenario_file_with_a_task_key(tmp_path):
+    p = tmp_path / "coarse_short.toml"
+    p.write_text('task = "coarse"\nhorizon = 5.0\n[disturbance]\nbound = 0.5\n')
+    sc, _ = load_scenario(p)
+    base = get_task("coarse").scenario
+    assert sc.horizon == 5.0 and sc.quantizer == base.quantizer
+    assert sc.disturbance.kind == "random" and sc.disturbance.bound == 0.5 and sc.disturbance.n_modes == 1
+    p.write_text('task = "nope"\n')
+    with pytest.raises(ValueError, match="task must be one of"):
+        load_scenario(p)
+
+
+def test_cli_tasks_and_task_option(tmp_path, capsys):
+    assert cli_main(["tasks", "--write", str(tmp_path / "t")]) == 0
+    out = capsys.readouterr().out
+    assert all(f"| {n} |" in out for n in TASK_NAMES) and "ill-posed (E28)" in out
+    for name in TASK_NAMES:
+        assert (tmp_path / "t" / f"{name}.toml").read_text() == task_file_text(name)
+    assert cli_main(["open-loop", "--task", "mixed", "--horizon", "0.5"]) == 0
+    assert "task 'mixed'" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as e:
+        cli_main(["simulate", "--task", "cyclic", "--practical", "--dt", "0.01", "--horizon", "0.1"])
+    assert e.value.code == 2 and "errata E28" in capsys.readouterr().err
+    for argv in (["open-loop", "--task", "nope"],
+                 ["open-loop", "--task", "paper", "--scenario", str(TASK_FILES / "paper.toml")]):
+        with pytest.raises(SystemExit) as e:
+            cli_main(argv)
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and len(err.strip().splitlines()) == 1
+
+
+# ---------------------------------------------------------------- cyclic: the K-filter is refused
+def test_cyclic_task_refuses_the_kfilter_with_the_e28_message():
+    sc = get_task("cyclic").scenario
+    for build in (KFilterBackstepping.practical, KFilterBackstepping.paper, KFilterBackstepping):
+        with pytest.raises(ValueError, match=r"directed cycle.*ill-posed.*errata E28"):
+            build(sc)
+    assert "E28" in get_task("cyclic").kfilter
+    for name in TASK_NAMES:
+        if name != "cyclic":
+            KFilterBackstepping.practical(get_task(name).scenario)
+
+
+# ---------------------------------------------------------------- fan-out
+def _square(x):
+    return x * x
+
+
+def test_fan_out_keeps_order_and_matches_serial():
+    items = list(range(7))
+    assert fan_out(_square, items, jobs=1, use_ray=False) == [x * x for x in items]
+    assert fan_out(_square, items, jobs=2, use_ray=False) == [x * x for x in items]
+    with pytest.raises(ValueError, match="jobs must be an integer >= 1"):
+        fan_out(_square, items, jobs=0, use_ray=False)
+
+
+def test_theorem1_sweep_is_the_same_in_processes():
+    from mas_quant_env.closed_loop import theorem1_sweep
+
+    drop = lambda rows: [{k: v for k, v in r.items() if k != "wall"} for r in rows]  # noqa: E731
+    serial = theorem1_sweep(2, seed=3, tau=2.0, horizon=1.0)
+    assert same(drop(serial), drop(theorem1_sweep(2, seed=3, tau=2.0, horizon=1.0, jobs=2)))
+
+
+# ---------------------------------------------------------------- the leaderboard, end to end
+TINY = ['tasks=["paper","cyclic"]', "learned.seeds=[0,1]", "learned.total_timesteps=1024", "learned.slots=16",
+        'learned.overrides={algo_kwargs={n_steps=16, batch_size=128, n_epochs=1}, progress_bar=false}',
+        "pd_search.kp=[20.0,100.0]", "pd_search.kd=[5.0]", "pd_search.n_seeds=2",
+        "eval.n_seeds=2", "eval.horizon=1.0", "eval.settle=0.5"]
+
+
+def same(a, b) -> bool:
+    """Equal as JSON (so NaN equals NaN: a diverged episode has NaN metrics)."""
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+def _leaderboard(tmp_path, name, jobs):
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / name
+    argv = ["leaderboard", f"out_dir={out}", f"docs={tmp_path / name / 'docs' / 'leaderboard.md'}",
+            f"jobs={jobs}", *TINY]
+    assert cli_main(argv) == 0
+    return out, json.loads((out / "leaderboard.json").read_text())
+
+
+def test_leaderboard_command_end_to_end(tmp_path):
+    out, lb = _leaderboard(tmp_path, "serial", 1)
+    md = (out / "docs" / "leaderboard.md").read_text()
+    assert md == (out / "leaderboard.md").read_text()
+    for part in ("## `paper`", "## `cyclic`", "## Generalization", "PD consensus (kp ", "K-filter (practical)",
+                 "ill-posed", "errata E28", "PPO (state)", "| `cyclic` |"):
+        assert part in md, part
+    assert set(lb["generalization"]) == {"paper", "cyclic"}
+    assert all(set(row) == {"paper", "cyclic"} for row in lb["generalization"].values())
+    cyc = {r["row"]: r for r in lb["tasks"]["cyclic"]["rows"]}
+    assert "E28" in cyc["K-filter (practical)"]["not_applicable"]
+    assert cyc["PPO (state)"]["period"] == pytest.approx(0.05)
+    assert lb["pd_search"]["paper"]["kp"] in (20.0, 100.0) and len(lb["pd_search"]["paper"]["grid"]) == 2
+    for task in ("paper", "cyclic"):
+        for s in (0, 1):
+            assert (out / "train" / task / f"seed{s}" / "model.zip").is_file()
+    # two worker processes give the same numbers as one
+    _, lb2 = _leaderboard(tmp_path, "pool", 2)
+    assert same(lb2["pd_search"], lb["pd_search"])
+    for task in ("paper", "cyclic"):
+        assert same(lb2["tasks"][task]["per_seed"], lb["tasks"][task]["per_seed"])
+
+
+def test_leaderboard_bad_options_are_one_line(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    (tmp_path / "folder.md").mkdir()
+    for bad, what in (('tasks=["nope"]', "leaderboard.tasks"), ("learned.slots=0", "leaderboard.learned.slots"),
+                      ("pd_search.kp=[-1.0]", "leaderboard.pd_search.kp[]"), ("jobs=0", "leaderboard.jobs"),
+                      ("learned.extra=1", "leaderboard.learned: unknown key"),
+                      ('kfilter.tuning="nope"', "leaderboard.kfilter.tuning"),
+                      ("learned.config=123", "leaderboard.learned.config"),
+                      (f"docs={json.dumps(str(tmp_path / 'folder.md'))}", "leaderboard.docs"),
+                      ("eval.extra=1", "leaderboard.eval: unknown key"),
+                      ("eval.settle=100.0", "leaderboard.eval.settle"),
+                      ('learned.config="ppo"', 'needs version = "v1"'),
+                      ("learned.overrides={n_copies=8}", "leaderboard.learned.overrides cannot set ['n_copies']"),
+                      ("learned.overrides={threads=0}", "leaderboard.learned (config + overrides): train.threads")):
+        # on top of the tiny budget: a check that missed would cost seconds, not a full run
+        assert cli_main(["leaderboard", f"out_dir={tmp_path / 'lb'}", *TINY, bad]) == 2
+        err = capsys.readouterr().err
+        assert what in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_ray_is_chosen_by_flag_or_ray_address(monkeypatch):
+    from mas_quant_env.fanout import ray_requested
+
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    assert not ray_requested(None) and ray_requested(True)
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:6379")
+    assert ray_requested(None) and not ray_requested(False)
+
+
+def test_ray_fan_out_without_ray_names_the_extra():
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        ray = None
+    if ray is not None:
+        pytest.skip("Ray is installed here (tests/test_ray_fanout.py covers it)")
+    with pytest.raises(ImportError, match=r"mas_quant_env\[rllib\]"):
+        fan_out(_square, [1, 2], use_ray=True)
+
+
+# ---------------------------------------------------------------- the task in training and evaluation specs
+def test_spec_with_a_task_merges_like_a_scenario_file():
+    from mas_quant_baselines.scenarios import build_scenario, default_eval_scenarios
+    from mas_quant_baselines.errors import ConfigError
+
+    sc = build_scenario({"task": "coarse", "horizon": 5.0, "disturbance": {"bound": 0.5}})
+    assert sc.horizon == 5.0 and sc.quantizer == get_task("coarse").scenario.quantizer
+    assert sc.disturbance.kind == "random" and sc.disturbance.n_modes == 1 and sc.disturbance.bound == 0.5
+    assert build_scenario({"task": "large"}) == get_task("large").scenario
+    for bad, word in (({"task": "nope"}, "scenario.task must be one of"),
+                      ({"task": "paper", "graph": "ring"}, "cannot be combined with scenario.task"),
+                      ({"task": "paper", "file": "x.toml"}, "either file or task")):
+        with pytest.raises(ConfigError, match=word):
+            build_scenario(bad)
+    assert default_eval_scenarios({"task": "cyclic"}) == {"train": {"task": "cyclic"}}
+    assert set(default_eval_scenarios({})) == {"train", "params", "topology", "mixed"}
+
+
+def test_train_and_evaluate_take_a_task(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("stable_baselines3")
+    run = tmp_path / "run"
+    argv = ["train", "--task", "cyclic", "--run-dir", str(run), "scenario.horizon=5.0", "total_timesteps=256",
+            "n_copies=2", "algo_kwargs.n_steps=16", "algo_kwargs.batch_size=64", "algo_kwargs.n_epochs=1",
+            "progress_bar=false"]
+    assert cli_main(argv) == 0
+    cfg = (run / "config.toml").read_text()
+    assert 'version = "v1"' in cfg and 'task = "cyclic"' in cfg and "horizon = 5.0" in cfg  # ppo_v1, override kept
+    out = tmp_path / "eval"
+    assert cli_main(["evaluate", str(run), "--baselines", "pd,kfilter", "--task", "cyclic", "--out", str(out),
+                     "--set", "n_seeds=1", "--set", "horizon=1.0", "--set", "settle=0.5"]) == 0
+    res = json.loads((out / "results.json").read_text())
+    assert res["scenarios"] == ["cyclic"] and "E28" in json.dumps(res["settings"]["not_applicable"])
+    # the RLlib backend gets the task too (its training is stubbed: Ray is not needed here)
+    import mas_quant_baselines.cli as bcli
+
+    seen = {}
+
+    def fake_train(args, cfg):
+        seen["cfg"] = cfg
+        raise SystemExit(0)
+
+    monkeypatch.setattr(bcli, "require_all", lambda *a, **k: None)
+    monkeypatch.setattr(bcli, "train_from_args", fake_train)
+    with pytest.raises(SystemExit):
+        cli_main(["train", "--backend", "rllib", "--task", "large", "--run-dir", str(tmp_path / "rl"),
+                  "scenario.horizon=4.0"])
+    assert seen["cfg"].scenario == {"task": "large", "horizon": 4.0} and seen["cfg"].env["action_repeat"] == 5  # rllib_ppo_v1
