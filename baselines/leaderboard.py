@@ -40,7 +40,7 @@ from .errors import ConfigError
 from .evaluate import evaluate
 from .metrics import METRIC_LABELS, METRICS
 from .policies import KFilterPolicy, PDConsensus, ZeroInput
-from .run_results import reusable
+from .run_results import plan_runs
 from .runs import versions
 from .sb3 import SB3Policy, train
 from .stats import seed_summary
@@ -475,14 +475,8 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
     t_pd = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    run_dirs = {t: [Path(tc.out_dir) / f"seed{tc.seed}" for tc in tcs] for t, tcs in configs.items()}
-    todo = []
-    for t, tcs in configs.items():
-        for tc, d in zip(tcs, run_dirs[t]):
-            if cfg.reuse_trained and reusable(d, tc):
-                print(f"[leaderboard] reusing {d}", flush=True)
-            else:
-                todo.append((t, tc.to_dict()))
+    run_dirs, todo = plan_runs(configs, cfg.reuse_trained, "leaderboard")
+    todo = [(t, tc.to_dict()) for t, tc, _ in todo]  # the folders are written by save() below
     print(f"[leaderboard] training {len(todo)} runs of {cfg.learned['total_timesteps']:,} agent-steps ({backend})",
           flush=True)
     progress = _progress("training", len(todo))

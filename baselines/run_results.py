@@ -64,6 +64,21 @@ def reusable(run_dir: Path, config) -> bool:
     return {**trained, **ignored} == {**config.to_dict(), **ignored}
 
 
+def plan_runs(configs: dict, reuse: bool, tag: str) -> tuple[dict, list]:
+    """Row -> its run folders (``<out_dir>/seed<k>`` of each config), and the ``(row, config,
+    folder)`` of the runs to train: all of them, but with ``reuse`` those :func:`reusable` ones
+    (each reuse is printed with ``[tag]``)."""
+    run_dirs = {row: [Path(tc.out_dir) / f"seed{tc.seed}" for tc in tcs] for row, tcs in configs.items()}
+    todo = []
+    for row, tcs in configs.items():
+        for tc, d in zip(tcs, run_dirs[row]):
+            if reuse and reusable(d, tc):
+                print(f"[{tag}] reusing trained {row} seed {tc.seed} in {d}", flush=True)
+            else:
+                todo.append((row, tc, d))
+    return run_dirs, todo
+
+
 def run_label(row: str, seed: int) -> str:
     """Policy name of one training seed of a row in the evaluation files."""
     return f"{row} (seed {seed})"
@@ -391,14 +406,8 @@ def run_results(cfg: ResultsConfig, config_name: str = "results") -> Path:
     out.mkdir(parents=True, exist_ok=True)
     (out / "results_config.toml").write_text(dump_toml({k: v for k, v in vars(cfg).items()}))
     configs = cfg.train_configs()
-    run_dirs = {row: [Path(tc.out_dir) / f"seed{tc.seed}" for tc in tcs] for row, tcs in configs.items()}
-    todo = []
-    for row, tcs in configs.items():
-        for tc, d in zip(tcs, run_dirs[row]):
-            if cfg.reuse_trained and reusable(d, tc):
-                print(f"[results] reusing trained {row} seed {tc.seed} in {d}", flush=True)
-            else:
-                todo.append((row, tc, _fresh_run_dir(d)))
+    run_dirs, todo = plan_runs(configs, cfg.reuse_trained, "results")
+    todo = [(row, tc, _fresh_run_dir(d)) for row, tc, d in todo]
     t0 = time.perf_counter()
     train_all(todo, cfg.jobs)
     all_dirs = [d for dirs in run_dirs.values() for d in dirs]
