@@ -38,12 +38,11 @@ from mas_quant_env.tasks import SUITE_VERSION, TASK_NAMES, get_task
 from .config import EvalConfig, TrainConfig, check_bool, check_int, check_num, check_table, from_dict, slug
 from .errors import ConfigError
 from .evaluate import evaluate
-from .metrics import METRIC_LABELS, METRICS
+from .metrics import METRIC_LABELS
 from .policies import KFilterPolicy, PDConsensus, ZeroInput
-from .run_results import plan_runs
+from .run_results import fmt_cell, fmt_value, plan_runs, run_summary
 from .runs import versions
 from .sb3 import SB3Policy, train
-from .stats import seed_summary
 from .tomlio import deep_merge, dump_toml, read_toml
 
 COMMAND = "mas-quant-env leaderboard --config leaderboard"
@@ -268,36 +267,6 @@ def run_name(label: str, task: str, seed: int) -> str:
     return f"{label} [{task}] (seed {seed})"
 
 
-def summarize(per_seed: dict, names: list) -> dict:
-    """metric -> :func:`~.stats.seed_summary` over the runs ``names`` (each run's value: its mean
-    over the episodes that did not diverge; ``diverged``: the rate over all episodes)."""
-    out = {}
-    for m in METRICS:
-        per_run, eps = [], []
-        for p in names:
-            ms = per_seed.get(p, [])
-            vals = [e[m] for e in ms if m == "diverged" or not e["diverged"]]
-            vals = [v for v in vals if math.isfinite(v)]
-            per_run.append(sum(vals) / len(vals) if vals else float("nan"))
-            eps += vals
-        out[m] = seed_summary(per_run, eps)
-    return out
-
-
-def _g(v: float) -> str:
-    if not math.isfinite(v):
-        return "—"
-    return f"{v:.3g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.2e}"
-
-
-def _cell(s: dict, metric: str) -> str:
-    if metric == "diverged":
-        return f"{s['mean']:.0%}" if math.isfinite(s["mean"]) else "—"
-    if s["n_runs"] <= 1:
-        return _g(s["mean"])
-    return f"{_g(s['mean'])} [{_g(s['ci'][0])}, {_g(s['ci'][1])}]"
-
-
 #: what "beats" is measured on: lower RMS error, higher v0-weight reward, or both
 CRITERIA = {"rms": ("rms_error",), "reward": ("mean_reward",), "both": ("rms_error", "mean_reward")}
 
@@ -306,13 +275,13 @@ def beats_all(per_seed: dict, run: str, analytic: list, metrics=("rms_error", "m
     """True if ``run`` never diverges and beats each analytic row that ran on every metric of
     ``metrics`` (lower ``rms_error``, higher ``mean_reward``); a row that diverged on some
     episode counts as beaten."""
-    mine = summarize(per_seed, [run])
+    mine = run_summary(per_seed, [run])
     if mine["diverged"]["mean"] != 0:
         return False
     for a in analytic:
         if a not in per_seed or not per_seed[a]:
             continue  # refused (n/a)
-        s = summarize(per_seed, [a])
+        s = run_summary(per_seed, [a])
         if s["diverged"]["mean"] > 0:
             continue
         for m in metrics:
@@ -347,7 +316,7 @@ def _best(rows: list, metric: str, pick) -> str:
     if not rows:
         return "—"
     best = pick(rows, key=lambda r: r["summary"][metric]["mean"])
-    return f"{_g(best['summary'][metric]['mean'])} ({best['row']})"
+    return f"{fmt_value(best['summary'][metric]['mean'])} ({best['row']})"
 
 
 def leaderboard_markdown(cfg: LeaderboardConfig, out: dict) -> str:
@@ -397,8 +366,8 @@ def leaderboard_markdown(cfg: LeaderboardConfig, out: dict) -> str:
         b = r["beats_all"]
         lines.append(
             f"| `{task}` | {_best(ok, 'rms_error', min)} | {_best(ok, 'mean_reward', max)} | "
-            f"{_cell(own['rms_error'], 'rms_error')} | {_cell(own['mean_reward'], 'mean_reward')} | "
-            f"{_g(cross[src]) + f' (`{src}`)' if src else '—'} | "
+            f"{fmt_cell(own['rms_error'], 'rms_error')} | {fmt_cell(own['mean_reward'], 'mean_reward')} | "
+            f"{fmt_value(cross[src]) + f' (`{src}`)' if src else '—'} | "
             f"{b['rms']}/{n_seeds} / {b['reward']}/{n_seeds} / {b['both']}/{n_seeds} | "
             f"{_runs_by_task(b['any_task'], n_seeds * len(cfg.tasks))} |")
     for task in cfg.tasks:
@@ -410,7 +379,7 @@ def leaderboard_markdown(cfg: LeaderboardConfig, out: dict) -> str:
         for row in r["rows"]:
             label = f"PD consensus (kp {pd['kp']:g}, kd {pd['kd']:g})" if row["row"] == PD else row["row"]
             cells = (["ill-posed"] * len(TABLE_METRICS) if row.get("not_applicable")
-                     else [_cell(row["summary"][m], m) for m in TABLE_METRICS])
+                     else [fmt_cell(row["summary"][m], m) for m in TABLE_METRICS])
             lines.append(f"| {label} | {row['period']:g} s | " + " | ".join(cells) + " |")
         lines += ["", f"PD gains from the search: kp = {pd['kp']:g}, kd = {pd['kd']:g}" +
                   (" (every grid point diverged on some tuning seed: these diverged least)." if pd.get("all_diverged")
@@ -433,7 +402,7 @@ def leaderboard_markdown(cfg: LeaderboardConfig, out: dict) -> str:
         cells = []
         for dst in cfg.tasks:
             s = out["generalization"][src][dst]
-            c = _cell(s["rms_error"], "rms_error")
+            c = fmt_cell(s["rms_error"], "rms_error")
             if s["diverged"]["mean"] > 0:
                 c += f" ({s['diverged']['mean']:.0%} div.)"
             cells.append(c)
@@ -496,7 +465,8 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
     lab = cfg.learned["label"]
     learned = {run_name(lab, t, tc.seed): pack_dir(d, skip=("tb",)) for t, tcs in configs.items()
                for tc, d in zip(tcs, run_dirs[t])}
-    items = [{"task": t, "eval": {k: cfg.eval_config.to_dict()[k] for k in EVAL_KEYS},
+    ev_table = {k: getattr(ev, k) for k in EVAL_KEYS}
+    items = [{"task": t, "eval": ev_table,
               "pd": {"kp": pd[t]["kp"], "kd": pd[t]["kd"], "u_max": ps["u_max"]},
               "kfilter": cfg.kfilter.get("tuning", "practical"), "learned": learned} for t in cfg.tasks]
     print(f"[leaderboard] evaluating {len(learned)} runs and 3 analytic rows on {len(items)} tasks ({backend})",
@@ -511,25 +481,25 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
         for name in (ZERO, PD, KFILTER):
             rows.append({"row": name, "period": r["decision_period"][name], "runs": [name],
                          "not_applicable": r["not_applicable"].get(name),
-                         "summary": summarize(r["per_seed"], [name])})
+                         "summary": run_summary(r["per_seed"], [name])})
         own = [run_name(lab, task, s) for s in cfg.learned["seeds"]]
         rows.append({"row": lab, "period": r["decision_period"][own[0]], "runs": own, "not_applicable": None,
-                     "summary": summarize(r["per_seed"], own)})
+                     "summary": run_summary(r["per_seed"], own)})
         beats = {c: sum(beats_all(r["per_seed"], run, [ZERO, PD, KFILTER], ms) for run in own)
                  for c, ms in CRITERIA.items()}
         beats["any_task"] = [(src, s) for src in cfg.tasks for s in cfg.learned["seeds"]
                              if beats_all(r["per_seed"], run_name(lab, src, s), [ZERO, PD, KFILTER])]
         tasks_out[task] = {"rows": rows, "beats_all": beats, "per_seed": r["per_seed"]}
         for src in cfg.tasks:
-            general[src][task] = summarize(r["per_seed"], [run_name(lab, src, s) for s in cfg.learned["seeds"]])
-    infos = [json.loads((d / "train_info.json").read_text()) for dirs in run_dirs.values() for d in dirs]
+            general[src][task] = run_summary(r["per_seed"], [run_name(lab, src, s) for s in cfg.learned["seeds"]])
+    train_info = {t: [json.loads((d / "train_info.json").read_text()) for d in dirs] for t, dirs in run_dirs.items()}
+    infos = [i for runs in train_info.values() for i in runs]
     out = {"command": COMMAND if config_name == "leaderboard" else f"mas-quant-env leaderboard --config {config_name}",
            "versions": versions(), "backend": backend, "config": dataclasses.asdict(cfg),
            "trained": len(todo), "reused": len(infos) - len(todo),
            "wall": {"pd_search": t_pd, "train": t_train, "eval": t_eval,
                     "train_runs": sum(i["wall_seconds"] for i in infos)},
-           "train_info": {t: [json.loads((d / "train_info.json").read_text()) for d in dirs]
-                          for t, dirs in run_dirs.items()},
+           "train_info": train_info,
            "pd_search": pd, "tasks": tasks_out, "generalization": general}
     (out_dir / "leaderboard.json").write_text(json.dumps(out, indent=1, default=float), encoding="utf-8")
     text = leaderboard_markdown(cfg, out)

@@ -23,10 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
+from mas_quant_env.fanout import fan_out
+
 from .config import EvalConfig, ResultsConfig
 from .errors import ConfigError
 from .evaluate import build_policy, evaluate_config
-from .metrics import METRIC_LABELS, METRICS
+from .metrics import METRIC_LABELS, METRICS, aggregate
 from .report import plot_tracking_error, pyplot
 from .runs import versions
 from .sb3 import SB3Policy, read_run_config, train
@@ -100,22 +102,25 @@ def readme_block(path: Path, text: str) -> str:
 
 
 # ---------------------------------------------------------------------------- aggregation
-def row_summaries(res, groups: dict, scenario: str) -> dict:
-    """``row -> metric -> {mean, ci, iqm, n_runs}`` over a row's runs (:func:`~.stats.seed_summary`).
-
-    ``groups``: row -> the policy names of its training seeds (one name for an analytic row).
-    A run's value is its mean over the evaluation episodes that did not diverge; the IQM pools
-    those episodes of all runs; ``diverged`` is the rate over all episodes.
-    """
+def run_summary(per_seed: dict, names: list) -> dict:
+    """``metric -> {mean, ci, iqm, n_runs}`` (:func:`~.stats.seed_summary`) over the runs ``names``,
+    from ``per_seed[name]``, each run's per-episode metrics. A run's value is its
+    :func:`~.metrics.aggregate` mean (over the episodes that did not diverge); the IQM pools
+    those episodes of all runs; ``diverged`` is the rate over all episodes."""
+    means = [aggregate(per_seed.get(p, [])) for p in names]
     out = {}
-    for row, names in groups.items():
-        d = {}
-        for m in METRICS:
-            per_run = [res.summary[p][scenario][m][0] for p in names]
-            eps = [e for p in names for e in res.per_seed[p][scenario] if m == "diverged" or not e["diverged"]]
-            d[m] = seed_summary(per_run, [e[m] for e in eps])
-        out[row] = d
+    for m in METRICS:
+        eps = [e[m] for p in names for e in per_seed.get(p, []) if m == "diverged" or not e["diverged"]]
+        out[m] = seed_summary([a[m][0] for a in means], eps)
     return out
+
+
+def row_summaries(res, groups: dict, scenario: str) -> dict:
+    """``row -> metric -> {mean, ci, iqm, n_runs}``: :func:`run_summary` of each row's runs on
+    ``scenario``. ``groups``: row -> the policy names of its training seeds (one name for an
+    analytic row)."""
+    return {row: run_summary({p: res.per_seed[p][scenario] for p in names}, names)
+            for row, names in groups.items()}
 
 
 def beats(res, names: list, scenario: str, reference: str) -> int | None:
@@ -134,18 +139,19 @@ def beats(res, names: list, scenario: str, reference: str) -> int | None:
 
 
 # ---------------------------------------------------------------------------- tables
-def _g(v: float) -> str:
+def fmt_value(v: float) -> str:
+    """Three significant digits (two-digit exponent below 1e-3); a dash when not finite."""
     if not math.isfinite(v):
         return "—"
     return f"{v:.3g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.2e}"
 
 
-def _cell(s: dict, metric: str, n_runs: int = 1) -> str:
+def fmt_cell(s: dict, metric: str, n_runs: int = 1) -> str:
     """Mean [95 % interval]; ``(k/n runs)`` when only k of the row's n runs have a value (the
     others diverged on every evaluation episode)."""
     if metric == "diverged":
         return f"{s['mean']:.0%}" if math.isfinite(s["mean"]) else "—"
-    cell = _g(s["mean"]) if s["n_runs"] <= 1 else f"{_g(s['mean'])} [{_g(s['ci'][0])}, {_g(s['ci'][1])}]"
+    cell = fmt_value(s["mean"]) if s["n_runs"] <= 1 else f"{fmt_value(s['mean'])} [{fmt_value(s['ci'][0])}, {fmt_value(s['ci'][1])}]"
     return cell + (f" ({s['n_runs']}/{n_runs} runs)" if 0 < s["n_runs"] < n_runs else "")
 
 
@@ -161,8 +167,8 @@ def main_table(summ: dict, rows: dict, res, scenario: str) -> str:
         learned = any(not d["raw"] for d in res.settings["policies"] if d["name"] in names)
         b = beats(res, names, scenario, PD_ROW) if learned else None
         n = len(names)
-        cells = [row, f"{period[names[0]]:g} s", str(n), _cell(s["rms_error"], "rms_error", n),
-                 _g(s["rms_error"]["iqm"]), *[_cell(s[m], m, n) for m in TABLE_METRICS[1:]],
+        cells = [row, f"{period[names[0]]:g} s", str(n), fmt_cell(s["rms_error"], "rms_error", n),
+                 fmt_value(s["rms_error"]["iqm"]), *[fmt_cell(s[m], m, n) for m in TABLE_METRICS[1:]],
                  "—" if b is None else f"{b}/{len(names)}"]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -176,7 +182,7 @@ def generalization_rows(res, rows: dict, metric: str = "rms_error") -> str:
         cells = []
         for s in res.scenarios:
             na = all(s in res.settings["not_applicable"].get(p, {}) for p in names)
-            c = "n/a" if na else _cell(per[s][row][metric], metric, len(names))
+            c = "n/a" if na else fmt_cell(per[s][row][metric], metric, len(names))
             div = per[s][row]["diverged"]["mean"]
             if not na and div > 0:
                 c += f" ({div:.0%} div.)"
@@ -383,17 +389,16 @@ def train_all(todo: list, jobs: int = 1) -> None:
             done_steps += job[1].total_timesteps
             report(k, job[0], job[1].seed, done_steps)
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
     steps = {(row, tc.seed): tc.total_timesteps for row, tc, _ in todo}
+    finished = []
+
+    def done(_, result):
+        finished.append(result)
+        row, seed = result
+        report(len(finished), row, seed, sum(steps[r] for r in finished))
+
     quiet = [(row, dataclasses.replace(tc, progress_bar=False), d) for row, tc, d in todo]
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(_train_job, job) for job in quiet]
-        for k, fut in enumerate(as_completed(futures), 1):
-            row, seed = fut.result()
-            done_steps += steps[(row, seed)]
-            report(k, row, seed, done_steps)
+    fan_out(_train_job, quiet, jobs=jobs, use_ray=False, on_result=done)
 
 
 def run_results(cfg: ResultsConfig, config_name: str = "results") -> Path:

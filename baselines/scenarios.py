@@ -37,7 +37,7 @@ from mas_quant_env.models import AgentModel
 from mas_quant_env.quantizer import QuantizerSpec
 from mas_quant_env.reference import Reference
 from mas_quant_env.scenario import Scenario, paper_ships
-from mas_quant_env.scenario_file import load_scenario
+from mas_quant_env.scenario_file import load_scenario, on_top
 from mas_quant_env.tasks import MANIPULATOR, TASK_NAMES, get_task
 from mas_quant_env.topology import Graph
 
@@ -118,11 +118,8 @@ def _from_base(spec: dict) -> Scenario:
         raise ConfigError(f"scenario.file must be a path (string), got {spec['file']!r}")
     try:
         scenario = get_task(spec["task"]).scenario if key == "task" else load_scenario(spec["file"])[0]
-        # a table merges into the base's (as in a scenario file with a task key)
-        merged = {k: ({**getattr(scenario, k).to_dict(), **spec[k]} if k in TABLE_FIELDS and isinstance(spec[k], dict)
-                      else spec[k]) for k in spec}
-        kw = _field_overrides(merged)
-        return scenario.replace(**kw) if kw else scenario
+        # as in a scenario file with a task key: a table merges into the base's
+        return on_top(scenario, {k: spec[k] for k in (*SCALAR_FIELDS, *TABLE_FIELDS) if k in spec})
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"scenario.{key}: {exc}") from exc
 

@@ -79,6 +79,17 @@ def _toml_value(v) -> str:
     return repr(v)  # int, or a finite float (a Scenario holds no others)
 
 
+def on_top(base: Scenario, keys: dict) -> Scenario:
+    """``base`` with Scenario keys (in the form ``to_dict`` writes) applied on top of it: a table
+    (``disturbance = {bound = 0.5}``) merges into base's table, any other value replaces the field."""
+    if not keys:
+        return base
+    d = base.to_dict()
+    d.update({k: {**d[k], **v} if isinstance(v, dict) and isinstance(d.get(k), dict) else v
+              for k, v in keys.items()})
+    return Scenario.from_dict(d)
+
+
 def load_scenario(path) -> tuple[Scenario, dict]:
     """(Scenario, controller table) from a scenario file; the table is {} when absent.
 
@@ -96,10 +107,9 @@ def load_scenario(path) -> tuple[Scenario, dict]:
                          f"{list(CONTROLLER_KINDS)}, got {kind!r}")
     try:
         if "task" in data:  # a task of the suite, the other keys on top
-            base = tasks.get_task(data.pop("task")).scenario.to_dict()
-            data = {**base, **{k: {**base[k], **v} if isinstance(v, dict) and isinstance(base.get(k), dict)
-                               else v for k, v in data.items()}}
-        scenario = Scenario.from_dict(data)
+            scenario = on_top(tasks.get_task(data.pop("task")).scenario, data)
+        else:
+            scenario = Scenario.from_dict(data)
     except (TypeError, ValueError) as e:
         raise ValueError(f"scenario file {str(path)!r}: {e}") from None
     return scenario, dict(controller, kind=kind)
