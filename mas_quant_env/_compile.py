@@ -1,10 +1,12 @@
-"""Compilation helper shared by the batched kernels."""
+"""Compilation helpers shared by the batched kernels."""
 
 from __future__ import annotations
 
 import types
 
 from numba import njit
+from numba import types as nb_types
+from numba.experimental import structref
 
 
 def serial_and_parallel(fn):
@@ -20,3 +22,29 @@ def serial_and_parallel(fn):
     twin.__qualname__ = fn.__qualname__ + "_parallel"
     twin.__module__, twin.__doc__ = fn.__module__, fn.__doc__
     return njit(cache=True)(fn), njit(cache=True, parallel=True)(twin)
+
+
+@structref.register
+class _KernelArgsType(nb_types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, nb_types.unliteral(typ)) for name, typ in fields)
+
+
+class KernelArgs(structref.StructRefProxy):
+    """The argument groups of a kernel call, held by reference in one compiled struct.
+
+    numba's dispatcher types and unboxes every array of a tuple argument at every call (about
+    3 us for the ~50 arrays of a step); a struct is one object, unboxed in well under a
+    microsecond. Build it with :func:`kernel_args` once, and again whenever a group changes;
+    the arrays are shared, not copied, so in-place updates on either side are seen by both.
+    Each field is a plain tuple (a group such as ``tuple(PlantArrays)``, or ``()``).
+    """
+
+
+structref.define_proxy(KernelArgs, _KernelArgsType, ["episode", "plant", "observed", "lanes"])
+
+
+@njit(cache=True)
+def kernel_args(episode, plant, observed, lanes):
+    """A :class:`KernelArgs` of the four groups (compiled and cached per type signature)."""
+    return KernelArgs(episode, plant, observed, lanes)

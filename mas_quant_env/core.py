@@ -13,9 +13,9 @@ import numpy as np
 from numba import get_num_threads, njit, prange
 
 from ._checks import integer, nbytes
-from ._compile import serial_and_parallel
-from .models import family_drift
-from .quantizer import level_table, quantize_tabled
+from ._compile import kernel_args, serial_and_parallel
+from .models import MANIPULATOR, SHIP, family_drift, manipulator_drift, ship_drift
+from .quantizer import HYSTERESIS, bracket_table, hysteresis_bracketed, level_table, quantize_tabled
 from .scenario import Scenario
 
 
@@ -44,8 +44,9 @@ def plant_rhs(t, x, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, dx):
 
 
 @njit(cache=True, inline="always")
-def disturbance_stages(w_amp, w_freq, w_phase, w_cos, w_sin, i, t, ws):
-    """w_ic(t + j h/2) of agent i into ws[c, j], j = 0 ... ws.shape[1] - 1 (Assumption 3).
+def disturbance_stages(w_amp, w_freq, w_phase, w_cos, w_sin, b, i, t, ws):
+    """w_ic(t + j h/2) of agent i of copy b into ws[c, j], j = 0 ... ws.shape[1] - 1
+    (Assumption 3).
 
     One sine and cosine per term at t, then rotations by the angle freq h/2 (angle addition,
     with cos and sin of it tabled per episode in ``w_cos``, ``w_sin``).
@@ -53,53 +54,25 @@ def disturbance_stages(w_amp, w_freq, w_phase, w_cos, w_sin, i, t, ws):
     for c in range(2):
         for j in range(ws.shape[1]):
             ws[c, j] = 0.0
-        for k in range(w_amp.shape[2]):
-            a = w_amp[i, c, k]
+        for k in range(w_amp.shape[3]):
+            a = w_amp[b, i, c, k]
             if a != 0.0:
-                arg = w_freq[i, c, k] * t + w_phase[i, c, k]
+                arg = w_freq[b, i, c, k] * t + w_phase[b, i, c, k]
                 sn, cs = np.sin(arg), np.cos(arg)
-                cd, sd = w_cos[i, c, k], w_sin[i, c, k]
+                cd, sd = w_cos[b, i, c, k], w_sin[b, i, c, k]
                 ws[c, 0] += a * sn
                 for j in range(1, ws.shape[1]):
                     sn, cs = sn * cd + cs * sd, cs * cd - sn * sd
                     ws[c, j] += a * sn
 
 
-@njit(cache=True, inline="always")
-def rk4_agent(x1, x2, q, h, n_steps, code, theta, phi, ws):
-    """One agent advanced by ``n_steps`` RK4 steps of size h with Q = q held (ZOH).
-
-    The plants of eq. (1) are coupled only through the controllers, so each agent is
-    integrated on its own, in scalars. ``ws[c, j]`` is its disturbance w_c at the stage time
-    t + j h/2 (:func:`disturbance_stages`). Returns the new (x1, x2).
-    """
-    u2 = phi * q
-    for step in range(n_steps):
-        w1s, w1m, w1e = ws[0, 2 * step], ws[0, 2 * step + 1], ws[0, 2 * step + 2]
-        w2s, w2m, w2e = ws[1, 2 * step], ws[1, 2 * step + 1], ws[1, 2 * step + 2]
-        # eq. (1): x1' = x2 + f1 theta + w1, x2' = phi Q(u) + f2 theta + w2
-        f1t, f2t = family_drift(code, x1, theta)
-        k1a, k1b = x2 + f1t + w1s, u2 + f2t + w2s
-        ya, yb = x1 + 0.5 * h * k1a, x2 + 0.5 * h * k1b
-        f1t, f2t = family_drift(code, ya, theta)
-        k2a, k2b = yb + f1t + w1m, u2 + f2t + w2m
-        ya, yb = x1 + 0.5 * h * k2a, x2 + 0.5 * h * k2b
-        f1t, f2t = family_drift(code, ya, theta)
-        k3a, k3b = yb + f1t + w1m, u2 + f2t + w2m
-        ya, yb = x1 + h * k3a, x2 + h * k3b
-        f1t, f2t = family_drift(code, ya, theta)
-        k4a, k4b = yb + f1t + w1e, u2 + f2t + w2e
-        x1 += h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
-        x2 += h / 6.0 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
-    return x1, x2
-
-
 class PlantArrays(NamedTuple):
-    """Everything :func:`advance_copy` reads or updates, as one argument of the kernels.
+    """Everything :func:`advance_block` reads or updates, as one argument of the kernels.
 
     One definition of the contents (``BatchedSystem.plant_arrays``), so adding a state array
     cannot misalign a kernel's positional arguments. Shapes as in :class:`BatchedSystem`;
-    ``levels`` is the quantizer's level table. Python passes it to a compiled kernel as a plain
+    ``levels`` is the quantizer's level table and ``q_start ... q_first`` its
+    :class:`~mas_quant_env.quantizer.BracketTable`. Python passes it to a compiled kernel as a plain
     tuple (``tuple(plant_arrays)``, which numba's dispatcher types in C; a named tuple costs
     microseconds per call) and the kernel names it again with ``PlantArrays(*args)``.
     """
@@ -112,6 +85,11 @@ class PlantArrays(NamedTuple):
     q_p0: float
     q_p1: float
     levels: np.ndarray
+    q_start: np.ndarray
+    q_top: np.ndarray
+    q_raised: np.ndarray
+    q_shift: int
+    q_first: int
     dt: float
     substeps: int
     family: np.ndarray
@@ -122,52 +100,191 @@ class PlantArrays(NamedTuple):
     w_phase: np.ndarray
     w_cos: np.ndarray
     w_sin: np.ndarray
+    w_shared: np.ndarray
 
 
-@njit(cache=True, inline="always")
-def advance_copy(b, u, p, ws):
-    """One control period of copy b, in place: Q = quantize(u, Q^-) (eq. 2) per agent, then
-    eq. (1) over [t, t + dt] with Q held; t = steps[b] * dt. ``p`` is the
-    :class:`PlantArrays`; ``ws`` is (2, 2 substeps + 1) scratch."""
-    # every field read once, outside the loop (a field read inside a loop costs reference counting)
-    steps, x, q_mem, switches, family, phi, levels = p.steps, p.x, p.q, p.switches, p.family, p.phi, p.levels
-    q_code, q_p0, q_p1, substeps = p.q_code, p.q_p0, p.q_p1, p.substeps
-    h = p.dt / substeps
-    t = steps[b] * p.dt
-    wa, wf, wp, wc, wsn, th = p.w_amp[b], p.w_freq[b], p.w_phase[b], p.w_cos[b], p.w_sin[b], p.theta[b]
-    for i in range(u.shape[1]):
-        qn = quantize_tabled(q_code, u[b, i], q_mem[b, i], q_p0, q_p1, levels)
-        if qn != q_mem[b, i]:
-            switches[b, i] += 1
-        q_mem[b, i] = qn
-        disturbance_stages(wa, wf, wp, wc, wsn, i, t, ws)
-        x[b, i, 0], x[b, i, 1] = rk4_agent(x[b, i, 0], x[b, i, 1], qn, h, substeps, family[i],
-                                           th[i], phi[b, i], ws)
-    steps[b] += 1
+#: copies integrated side by side, one SIMD lane each, by :func:`advance_block`
+LANES = 32
+
+
+class Lanes(NamedTuple):
+    """Scratch of :func:`advance_block` for one block of up to :data:`LANES` copies, agent-major
+    so that each agent's RK4 runs over the copies as one vectorizable loop, and of the
+    per-copy bookkeeping of :func:`~mas_quant_env.step.step_copies`."""
+
+    x1: np.ndarray  # (N, LANES)
+    x2: np.ndarray  # (N, LANES)
+    u2: np.ndarray  # (N, LANES): phi Q(u), the held input term of eq. (1)
+    theta: np.ndarray  # (N, S, LANES)
+    w: np.ndarray  # (N, 2, 2 substeps + 1, LANES): w_c at the RK4 stage times
+    ws: np.ndarray  # (2, 2 substeps + 1): one copy's stages
+    running: np.ndarray  # (LANES,) bool: the copy has not diverged in this decision
+    periods: np.ndarray  # (LANES,) int64: plant periods done in this decision
+    total: np.ndarray  # (LANES, N): reward summed over those periods
+    q: np.ndarray  # (LANES,): one agent's Q over the block
+    exact: np.ndarray  # (LANES,) bool: q is final (else the input takes the table search)
 
 
 @njit(cache=True)
-def advance_copies(u, active, plant, first, stop):
-    """:func:`advance_copy` for the active copies b in [first, stop)."""
-    ws = np.empty((2, 2 * plant.substeps + 1))
-    for b in range(first, stop):
-        if active[b]:
-            advance_copy(b, u, plant, ws)
+def make_lanes(p):
+    """Zeroed :class:`Lanes` for the :class:`PlantArrays` ``p``."""
+    n, s, j = p.x.shape[1], p.theta.shape[2], 2 * p.substeps + 1
+    return Lanes(np.zeros((n, LANES)), np.zeros((n, LANES)), np.zeros((n, LANES)),
+                 np.zeros((n, s, LANES)), np.zeros((n, 2, j, LANES)), np.zeros((2, j)),
+                 np.zeros(LANES, dtype=np.bool_), np.zeros(LANES, dtype=np.int64), np.zeros((LANES, n)),
+                 np.zeros(LANES), np.zeros(LANES, dtype=np.bool_))
 
 
-def _batch_step(u, active, plant_args, n_chunks):
-    """One control period (:func:`advance_copy`) for every active copy b (``active[b]``).
+@njit(cache=True, inline="always")
+def rk4_lanes(code, i, m, h, n_steps, x1s, x2s, u2s, th, w):
+    """Agent i of the block's m copies advanced by ``n_steps`` RK4 steps of size h with
+    u2 = phi Q(u) held (ZOH), in place in the :class:`Lanes` arrays x1s, x2s.
 
-    Copies are split into ``n_chunks`` contiguous chunks (run in parallel by
-    :data:`batch_step_parallel`); each copy is independent, so results do not depend on the
-    chunking. The chunk body is a function call: numba's parallel loops lose writes to arrays
-    taken out of a tuple argument inside the loop body itself.
+    The plants of eq. (1) are coupled only through the controllers, so each agent is
+    integrated on its own; the loop over copies has no branch, so it runs on SIMD lanes, and
+    every lane does the operations of the scalar method in the same order (the same bits).
+    ``w[i, c, j]`` is w_c at the stage time t + j h/2 (:func:`disturbance_stages`).
     """
-    plant = PlantArrays(*plant_args)
+    for step in range(n_steps):
+        j = 2 * step
+        for lane in range(m):
+            x1, x2, u2 = x1s[i, lane], x2s[i, lane], u2s[i, lane]
+            w1s, w1m, w1e = w[i, 0, j, lane], w[i, 0, j + 1, lane], w[i, 0, j + 2, lane]
+            w2s, w2m, w2e = w[i, 1, j, lane], w[i, 1, j + 1, lane], w[i, 1, j + 2, lane]
+            a, c = th[i, 0, lane], th[i, 1, lane]
+            d = th[i, 2, lane] if code == SHIP else 0.0
+            # eq. (1): x1' = x2 + f1 theta + w1, x2' = phi Q(u) + f2 theta + w2
+            f1t, f2t = ship_drift(x1, a, c, d) if code == SHIP else manipulator_drift(x1, a, c)
+            k1a, k1b = x2 + f1t + w1s, u2 + f2t + w2s
+            ya, yb = x1 + 0.5 * h * k1a, x2 + 0.5 * h * k1b
+            f1t, f2t = ship_drift(ya, a, c, d) if code == SHIP else manipulator_drift(ya, a, c)
+            k2a, k2b = yb + f1t + w1m, u2 + f2t + w2m
+            ya, yb = x1 + 0.5 * h * k2a, x2 + 0.5 * h * k2b
+            f1t, f2t = ship_drift(ya, a, c, d) if code == SHIP else manipulator_drift(ya, a, c)
+            k3a, k3b = yb + f1t + w1m, u2 + f2t + w2m
+            ya, yb = x1 + h * k3a, x2 + h * k3b
+            f1t, f2t = ship_drift(ya, a, c, d) if code == SHIP else manipulator_drift(ya, a, c)
+            k4a, k4b = yb + f1t + w1e, u2 + f2t + w2e
+            x1s[i, lane] = x1 + h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
+            x2s[i, lane] = x2 + h / 6.0 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
+
+
+@njit(cache=True, inline="always")
+def advance_block(u, p, ln, first, m):
+    """One control period of the copies b = first + lane, lane < m, with ``ln.running[lane]``,
+    in place: Q = quantize(u, Q^-) (eq. 2) per agent, then eq. (1) over [t, t + dt] with Q
+    held; t = steps[b] * dt. ``p`` is the :class:`PlantArrays`, ``ln`` the :class:`Lanes`.
+
+    When every copy of the block has the disturbance tables of the copy before it
+    (``p.w_shared``) and the running ones are at the same time (every copy of a deterministic
+    disturbance, stepped in lockstep), the stage values are evaluated once for the block.
+    """
+    # every field read once per block (a field read costs reference counting)
+    steps, x, family, theta, w_shared, phi = p.steps, p.x, p.family, p.theta, p.w_shared, p.phi
+    q_mem, switches, levels, q_code, q_p0, q_p1 = p.q, p.switches, p.levels, p.q_code, p.q_p0, p.q_p1
+    q_start, q_top, q_raised, q_shift, q_first = p.q_start, p.q_top, p.q_raised, p.q_shift, p.q_first
+    wa, wf, wp, wc, wsn = p.w_amp, p.w_freq, p.w_phase, p.w_cos, p.w_sin
+    x1s, x2s, u2s, th, w, ws, running = ln.x1, ln.x2, ln.u2, ln.theta, ln.w, ln.ws, ln.running
+    qs, exact = ln.q, ln.exact
+    n, n_params, n_stages, substeps = x.shape[1], theta.shape[2], ws.shape[1], p.substeps
+    h = p.dt / substeps
+    lead = -1  # the first running copy
+    shared = True
+    for lane in range(m):
+        if lane > 0 and not w_shared[first + lane]:
+            shared = False
+        if running[lane]:
+            if lead < 0:
+                lead = lane
+            elif steps[first + lane] != steps[first + lead]:
+                shared = False
+    if lead < 0:
+        return
+    bracketed = q_code == HYSTERESIS and q_start.size > 0
+    dead = q_p0 / (1.0 + (1.0 - q_p1) / (1.0 + q_p1))  # the dead zone of eq. (2), as in _hysteresis
+    for i in range(n):
+        # eq. (2): one loop without branches over the block, then the rare inputs it cannot take
+        inexact = not bracketed
+        for lane in range(m):
+            b = first + lane
+            if bracketed:
+                qs[lane], exact[lane] = hysteresis_bracketed(u[b, i], q_mem[b, i], q_p0, dead, levels, q_start,
+                                                             q_top, q_raised, q_shift, q_first)
+                inexact |= not exact[lane]
+            else:
+                exact[lane] = False
+        if inexact:
+            for lane in range(m):
+                b = first + lane
+                if running[lane] and not exact[lane]:
+                    qs[lane] = quantize_tabled(q_code, u[b, i], q_mem[b, i], q_p0, q_p1, levels)
+        for lane in range(m):
+            b = first + lane
+            if running[lane]:
+                qn = qs[lane]
+                if qn != q_mem[b, i]:
+                    switches[b, i] += 1
+                q_mem[b, i] = qn
+                u2s[i, lane] = phi[b, i] * qn
+            x1s[i, lane], x2s[i, lane] = x[b, i, 0], x[b, i, 1]
+            for k in range(n_params):
+                th[i, k, lane] = theta[b, i, k]
+        if shared:
+            disturbance_stages(wa, wf, wp, wc, wsn, first + lead, i, steps[first + lead] * p.dt, ws)
+            for c in range(2):
+                for j in range(n_stages):
+                    wcj = ws[c, j]
+                    for lane in range(m):
+                        w[i, c, j, lane] = wcj
+        else:
+            for lane in range(m):
+                b = first + lane
+                if running[lane]:
+                    disturbance_stages(wa, wf, wp, wc, wsn, b, i, steps[b] * p.dt, ws)
+                    for c in range(2):
+                        for j in range(n_stages):
+                            w[i, c, j, lane] = ws[c, j]
+        if family[i] == SHIP:
+            rk4_lanes(SHIP, i, m, h, substeps, x1s, x2s, u2s, th, w)
+        else:
+            rk4_lanes(MANIPULATOR, i, m, h, substeps, x1s, x2s, u2s, th, w)
+        for lane in range(m):
+            if running[lane]:
+                b = first + lane
+                x[b, i, 0], x[b, i, 1] = x1s[i, lane], x2s[i, lane]
+    for lane in range(m):
+        if running[lane]:
+            steps[first + lane] += 1
+
+
+@njit(cache=True)
+def advance_copies(u, active, plant, ln, first, stop):
+    """:func:`advance_block` for the active copies b in [first, stop), with scratch ``ln``."""
+    running = ln.running
+    for start in range(first, stop, LANES):
+        m = min(LANES, stop - start)
+        for lane in range(m):
+            running[lane] = active[start + lane]
+        advance_block(u, plant, ln, start, m)
+
+
+def _batch_step(u, active, args, n_chunks):
+    """One control period (:func:`advance_block`) for every active copy b (``active[b]``).
+
+    ``args`` is a :class:`~mas_quant_env._compile.KernelArgs` with the ``plant`` group
+    (:class:`PlantArrays`) and the ``lanes`` scratch (:class:`Lanes`) of the serial call.
+    Copies are split into ``n_chunks`` contiguous chunks (run in parallel by
+    :data:`batch_step_parallel`, each chunk with scratch of its own); each copy is
+    independent, so results do not depend on the chunking. The chunk body is a function call:
+    numba's parallel loops lose writes to arrays taken out of a tuple argument inside the
+    loop body itself.
+    """
+    plant, lanes = PlantArrays(*args.plant), Lanes(*args.lanes)
     nb = u.shape[0]
     size = (nb + n_chunks - 1) // n_chunks
     for chunk in prange(n_chunks):
-        advance_copies(u, active, plant, chunk * size, min(nb, (chunk + 1) * size))
+        ln = lanes if n_chunks == 1 else make_lanes(plant)
+        advance_copies(u, active, plant, ln, chunk * size, min(nb, (chunk + 1) * size))
 
 
 batch_step, batch_step_parallel = serial_and_parallel(_batch_step)
@@ -240,16 +357,25 @@ class BatchedSystem:
         self.w_phase = np.zeros((b, n, 2, k))
         self.w_cos = np.ones((b, n, 2, k))  # cos and sin of freq h/2 (disturbance_stages)
         self.w_sin = np.zeros((b, n, 2, k))
+        self.w_shared = np.zeros(b, dtype=np.bool_)  # copy b's disturbance tables are copy b-1's
         self._all = np.ones(b, dtype=np.bool_)
         self._q_code = scenario.quantizer.code
         self._q_p0, self._q_p1 = scenario.quantizer.params
         self._levels = level_table(self._q_code, self._q_p0, self._q_p1)
+        self._brackets = bracket_table(self._q_code, self._q_p0, self._q_p1, self._levels)
         #: the kernels' view of this system (the same arrays, updated in place)
         self.plant_arrays = PlantArrays(
             self.steps, self.x, self.q, self.switches, self._q_code, self._q_p0, self._q_p1,
-            self._levels, scenario.dt, scenario.substeps, self.family, self.theta, self.phi,
-            self.w_amp, self.w_freq, self.w_phase, self.w_cos, self.w_sin)
+            self._levels, *self._brackets, scenario.dt, scenario.substeps, self.family, self.theta, self.phi,
+            self.w_amp, self.w_freq, self.w_phase, self.w_cos, self.w_sin,
+            self.w_shared)
         self.plant_args = tuple(self.plant_arrays)  # what the kernels receive (see PlantArrays)
+        #: scratch of the serial kernels (threaded chunks allocate their own)
+        self.lanes = tuple(make_lanes(self.plant_arrays))
+        self._step_args = None  # KernelArgs of step(), built on first use
+
+    def __getstate__(self):
+        return {**self.__dict__, "_step_args": None}  # see TrackingBatch.__getstate__
 
     @property
     def t(self) -> np.ndarray:
@@ -280,6 +406,13 @@ class BatchedSystem:
         half_stage = 0.5 * self.scenario.dt / self.scenario.substeps
         self.w_cos[idx] = np.cos(self.w_freq[idx] * half_stage)
         self.w_sin[idx] = np.sin(self.w_freq[idx] * half_stage)
+        # copies whose tables may now equal, or no longer equal, the previous copy's
+        rows = np.unique(np.concatenate([idx, idx + 1]))
+        rows = rows[(rows > 0) & (rows < self.batch_size)]
+        same = np.ones(rows.size, dtype=np.bool_)
+        for table in (self.w_amp, self.w_freq, self.w_phase):
+            same &= (table[rows] == table[rows - 1]).reshape(rows.size, table[0].size).all(axis=1)
+        self.w_shared[rows] = same
         self.q[idx] = 0.0  # Q^- = 0 before t = 0 (E1)
         self.switches[idx] = 0
         self.steps[idx] = 0
@@ -291,7 +424,9 @@ class BatchedSystem:
             raise ValueError(f"u must have shape {self.q.shape}, got {u.shape}")
         kernel, chunks = self.kernel_choice(batch_step, batch_step_parallel)
         active = self._all if active is None else np.ascontiguousarray(active, dtype=np.bool_)
-        kernel(u, active, self.plant_args, chunks)
+        if self._step_args is None:
+            self._step_args = kernel_args((), self.plant_args, (), self.lanes)
+        kernel(u, active, self._step_args, chunks)
 
     def kernel_choice(self, serial, parallel):
         """(kernel, n_chunks): the multi-threaded variant for B >= PARALLEL_MIN_BATCH."""

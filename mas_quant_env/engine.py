@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._compile import kernel_args
 from .core import BatchedSystem, check_memory
 from .observation import ObservationArrays, ObservationLayout, evaluate, reference_limits
 from .options import EnvOptions, check_max_cycles
@@ -86,9 +87,14 @@ class TrackingBatch:
             ref_seq=np.zeros((b, k if self._custom_reference else 0, 3)),
             max_cycles=options.episode_steps(scenario), diverged=self.diverged,
             truncated=np.zeros(b, dtype=bool), period_y=np.zeros((0, 0, 0)), period_q=np.zeros((0, 0, 0)))
-        self._kernel_args = None  # (episode, plant, observed) as plain tuples, built on first use
+        self._kernel_args = None  # KernelArgs of (episode, plant, observed, lanes), built on first use
         o = self._observed
         self.obs, self.err, self.z1, self.reward, self.ref, self.hist = o.obs, o.err, o.z1, o.reward, o.ref, o.hist
+
+    def __getstate__(self):
+        # the compiled struct holds references that only this process's arrays can fill:
+        # a copy or an unpickled batch builds its own at its first step
+        return {**self.__dict__, "_kernel_args": None}
 
     @property
     def max_cycles(self) -> int:
@@ -153,8 +159,9 @@ class TrackingBatch:
                 seq[:, j] = self.ref
         kernel, chunks = sysm.kernel_choice(env_step, env_step_parallel)
         if self._kernel_args is None:
-            self._kernel_args = (tuple(self._episode), sysm.plant_args, tuple(self._observed))
-        bad = kernel(a, *self._kernel_args, chunks)
+            self._kernel_args = kernel_args(tuple(self._episode), sysm.plant_args, tuple(self._observed),
+                                            sysm.lanes)
+        bad = kernel(a, self._kernel_args, chunks)
         if bad >= 0:
             if self._custom_reference:
                 self.ref[:] = ref_now  # a rejected step changes nothing

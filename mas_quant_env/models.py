@@ -52,14 +52,26 @@ def family_regressors(code, y, phi_gain, f1, f2, df1):
 
 
 @njit(cache=True, inline="always")
+def ship_drift(y, theta0, theta1, theta2):
+    """(f1(y) theta, f2(y) theta) of the ship, eq. (41)."""
+    return -y * theta0, -y * y * y * theta1 - y * theta2
+
+
+@njit(cache=True, inline="always")
+def manipulator_drift(y, theta0, theta1):
+    """(f1(y) theta, f2(y) theta) of the single-link manipulator."""
+    return -y * theta0, -np.sin(y) * theta1
+
+
+@njit(cache=True, inline="always")
 def family_drift(code, y, theta):
     """(f1(y) theta, f2(y) theta) without forming the regressor rows: the plant's hot path.
 
     Must agree with :func:`family_regressors` (checked by a test).
     """
     if code == SHIP:
-        return -y * theta[0], -y * y * y * theta[1] - y * theta[2]  # eq. (41)
-    return -y * theta[0], -np.sin(y) * theta[1]
+        return ship_drift(y, theta[0], theta[1], theta[2])
+    return manipulator_drift(y, theta[0], theta[1])
 
 
 @njit(cache=True)

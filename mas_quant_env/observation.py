@@ -179,12 +179,17 @@ class ObservationArrays(NamedTuple):
 @njit(cache=True, inline="always")
 def observe_copy(b, x, q, o):
     """Observations, errors and rewards of copy b, in place (see :func:`evaluate`)."""
+    observe_unpacked(b, x, q, o.ref, o.hist, o.indptr, o.indices, o.weights, o.pinning, o.state_mode,
+                     o.bound, o.w_track, o.w_input, o.history_z1, o.hist_bound, o.consensus_reward,
+                     o.z1_scale, o.obs, o.err, o.z1, o.reward)
+
+
+@njit(cache=True, inline="always")
+def observe_unpacked(b, x, q, ref, hist, indptr, indices, weights, pinning, state_mode, bound, w_track,
+                     w_input, history_z1, hist_bound, consensus, z1_scale, obs, err, z1, reward):
+    """:func:`observe_copy` with the fields of :class:`ObservationArrays` as arguments, for loops
+    over copies that read them once (a field read costs reference counting)."""
     n = x.shape[1]
-    # every field read once, outside the loops (a field read inside a loop costs reference counting)
-    ref, hist, bound, indptr, indices, weights = o.ref, o.hist, o.bound, o.indptr, o.indices, o.weights
-    pinning, z1, err, reward, obs, z1_scale = o.pinning, o.z1, o.err, o.reward, o.obs, o.z1_scale
-    w_track, w_input, consensus, hist_bound, state_mode = (o.w_track, o.w_input, o.consensus_reward,
-                                                           o.hist_bound, o.state_mode)
     k = hist.shape[1]
     off = 9 if state_mode else 7
     yr = ref[b, 0]
@@ -209,19 +214,18 @@ def observe_copy(b, x, q, o):
         er = zi * z1_scale[i] if consensus else e
         cost = w_track * er * er + w_input * qa * qa
         reward[b, i] = -min(cost, COST_MAX)
-        ob = obs[b, i]
-        ob[0] = yi
-        ob[1] = zi
-        ob[2] = hi * yr
-        ob[3] = hi * ref[b, 1]
-        ob[4] = hi * ref[b, 2]
-        ob[5] = 1.0 if hi > 0.0 else 0.0
-        ob[6] = qo
+        obs[b, i, 0] = yi
+        obs[b, i, 1] = zi
+        obs[b, i, 2] = hi * yr
+        obs[b, i, 3] = hi * ref[b, 1]
+        obs[b, i, 4] = hi * ref[b, 2]
+        obs[b, i, 5] = 1.0 if hi > 0.0 else 0.0
+        obs[b, i, 6] = qo
         if state_mode:
-            ob[7] = x2i
-            ob[8] = s2
+            obs[b, i, 7] = x2i
+            obs[b, i, 8] = s2
         for kk in range(k):
-            ob[off + kk] = _clip(hist[b, kk, i], hist_bound)
+            obs[b, i, off + kk] = _clip(hist[b, kk, i], hist_bound)
 
 
 @njit(cache=True)

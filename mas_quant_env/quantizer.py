@@ -13,9 +13,12 @@ Remark 3 (errata E2): ``Q(u) = Psi1 u + Psi2`` with ``Psi1 >= 1 - delta = 2 eps/
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from ._checks import choice, mapping, real
 
@@ -121,6 +124,86 @@ def quantize_tabled(code, u, prev, p0, p1, levels):
             l += 1
         return su * min(_q(l, p0, p1), 1.7976931348623157e308)  # the top level may overflow
     return _hysteresis(u, prev, p0, p1, levels)
+
+
+@intrinsic
+def _float_bits(typingctx, x):
+    """The IEEE 754 bits of a float64 as an int64 (a bit cast, no conversion)."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+    return types.int64(types.float64), codegen
+
+
+class BracketTable(NamedTuple):
+    """Tables that find the level bracket of eq. (2) without a logarithm or a search
+    (:func:`bracket_table`, read by :func:`quantize_bracketed`).
+
+    ``start[key]`` is the l of the bracket q_l <= v < q_{l+1} of the smallest v whose bits
+    shifted right by ``shift`` give ``key + first``; each such bucket of v holds at most one
+    level boundary, so one comparison finishes the search. ``top[l-1] = q_l / lambda`` and
+    ``raised[l-1] = (1 + delta) q_l`` are the values eq. (2) would compute, the same bits.
+    Inputs beyond the last bucket take the search of :func:`quantize_tabled`, as do all inputs
+    of an empty table (other quantizers, or no bucket size that fits).
+    """
+
+    start: np.ndarray
+    top: np.ndarray
+    raised: np.ndarray
+    shift: int
+    first: int
+
+
+#: most buckets a :class:`BracketTable` holds
+MAX_BUCKETS = 1 << 16
+
+
+def bracket_table(code: int, rho: float, eps: float, levels: np.ndarray) -> BracketTable:
+    """The :class:`BracketTable` of a hysteresis quantizer with level table ``levels``
+    (:func:`level_table`): the coarsest buckets (fewest mantissa bits) with at most one level
+    boundary each; empty if no bucket size of at most :data:`MAX_BUCKETS` buckets does (epsilon
+    very close to 1) and for other quantizers."""
+    empty = BracketTable(np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0), 0, 0)
+    if code != HYSTERESIS or levels.size < 2:
+        return empty
+    delta = (1.0 - eps) / (1.0 + eps)
+    lam = 2.0 * eps / (1.0 + eps)  # as in _hysteresis
+    bits = levels.view(np.int64)
+    for mantissa_bits in range(13):
+        shift = 52 - mantissa_bits
+        first, last = int(bits[0] >> shift), int(bits[-1] >> shift)
+        if last - first > MAX_BUCKETS:
+            break
+        # buckets [first, last): every v below them is < rho, the last one reaches past q_nl
+        edges = (np.arange(first, last + 1, dtype=np.int64) << shift).view(np.float64)
+        start = np.maximum(np.searchsorted(levels, edges[:-1], side="right"), 1)
+        inside = np.searchsorted(levels, edges[1:], side="left") - start  # boundaries in (lo, hi)
+        if np.all(inside <= 1):
+            with np.errstate(over="ignore"):  # the top levels overflow to inf, as they do in eq. (2)
+                return BracketTable(start.astype(np.int64), levels / lam, (1.0 + delta) * levels, shift, first)
+    return empty
+
+
+@njit(cache=True, inline="always")
+def hysteresis_bracketed(u, prev, rho, dead, levels, start, top, raised, shift, first):
+    """(Q, exact): eq. (2) in the closed form of errata E1 (:func:`_hysteresis`), with the level
+    bracket read from a :class:`BracketTable` (``start`` ... ``first``) and the branches as
+    selects, so that a loop over elements has no branch to mispredict. ``dead`` is
+    rho / (1 + delta). Where ``exact`` is False (u not finite, or beyond the table) the value
+    is meaningless: take :func:`quantize_tabled` there. Elsewhere Q is its result, bit for bit.
+    """
+    v = np.abs(u)
+    key = (_float_bits(max(v, rho)) >> shift) - first  # v < rho reads bucket 0, then discards it
+    exact = key < start.size and np.isfinite(v)
+    l = start[min(key, start.size - 1)]
+    l += levels[l] <= v  # l: q_l <= v < q_{l+1} (eq. 2)
+    ql, q_next, ql_top, ql_raised = levels[l - 1], levels[l], top[l - 1], raised[l - 1]
+    lo = ql if v < ql_top else ql_raised  # rising branch
+    hi = ql if v == ql else (ql_raised if v <= ql_top else q_next)  # falling branch
+    lo = 0.0 if v < rho else lo  # q1/(1+delta) < v < q1
+    hi = rho if v < rho else hi
+    su = np.sign(u)
+    q = su * min(max(max(su * prev, 0.0), lo), hi)  # a negative Q^- acts as 0 (E1)
+    return (0.0 if v <= dead else q), exact
 
 
 _NO_LEVELS = np.zeros(0)

@@ -1,9 +1,9 @@
 """One compiled call per environment step, for every view (ParallelEnv, Gymnasium, VecEnv).
 
 :func:`env_step` checks and scales the actions, shifts the output history, runs the physics
-of :func:`~mas_quant_env.core.advance_copy` (quantizer eq. 2, ZOH, RK4 of eq. 1), flags
+of :func:`~mas_quant_env.core.advance_block` (quantizer eq. 2, ZOH, RK4 of eq. 1), flags
 divergence, evaluates the reference at the new time and builds observations and rewards
-(:func:`~mas_quant_env.observation.observe_copy`) and the episode ends of B copies, so that
+(:func:`~mas_quant_env.observation.observe_unpacked`) and the episode ends of B copies, so that
 the Python side of a step only packs the results into the API's containers. The copies are
 independent: :data:`env_step_parallel` runs them on all numba threads with the same results.
 """
@@ -16,8 +16,8 @@ import numpy as np
 from numba import njit, prange
 
 from ._compile import serial_and_parallel
-from .core import PlantArrays, advance_copy, copy_diverged
-from .observation import ObservationArrays, observe_copy
+from .core import LANES, Lanes, PlantArrays, advance_block, copy_diverged, make_lanes
+from .observation import ObservationArrays, observe_unpacked
 from .reference import CUSTOM, reference_eval
 
 
@@ -50,78 +50,101 @@ class EpisodeArrays(NamedTuple):
 
 
 @njit(cache=True)
-def step_copies(actions, e, plant, o, first, stop):
+def step_copies(actions, e, plant, o, lanes, first, stop):
     """The decision of copies b in [first, stop) (see :func:`_env_step`): ``e.repeat`` plant
     periods with the action held, each quantized (eq. 2), integrated (eq. 1) and observed;
-    the reward is the mean over the periods, everything else describes the last one. Copies
-    in the chunk share one evaluation of y_r when they are at the same time."""
+    the reward is the mean over the periods, everything else describes the last one.
+
+    Copies go in blocks of :data:`~mas_quant_env.core.LANES` through
+    :func:`~mas_quant_env.core.advance_block`, which integrates a block's copies side by side
+    in the scratch ``lanes`` (:class:`~mas_quant_env.core.Lanes`);
+    a copy that diverges stops at that period while the others of its block go on. Copies in
+    the chunk share one evaluation of y_r when they are at the same time."""
     # every field read once, outside the loops (a field read inside a loop costs reference counting)
     u, lim, scale, k, ref_code, ref_params, ref_seq = (e.u, e.action_bound, e.input_scale, e.repeat,
                                                        e.ref_code, e.ref_params, e.ref_seq)
     diverged, truncated, max_steps = e.diverged, e.truncated, e.max_cycles * e.repeat
     hist, ref, z1, reward, bound, hist_z1 = o.hist, o.ref, o.z1, o.reward, o.bound, o.history_z1
+    indptr, indices, weights, pinning, state_mode = o.indptr, o.indices, o.weights, o.pinning, o.state_mode
+    w_track, w_input, hist_bound, consensus, z1_scale = (o.w_track, o.w_input, o.hist_bound,
+                                                         o.consensus_reward, o.z1_scale)
+    obs, err = o.obs, o.err
     period_y, period_q = e.period_y, e.period_q
     record = period_y.shape[0] > 0
     x, q, steps, dt = plant.x, plant.q, plant.steps, plant.dt
     n = actions.shape[1]
     n_hist = hist.shape[1]
-    ws = np.empty((2, 2 * plant.substeps + 1))
-    total = np.zeros(n)
-    for b in range(first, stop):
-        for i in range(n):
-            u[b, i] = min(max(actions[b, i], -lim), lim) * scale
-            for kk in range(n_hist - 1, 0, -1):
-                hist[b, kk, i] = hist[b, kk - 1, i]
-            if n_hist:
-                hist[b, 0, i] = z1[b, i] if hist_z1 else x[b, i, 0]
-        if record:
-            period_y[b] = np.nan
-            period_q[b] = np.nan
-        done = 0
-        out = False
-        while done < k and not out:
-            advance_copy(b, u, plant, ws)
-            done += 1
-            out = copy_diverged(x, b, bound)
-            if ref_code == CUSTOM:
-                ref[b, 0], ref[b, 1], ref[b, 2] = ref_seq[b, done - 1, 0], ref_seq[b, done - 1, 1], ref_seq[b, done - 1, 2]
-            elif b > first and steps[b] == steps[b - 1]:
-                ref[b, 0], ref[b, 1], ref[b, 2] = ref[b - 1, 0], ref[b - 1, 1], ref[b - 1, 2]
-            else:
-                ref[b, 0], ref[b, 1], ref[b, 2] = reference_eval(ref_code, ref_params, steps[b] * dt)
-            observe_copy(b, x, q, o)
+    running, done, total = lanes.running, lanes.periods, lanes.total
+    for start in range(first, stop, LANES):
+        m = min(LANES, stop - start)
+        for lane in range(m):
+            b = start + lane
+            for i in range(n):
+                u[b, i] = min(max(actions[b, i], -lim), lim) * scale
+                for kk in range(n_hist - 1, 0, -1):
+                    hist[b, kk, i] = hist[b, kk - 1, i]
+                if n_hist:
+                    hist[b, 0, i] = z1[b, i] if hist_z1 else x[b, i, 0]
             if record:
-                for i in range(n):
-                    period_y[b, done - 1, i] = x[b, i, 0]
-                    period_q[b, done - 1, i] = q[b, i]
+                period_y[b] = np.nan
+                period_q[b] = np.nan
+            running[lane] = True
+            done[lane] = 0
+        for period in range(k):
+            advance_block(u, plant, lanes, start, m)
+            for lane in range(m):
+                if not running[lane]:
+                    continue
+                b = start + lane
+                done[lane] += 1
+                out = copy_diverged(x, b, bound)
+                if ref_code == CUSTOM:
+                    ref[b, 0], ref[b, 1], ref[b, 2] = ref_seq[b, period, 0], ref_seq[b, period, 1], ref_seq[b, period, 2]
+                elif b > first and steps[b] == steps[b - 1]:
+                    ref[b, 0], ref[b, 1], ref[b, 2] = ref[b - 1, 0], ref[b - 1, 1], ref[b - 1, 2]
+                else:
+                    ref[b, 0], ref[b, 1], ref[b, 2] = reference_eval(ref_code, ref_params, steps[b] * dt)
+                observe_unpacked(b, x, q, ref, hist, indptr, indices, weights, pinning, state_mode, bound,
+                                 w_track, w_input, hist_z1, hist_bound, consensus, z1_scale, obs, err, z1,
+                                 reward)
+                if record:
+                    for i in range(n):
+                        period_y[b, period, i] = x[b, i, 0]
+                        period_q[b, period, i] = q[b, i]
+                if k > 1:
+                    for i in range(n):
+                        total[lane, i] = reward[b, i] if period == 0 else total[lane, i] + reward[b, i]
+                if out:
+                    running[lane] = False
+        for lane in range(m):
+            b = start + lane
             if k > 1:
                 for i in range(n):
-                    total[i] = reward[b, i] if done == 1 else total[i] + reward[b, i]
-        if k > 1:
-            for i in range(n):
-                reward[b, i] = total[i] / done
-        diverged[b] = out
-        truncated[b] = steps[b] >= max_steps and not out
+                    reward[b, i] = total[lane, i] / done[lane]
+            out = not running[lane]
+            diverged[b] = out
+            truncated[b] = steps[b] >= max_steps and not out
 
 
-def _env_step(actions, episode_args, plant_args, observed_args, n_chunks):
+def _env_step(actions, args, n_chunks):
     """Advance every copy one control period; returns -1, or the flat index b * N + i of the
     first non-finite action (then nothing has changed).
 
-    The three groups arrive as plain tuples (see :class:`~mas_quant_env.core.PlantArrays`)
-    and are named here. ``e`` (:class:`EpisodeArrays`): actions (B, N) are clipped and scaled into ``e.u``, the
+    ``args`` is a :class:`~mas_quant_env._compile.KernelArgs` whose groups are named here.
+    ``e`` (:class:`EpisodeArrays`): actions (B, N) are clipped and scaled into ``e.u``, the
     plant input of eq. (2), held for ``e.repeat`` plant periods (a diverging copy stops at the
     period that diverged). ``plant`` (:class:`~mas_quant_env.core.PlantArrays`) is advanced
-    by :func:`~mas_quant_env.core.advance_copy`. ``o``
+    by :func:`~mas_quant_env.core.advance_block` in the scratch ``lanes``. ``o``
     (:class:`~mas_quant_env.observation.ObservationArrays`): the reference is evaluated here
     at the new times (read from ``e.ref_seq`` when ``ref_code`` is CUSTOM); ``o.hist`` is
     shifted before the step. ``e.diverged`` (B,):
     a state left ``o.bound`` or became non-finite; ``e.truncated`` (B,): the episode reached
     ``max_cycles`` decisions without diverging. The chunks of copies run in parallel in
-    :data:`env_step_parallel` (a function call per chunk, as in
+    :data:`env_step_parallel`, each with scratch of its own (a function call per chunk, as in
     :func:`~mas_quant_env.core._batch_step`).
     """
-    e, plant, o = EpisodeArrays(*episode_args), PlantArrays(*plant_args), ObservationArrays(*observed_args)
+    e, plant, o = EpisodeArrays(*args.episode), PlantArrays(*args.plant), ObservationArrays(*args.observed)
+    lanes = Lanes(*args.lanes)
     nb, n = actions.shape
     for b in range(nb):
         for i in range(n):
@@ -129,7 +152,8 @@ def _env_step(actions, episode_args, plant_args, observed_args, n_chunks):
                 return b * n + i
     size = (nb + n_chunks - 1) // n_chunks
     for chunk in prange(n_chunks):
-        step_copies(actions, e, plant, o, chunk * size, min(nb, (chunk + 1) * size))
+        ln = lanes if n_chunks == 1 else make_lanes(plant)
+        step_copies(actions, e, plant, o, ln, chunk * size, min(nb, (chunk + 1) * size))
     return -1
 
 

@@ -12,8 +12,9 @@ limit, False on divergence, where ``infos[k]["diverged"] = True``), and the copy
 once; the returned observation is the first of the new episode. The info dicts of slots with
 nothing to report are empty dicts that are handed out again at the next step while they stay
 empty (16k fresh dicts per step would cost more than the physics at B = 4096): a dict that a
-wrapper fills is replaced by a fresh one at the next step, so only a dict mutated after the
-next ``step`` is seen by both steps. ``seed(s)`` seeds copy b with
+wrapper fills (``d[k] = v``, ``update``, ``setdefault``, ``|=``) records that it was filled
+and is replaced by a fresh one at the next step, so only a dict mutated after the next
+``step`` is seen by both steps. ``seed(s)`` seeds copy b with
 ``s + b`` at the next reset, so copy b reproduces ``parallel_env().reset(seed=s + b)`` step for
 step; later auto-resets continue each copy's own Generator (like a Gymnasium env reset without
 a seed).
@@ -28,6 +29,34 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from .observation import FLOAT32_MAX
 from .views import TrackingView, as_actions
+
+
+class SlotInfo(dict):
+    """The empty info dict of a slot with nothing to report, handed out again while it stays
+    empty; putting something in it appends its slot to ``filled`` (the VecEnv's list of dicts
+    to replace at the next step), so that no step has to look at 16k dicts to find them."""
+
+    __slots__ = ("_filled", "_slot")
+
+    def __init__(self, filled: list, slot: int):
+        super().__init__()
+        self._filled, self._slot = filled, slot
+
+    def __setitem__(self, key, value):
+        self._filled.append(self._slot)
+        super().__setitem__(key, value)
+
+    def update(self, *args, **kwargs):
+        self._filled.append(self._slot)
+        super().update(*args, **kwargs)
+
+    def setdefault(self, key, default=None):
+        self._filled.append(self._slot)
+        return super().setdefault(key, default)
+
+    def __ior__(self, other):
+        self._filled.append(self._slot)
+        return super().__ior__(other)
 
 
 class ConsensusVecEnv(TrackingView, VecEnv):
@@ -60,7 +89,8 @@ class ConsensusVecEnv(TrackingView, VecEnv):
                          self._agent_action_space())
         self._actions = None
         self._needs_reset = True
-        self._empty_infos = [{} for _ in range(self.num_envs)]
+        self._filled = []  # slots whose SlotInfo was filled since the last step
+        self._empty_infos = [SlotInfo(self._filled, k) for k in range(self.num_envs)]
 
     def _action_name(self, copy: int, agent: int) -> str:
         return f"slot {copy * self.n_agents + agent} (copy {copy}, agent_{agent})"
@@ -113,8 +143,10 @@ class ConsensusVecEnv(TrackingView, VecEnv):
         rewards = np.maximum(b.reward.reshape(nd), -FLOAT32_MAX).astype(np.float32)
         done_copies = np.flatnonzero(term | trunc)
         dones = np.repeat(term | trunc, n)
-        if any(self._empty_infos):  # someone filled a returned dict: hand out fresh ones
-            self._empty_infos = [{} for _ in range(nd)]
+        if self._filled:  # someone filled a returned dict: hand out fresh ones there
+            for k in set(self._filled):
+                self._empty_infos[k] = SlotInfo(self._filled, k)
+            self._filled.clear()
         infos = self._empty_infos.copy()
         if done_copies.size:  # once per episode per copy
             terminal = b.obs[done_copies].copy()

@@ -97,14 +97,20 @@ def test_multithreaded_step_matches_single_threaded():
         np.testing.assert_array_equal(d[:12], ds)
 
 
-def test_filled_info_dicts_are_not_handed_out_again():
+@pytest.mark.parametrize("fill", [lambda d: d.__setitem__("note", "mine"), lambda d: d.update(note="mine"),
+                                  lambda d: d.setdefault("note", "mine"), lambda d: d.__ior__({"note": "mine"})],
+                         ids=["setitem", "update", "setdefault", "ior"])
+def test_filled_info_dicts_are_not_handed_out_again(fill):
     v = ConsensusVecEnv(batch_size=2)
     v.reset()
     infos = v.step(np.zeros((8, 1)))[3]
-    infos[3]["note"] = "mine"
+    assert all(isinstance(i, dict) for i in infos)
+    fill(infos[3])
     nxt = v.step(np.zeros((8, 1)))[3]
     assert all(i == {} for i in nxt) and nxt is not infos
     assert infos[3] == {"note": "mine"} and all(i is not infos[3] for i in nxt)
+    assert all(nxt[k] is infos[k] for k in range(8) if k != 3)  # the empty ones are handed out again
+    assert v.step(np.zeros((8, 1)))[3][3] is nxt[3]
 
 
 def test_seed_reproducible_and_distinct():
