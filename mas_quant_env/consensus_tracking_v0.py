@@ -141,12 +141,22 @@ from .views import TrackingView, as_actions
 INFO_KEYS = ("tracking_error", "consensus_error", "quantized_input", "switches", "diverged")
 
 
-def make_infos(err, z1, q, switches, diverged: bool) -> list:
-    """One info dict per agent (keys :data:`INFO_KEYS`) from (N,) arrays."""
+def make_infos(agents, err, z1, q, switches, diverged: bool) -> dict:
+    """``{agent: info}`` with one dict per agent (keys :data:`INFO_KEYS`) from (N,) arrays."""
     d = bool(diverged)
-    return [{"tracking_error": e, "consensus_error": z, "quantized_input": u, "switches": k,
-             "diverged": d}
-            for e, z, u, k in zip(err.tolist(), z1.tolist(), q.tolist(), switches.tolist())]
+    return {a: {"tracking_error": e, "consensus_error": z, "quantized_input": u, "switches": k, "diverged": d}
+            for a, e, z, u, k in zip(agents, err.tolist(), z1.tolist(), q.tolist(), switches.tolist())}
+
+
+def _plain_actions(values, out) -> bool:
+    """Write ``values`` into the float64 array ``out`` (N,) if each is an int or float array of
+    shape (1,), as an action space's ``sample()`` gives; False (``out`` untouched) otherwise,
+    for :func:`~mas_quant_env.views.as_actions` to convert or refuse with its messages."""
+    for v in values:
+        if type(v) is not np.ndarray or v.shape != (1,) or v.dtype.kind not in "fiu":
+            return False
+    np.concatenate(values, out=out)
+    return True
 
 
 class ConsensusTrackingParallelEnv(TrackingView, ParallelEnv):
@@ -177,6 +187,18 @@ class ConsensusTrackingParallelEnv(TrackingView, ParallelEnv):
         self.state_space = spaces.Box(*self._batch.state_bounds(), dtype=np.float32)
         self._view = EpisodeView(self._batch, self.render_mode, every=self.options.render_every)
         self.metadata = {**type(self).metadata, "render_fps": self._view.fps}  # frames in simulated time
+        self._actions = np.zeros((1, self.n_agents))
+        self._rows = None  # the (N,) rows of copy 0 that step() reads, built on first use
+
+    def __getstate__(self):
+        return {**self.__dict__, "_rows": None}  # views: a copy must take its own
+
+    def _copy_rows(self) -> tuple:
+        """Copy 0's (N, ...) rows of obs, reward, err, z1, Q and switches (views, in place)."""
+        if self._rows is None:
+            b = self._batch
+            self._rows = (b.obs[0], b.reward[0], b.err[0], b.z1[0], b.system.q[0], b.system.switches[0])
+        return self._rows
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent):
@@ -206,8 +228,8 @@ class ConsensusTrackingParallelEnv(TrackingView, ParallelEnv):
         b = self._batch
         b.reset()
         self._view.start()
-        infos = make_infos(b.err[0], b.z1[0], b.system.q[0], b.system.switches[0], False)
-        return dict(zip(self.agents, b.obs[0].copy())), dict(zip(self.agents, infos))
+        obs, _, err, z1, q, switches = self._copy_rows()
+        return dict(zip(self.agents, obs.copy())), make_infos(self.agents, err, z1, q, switches, False)
 
     def check_action(self, agent, action) -> None:
         """Raise as :meth:`step` would for this one agent's action (used by the AEC form)."""
@@ -224,7 +246,7 @@ class ConsensusTrackingParallelEnv(TrackingView, ParallelEnv):
         """Apply one action per live agent over one control period (ZOH, eq. 2 quantizer)."""
         if not self.agents:
             raise RuntimeError("the episode is over (env.agents is empty): call reset() first")
-        if not isinstance(actions, Mapping):
+        if type(actions) is not dict and not isinstance(actions, Mapping):
             raise TypeError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
         try:
             values = list(map(actions.__getitem__, self.possible_agents))
@@ -234,22 +256,23 @@ class ConsensusTrackingParallelEnv(TrackingView, ParallelEnv):
         if len(actions) != len(values):
             extra = sorted(set(actions) - set(self.possible_agents), key=str)
             raise ValueError(f"actions for unknown agents: {extra}")
-        try:
-            a = as_actions(values, (1, self.n_agents), "actions")
-        except (TypeError, ValueError):
-            for agent, value in zip(self.possible_agents, values):  # name the first bad one
-                self.check_action(agent, value)
-            raise
-        b = self._batch
-        term, trunc = self._advance(a)
+        a = self._actions
+        if not _plain_actions(values, a[0]):
+            try:
+                a = as_actions(values, (1, self.n_agents), "actions")
+            except (TypeError, ValueError):
+                for agent, value in zip(self.possible_agents, values):  # name the first bad one
+                    self.check_action(agent, value)
+                raise
+        term, trunc = self._advance(a, copy=False)
         agents = self.agents
         term0, trunc0 = bool(term[0]), bool(trunc[0])
-        obs = dict(zip(agents, b.obs[0].copy()))
-        rewards = dict(zip(agents, b.reward[0].tolist()))
+        obs, reward, err, z1, q, switches = self._copy_rows()
+        obs = dict(zip(agents, obs.copy()))
+        rewards = dict(zip(agents, reward.tolist()))
         terminations = dict.fromkeys(agents, term0)
         truncations = dict.fromkeys(agents, trunc0)
-        infos = dict(zip(agents, make_infos(b.err[0], b.z1[0], b.system.q[0],
-                                            b.system.switches[0], term0)))
+        infos = make_infos(agents, err, z1, q, switches, term0)
         if self._view.record():
             self.render()
         if term0 or trunc0:

@@ -137,13 +137,14 @@ class TrackingBatch:
             self.hist[rows] = self.system.x[rows, None, :, 0]
         self._evaluate(rows)
 
-    def step(self, actions: np.ndarray):
+    def step(self, actions: np.ndarray, copy: bool = True):
         """Advance every copy one decision (``action_repeat`` control periods) with actions
         (B, N): clipped to [-1, 1] and scaled by ``u_max`` into the plant inputs u of eq. (2)
         (unscaled if ``u_max`` is None).
 
         One compiled call (:func:`~mas_quant_env.step.env_step`) does the whole step. Returns
-        (terminated, truncated) as (B,) bool arrays; results in obs/err/z1/reward. Raises
+        (terminated, truncated) as (B,) bool arrays (with ``copy=False`` the batch's own, valid
+        until the next step or reset); results in obs/err/z1/reward. Raises
         :class:`NonFiniteActionError` for the first NaN/inf action, and ValueError for a custom
         reference value that is not finite or beyond ``state_bound``, before any state changes.
         """
@@ -168,7 +169,9 @@ class TrackingBatch:
             b, i = divmod(bad, self.n_agents)
             raise NonFiniteActionError(f"non-finite action {a[b, i]} (copy {b}, agent_{i})",
                                        b, i, float(a[b, i]))
-        return self.diverged.copy(), self._episode.truncated.copy()
+        if copy:
+            return self.diverged.copy(), self._episode.truncated.copy()
+        return self.diverged, self._episode.truncated
 
     def _set_custom_reference(self, t, previous) -> None:
         """Evaluate a custom (Python) reference at times t (B,) into ``ref``; values that are not

@@ -88,10 +88,11 @@ class TrackingView:
     def _action_name(self, copy: int, agent: int) -> str:
         return f"agent_{agent}"
 
-    def _advance(self, actions: np.ndarray):
-        """Step the batch with (B, N) actions; a refused action is named in the view's terms."""
+    def _advance(self, actions: np.ndarray, copy: bool = True):
+        """Step the batch with (B, N) actions (:meth:`TrackingBatch.step`); a refused action is
+        named in the view's terms."""
         try:
-            return self._batch.step(actions)
+            return self._batch.step(actions, copy)
         except NonFiniteActionError as e:
             raise NonFiniteActionError(f"action of {self._action_name(e.copy, e.agent)} is {e.value}; "
                                        "actions must be finite", e.copy, e.agent, e.value) from None
