@@ -10,8 +10,9 @@ df1/dy; the parameter vector theta (unknown to the controller) belongs to each a
 with different s can be mixed in one scenario: every regressor is padded with zeros to the
 largest s, and theta with zeros to the same length.
 
-The formulas live in two compiled functions: :func:`family_regressors` (the rows f1, f2, df1, used
-by the reference controller and the public :meth:`ModelFamily.regressors`) and
+The formulas live in two compiled functions: :func:`regressors_into` (the rows f1, f2, df1, used
+by the reference controller and, through :func:`family_regressors`, the public
+:meth:`ModelFamily.regressors`) and
 :func:`family_drift` (the products f1 theta, f2 theta, the plant's hot path); a test checks that
 they agree. Adding a family means adding a branch to both.
 """
@@ -29,26 +30,41 @@ SHIP = 0
 MANIPULATOR = 1
 
 
+@njit(cache=True, inline="always")
+def regressors_into(code, y, phi_gain, out, r, f1, f2, df1, s):
+    """Fill ``out[r, f1:f1+s]``, ``out[r, f2:f2+s]``, ``out[r, df1:df1+s]`` with f1(y), f2(y),
+    df1/dy (zero padded) and return phi(y): :func:`family_regressors` in place in a 2-D array
+    (the controller's message rows), without making views."""
+    for k in range(s):
+        out[r, f1 + k] = 0.0
+        out[r, f2 + k] = 0.0
+        out[r, df1 + k] = 0.0
+    if code == SHIP:
+        # eq. (41), errata E19: f1 = [-y, 0, 0], f2 = [0, -y^3, -y], f1' = [-1, 0, 0]
+        out[r, f1] = -y
+        out[r, f2 + 1] = -y * y * y
+        out[r, f2 + 2] = -y
+        out[r, df1] = -1.0
+    else:  # MANIPULATOR: q'' = -(B/M) q' - (mgl/M) sin q + u/M, x2 = q' + (B/M) q
+        out[r, f1] = -y
+        out[r, f2 + 1] = -np.sin(y)
+        out[r, df1] = -1.0
+    return phi_gain
+
+
 @njit(cache=True)
 def family_regressors(code, y, phi_gain, f1, f2, df1):
     """Fill f1(y), f2(y), df1/dy (length-S rows, zero padded) and return phi(y).
 
     ``phi_gain`` is the agent's constant input gain (1 for the ship, 1/M for the manipulator).
     """
-    f1[:] = 0.0
-    f2[:] = 0.0
-    df1[:] = 0.0
-    if code == SHIP:
-        # eq. (41), errata E19: f1 = [-y, 0, 0], f2 = [0, -y^3, -y], f1' = [-1, 0, 0]
-        f1[0] = -y
-        f2[1] = -y * y * y
-        f2[2] = -y
-        df1[0] = -1.0
-    else:  # MANIPULATOR: q'' = -(B/M) q' - (mgl/M) sin q + u/M, x2 = q' + (B/M) q
-        f1[0] = -y
-        f2[1] = -np.sin(y)
-        df1[0] = -1.0
-    return phi_gain
+    s = f1.shape[0]
+    rows = np.empty((1, 3 * s))
+    phi = regressors_into(code, y, phi_gain, rows, 0, 0, s, 2 * s, s)
+    f1[:] = rows[0, :s]
+    f2[:] = rows[0, s:2 * s]
+    df1[:] = rows[0, 2 * s:]
+    return phi
 
 
 @njit(cache=True, inline="always")

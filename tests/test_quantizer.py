@@ -7,10 +7,10 @@ from hypothesis import strategies as st
 
 from numba import njit
 
-from mas_quant_env.quantizer import (HYSTERESIS, MAX_TABLE_LEVELS, HysteresisQuantizer,
+from mas_quant_env.quantizer import (HYSTERESIS, MAX_TABLE_LEVELS, UNIFORM, HysteresisQuantizer,
                                      IdentityQuantizer, LogarithmicQuantizer, QuantizerSpec,
-                                     UniformQuantizer, level_table, quantize, quantize_tabled,
-                                     remark3_decomposition)
+                                     UniformQuantizer, bracket_table, hysteresis_bracketed, level_table,
+                                     quantize, quantize_tabled, remark3_decomposition)
 
 RHO, EPS = 0.2, 0.6
 DELTA = (1 - EPS) / (1 + EPS)  # 0.25
@@ -234,3 +234,43 @@ def test_level_table_gives_the_formula_bit_for_bit(rho, eps, u, prev, near_level
                          levels[k] * (1 + eps) / (2 * eps)][int(abs(prev)) % 4], u)
         prev = np.copysign(levels[int(abs(prev)) % levels.size], prev)
     assert _tabled_once(u, prev, rho, eps, levels) == quantize(HYSTERESIS, u, prev, rho, eps)
+
+
+@njit
+def _bracketed_once(u, prev, rho, eps, levels, table):
+    dead = rho / (1.0 + (1.0 - eps) / (1.0 + eps))
+    q, exact = hysteresis_bracketed(u, prev, rho, dead, levels, table.start, table.top, table.raised,
+                                    table.shift, table.first)
+    return q if exact else quantize_tabled(HYSTERESIS, u, prev, rho, eps, levels)
+
+
+@settings(max_examples=500, deadline=None)
+@given(st.floats(1e-6, 1e3), st.floats(1e-3, 1.0 - 1e-9, exclude_max=True),
+       st.floats(-1.7e308, 1.7e308, allow_nan=False), st.floats(-1.7e308, 1.7e308, allow_nan=False),
+       st.integers(0, 3))
+def test_bracket_table_gives_the_formula_bit_for_bit(rho, eps, u, prev, where):
+    """The simulation core's branch-free quantizer (level bracket from the float bits of |u|,
+    eq. (2) as selects) equals eq. (2)'s formula, on levels, branch boundaries and their
+    neighbouring floats, for any memory."""
+    levels = level_table(HYSTERESIS, rho, eps)
+    table = bracket_table(HYSTERESIS, rho, eps, levels)
+    if table.start.size:  # every bucket holds at most one level boundary
+        assert table.start.min() >= 1 and table.start.max() <= levels.size - 1
+    if where:  # a level, a (1 + delta) level or a branch boundary, give or take one float
+        k = int(abs(u)) % levels.size
+        delta = (1 - eps) / (1 + eps)
+        v = [levels[k], (1 + delta) * levels[k], levels[k] / (1 + delta), levels[k] * (1 + eps) / (2 * eps)][
+            int(abs(prev)) % 4]
+        u = np.copysign([np.nextafter(v, 0.0), v, np.nextafter(v, np.inf)][where - 1], u)
+        prev = np.copysign(levels[int(abs(prev)) % levels.size], prev)
+    assert _bracketed_once(u, prev, rho, eps, levels, table) == quantize(HYSTERESIS, u, prev, rho, eps)
+
+
+def test_bracket_table_covers_the_default_quantizer_and_refuses_others():
+    levels = level_table(HYSTERESIS, 0.2, 0.6)
+    table = bracket_table(HYSTERESIS, 0.2, 0.6, levels)
+    assert table.start.size > 1000  # inputs up to ~1e308 take the branch-free path
+    for u in (np.nan, np.inf, -np.inf, 1.7e308):
+        q, exact = hysteresis_bracketed(u, 0.0, 0.2, 0.16, levels, *table)
+        assert not exact or q == quantize(HYSTERESIS, u, 0.0, 0.2, 0.6)
+    assert bracket_table(UNIFORM, 0.1, 0.0, np.zeros(0)).start.size == 0

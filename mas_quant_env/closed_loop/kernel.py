@@ -7,7 +7,8 @@ hold). At each sampling instant the control law (32) is evaluated, quantized wit
 by ``h_max`` and by a growth factor per step.
 
 :func:`closed_loop_kernel` reads as one sampling period per pass, each step an inlined helper:
-:func:`sample_instant`, :func:`record`, :func:`adaptive_period`, :func:`rk4_step`. Its
+:func:`sample_instant`, :func:`record`, :func:`adaptive_period`, :func:`rk4_stage` with
+:func:`loop_rhs`, :func:`rk4_combine`. Its
 arguments are grouped in named tuples (:class:`LoopPlant`, :class:`LoopSettings`,
 :class:`Trace`, :class:`Outcome`, and the controller's
 :class:`~mas_quant_env.controller.layout.ControllerArrays`), each built in one place.
@@ -20,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ..controller.backstepping import controller_rhs, sample_inputs
+from ..controller.backstepping import inputs_unpacked, rhs_unpacked
 from ..controller.layout import MU, P_H, TH, THE, controller_scratch
 from ..core import copy_diverged, plant_rhs
 from ..quantizer import quantize
@@ -117,30 +118,35 @@ def reference_rows(ref_kind, ref_params, t, prm, N, ref):
 
 
 @njit(cache=True, inline="always")
-def loop_rhs(t, x, C, q, pb, ca, ref_kind, ref_params, cs, y, ref, info_s, dx, dC):
-    """d/dt of one copy's plant (eq. 1; ``pb`` its :func:`copy_plant`) and controller state
-    at (t, x, C), Q = q held. ``cs`` is the controller's scratch; y, ref, info_s scratch.
+def loop_rhs(t, x, C, q, ref_kind, ref_params, y, ref, info_s, dx, dC, family, theta, phi, w_amp, w_freq,
+             w_phase, prm, gains, gam, gamE, indptr, indices, weights, msg, w1, v):
+    """d/dt of one copy's plant (eq. 1) and controller state at (t, x, C), Q = q held.
 
-    Called with locals (not fields of a tuple argument), as every helper of the hot loop."""
+    After ``dC`` come the fields of the copy's :func:`copy_plant` (family ... w_phase), of the
+    :class:`~mas_quant_env.controller.layout.ControllerArrays` (``gains`` is its ``phi``) and of
+    the controller's scratch (msg, w1, v): locals read once per run, not fields of a tuple read
+    per stage (which costs reference counting). y, ref, info_s are scratch."""
     N = x.shape[0]
     for i in range(N):
         y[i] = x[i, 0]
-    reference_rows(ref_kind, ref_params, t, ca.prm, N, ref)
-    controller_rhs(y, q, C, ref, ca, cs, dC, info_s)
-    plant_rhs(t, x, q, pb.family, pb.theta, pb.phi, pb.w_amp, pb.w_freq, pb.w_phase, dx)
+    reference_rows(ref_kind, ref_params, t, prm, N, ref)
+    rhs_unpacked(y, q, C, ref, prm, family, gains, gam, gamE, indptr, indices, weights, msg, w1, v, dC, info_s)
+    plant_rhs(t, x, q, family, theta, phi, w_amp, w_freq, w_phase, dx)
 
 
 @njit(cache=True, inline="always")
-def sample_instant(t, x, C, ca, cfg, ref_params, cs, y, ref, u, info, dC0, qm, umax, qmax,
-                   switches):
+def sample_instant(t, x, C, cfg, ref_params, y, ref, u, info, dC0, qm, umax, qmax, switches, prm, family,
+                   gains, gam, gamE, indptr, indices, weights, msg, w1, v):
     """Sampling instant t_k of one copy: control law (32) into u with the neighbours'
     Q^{k-1} = qm (E25), then quantized once with memory (eq. 2, E1) into qm; ``switches`` (N,)
-    and the |u|, |Q| maxima updated. Returns False if an input is non-finite."""
+    and the |u|, |Q| maxima updated. Returns False if an input is non-finite. The arguments
+    after ``switches`` are the controller's arrays and scratch, as in :func:`loop_rhs`."""
     N = x.shape[0]
     for i in range(N):
         y[i] = x[i, 0]
-    reference_rows(cfg.ref_kind, ref_params, t, ca.prm, N, ref)
-    sample_inputs(y, qm, C, ref, ca, cs, dC0, info, u)
+    reference_rows(cfg.ref_kind, ref_params, t, prm, N, ref)
+    inputs_unpacked(y, qm, C, ref, prm, family, gains, gam, gamE, indptr, indices, weights, msg, w1, v, dC0,
+                    info, u)
     finite = True
     for i in range(N):
         if not np.isfinite(u[i]):
@@ -217,34 +223,34 @@ def adaptive_period(t, m, h_prev, C, dC0, info, cfg, mu0):
 
 
 @njit(cache=True, inline="always")
-def rk4_step(t, h, x, C, q, pb, ca, ref_kind, ref_params, cs, y, ref, info_s, kx, kC, xs, Cs):
-    """RK4 over [t, t + h] of one copy's plant x (``pb`` its :func:`copy_plant`) and
-    controller state C, in place, with Q^k = q held (ZOH); the messages carry Q^k (E25).
-    kx (4, N, 2), kC (4, nc), xs, Cs: stage scratch."""
+def rk4_stage(stage, t, h, x, C, kx, kC, xs, Cs):
+    """The state (xs, Cs) and time of RK4 stage ``stage`` (0-3) over [t, t + h], from x, C and
+    the slopes kx, kC of the earlier stages; returns the stage time."""
     N, nc = x.shape[0], C.shape[0]
-    for stage in range(4):
-        if stage == 0:
-            ts = t
-            for i in range(N):
-                xs[i, 0] = x[i, 0]
-                xs[i, 1] = x[i, 1]
-            for n in range(nc):
-                Cs[n] = C[n]
-        else:
-            c = 0.5 * h if stage < 3 else h
-            ts = t + c
-            for i in range(N):
-                xs[i, 0] = x[i, 0] + c * kx[stage - 1, i, 0]
-                xs[i, 1] = x[i, 1] + c * kx[stage - 1, i, 1]
-            for n in range(nc):
-                Cs[n] = C[n] + c * kC[stage - 1, n]
-        loop_rhs(ts, xs, Cs, q, pb, ca, ref_kind, ref_params, cs, y, ref, info_s, kx[stage],
-                 kC[stage])
+    if stage == 0:
+        for i in range(N):
+            xs[i, 0] = x[i, 0]
+            xs[i, 1] = x[i, 1]
+        for n in range(nc):
+            Cs[n] = C[n]
+        return t
+    c = 0.5 * h if stage < 3 else h
     for i in range(N):
+        xs[i, 0] = x[i, 0] + c * kx[stage - 1, i, 0]
+        xs[i, 1] = x[i, 1] + c * kx[stage - 1, i, 1]
+    for n in range(nc):
+        Cs[n] = C[n] + c * kC[stage - 1, n]
+    return t + c
+
+
+@njit(cache=True, inline="always")
+def rk4_combine(h, x, C, kx, kC):
+    """x, C advanced by the RK4 step of size h with stage slopes kx (4, N, 2), kC (4, nc)."""
+    for i in range(x.shape[0]):
         for cc in range(2):
             x[i, cc] += h / 6.0 * (kx[0, i, cc] + 2.0 * kx[1, i, cc] + 2.0 * kx[2, i, cc]
                                    + kx[3, i, cc])
-    for n in range(nc):
+    for n in range(C.shape[0]):
         C[n] += h / 6.0 * (kC[0, n] + 2.0 * kC[1, n] + 2.0 * kC[2, n] + kC[3, n])
 
 
@@ -277,7 +283,9 @@ def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
     # (extracting arrays from a tuple inside the loop costs reference counting)
     cs = controller_scratch(N, S)
     ref_kind, ref_params = cfg.ref_kind, cfg.ref_params
-    y, u, qm, umax, qmax = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N)
+    prm, gains, gam, gamE, indptr, indices, weights = ca.prm, ca.phi, ca.gam, ca.gamE, ca.indptr, ca.indices, ca.weights
+    c_family, msg, w1, v = ca.family, cs.msg, cs.w1, cs.v
+    y, u, qm, umax, qmax, q_before = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N)
     ref, info, info_s = np.empty((N, 3)), np.empty((N, 7)), np.empty((N, 7))
     dC0, Cs = np.empty(nc), np.empty(nc)
     kx, kC, xs = np.empty((4, N, 2)), np.empty((4, nc)), np.empty((N, 2))
@@ -290,7 +298,7 @@ def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
         n_fixed = int(np.round(horizon / fixed_dt))
     for b in range(B):
         pb = copy_plant(plant, b)  # once per copy: views, built outside the hot loop
-        x = pb.x
+        x, family, theta, phi, w_amp, w_freq, w_phase = pb.x, pb.family, pb.theta, pb.phi, pb.w_amp, pb.w_freq, pb.w_phase
         C = C_all[b]
         switches = out.switches[b]
         for i in range(N):
@@ -306,10 +314,16 @@ def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
         nst_acc = 0
         st = OK
         while True:
-            if not sample_instant(t, x, C, ca, cfg, ref_params, cs, y, ref, u, info, dC0, qm, umax,
-                                  qmax, switches):
+            for i in range(N):
+                q_before[i] = qm[i]
+            if not sample_instant(t, x, C, cfg, ref_params, y, ref, u, info, dC0, qm, umax, qmax, switches,
+                                  prm, c_family, gains, gam, gamE, indptr, indices, weights, msg, w1, v):
                 st = DIVERGED
                 break
+            held = True  # no Q changed: the control law's evaluation at t is RK4's first stage
+            for i in range(N):
+                if qm[i] != q_before[i]:
+                    held = False
             rec = (k % stride == 0) if fixed else (m < n_out and t >= m * out_dt - 1e-12)
             if rec and m < n_out:
                 record(b, m, x, C, u, qm, umax, qmax, info, trace, hmin_acc, nst_acc)
@@ -324,7 +338,19 @@ def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
                 if t >= horizon - 1e-12 or m >= n_out:
                     break
                 h, h_free = adaptive_period(t, m, h_prev, C, dC0, info, cfg, mu0)
-            rk4_step(t, h, x, C, qm, pb, ca, ref_kind, ref_params, cs, y, ref, info_s, kx, kC, xs, Cs)
+            # RK4 over [t, t + h] of the plant and the controller, Q^k = qm held (ZOH); the
+            # messages carry Q^k (E25)
+            for stage in range(4):
+                ts = rk4_stage(stage, t, h, x, C, kx, kC, xs, Cs)
+                if stage == 0 and held:  # the same inputs, so the same slope, bit for bit
+                    for n in range(nc):
+                        kC[0, n] = dC0[n]
+                    plant_rhs(ts, xs, qm, family, theta, phi, w_amp, w_freq, w_phase, kx[0])
+                else:
+                    loop_rhs(ts, xs, Cs, qm, ref_kind, ref_params, y, ref, info_s, kx[stage], kC[stage], family,
+                             theta, phi, w_amp, w_freq, w_phase, prm, gains, gam, gamE, indptr, indices,
+                             weights, msg, w1, v)
+            rk4_combine(h, x, C, kx, kC)
             k += 1
             if fixed:
                 t = k * fixed_dt

@@ -34,7 +34,7 @@ from .layout import (ETA, M_ETA1, M_ETA2, M_G2, M_PHI, M_Q, M_TAU, M_XI1, M_Y, M
                      TH, THE, XI, ZETA, m_df1, m_f1, m_f2, m_xi2)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def alpha1_core(i, C, msg, yr, yrd, prm, indptr, indices, weights, S, N, w1):
     """alpha_i1 of eq. (18) (errata E7) and the pieces its partials need.
 
@@ -42,8 +42,7 @@ def alpha1_core(i, C, msg, yr, yrd, prm, indptr, indices, weights, S, N, w1):
     """
     h = prm[i, P_H]
     tau = prm[i, P_TAU]
-    own = msg[i]
-    y_i = own[M_Y]
+    y_i = msg[i, M_Y]
     c = h
     sy = 0.0
     kd = 0.0
@@ -62,9 +61,9 @@ def alpha1_core(i, C, msg, yr, yrd, prm, indptr, indices, weights, S, N, w1):
     thw = 0.0
     thdf = 0.0
     for k in range(S):
-        w1[k] = C[x2 + k] + own[f1 + k]  # varpi_i1 = (Xi_i2 + f_i1)^T, errata E3/E5
+        w1[k] = C[x2 + k] + msg[i, f1 + k]  # varpi_i1 = (Xi_i2 + f_i1)^T, errata E3/E5
         thw += C[t0 + k] * w1[k]
-        thdf += C[t0 + k] * own[df1 + k]
+        thdf += C[t0 + k] * msg[i, df1 + k]
     xi2 = m_xi2(S)
     nb = 0.0
     the = THE(N, S)
@@ -82,7 +81,7 @@ def alpha1_core(i, C, msg, yr, yrd, prm, indptr, indices, weights, S, N, w1):
     return alpha1, z1, c, K, dalpha_dyi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def dalpha_dyj_bar(e, j, K, c, C, msg, S, N):
     """Per-unit-weight partial d alpha_i1 / d y_j / a_ij = K_i + theta_hat_ij . f_j1' / c_i
     (errata E10, E11)."""
@@ -94,14 +93,14 @@ def dalpha_dyj_bar(e, j, K, c, C, msg, S, N):
     return K + s / c
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def control_law(z2, mu_hat, alpha2, phi, varrho):
     """u_i of eq. (32) (errata E14): -z2 mu^2 alpha2^2 / (phi (|z2 mu alpha2| + varrho))."""
     s = z2 * mu_hat * alpha2
     return -s * mu_hat * alpha2 / (phi * (np.abs(s) + varrho))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def agent_terms(i, C, msg, ref, prm, gam, gamE, indptr, indices, weights, S, N, dC, w1, v):
     """Step 2 for agent i: beta_i (22), alpha_i2 (28), tuning functions (19), (20), (29),
     adaptive laws (30), (33).
@@ -117,9 +116,8 @@ def agent_terms(i, C, msg, ref, prm, gam, gamE, indptr, indices, weights, S, N, 
     tau = prm[i, P_TAU]
     t2g2 = tau * tau * prm[i, P_G2]
     h = prm[i, P_H]
-    own = msg[i]
-    y_i = own[M_Y]
-    phi = own[M_PHI]
+    y_i = msg[i, M_Y]
+    phi = msg[i, M_PHI]
     z0 = ZETA(N) + 2 * i
     e0 = ETA(N, S) + 2 * i
     zeta1 = C[z0]
@@ -136,7 +134,7 @@ def agent_terms(i, C, msg, ref, prm, gam, gamE, indptr, indices, weights, S, N, 
     dchi = -t2g2 * (y_i - zeta1)
     thw = 0.0
     for k in range(S):
-        dchi -= C[t0 + k] * (-t2g2 * C[x1 + k] + own[f2 + k])
+        dchi -= C[t0 + k] * (-t2g2 * C[x1 + k] + msg[i, f2 + k])
         thw += C[t0 + k] * w1[k]
     beta = -t2g2 * eta1 - da_yi * (zeta2 + eta2) - dchi  # beta_i of (22), own part
     damp = (tau + 1.0) * 0.25 * da_yi * da_yi  # (tau_i+1)/4 (d alpha/d y_i)^2, errata E13
@@ -165,20 +163,19 @@ def agent_terms(i, C, msg, ref, prm, gam, gamE, indptr, indices, weights, S, N, 
     for e in range(indptr[i], indptr[i + 1]):
         j = indices[e]
         a = weights[e]
-        row = msg[j]
-        t2g2j = row[M_TAU] * row[M_TAU] * row[M_G2]
+        t2g2j = msg[j, M_TAU] * msg[j, M_TAU] * msg[j, M_G2]
         pbar = dalpha_dyj_bar(e, j, K, c, C, msg, S, N)
         # dbar alpha/d chi_j . chi_j' (errata E10, E11); eta_j2' uses Q_j of the message (E25)
-        dchij = t2g2j * (row[M_Y] - row[M_ZETA1]) + (-t2g2j * row[M_ETA1] + row[M_PHI] * row[M_Q])
+        dchij = t2g2j * (msg[j, M_Y] - msg[j, M_ZETA1]) + (-t2g2j * msg[j, M_ETA1] + msg[j, M_PHI] * msg[j, M_Q])
         thw_e = 0.0
         for k in range(S):
             th = C[the + e * S + k]
-            dchij += th * (-t2g2j * row[M_XI1 + k] + row[f2 + k])
-            v[k] = row[xi2 + k] + row[f1 + k]  # varpi_ij1 = (Xi_j2 + f_j1)^T
+            dchij += th * (-t2g2j * msg[j, M_XI1 + k] + msg[j, f2 + k])
+            v[k] = msg[j, xi2 + k] + msg[j, f1 + k]  # varpi_ij1 = (Xi_j2 + f_j1)^T
             thw_e += th * v[k]
         dchij /= c
-        beta -= a * (pbar * (row[M_ZETA2] + row[M_ETA2]) + dchij)  # beta_i of (22), neighbour part
-        damp += a * (row[M_TAU] + 1.0) * 0.25 * pbar * pbar  # errata E11, E13
+        beta -= a * (pbar * (msg[j, M_ZETA2] + msg[j, M_ETA2]) + dchij)  # beta_i of (22), neighbour part
+        damp += a * (msg[j, M_TAU] + 1.0) * 0.25 * pbar * pbar  # errata E11, E13
         # T_ij2 = T_ij1 - tau Gamma_ij varpibar_ij2 z2, varpibar_ij2 = pbar varpi_ij1   (20), (29), E11
         #       = -tau Gamma_ij [ (z1 + pbar z2) varpi_ij1 + sigma_i2 theta_hat_ij ]
         wTe = 0.0
@@ -206,22 +203,28 @@ def agent_terms(i, C, msg, ref, prm, gam, gamE, indptr, indices, weights, S, N, 
     return z1, z2, alpha1, alpha2, beta, gain, da_yi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pack_all(y, q, C, prm, family, phi_gain, S, N, msg):
     """Every agent j writes its message row from its own data (errata E8)."""
     for j in range(N):
         pack_message(j, y[j], q[j], C, prm, family, phi_gain, S, N, msg)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def controller_rhs(y, q, C, ref, ca, scratch, dC, info):
     """d/dt of the whole controller state for given outputs y (N,), held inputs q (N,) and
     reference rows ref (N, 3). ``ca`` is the :class:`~.layout.ControllerArrays`, ``scratch``
     a :class:`~.layout.ControllerScratch`. ``info`` (N, 7) receives
     (z1, z2, alpha1, alpha2, beta, gain, d alpha1/d y_i)."""
-    prm, family, phi, gam, gamE = ca.prm, ca.family, ca.phi, ca.gam, ca.gamE
-    indptr, indices, weights = ca.indptr, ca.indices, ca.weights
-    msg, w1, v = scratch.msg, scratch.w1, scratch.v
+    rhs_unpacked(y, q, C, ref, ca.prm, ca.family, ca.phi, ca.gam, ca.gamE, ca.indptr, ca.indices,
+                 ca.weights, scratch.msg, scratch.w1, scratch.v, dC, info)
+
+
+@njit(cache=True, inline="always")
+def rhs_unpacked(y, q, C, ref, prm, family, phi, gam, gamE, indptr, indices, weights, msg, w1, v, dC, info):
+    """:func:`controller_rhs` with the fields of :class:`~.layout.ControllerArrays` and
+    :class:`~.layout.ControllerScratch` as arguments, for loops that read them once (a field
+    read in a loop costs reference counting)."""
     N, S = prm.shape[0], gam.shape[1]
     pack_all(y, q, C, prm, family, phi, S, N, msg)  # one message per agent
     for i in range(N):
@@ -237,22 +240,29 @@ def controller_rhs(y, q, C, ref, ca, scratch, dC, info):
         info[i, 6] = dyi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sample_inputs(y, q_prev, C, ref, ca, scratch, dC, info, u):
     """Control law (32) at a sampling instant for every agent.
 
     Messages carry the neighbours' input over the previous step, ``q_prev`` (errata E25).
     Fills ``u`` (N,) and ``info``; ``dC`` gets the adaptive-law rates at this instant.
     """
-    prm, msg = ca.prm, scratch.msg
-    N, S, E = prm.shape[0], ca.gam.shape[1], ca.weights.shape[0]
-    controller_rhs(y, q_prev, C, ref, ca, scratch, dC, info)
+    inputs_unpacked(y, q_prev, C, ref, ca.prm, ca.family, ca.phi, ca.gam, ca.gamE, ca.indptr, ca.indices,
+                    ca.weights, scratch.msg, scratch.w1, scratch.v, dC, info, u)
+
+
+@njit(cache=True, inline="always")
+def inputs_unpacked(y, q_prev, C, ref, prm, family, phi, gam, gamE, indptr, indices, weights, msg, w1, v,
+                    dC, info, u):
+    """:func:`sample_inputs` with the fields as arguments (see :func:`rhs_unpacked`)."""
+    N, S, E = prm.shape[0], gam.shape[1], weights.shape[0]
+    rhs_unpacked(y, q_prev, C, ref, prm, family, phi, gam, gamE, indptr, indices, weights, msg, w1, v, dC, info)
     mu0 = MU(N, S, E)
     for i in range(N):
         u[i] = control_law(info[i, 1], C[mu0 + i], info[i, 3], msg[i, M_PHI], prm[i, P_VARRHO])  # eq. (32)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def alpha1_partials(i, C, msg, ref, prm, indptr, indices, weights, S, N):
     """alpha_i1 and all its analytic partials (actual, weights included), for tests.
 

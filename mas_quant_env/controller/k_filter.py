@@ -16,12 +16,12 @@ from __future__ import annotations
 
 from numba import njit
 
-from ..models import family_regressors
+from ..models import regressors_into
 from .layout import (ETA, M_ETA1, M_ETA2, M_G2, M_PHI, M_Q, M_TAU, M_XI1, M_Y, M_ZETA1, M_ZETA2,
                      P_G1, P_G2, P_TAU, XI, ZETA, m_df1, m_f1, m_f2, m_xi2)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pack_message(j, y_j, q_j, C, prm, family, phi_gain, S, N, msg):
     """Write agent j's message row ``msg[j]`` (errata E8) from its own data only.
 
@@ -29,31 +29,27 @@ def pack_message(j, y_j, q_j, C, prm, family, phi_gain, S, N, msg):
     state vector (only agent j's filter block is read), ``family[j]``/``phi_gain[j]`` its known
     model structure (f_j1, f_j2, f_j1', phi_j are evaluated here, by the sender).
     """
-    row = msg[j]
-    f1 = row[m_f1(S):m_f1(S) + S]
-    f2 = row[m_f2(S):m_f2(S) + S]
-    df1 = row[m_df1(S):m_df1(S) + S]
-    phi = family_regressors(family[j], y_j, phi_gain[j], f1, f2, df1)
-    row[M_Y] = y_j
+    phi = regressors_into(family[j], y_j, phi_gain[j], msg, j, m_f1(S), m_f2(S), m_df1(S), S)
+    msg[j, M_Y] = y_j
     z0 = ZETA(N) + 2 * j
     e0 = ETA(N, S) + 2 * j
-    row[M_ZETA1] = C[z0]
-    row[M_ZETA2] = C[z0 + 1]
-    row[M_ETA1] = C[e0]
-    row[M_ETA2] = C[e0 + 1]
-    row[M_Q] = q_j
-    row[M_PHI] = phi
-    row[M_TAU] = prm[j, P_TAU]
-    row[M_G2] = prm[j, P_G2]
+    msg[j, M_ZETA1] = C[z0]
+    msg[j, M_ZETA2] = C[z0 + 1]
+    msg[j, M_ETA1] = C[e0]
+    msg[j, M_ETA2] = C[e0 + 1]
+    msg[j, M_Q] = q_j
+    msg[j, M_PHI] = phi
+    msg[j, M_TAU] = prm[j, P_TAU]
+    msg[j, M_G2] = prm[j, P_G2]
     x1 = XI(N) + 2 * j * S
     x2 = x1 + S
     xi2 = m_xi2(S)
     for k in range(S):
-        row[M_XI1 + k] = C[x1 + k]
-        row[xi2 + k] = C[x2 + k]
+        msg[j, M_XI1 + k] = C[x1 + k]
+        msg[j, xi2 + k] = C[x2 + k]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def k_filter_rhs(i, C, msg, prm, S, N, dC):
     """Eq. (3) for agent i: write d/dt of zeta_i, Xi_i, eta_i into ``dC``.
 
@@ -62,8 +58,7 @@ def k_filter_rhs(i, C, msg, prm, S, N, dC):
     tau = prm[i, P_TAU]
     a1 = tau * prm[i, P_G1]  # tau g_i1
     a2 = tau * tau * prm[i, P_G2]  # tau^2 g_i2
-    own = msg[i]
-    y = own[M_Y]
+    y = msg[i, M_Y]
     z0 = ZETA(N) + 2 * i
     e0 = ETA(N, S) + 2 * i
     # zeta' = A zeta + G y   (eq. 3)
@@ -75,8 +70,8 @@ def k_filter_rhs(i, C, msg, prm, S, N, dC):
     f1 = m_f1(S)
     f2 = m_f2(S)
     for k in range(S):
-        dC[x1 + k] = -a1 * C[x1 + k] + C[x2 + k] + own[f1 + k]
-        dC[x2 + k] = -a2 * C[x1 + k] + own[f2 + k]
+        dC[x1 + k] = -a1 * C[x1 + k] + C[x2 + k] + msg[i, f1 + k]
+        dC[x2 + k] = -a2 * C[x1 + k] + msg[i, f2 + k]
     # eta' = A eta + E2 phi Q  (eq. 3)
     dC[e0] = -a1 * C[e0] + C[e0 + 1]
-    dC[e0 + 1] = -a2 * C[e0] + own[M_PHI] * own[M_Q]
+    dC[e0 + 1] = -a2 * C[e0] + msg[i, M_PHI] * msg[i, M_Q]

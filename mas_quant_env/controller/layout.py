@@ -68,67 +68,67 @@ M_Y, M_ZETA1, M_ZETA2, M_ETA1, M_ETA2, M_Q, M_PHI, M_TAU, M_G2 = range(9)
 M_XI1 = 9
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def msg_width(S):
     return 9 + 5 * S
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def m_xi2(S):
     return M_XI1 + S
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def m_f1(S):
     return M_XI1 + 2 * S
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def m_f2(S):
     return M_XI1 + 3 * S
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def m_df1(S):
     return M_XI1 + 4 * S
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def ZETA(N):
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def XI(N):
     return 2 * N
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def ETA(N, S):
     return 2 * N + 2 * N * S
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def TH(N, S):
     return 4 * N + 2 * N * S
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def THE(N, S):
     return 4 * N + 3 * N * S
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def MU(N, S, E):
     return 4 * N + 3 * N * S + E * S
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def n_ctrl_state(N, S, E):
     return 5 * N + 3 * N * S + E * S
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def controller_scratch(N, S):
     """Fresh :class:`ControllerScratch` for N agents with S parameters each."""
     return ControllerScratch(np.zeros((N, msg_width(S))), np.empty(S), np.empty(S))
