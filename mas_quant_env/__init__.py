@@ -21,7 +21,7 @@ from .registration import GYM_ID, GYM_IDS, PETTINGZOO_ID, PETTINGZOO_IDS, regist
 
 register_envs()
 
-__version__ = "0.4.0"
+__version__ = "0.5.0"
 
 __all__ = ["AgentModel", "BatchedSystem", "ConfigTypeError", "ControllerDivergedError", "Disturbance",
            "EnvOptions", "GYM_ID", "GYM_IDS", "Graph", "HysteresisQuantizer", "IdentityQuantizer",

@@ -17,6 +17,10 @@ Sections (each figure the median over ``--repeats`` timing windows, with min and
 ``scaling``    Time per step as N grows (4 ... 1024 agents, mean in-degree 2), for the VecEnv
                step and for the controller; fitted exponent of time ~ (N + E)^p.
 ``memory``     Peak resident memory of a process that builds and steps the VecEnv at B = 4096.
+``limit``      The VecEnv at B = 4096 (N = 4) against issue 15's model of the step's limit: the
+               fraction of the agent-steps/s that the step's operation count allows on the cores
+               used, with the code as first written (scalar, libm), vectorized, and for the
+               arithmetic alone (:data:`LIMIT_MODEL`).
 ``compare``    Same-run comparisons, if installed (``pip install mas_quant_env[bench]``): MPE2
                ``simple_spread`` (``simple_spread_v4`` from mpe2 1.2, ``_v3`` before; N = 3,
                continuous actions) and VMAS ``simple_spread`` on CPU at B = 1, 64, 1024, 4096,
@@ -257,6 +261,28 @@ def _ppo_fps(env, total, threads=1):
     return total / (time.perf_counter() - t0)
 
 
+#: issue 15's count of the default step (``step.py``, ``core.py``, ``quantizer.py``,
+#: ``models.py``, ``observation.py`` as they were then): about 195 flops per agent-step (RK4 2
+#: substeps x 4 stages 133, disturbance 36, observation and reward 18, quantizer 7), 57 other
+#: floating-point operations and 3 transcendentals (sin, cos, log). With the rates measured on a
+#: 2-vCPU Intel Xeon (AVX-512) per core (7.4 GFLOP/s scalar, 32 vectorized; libm sin 8.5 ns,
+#: cos 10.8 ns, log 3.8 ns, SIMD log 0.9 ns) that gives, per core, the agent-steps/s below.
+LIMIT_MODEL = {"as written (scalar, libm)": 17.5e6, "vectorized": 36.5e6, "arithmetic alone": 127.5e6}
+
+
+def bench_limit(repeats, b=4096, agent_steps=2e6):
+    """Achieved fraction of :data:`LIMIT_MODEL` by the VecEnv at B = 4096, on the cores used."""
+    from numba import get_num_threads
+
+    cores = min(get_num_threads(), os.cpu_count() or 1)
+    r = _vec_rate(_vec(b), agent_steps, repeats)
+    row = {"bench": "limit", "B": b, "N": 4, "cores": cores, "agent_steps_per_s": r,
+           "ns_per_agent_step_per_core": 1e9 * cores / r["median"]}
+    for name, per_core in LIMIT_MODEL.items():
+        row[f"fraction of {name}"] = r["median"] / (per_core * cores)
+    return [row]
+
+
 def bench_sb3(repeats, total=32_768):
     import gymnasium as gym
     from stable_baselines3.common.env_util import make_vec_env
@@ -377,7 +403,7 @@ def bench_compare(repeats, batches=BATCHES, steps=2000, agent_steps=2e4):
 
 SECTIONS = {"parallel": bench_parallel, "vec": bench_vec, "core": bench_core,
             "breakdown": bench_breakdown, "controller": bench_controller, "sb3": bench_sb3, "scaling": bench_scaling,
-            "memory": bench_memory, "compare": bench_compare}
+            "memory": bench_memory, "limit": bench_limit, "compare": bench_compare}
 
 
 # ---------------------------------------------------------------------- report

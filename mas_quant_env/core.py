@@ -3,6 +3,13 @@
 No RL library is imported here. One call of :meth:`BatchedSystem.step` quantizes the inputs of
 every agent of every copy (eq. 2), holds them over the control period (zero-order hold) and
 integrates eq. (1) with ``substeps`` fixed RK4 steps, all inside one compiled kernel.
+
+The kernel takes the copies in blocks of :data:`LANES` (:func:`advance_block`): per agent, one
+loop over the block quantizes (a branch-free eq. 2, :func:`~mas_quant_env.quantizer.hysteresis_bracketed`),
+one gathers the states into the agent-major scratch :class:`Lanes`, and one runs the RK4 stages,
+which the compiler turns into SIMD instructions over the block. Every lane does the operations
+of one copy in the order of the scalar method, so the results are those of B separate
+integrations, bit for bit.
 """
 
 from __future__ import annotations
@@ -36,11 +43,27 @@ def plant_rhs(t, x, q_in, family, theta, phi_gain, w_amp, w_freq, w_phase, dx):
 
     phi is the agent's constant input gain ``phi_gain`` for both shipped families.
     """
+    w = np.empty((x.shape[0], 2))
+    disturbance_at(w_amp, w_freq, w_phase, t, w)
+    plant_rhs_w(x, q_in, family, theta, phi_gain, w, dx)
+
+
+@njit(cache=True, inline="always")
+def disturbance_at(w_amp, w_freq, w_phase, t, w):
+    """w_ic(t) of one copy's agents into w (N, 2) (Assumption 3)."""
+    for i in range(w.shape[0]):
+        w[i, 0] = disturbance_eval(w_amp, w_freq, w_phase, i, 0, t)
+        w[i, 1] = disturbance_eval(w_amp, w_freq, w_phase, i, 1, t)
+
+
+@njit(cache=True, inline="always")
+def plant_rhs_w(x, q_in, family, theta, phi_gain, w, dx):
+    """:func:`plant_rhs` with the disturbance w (N, 2) already evaluated at the time."""
     for i in range(x.shape[0]):
         f1t, f2t = family_drift(family[i], x[i, 0], theta[i])
         # eq. (1): x1' = x2 + f1 theta + w1, x2' = phi Q(u) + f2 theta + w2
-        dx[i, 0] = x[i, 1] + f1t + disturbance_eval(w_amp, w_freq, w_phase, i, 0, t)
-        dx[i, 1] = phi_gain[i] * q_in[i] + f2t + disturbance_eval(w_amp, w_freq, w_phase, i, 1, t)
+        dx[i, 0] = x[i, 1] + f1t + w[i, 0]
+        dx[i, 1] = phi_gain[i] * q_in[i] + f2t + w[i, 1]
 
 
 @njit(cache=True, inline="always")

@@ -35,8 +35,14 @@ def test_sections_at_tiny_sizes():
     rows = (bench.bench_parallel(1, sizes=(4, 16), steps=20)
             + bench.bench_vec(1, batches=(1, 4), agent_steps=64)
             + bench.bench_core(1, batches=(1, 4), agent_steps=64, substeps=(1, 2))
-            + bench.bench_breakdown(1, b=4, agent_steps=64))
+            + bench.bench_breakdown(1, b=4, agent_steps=64)
+            + bench.bench_limit(1, b=4, agent_steps=64))
     _rates_positive(rows)
+    limit = rows[-1]
+    assert limit["bench"] == "limit" and limit["cores"] >= 1
+    for name, per_core in bench.LIMIT_MODEL.items():  # the fraction is the rate over the model's
+        assert limit[f"fraction of {name}"] == pytest.approx(
+            limit["agent_steps_per_s"]["median"] / (per_core * limit["cores"]))
     assert {r["variant"] for r in rows if r["bench"] == "breakdown"} == {
         "default", "no disturbance", "no quantizer", "neither", "1 RK4 substep"}
     ratios = bench.ratios({"parallel": rows[:2], "vec": rows[2:4],

@@ -23,7 +23,7 @@ from numba import njit
 
 from ..controller.backstepping import inputs_unpacked, rhs_unpacked
 from ..controller.layout import MU, P_H, TH, THE, controller_scratch
-from ..core import copy_diverged, plant_rhs
+from ..core import copy_diverged, disturbance_at, plant_rhs_w
 from ..quantizer import quantize
 from ..reference import reference_eval
 
@@ -118,33 +118,46 @@ def reference_rows(ref_kind, ref_params, t, prm, N, ref):
 
 
 @njit(cache=True, inline="always")
+def time_rows(t, seen, ref_kind, ref_params, prm, ref, w_amp, w_freq, w_phase, w):
+    """The reference rows ``ref`` and the disturbance ``w`` (N, 2) at time t, evaluated only if
+    t is not the time ``seen[0]`` they hold: RK4's two middle stages share a time, and so do its
+    last stage and the next sampling instant."""
+    if t != seen[0]:
+        reference_rows(ref_kind, ref_params, t, prm, ref.shape[0], ref)
+        disturbance_at(w_amp, w_freq, w_phase, t, w)
+        seen[0] = t
+
+
+@njit(cache=True, inline="always")
 def loop_rhs(t, x, C, q, ref_kind, ref_params, y, ref, info_s, dx, dC, family, theta, phi, w_amp, w_freq,
-             w_phase, prm, gains, gam, gamE, indptr, indices, weights, msg, w1, v):
+             w_phase, w, seen, prm, gains, gam, gamE, indptr, indices, weights, msg, w1, v):
     """d/dt of one copy's plant (eq. 1) and controller state at (t, x, C), Q = q held.
 
-    After ``dC`` come the fields of the copy's :func:`copy_plant` (family ... w_phase), of the
+    After ``dC`` come the fields of the copy's :func:`copy_plant` (family ... w_phase), the
+    disturbance and its time (:func:`time_rows`), the fields of the
     :class:`~mas_quant_env.controller.layout.ControllerArrays` (``gains`` is its ``phi``) and of
     the controller's scratch (msg, w1, v): locals read once per run, not fields of a tuple read
     per stage (which costs reference counting). y, ref, info_s are scratch."""
     N = x.shape[0]
     for i in range(N):
         y[i] = x[i, 0]
-    reference_rows(ref_kind, ref_params, t, prm, N, ref)
+    time_rows(t, seen, ref_kind, ref_params, prm, ref, w_amp, w_freq, w_phase, w)
     rhs_unpacked(y, q, C, ref, prm, family, gains, gam, gamE, indptr, indices, weights, msg, w1, v, dC, info_s)
-    plant_rhs(t, x, q, family, theta, phi, w_amp, w_freq, w_phase, dx)
+    plant_rhs_w(x, q, family, theta, phi, w, dx)
 
 
 @njit(cache=True, inline="always")
 def sample_instant(t, x, C, cfg, ref_params, y, ref, u, info, dC0, qm, umax, qmax, switches, prm, family,
-                   gains, gam, gamE, indptr, indices, weights, msg, w1, v):
+                   gains, gam, gamE, indptr, indices, weights, msg, w1, v, w_amp, w_freq, w_phase, w, seen):
     """Sampling instant t_k of one copy: control law (32) into u with the neighbours'
     Q^{k-1} = qm (E25), then quantized once with memory (eq. 2, E1) into qm; ``switches`` (N,)
     and the |u|, |Q| maxima updated. Returns False if an input is non-finite. The arguments
-    after ``switches`` are the controller's arrays and scratch, as in :func:`loop_rhs`."""
+    after ``switches`` are the controller's arrays and scratch and the plant's disturbance, as in
+    :func:`loop_rhs`."""
     N = x.shape[0]
     for i in range(N):
         y[i] = x[i, 0]
-    reference_rows(cfg.ref_kind, ref_params, t, prm, N, ref)
+    time_rows(t, seen, cfg.ref_kind, ref_params, prm, ref, w_amp, w_freq, w_phase, w)
     inputs_unpacked(y, qm, C, ref, prm, family, gains, gam, gamE, indptr, indices, weights, msg, w1, v, dC0,
                     info, u)
     finite = True
@@ -273,7 +286,8 @@ def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
     ``stride = max(1, round(out_dt / fixed_dt))`` samples in fixed mode); :class:`Outcome`
     gets the totals.
     """
-    B, N = plant.x.shape[0], plant.x.shape[1]
+    plant_x = plant.x
+    B, N = plant_x.shape[0], plant_x.shape[1]
     fixed_dt, out_dt, horizon, max_steps = cfg.fixed_dt, cfg.out_dt, cfg.horizon, cfg.max_steps
     state_bound, ctrl_bound = cfg.state_bound, cfg.ctrl_bound
     S = plant.theta.shape[2]
@@ -289,6 +303,7 @@ def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
     ref, info, info_s = np.empty((N, 3)), np.empty((N, 7)), np.empty((N, 7))
     dC0, Cs = np.empty(nc), np.empty(nc)
     kx, kC, xs = np.empty((4, N, 2)), np.empty((4, nc)), np.empty((N, 2))
+    w, seen = np.empty((N, 2)), np.empty(1)  # the disturbance at the time seen[0] (time_rows)
     mu0 = MU(N, S, ca.weights.shape[0])
     fixed = fixed_dt > 0.0
     stride = 1
@@ -297,6 +312,7 @@ def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
         stride = max(1, int(np.round(out_dt / fixed_dt)))
         n_fixed = int(np.round(horizon / fixed_dt))
     for b in range(B):
+        seen[0] = np.nan  # ref and w hold no time yet (w depends on the copy)
         pb = copy_plant(plant, b)  # once per copy: views, built outside the hot loop
         x, family, theta, phi, w_amp, w_freq, w_phase = pb.x, pb.family, pb.theta, pb.phi, pb.w_amp, pb.w_freq, pb.w_phase
         C = C_all[b]
@@ -317,7 +333,8 @@ def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
             for i in range(N):
                 q_before[i] = qm[i]
             if not sample_instant(t, x, C, cfg, ref_params, y, ref, u, info, dC0, qm, umax, qmax, switches,
-                                  prm, c_family, gains, gam, gamE, indptr, indices, weights, msg, w1, v):
+                                  prm, c_family, gains, gam, gamE, indptr, indices, weights, msg, w1, v,
+                                  w_amp, w_freq, w_phase, w, seen):
                 st = DIVERGED
                 break
             held = True  # no Q changed: the control law's evaluation at t is RK4's first stage
@@ -345,11 +362,11 @@ def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
                 if stage == 0 and held:  # the same inputs, so the same slope, bit for bit
                     for n in range(nc):
                         kC[0, n] = dC0[n]
-                    plant_rhs(ts, xs, qm, family, theta, phi, w_amp, w_freq, w_phase, kx[0])
+                    plant_rhs_w(xs, qm, family, theta, phi, w, kx[0])  # w: at t, from the sampling instant
                 else:
                     loop_rhs(ts, xs, Cs, qm, ref_kind, ref_params, y, ref, info_s, kx[stage], kC[stage], family,
-                             theta, phi, w_amp, w_freq, w_phase, prm, gains, gam, gamE, indptr, indices,
-                             weights, msg, w1, v)
+                             theta, phi, w_amp, w_freq, w_phase, w, seen, prm, gains, gam, gamE, indptr,
+                             indices, weights, msg, w1, v)
             rk4_combine(h, x, C, kx, kC)
             k += 1
             if fixed:
@@ -362,7 +379,7 @@ def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
             if h < hmin_acc:
                 hmin_acc = h
             nst_acc += 1
-            if copy_diverged(plant.x, b, state_bound) or controller_out_of_bounds(C, ctrl_bound):
+            if copy_diverged(plant_x, b, state_bound) or controller_out_of_bounds(C, ctrl_bound):
                 st = DIVERGED
                 break
             if k >= max_steps:
