@@ -148,17 +148,6 @@ def make_infos(agents, err, z1, q, switches, diverged: bool) -> dict:
             for a, e, z, u, k in zip(agents, err.tolist(), z1.tolist(), q.tolist(), switches.tolist())}
 
 
-def _plain_actions(values, out) -> bool:
-    """Write ``values`` into the float64 array ``out`` (N,) if each is an int or float array of
-    shape (1,), as an action space's ``sample()`` gives; False (``out`` untouched) otherwise,
-    for :func:`~mas_quant_env.views.as_actions` to convert or refuse with its messages."""
-    for v in values:
-        if type(v) is not np.ndarray or v.shape != (1,) or v.dtype.kind not in "fiu":
-            return False
-    np.concatenate(values, out=out)
-    return True
-
-
 class ConsensusTrackingParallelEnv(TrackingView, ParallelEnv):
     """PettingZoo ParallelEnv of the consensus-tracking task; see the module docstring.
 
@@ -187,7 +176,6 @@ class ConsensusTrackingParallelEnv(TrackingView, ParallelEnv):
         self.state_space = spaces.Box(*self._batch.state_bounds(), dtype=np.float32)
         self._view = EpisodeView(self._batch, self.render_mode, every=self.options.render_every)
         self.metadata = {**type(self).metadata, "render_fps": self._view.fps}  # frames in simulated time
-        self._actions = np.zeros((1, self.n_agents))
         self._rows = None  # the (N,) rows of copy 0 that step() reads, built on first use
 
     def __getstate__(self):
@@ -256,14 +244,12 @@ class ConsensusTrackingParallelEnv(TrackingView, ParallelEnv):
         if len(actions) != len(values):
             extra = sorted(set(actions) - set(self.possible_agents), key=str)
             raise ValueError(f"actions for unknown agents: {extra}")
-        a = self._actions
-        if not _plain_actions(values, a[0]):
-            try:
-                a = as_actions(values, (1, self.n_agents), "actions")
-            except (TypeError, ValueError):
-                for agent, value in zip(self.possible_agents, values):  # name the first bad one
-                    self.check_action(agent, value)
-                raise
+        try:
+            a = as_actions(values, (1, self.n_agents), "actions")
+        except (TypeError, ValueError):
+            for agent, value in zip(self.possible_agents, values):  # name the first bad one
+                self.check_action(agent, value)
+            raise
         term, trunc = self._advance(a, copy=False)
         agents = self.agents
         term0, trunc0 = bool(term[0]), bool(trunc[0])
