@@ -94,10 +94,10 @@ class PlantArrays(NamedTuple):
 
     One definition of the contents (``BatchedSystem.plant_arrays``), so adding a state array
     cannot misalign a kernel's positional arguments. Shapes as in :class:`BatchedSystem`;
-    ``levels`` is the quantizer's level table and ``q_start ... q_first`` its
-    :class:`~mas_quant_env.quantizer.BracketTable`. Python passes it to a compiled kernel as a plain
-    tuple (``tuple(plant_arrays)``, which numba's dispatcher types in C; a named tuple costs
-    microseconds per call) and the kernel names it again with ``PlantArrays(*args)``.
+    ``levels`` is the quantizer's level table and ``q_start ... q_dead`` its
+    :class:`~mas_quant_env.quantizer.BracketTable`. Python passes it as a plain tuple
+    (``tuple(plant_arrays)``) in the ``plant`` group of a :class:`~mas_quant_env._compile.KernelArgs`,
+    and the kernel names it again with ``PlantArrays(*args.plant)``.
     """
 
     steps: np.ndarray
@@ -113,6 +113,7 @@ class PlantArrays(NamedTuple):
     q_raised: np.ndarray
     q_shift: int
     q_first: int
+    q_dead: float
     dt: float
     substeps: int
     family: np.ndarray
@@ -205,7 +206,7 @@ def advance_block(u, p, ln, first, m):
     # every field read once per block (a field read costs reference counting)
     steps, x, family, theta, w_shared, phi = p.steps, p.x, p.family, p.theta, p.w_shared, p.phi
     q_mem, switches, levels, q_code, q_p0, q_p1 = p.q, p.switches, p.levels, p.q_code, p.q_p0, p.q_p1
-    q_start, q_top, q_raised, q_shift, q_first = p.q_start, p.q_top, p.q_raised, p.q_shift, p.q_first
+    q_start, q_top, q_raised, q_shift, q_first, q_dead = p.q_start, p.q_top, p.q_raised, p.q_shift, p.q_first, p.q_dead
     wa, wf, wp, wc, wsn = p.w_amp, p.w_freq, p.w_phase, p.w_cos, p.w_sin
     x1s, x2s, u2s, th, w, ws, running = ln.x1, ln.x2, ln.u2, ln.theta, ln.w, ln.ws, ln.running
     qs, exact = ln.q, ln.exact
@@ -224,22 +225,20 @@ def advance_block(u, p, ln, first, m):
     if lead < 0:
         return
     bracketed = q_code == HYSTERESIS and q_start.size > 0
-    dead = q_p0 / (1.0 + (1.0 - q_p1) / (1.0 + q_p1))  # the dead zone of eq. (2), as in _hysteresis
     for i in range(n):
-        # eq. (2): one loop without branches over the block, then the rare inputs it cannot take
+        # eq. (2): one loop without branches over the block, then the inputs it cannot take
+        # (every input of the other quantizers)
         inexact = not bracketed
-        for lane in range(m):
-            b = first + lane
-            if bracketed:
-                qs[lane], exact[lane] = hysteresis_bracketed(u[b, i], q_mem[b, i], q_p0, dead, levels, q_start,
-                                                             q_top, q_raised, q_shift, q_first)
+        if bracketed:
+            for lane in range(m):
+                b = first + lane
+                qs[lane], exact[lane] = hysteresis_bracketed(u[b, i], q_mem[b, i], q_p0, levels, q_start, q_top,
+                                                             q_raised, q_shift, q_first, q_dead)
                 inexact |= not exact[lane]
-            else:
-                exact[lane] = False
         if inexact:
             for lane in range(m):
                 b = first + lane
-                if running[lane] and not exact[lane]:
+                if running[lane] and not (bracketed and exact[lane]):
                     qs[lane] = quantize_tabled(q_code, u[b, i], q_mem[b, i], q_p0, q_p1, levels)
         for lane in range(m):
             b = first + lane

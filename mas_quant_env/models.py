@@ -11,8 +11,7 @@ with different s can be mixed in one scenario: every regressor is padded with ze
 largest s, and theta with zeros to the same length.
 
 The formulas live in two compiled functions: :func:`regressors_into` (the rows f1, f2, df1, used
-by the reference controller and, through :func:`family_regressors`, the public
-:meth:`ModelFamily.regressors`) and
+by the reference controller and the public :meth:`ModelFamily.regressors`) and
 :func:`family_drift` (the products f1 theta, f2 theta, the plant's hot path); a test checks that
 they agree. Adding a family means adding a branch to both.
 """
@@ -33,8 +32,11 @@ MANIPULATOR = 1
 @njit(cache=True, inline="always")
 def regressors_into(code, y, phi_gain, out, r, f1, f2, df1, s):
     """Fill ``out[r, f1:f1+s]``, ``out[r, f2:f2+s]``, ``out[r, df1:df1+s]`` with f1(y), f2(y),
-    df1/dy (zero padded) and return phi(y): :func:`family_regressors` in place in a 2-D array
-    (the controller's message rows), without making views."""
+    df1/dy (length-s rows, zero padded) and return phi(y), without making views (the
+    controller's message rows, :meth:`ModelFamily.regressors`).
+
+    ``phi_gain`` is the agent's constant input gain (1 for the ship, 1/M for the manipulator).
+    """
     for k in range(s):
         out[r, f1 + k] = 0.0
         out[r, f2 + k] = 0.0
@@ -50,21 +52,6 @@ def regressors_into(code, y, phi_gain, out, r, f1, f2, df1, s):
         out[r, f2 + 1] = -np.sin(y)
         out[r, df1] = -1.0
     return phi_gain
-
-
-@njit(cache=True)
-def family_regressors(code, y, phi_gain, f1, f2, df1):
-    """Fill f1(y), f2(y), df1/dy (length-S rows, zero padded) and return phi(y).
-
-    ``phi_gain`` is the agent's constant input gain (1 for the ship, 1/M for the manipulator).
-    """
-    s = f1.shape[0]
-    rows = np.empty((1, 3 * s))
-    phi = regressors_into(code, y, phi_gain, rows, 0, 0, s, 2 * s, s)
-    f1[:] = rows[0, :s]
-    f2[:] = rows[0, s:2 * s]
-    df1[:] = rows[0, 2 * s:]
-    return phi
 
 
 @njit(cache=True, inline="always")
@@ -83,7 +70,7 @@ def manipulator_drift(y, theta0, theta1):
 def family_drift(code, y, theta):
     """(f1(y) theta, f2(y) theta) without forming the regressor rows: the plant's hot path.
 
-    Must agree with :func:`family_regressors` (checked by a test).
+    Must agree with :func:`regressors_into` (checked by a test).
     """
     if code == SHIP:
         return ship_drift(y, theta[0], theta[1], theta[2])
@@ -93,13 +80,11 @@ def family_drift(code, y, theta):
 @njit(cache=True)
 def _regressors_array(code, y, phi_gain, s):
     n = y.shape[0]
-    f1 = np.zeros((n, s))
-    f2 = np.zeros((n, s))
-    df1 = np.zeros((n, s))
+    rows = np.empty((n, 3 * s))  # f1 | f2 | df1
     phi = np.empty(n)
     for k in range(n):
-        phi[k] = family_regressors(code, y[k], phi_gain, f1[k], f2[k], df1[k])
-    return f1, f2, df1, phi
+        phi[k] = regressors_into(code, y[k], phi_gain, rows, k, 0, s, 2 * s, s)
+    return rows[:, :s].copy(), rows[:, s:2 * s].copy(), rows[:, 2 * s:].copy(), phi
 
 
 @dataclass(frozen=True)

@@ -136,13 +136,13 @@ def _float_bits(typingctx, x):
 
 class BracketTable(NamedTuple):
     """Tables that find the level bracket of eq. (2) without a logarithm or a search
-    (:func:`bracket_table`, read by :func:`quantize_bracketed`).
+    (:func:`bracket_table`, read by :func:`hysteresis_bracketed`).
 
     ``start[key]`` is the l of the bracket q_l <= v < q_{l+1} of the smallest v whose bits
     shifted right by ``shift`` give ``key + first``; each such bucket of v holds at most one
     level boundary, so one comparison finishes the search. ``top[l-1] = q_l / lambda`` and
-    ``raised[l-1] = (1 + delta) q_l`` are the values eq. (2) would compute, the same bits.
-    Inputs beyond the last bucket take the search of :func:`quantize_tabled`, as do all inputs
+    ``raised[l-1] = (1 + delta) q_l`` and ``dead = rho / (1 + delta)`` (the dead zone) are the
+    values eq. (2) would compute, the same bits. Inputs beyond the last bucket take the search of :func:`quantize_tabled`, as do all inputs
     of an empty table (other quantizers, or no bucket size that fits).
     """
 
@@ -151,6 +151,7 @@ class BracketTable(NamedTuple):
     raised: np.ndarray
     shift: int
     first: int
+    dead: float
 
 
 #: most buckets a :class:`BracketTable` holds
@@ -162,7 +163,7 @@ def bracket_table(code: int, rho: float, eps: float, levels: np.ndarray) -> Brac
     (:func:`level_table`): the coarsest buckets (fewest mantissa bits) with at most one level
     boundary each; empty if no bucket size of at most :data:`MAX_BUCKETS` buckets does (epsilon
     very close to 1) and for other quantizers."""
-    empty = BracketTable(np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0), 0, 0)
+    empty = BracketTable(np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0), 0, 0, 0.0)
     if code != HYSTERESIS or levels.size < 2:
         return empty
     delta = (1.0 - eps) / (1.0 + eps)
@@ -179,16 +180,16 @@ def bracket_table(code: int, rho: float, eps: float, levels: np.ndarray) -> Brac
         inside = np.searchsorted(levels, edges[1:], side="left") - start  # boundaries in (lo, hi)
         if np.all(inside <= 1):
             with np.errstate(over="ignore"):  # the top levels overflow to inf, as they do in eq. (2)
-                return BracketTable(start.astype(np.int64), levels / lam, (1.0 + delta) * levels, shift, first)
+                return BracketTable(start.astype(np.int64), levels / lam, (1.0 + delta) * levels, shift, first,
+                                    rho / (1.0 + delta))
     return empty
 
 
 @njit(cache=True, inline="always")
-def hysteresis_bracketed(u, prev, rho, dead, levels, start, top, raised, shift, first):
+def hysteresis_bracketed(u, prev, rho, levels, start, top, raised, shift, first, dead):
     """(Q, exact): eq. (2) in the closed form of errata E1 (:func:`_hysteresis`), with the level
-    bracket read from a :class:`BracketTable` (``start`` ... ``first``) and the branches as
-    selects, so that a loop over elements has no branch to mispredict. ``dead`` is
-    rho / (1 + delta). Where ``exact`` is False (u not finite, or beyond the table) the value
+    bracket read from a :class:`BracketTable` (``start`` ... ``dead``) and the branches as
+    selects, so that a loop over elements has no branch to mispredict. Where ``exact`` is False (u not finite, or beyond the table) the value
     is meaningless: take :func:`quantize_tabled` there. Elsewhere Q is its result, bit for bit.
     """
     v = np.abs(u)

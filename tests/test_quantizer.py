@@ -238,9 +238,8 @@ def test_level_table_gives_the_formula_bit_for_bit(rho, eps, u, prev, near_level
 
 @njit
 def _bracketed_once(u, prev, rho, eps, levels, table):
-    dead = rho / (1.0 + (1.0 - eps) / (1.0 + eps))
-    q, exact = hysteresis_bracketed(u, prev, rho, dead, levels, table.start, table.top, table.raised,
-                                    table.shift, table.first)
+    q, exact = hysteresis_bracketed(u, prev, rho, levels, table.start, table.top, table.raised, table.shift,
+                                    table.first, table.dead)
     return q if exact else quantize_tabled(HYSTERESIS, u, prev, rho, eps, levels)
 
 
@@ -270,7 +269,8 @@ def test_bracket_table_covers_the_default_quantizer_and_refuses_others():
     levels = level_table(HYSTERESIS, 0.2, 0.6)
     table = bracket_table(HYSTERESIS, 0.2, 0.6, levels)
     assert table.start.size > 1000  # inputs up to ~1e308 take the branch-free path
+    assert table.dead == 0.2 / (1.0 + (1.0 - 0.6) / (1.0 + 0.6))  # q1 / (1 + delta), as in eq. (2)
     for u in (np.nan, np.inf, -np.inf, 1.7e308):
-        q, exact = hysteresis_bracketed(u, 0.0, 0.2, 0.16, levels, *table)
+        q, exact = hysteresis_bracketed(u, 0.0, 0.2, levels, *table)
         assert not exact or q == quantize(HYSTERESIS, u, 0.0, 0.2, 0.6)
     assert bracket_table(UNIFORM, 0.1, 0.0, np.zeros(0)).start.size == 0
