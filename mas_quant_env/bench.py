@@ -21,6 +21,10 @@ Sections (each figure the median over ``--repeats`` timing windows, with min and
                fraction of the agent-steps/s that the step's operation count allows on the cores
                used, with the code as first written (scalar, libm), vectorized, and for the
                arithmetic alone (:data:`LIMIT_MODEL`).
+``parts``      Where a step's time goes: the ParallelEnv step at N = 4 against its kernel call,
+               the building of the API's five dicts and the conversion of the actions; the
+               VecEnv step at B = 4096 against its kernel call; one evaluation of the
+               controller's right-hand side (the faithful loop's unit of work), in us.
 ``compare``    Same-run comparisons, if installed (``pip install mas_quant_env[bench]``): MPE2
                ``simple_spread`` (``simple_spread_v4`` from mpe2 1.2, ``_v3`` before; N = 3,
                continuous actions) and VMAS ``simple_spread`` on CPU at B = 1, 64, 1024, 4096,
@@ -283,6 +287,86 @@ def bench_limit(repeats, b=4096, agent_steps=2e6):
     return [row]
 
 
+def _us(run, calls, repeats):
+    """Median us per call of ``run()``, which makes ``calls`` calls."""
+    return 1e6 / _rate(run, calls, repeats)["median"]
+
+
+def bench_parts(repeats, b=4096, steps=2000):
+    """The parts of the ParallelEnv step (N = 4), of the VecEnv step (B = 4096) and one
+    controller right-hand side, each timed alone (the sum need not equal the whole)."""
+    from numba import njit
+
+    from .consensus_tracking_v0 import make_infos, parallel_env
+    from .controller import KFilterBackstepping
+    from .controller.backstepping import controller_rhs
+    from .controller.layout import controller_scratch
+    from .views import as_actions
+
+    env = parallel_env(max_cycles=10**9)
+    env.reset(seed=0)
+    acts = np.random.default_rng(0).uniform(-1, 1, (steps, 4, 1)).astype(np.float32)
+    dicts = [dict(zip(env.possible_agents, a)) for a in acts]
+    batch, agents = env._batch, env.agents
+    obs, reward, err, z1, q, switches = env._copy_rows()
+    a64 = [as_actions(list(d.values()), (1, 4)) for d in dicts]
+
+    def step():
+        for d in dicts:
+            env.step(d)
+
+    def kernel():
+        for a in a64:
+            batch.step(a, False)
+
+    def build_dicts():
+        for _ in range(steps):
+            (dict(zip(agents, obs.copy())), dict(zip(agents, reward.tolist())), dict.fromkeys(agents, False),
+             dict.fromkeys(agents, False), make_infos(agents, err, z1, q, switches, False))
+
+    def actions():
+        for d in dicts:
+            as_actions(list(map(d.__getitem__, agents)), (1, 4), "actions")
+
+    rows = [{"bench": "parts", "path": "ParallelEnv N=4", "step_us": _us(step, steps, repeats),
+             "kernel_call_us": _us(kernel, steps, repeats), "five_dicts_us": _us(build_dicts, steps, repeats),
+             "actions_us": _us(actions, steps, repeats)}]
+    venv = _vec(b)
+    vacts = np.random.default_rng(0).uniform(-1, 1, (16, venv.num_envs, 1)).astype(np.float32)
+    v64 = [as_actions(x, (b, 4)) for x in vacts]
+    n_vec = 30
+
+    def vstep():
+        for k in range(n_vec):
+            venv.step(vacts[k % 16])
+
+    def vkernel():
+        for k in range(n_vec):
+            venv._batch.step(v64[k % 16], False)
+
+    rows.append({"bench": "parts", "path": f"VecEnv B={b} N=4", "step_us": _us(vstep, n_vec, repeats),
+                 "kernel_call_us": _us(vkernel, n_vec, repeats)})
+    sc = env.scenario
+    ctrl = KFilterBackstepping.paper(sc, tau=10.0)
+    y, qs, ref = np.array([0.1, 0.2, -0.1, 0.3]), np.array([0.5, -0.3, 0.2, 0.1]), np.zeros((4, 3))
+    ref[0] = (0.1, 0.2, 0.3)
+    C = ctrl.initial_state() + 0.01
+    dC, info = np.zeros_like(C), np.zeros((4, 7))
+    n_rhs = 20000
+
+    @njit
+    def rhs_loop(n, y, q, C, ref, ca, dC, info):
+        cs = controller_scratch(y.shape[0], ca.gam.shape[1])
+        for _ in range(n):
+            controller_rhs(y, q, C, ref, ca, cs, dC, info)
+
+    rhs_loop(1, y, qs, C, ref, ctrl.arrays, dC, info)  # compile
+    rows.append({"bench": "parts", "path": "controller right-hand side (Section 4, N=4, tau=10)",
+                 "evaluation_us": _us(lambda: rhs_loop(n_rhs, y, qs, C, ref, ctrl.arrays, dC, info), n_rhs,
+                                      repeats)})
+    return rows
+
+
 def bench_sb3(repeats, total=32_768):
     import gymnasium as gym
     from stable_baselines3.common.env_util import make_vec_env
@@ -403,7 +487,7 @@ def bench_compare(repeats, batches=BATCHES, steps=2000, agent_steps=2e4):
 
 SECTIONS = {"parallel": bench_parallel, "vec": bench_vec, "core": bench_core,
             "breakdown": bench_breakdown, "controller": bench_controller, "sb3": bench_sb3, "scaling": bench_scaling,
-            "memory": bench_memory, "limit": bench_limit, "compare": bench_compare}
+            "memory": bench_memory, "limit": bench_limit, "parts": bench_parts, "compare": bench_compare}
 
 
 # ---------------------------------------------------------------------- report

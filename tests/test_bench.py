@@ -36,9 +36,15 @@ def test_sections_at_tiny_sizes():
             + bench.bench_vec(1, batches=(1, 4), agent_steps=64)
             + bench.bench_core(1, batches=(1, 4), agent_steps=64, substeps=(1, 2))
             + bench.bench_breakdown(1, b=4, agent_steps=64)
-            + bench.bench_limit(1, b=4, agent_steps=64))
+            + bench.bench_limit(1, b=4, agent_steps=64)
+            + bench.bench_parts(1, b=4, steps=20))
     _rates_positive(rows)
-    limit = rows[-1]
+    parts = [r for r in rows if r["bench"] == "parts"]
+    assert [sorted(r) for r in parts] == [
+        sorted(["bench", "path", "step_us", "kernel_call_us", "five_dicts_us", "actions_us"]),
+        sorted(["bench", "path", "step_us", "kernel_call_us"]), sorted(["bench", "path", "evaluation_us"])]
+    assert all(v > 0 for r in parts for k, v in r.items() if k.endswith("_us"))
+    limit = next(r for r in rows if r["bench"] == "limit")
     assert limit["bench"] == "limit" and limit["cores"] >= 1
     for name, per_core in bench.LIMIT_MODEL.items():  # the fraction is the rate over the model's
         assert limit[f"fraction of {name}"] == pytest.approx(
