@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import importlib
 import importlib.metadata
-import json
 import os
 import platform
 import subprocess
@@ -51,6 +50,7 @@ import numpy as np
 
 from ._argparse import OneLineParser, plain
 from .extras import MissingExtra, check_extras
+from .files import write_json
 
 BATCHES = (1, 64, 1024, 4096)
 #: MPE2's simple_spread modules, newest first (mpe2 1.2 renamed v3 to v4)
@@ -576,9 +576,7 @@ def main(argv=None, prog="python -m mas_quant_env.bench") -> int:
     for k, v in results["ratios"].items():
         print(f"ratio {k} = {v:.2f}")
     if args.json:
-        tmp = Path(args.json).with_name(Path(args.json).name + ".tmp")
-        tmp.write_text(json.dumps(results, indent=2))
-        os.replace(tmp, args.json)  # never a half-written file
+        write_json(args.json, results)  # never a half-written file
     return 0
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from . import tasks
 from ._checks import did_you_mean
+from .files import write_text
 from .options import SCENARIO_FIELDS
 from .scenario import Scenario
 
@@ -139,6 +140,6 @@ def write_task_files(folder) -> list:
     paths = []
     for name in tasks.TASK_NAMES:
         p = folder / f"{name}.toml"
-        p.write_text(task_file_text(name), encoding="utf-8")
+        write_text(p, task_file_text(name))
         paths.append(p)
     return paths

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..files import atomic_path
+
 WHAT = ("outputs", "inputs", "both")
 
 
@@ -146,6 +148,7 @@ def plot_runs(runs, path, what: str = "both", title: str | None = None):
     fig = build_figure(runs, what, title)
     import matplotlib.pyplot as plt
 
-    fig.savefig(path, dpi=120)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120)
     plt.close(fig)
     return path

@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..files import atomic_path
+
 DEFAULT_WINDOWS = ((0.0, None), (5.0, None), (10.0, None))
 #: the values of :attr:`SimulationResult.status`
 STATUSES = ("ok", "diverged", "step limit")
@@ -137,7 +139,8 @@ class SimulationResult:
         cols = (["t", "y_r"] + [f"y_{i + 1}" for i in range(n)] + [f"u_{i + 1}" for i in range(n)]
                 + [f"Q_{i + 1}" for i in range(n)])
         data = np.column_stack([self.t, self.y_r, self.y, self.u, self.q])
-        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
+        with atomic_path(path) as tmp:
+            np.savetxt(tmp, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
         return path
 
     def plot(self, path, what: str = "both", title: str | None = None):

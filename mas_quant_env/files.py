@@ -1,0 +1,134 @@
+"""Files written whole or not at all: write to a temporary name in the same folder, then rename.
+
+Every file the project writes that a later step reads or a user keeps goes through this module,
+so a process killed at any instant (``kill -9``, a full disk, Ctrl-C) leaves each target either
+as it was or complete, never truncated:
+
+- :func:`atomic_path`: a context manager yielding a temporary path next to the target, for
+  writers that take a file name (``fig.savefig``, SB3's ``model.save``, video writers); on a
+  clean exit the file is flushed to disk and renamed onto the target (``os.replace``, atomic on
+  POSIX and Windows within one file system); on an exception it is removed;
+- :func:`write_text`, :func:`write_bytes`, :func:`write_json`, :func:`copy_file`: the common
+  cases on top of it.
+
+The temporary name is ``.<name>.tmp-<pid>-<random><suffix>`` (the suffix kept, as writers pick
+the format from it). A process killed between writing and renaming leaves such a file behind;
+the next write of the same target removes those whose process is gone.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+import shutil
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
+
+__all__ = ["atomic_path", "write_text", "write_bytes", "write_json", "copy_file", "temp_files"]
+
+
+def _temp_prefix(target: Path) -> str:
+    return f".{target.stem}.tmp-"
+
+
+def temp_files(target) -> list:
+    """The leftover temporary files of ``target`` (from writers killed before the rename)."""
+    target = Path(target)
+    if not target.parent.is_dir():
+        return []
+    prefix = _temp_prefix(target)
+    return sorted(p for p in target.parent.iterdir()
+                  if p.name.startswith(prefix) and p.name.endswith(target.suffix))
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True
+    return True
+
+
+def _remove_stale(target: Path) -> None:
+    """Remove the temporary files of ``target`` left by processes that no longer run."""
+    prefix = _temp_prefix(target)
+    for p in temp_files(target):
+        pid = p.name[len(prefix):].split("-", 1)[0]
+        if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
+            try:
+                p.unlink()
+            except OSError:
+                pass
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+@contextmanager
+def atomic_path(path) -> Iterator[Path]:
+    """Yield a temporary path in ``path``'s folder; rename it onto ``path`` on a clean exit.
+
+    The folder must exist. If the block raises, or writes nothing at the temporary path, the
+    target is left as it was (an exception is re-raised; writing nothing raises
+    ``FileNotFoundError`` naming the target).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> with atomic_path(d / "a.txt") as tmp:
+    ...     _ = tmp.write_text("complete")
+    >>> (d / "a.txt").read_text()
+    'complete'
+    """
+    target = Path(path)
+    _remove_stale(target)
+    tmp = target.with_name(f"{_temp_prefix(target)}{os.getpid()}-{secrets.token_hex(4)}{target.suffix}")
+    try:
+        yield tmp
+        if not tmp.exists():
+            raise FileNotFoundError(f"nothing was written for {str(target)!r}")
+        _fsync(tmp)
+        os.replace(tmp, target)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
+
+
+def write_bytes(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically; returns the path."""
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+    return Path(path)
+
+
+def write_text(path, text: str, encoding: str = "utf-8", newline: str | None = None) -> Path:
+    """Write ``text`` to ``path`` atomically (``newline`` as in :func:`open`); returns the path."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding=encoding, newline=newline) as fh:
+            fh.write(text)
+    return Path(path)
+
+
+def write_json(path, obj, indent: int | None = 2, **kwargs) -> Path:
+    """``json.dumps(obj, indent=indent, **kwargs)`` written to ``path`` atomically."""
+    return write_text(path, json.dumps(obj, indent=indent, **kwargs))
+
+
+def copy_file(src, dst) -> Path:
+    """Copy ``src`` onto ``dst`` atomically (the content only, like :func:`shutil.copyfile`)."""
+    with atomic_path(dst) as tmp:
+        shutil.copyfile(src, tmp)
+    return Path(dst)
