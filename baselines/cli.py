@@ -21,19 +21,21 @@ from pathlib import Path
 
 from mas_quant_env._argparse import HelpFormatter, OneLineParser
 from mas_quant_env.fanout import ray_requested
+from mas_quant_env.files import os_error_text
 from mas_quant_env.tasks import TASK_NAMES
 
+from .checkpoint import Interrupted
 from .config import EvalConfig, ResultsConfig, TrainConfig, load_config
 from .errors import ConfigError, require
 from .evaluate import build_policy, evaluate_config, evaluate_runs, record_video
 from .leaderboard import LeaderboardConfig, render_recorded, run_leaderboard
 from .scenarios import build_scenario
 from .rllib.cli import (RLLIB_ONLY_OPTIONS, add_ray_options, add_rllib_train_args, config_from_args,
-                        train_from_args)
+                        resume_from_args, train_from_args)
 from .report import write_results
 from .run_results import run_results
 from .runs import check_empty_or_absent, check_folder_path, prepare_dir
-from .sb3 import train as train_sb3
+from .sb3 import read_run_config, resume as resume_sb3, train as train_sb3
 from .tomlio import apply_overrides, builtin_configs, read_toml
 
 #: the analytic policies ``evaluate`` adds by default
@@ -42,7 +44,9 @@ DEFAULT_BASELINES = "kfilter,pd,zero"
 
 def cli_errors(fn):
     """Decorator for CLI handlers: a ConfigError prints ``<prog>: error: ...`` (``prog`` the
-    command's, e.g. ``mas-quant-env train``: the style of its usage errors) and returns exit code 2."""
+    command's, e.g. ``mas-quant-env train``: the style of its usage errors) and returns exit code
+    2; an OSError (full disk, unwritable folder) the same line naming the file, exit code 1;
+    training stopped by Ctrl-C the line saying how to resume, exit code 130."""
 
     @functools.wraps(fn)
     def wrapper(args):
@@ -51,6 +55,14 @@ def cli_errors(fn):
         except ConfigError as exc:
             print(f"{getattr(args, 'prog', 'mas-quant-env')}: error: {exc}", file=sys.stderr)
             return 2
+        except Interrupted as exc:  # Ctrl-C in training, after its checkpoint was written
+            print(f"{getattr(args, 'prog', 'mas-quant-env')}: {exc}", file=sys.stderr)
+            return 130  # 128 + SIGINT
+        except BrokenPipeError:
+            raise
+        except OSError as exc:  # a full disk, an unwritable folder: one line naming the file
+            print(f"{getattr(args, 'prog', 'mas-quant-env')}: error: {os_error_text(exc)}", file=sys.stderr)
+            return 1
 
     return wrapper
 
@@ -200,6 +212,9 @@ def add_train_command(subparsers):
                    help=f"TOML file or built-in config name (default: {DEFAULT_TRAIN_CONFIG}; with "
                         "--backend rllib the RLlibTrainConfig defaults, or rllib_ppo_v1 with --task)")
     p.add_argument("--run-dir", default=None, help="write into this folder instead of <out_dir>/<name>")
+    p.add_argument("--resume", metavar="RUN", default=None,
+                   help="continue the interrupted run in folder RUN from its last checkpoint, with the "
+                        "configuration it was started with (no --config or key=value)")
     p.add_argument("--evaluate", action="store_true",
                    help="evaluate the trained model with the analytic baselines afterwards")
     p.add_argument("--backend", choices=("sb3", "rllib"), default="sb3",
@@ -215,6 +230,8 @@ def add_train_command(subparsers):
 
 @cli_errors
 def _cmd_train(args) -> int:
+    if args.resume is not None:
+        return _resume(args)
     if getattr(args, "backend", "sb3") == "rllib":
         return _train_rllib(args)
     used = [k for k, d in RLLIB_ONLY_OPTIONS.items() if getattr(args, k, d) != d]
@@ -235,6 +252,32 @@ def _cmd_train(args) -> int:
     if args.evaluate:
         evaluate_new_run(run_dir, cfg.eval)
     _print_run(run_dir, args.evaluate)
+    return 0
+
+
+def _resume(args) -> int:
+    """``train --resume RUN``: the run's own configuration, from its newest checkpoint."""
+    given = [o for o, v in (("--config", args.config), ("--run-dir", args.run_dir), ("--scenario", args.scenario),
+                            ("--task", args.task), ("key=value", args.overrides)) if v]
+    if given:
+        raise ConfigError(f"--resume continues a run with the configuration in its folder; drop {', '.join(given)}")
+    run = Path(args.resume)
+    if not (run / "config.toml").is_file():
+        raise ConfigError(f"--resume {str(run)!r}: not a run folder (no config.toml)")
+    if (run / "seed.txt").is_file():  # RLlib run folders have one
+        require_all(RLLIB_NEEDS, "RLlib training")
+        t0 = time.perf_counter()
+        run_dir = resume_from_args(args, run)
+        seconds = time.perf_counter() - t0
+    else:
+        cfg = read_run_config(run)
+        require_all(SB3_NEEDS + ((("sb3_contrib", "train"),) if cfg.algo == "recurrent_ppo" else ()),
+                    f"mas-quant-env train --resume ({cfg.algo})")
+        run_dir, seconds = resume_sb3(run), None
+    if args.evaluate:
+        require_all(EVALUATE_NEEDS, "train --evaluate")
+        evaluate_new_run(run_dir, read_toml(run_dir / "config.toml").get("eval", {}))
+    _print_run(run_dir, args.evaluate, seconds)
     return 0
 
 

@@ -176,6 +176,11 @@ class TrainConfig:
         Empty, or ``{base = "pd" | "kfilter" | "kfilter:<tuning>", gains = {...}}``: learn a
         correction on top of that analytic controller (:mod:`mas_quant_baselines.residual`; ``u_max``
         then scales the correction).
+    checkpoint_every : int
+        Agent-steps between the checkpoints that ``train --resume`` continues from (taken at the
+        first rollout boundary past each multiple); 0: a tenth of ``total_timesteps``. The
+        checkpoints are removed when the run completes; how often they are taken does not change
+        the result.
     """
 
     name: str = ""
@@ -197,6 +202,7 @@ class TrainConfig:
     eval: dict = field(default_factory=dict)
     curve_points: int = 0
     residual: dict = field(default_factory=dict)
+    checkpoint_every: int = 0
 
     def __post_init__(self):
         w = "train"
@@ -215,6 +221,7 @@ class TrainConfig:
         check_int(w, "n_copies", self.n_copies, 1, MAX_COPIES)
         check_int(w, "threads", self.threads, 1)
         check_int(w, "curve_points", self.curve_points, 0, 1000)
+        check_int(w, "checkpoint_every", self.checkpoint_every, 0)
         for b in ("normalize", "norm_reward", "progress_bar"):
             check_bool(w, b, getattr(self, b))
         for t in ("algo_kwargs", "env", "scenario", "eval"):
@@ -238,6 +245,11 @@ class TrainConfig:
     def env_options(self) -> dict:
         """The environment keywords of the task: the ``version`` defaults under ``env``."""
         return {**TASK_DEFAULTS[self.version], **self.env}
+
+    @property
+    def checkpoint_period(self) -> int:
+        """Agent-steps between checkpoints (``checkpoint_every``, or a tenth of the budget)."""
+        return self.checkpoint_every or max(self.total_timesteps // 10, 1)
 
 
 @dataclass

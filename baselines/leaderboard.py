@@ -26,6 +26,7 @@ import dataclasses
 import json
 import math
 import shutil
+import socket
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -33,16 +34,19 @@ from pathlib import Path
 
 from mas_quant_env.controller import KFilterBackstepping
 from mas_quant_env.fanout import fan_out, ray_requested
+from mas_quant_env.files import atomic_dir, copy_file, write_json, write_text
 from mas_quant_env.tasks import SUITE_VERSION, TASK_NAMES, get_task
 
+from . import checkpoint, sb3
 from .config import EvalConfig, TrainConfig, check_bool, check_int, check_num, check_table, from_dict, slug
 from .errors import ConfigError
 from .evaluate import evaluate
 from .metrics import METRIC_LABELS
 from .policies import KFilterPolicy, PDConsensus, ZeroInput
-from .run_results import check_block, fmt_cell, fmt_value, plan_runs, run_summary, write_block
+from .run_results import (check_block, fmt_cell, fmt_value, fresh_run_dir, plan_runs, run_summary, study_finished,
+                          study_started, write_block)
 from .runs import versions
-from .sb3 import SB3Policy, train
+from .sb3 import SB3Policy
 from .tomlio import deep_merge, dump_toml, read_toml
 
 COMMAND = "mas-quant-env leaderboard --config leaderboard"
@@ -218,12 +222,15 @@ def pack_dir(path, skip=()) -> dict:
 
 
 def unpack_dir(files: dict, path) -> Path:
-    """Write :func:`pack_dir`'s ``files`` under ``path``; returns it."""
+    """Write :func:`pack_dir`'s ``files`` as the new folder ``path`` (complete or not at all);
+    returns it."""
     root = Path(path)
-    for rel, data in files.items():
-        p = root / rel
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_bytes(data)
+    root.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_dir(root) as tmp:
+        for rel, data in files.items():
+            p = tmp / rel
+            p.parent.mkdir(parents=True, exist_ok=True)
+            p.write_bytes(data)
     return root
 
 
@@ -245,13 +252,26 @@ def pd_search_job(item: dict) -> dict:
     return {"task": item["task"], "kp": best["kp"], "kd": best["kd"], "all_diverged": not ok, "grid": rows}
 
 
-def train_job(item: tuple) -> tuple:
-    """Train one (task, TrainConfig dict) in a temporary folder; returns (task, seed, files)."""
-    task, cfg = item
-    tc = TrainConfig.from_dict(cfg)
+def train_job(item: dict) -> tuple:
+    """Train one run, or resume it (``item["resume"]``); returns (task, seed, files).
+
+    On the machine that runs the study (``item["host"]``) the run trains in its own folder
+    ``item["run_dir"]``, so that its checkpoints outlive an interrupted study, and ``files`` is
+    None. On another node of a Ray cluster it trains in a temporary folder (resuming from the
+    packed interrupted run ``item["partial"]``) and ``files`` is the finished folder packed.
+    """
+    tc = dataclasses.replace(TrainConfig.from_dict(item["config"]), progress_bar=False)
+    if socket.gethostname() == item["host"]:
+        d = Path(item["run_dir"])
+        sb3.resume(d) if item["resume"] else sb3.train(tc, run_dir=fresh_run_dir(d))
+        return item["task"], tc.seed, None
     with tempfile.TemporaryDirectory() as tmp:
-        run = train(dataclasses.replace(tc, progress_bar=False), run_dir=Path(tmp) / "run")
-        return task, tc.seed, pack_dir(run)
+        run = Path(tmp) / "run"
+        if item["resume"]:
+            sb3.resume(unpack_dir(item["partial"], run))
+        else:
+            sb3.train(tc, run_dir=run)
+        return item["task"], tc.seed, pack_dir(run, skip=(checkpoint.FOLDER,))
 
 
 def eval_job(item: dict) -> dict:
@@ -456,14 +476,14 @@ def write_documents(cfg: LeaderboardConfig, out: dict) -> str:
     ``cfg.docs`` and the README block at ``cfg.readme``; returns the Markdown page."""
     out_dir = Path(cfg.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "leaderboard.json").write_text(json.dumps(out, indent=1, default=float), encoding="utf-8")
+    write_json(out_dir / "leaderboard.json", out, indent=1, default=float)
     text = leaderboard_markdown(cfg, out)
-    (out_dir / "leaderboard.md").write_text(text, encoding="utf-8")
+    write_text(out_dir / "leaderboard.md", text)
     if cfg.docs:
         docs = Path(cfg.docs)
         docs.parent.mkdir(parents=True, exist_ok=True)
-        docs.write_text(text, encoding="utf-8")
-        shutil.copy(out_dir / "leaderboard.json", docs.with_suffix(".json"))
+        write_text(docs, text)
+        copy_file(out_dir / "leaderboard.json", docs.with_suffix(".json"))
         print(f"[leaderboard] wrote {docs} and {docs.with_suffix('.json')}", flush=True)
     if cfg.readme:
         write_block(Path(cfg.readme), leaderboard_readme(cfg, out), "leaderboard", README_MARKERS, "leaderboard.readme")
@@ -509,7 +529,8 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
     fan = dict(jobs=cfg.jobs, use_ray=use_ray)
     out_dir = Path(cfg.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "leaderboard_config.toml").write_text(dump_toml(dataclasses.asdict(cfg)))
+    write_text(out_dir / "leaderboard_config.toml", dump_toml(dataclasses.asdict(cfg)))
+    continuing = study_started(out_dir, dataclasses.asdict(cfg), "leaderboard")
     ev = cfg.eval_config
     configs = cfg.train_configs()  # every run resolves before the first job starts
 
@@ -523,18 +544,21 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
     t_pd = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    run_dirs, todo = plan_runs(configs, cfg.reuse_trained, "leaderboard")
-    todo = [(t, tc.to_dict()) for t, tc, _ in todo]  # the folders are written by save() below
+    run_dirs, todo = plan_runs(configs, cfg.reuse_trained or continuing, "leaderboard")
+    host = socket.gethostname()
+    todo = [{"task": t, "config": tc.to_dict(), "run_dir": str(d.absolute()), "host": host, "resume": resume,
+             "partial": pack_dir(d, skip=("tb",)) if resume and use_ray else None} for t, tc, d, resume in todo]
     print(f"[leaderboard] training {len(todo)} runs of {cfg.learned['total_timesteps']:,} agent-steps ({backend})",
           flush=True)
     progress = _progress("training", len(todo))
 
-    def save(k, result):  # each run folder is written as soon as its job ends
+    def save(k, result):  # a run trained on another node is written as soon as its job ends
         task, seed, files = result
-        d = out_dir / "train" / task / f"seed{seed}"
-        if d.exists():
-            shutil.rmtree(d)
-        unpack_dir(files, d)
+        if files is not None:
+            d = Path(todo[k]["run_dir"])
+            if d.exists():
+                shutil.rmtree(d)
+            unpack_dir(files, d)
         progress(k, result)
 
     fan_out(train_job, todo, on_result=save, **fan)
@@ -542,7 +566,7 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
 
     t0 = time.perf_counter()
     lab = cfg.learned["label"]
-    learned = {run_name(lab, t, tc.seed): pack_dir(d, skip=("tb",)) for t, tcs in configs.items()
+    learned = {run_name(lab, t, tc.seed): pack_dir(d, skip=("tb", checkpoint.FOLDER)) for t, tcs in configs.items()
                for tc, d in zip(tcs, run_dirs[t])}
     ev_table = {k: getattr(ev, k) for k in EVAL_KEYS}
     items = [{"task": t, "eval": ev_table,
@@ -581,5 +605,6 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
            "train_info": train_info,
            "pd_search": pd, "tasks": tasks_out, "generalization": general}
     text = write_documents(cfg, out)
+    study_finished(out_dir)
     print(text)
     return out

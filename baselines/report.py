@@ -9,11 +9,12 @@ only reads it. :func:`write_results` writes ``results.md`` (Markdown tables),
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
+
+from mas_quant_env.files import atomic_path, write_json, write_text
 
 from .errors import require
 from .metrics import HIGHER_IS_BETTER, METRIC_LABELS, METRICS
@@ -159,7 +160,8 @@ def plot_tracking_error(result, path, scenario: str | None = None, seed: int | N
     fig.suptitle(f"Tracking error, scenario '{scenario}', seed {seed} (note the different y ranges)",
                  fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
 
 
@@ -247,7 +249,8 @@ def plot_metrics(result, path, metrics=("rms_error", "max_error", "energy", "swi
                  color="0.25")
         bottom += 0.05
     fig.tight_layout(rect=(0, bottom, 1, 1))
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
 
 
@@ -256,8 +259,8 @@ def write_results(result, out_dir, title: str = "Evaluation", plot_scenario=None
     """results.md, results.json, tracking_error.png, metrics.png into ``out_dir`` (created)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "results.md").write_text(results_markdown(result, title))
-    (out / "results.json").write_text(json.dumps(result.to_json(), indent=1, default=json_default))
+    write_text(out / "results.md", results_markdown(result, title))
+    write_json(out / "results.json", result.to_json(), indent=1, default=json_default)
     plot_tracking_error(result, out / "tracking_error.png", plot_scenario, plot_seed)
     plot_metrics(result, out / "metrics.png")
     return out

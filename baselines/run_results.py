@@ -24,14 +24,16 @@ from pathlib import Path
 import numpy as np
 
 from mas_quant_env.fanout import fan_out
+from mas_quant_env.files import atomic_path, copy_file, write_json, write_text
 
+from . import checkpoint, sb3
 from .config import EvalConfig, ResultsConfig
 from .errors import ConfigError
 from .evaluate import build_policy, evaluate_config
 from .metrics import METRIC_LABELS, METRICS, aggregate
 from .report import plot_tracking_error, pyplot
 from .runs import versions
-from .sb3 import SB3Policy, read_run_config, train
+from .sb3 import SB3Policy, read_run_config, run_complete
 from .stats import seed_summary
 from .tomlio import dump_toml
 
@@ -44,7 +46,7 @@ README_BEGIN, README_END = "<!-- results: begin -->", "<!-- results: end -->"
 TABLE_METRICS = ("rms_error", "max_error", "mean_reward", "train_reward", "energy", "diverged")
 
 
-def _fresh_run_dir(path: Path) -> Path:
+def fresh_run_dir(path: Path) -> Path:
     """Remove a previous run folder at ``path`` (only if it is one) so the run is fresh."""
     if path.exists():
         if not (path / "config.toml").is_file():
@@ -53,31 +55,69 @@ def _fresh_run_dir(path: Path) -> Path:
     return path
 
 
-def reusable(run_dir: Path, config) -> bool:
-    """A finished run folder trained with exactly ``config`` (where it was written and the
-    progress bar aside)."""
-    if not ((run_dir / "model.zip").is_file() and (run_dir / "train_info.json").is_file()):
-        return False
+def _same_config(run_dir: Path, config) -> bool:
+    """``run_dir`` was started with exactly ``config`` (where it was written, the progress bar
+    and how often it checkpoints aside)."""
     try:
         trained = read_run_config(run_dir).to_dict()
-    except ConfigError:  # written by an older version whose keys no longer all exist
+    except ConfigError:  # no config.toml, or written by an older version whose keys no longer all exist
         return False
-    ignored = {"progress_bar": None, "out_dir": None}
+    ignored = {"progress_bar": None, "out_dir": None, "checkpoint_every": None}
     return {**trained, **ignored} == {**config.to_dict(), **ignored}
+
+
+def reusable(run_dir: Path, config) -> bool:
+    """A finished run folder (:func:`~.sb3.run_complete`) trained with exactly ``config``."""
+    return run_complete(run_dir) and _same_config(run_dir, config)
+
+
+def resumable(run_dir: Path, config) -> bool:
+    """An interrupted run folder started with exactly ``config`` that has a checkpoint."""
+    return not run_complete(run_dir) and checkpoint.latest(run_dir) is not None and _same_config(run_dir, config)
+
+
+#: the file a study keeps in its output folder while it runs (removed when it finishes)
+IN_PROGRESS = "in_progress.json"
+
+
+def study_started(out: Path, config: dict, tag: str) -> bool:
+    """Record that a study with ``config`` runs in ``out``; True if the last invocation there
+    was the same study and did not finish (its finished runs are then kept and its interrupted
+    ones resumed, whatever ``reuse_trained`` says)."""
+    marker = out / IN_PROGRESS
+    try:
+        previous = json.loads(marker.read_text())
+    except (OSError, ValueError):
+        previous = None
+    cont = previous == json.loads(json.dumps(config, default=str))
+    if cont:
+        print(f"[{tag}] continuing the interrupted invocation in {out}: finished runs are kept, "
+              f"interrupted ones resume from their last checkpoint", flush=True)
+    write_json(marker, config, default=str)
+    return cont
+
+
+def study_finished(out: Path) -> None:
+    """The study in ``out`` is complete: the next invocation starts anew."""
+    (out / IN_PROGRESS).unlink(missing_ok=True)
 
 
 def plan_runs(configs: dict, reuse: bool, tag: str) -> tuple[dict, list]:
     """Row -> its run folders (``<out_dir>/seed<k>`` of each config), and the ``(row, config,
-    folder)`` of the runs to train: all of them, but with ``reuse`` those :func:`reusable` ones
-    (each reuse is printed with ``[tag]``)."""
+    folder, resume)`` of the runs to train: all of them, but with ``reuse`` those
+    :func:`reusable` ones are kept and the :func:`resumable` ones resume from their checkpoint
+    (each reuse or resume is printed with ``[tag]``)."""
     run_dirs = {row: [Path(tc.out_dir) / f"seed{tc.seed}" for tc in tcs] for row, tcs in configs.items()}
     todo = []
     for row, tcs in configs.items():
         for tc, d in zip(tcs, run_dirs[row]):
             if reuse and reusable(d, tc):
                 print(f"[{tag}] reusing trained {row} seed {tc.seed} in {d}", flush=True)
+            elif reuse and resumable(d, tc):
+                print(f"[{tag}] {row} seed {tc.seed} resumes from {checkpoint.latest(d)}", flush=True)
+                todo.append((row, tc, d, True))
             else:
-                todo.append((row, tc, d))
+                todo.append((row, tc, d, False))
     return run_dirs, todo
 
 
@@ -118,8 +158,7 @@ def write_block(path: Path, text: str, tag: str, markers: tuple = (README_BEGIN,
         print(f"[{tag}] {path} not found: its {tag} block is not updated", flush=True)
         return
     doc = readme_block(path, text, markers, key)
-    with open(path, "w", encoding="utf-8", newline="") as f:
-        f.write(doc)
+    write_text(path, doc, newline="")
     print(f"[{tag}] README block replaced in {path}", flush=True)
 
 
@@ -269,7 +308,8 @@ def plot_learning_curves(run_dirs: dict, summ: dict, path) -> bool:
     fig.suptitle("Learning curves (training scenario, evaluation seeds; band: min–max over training seeds)",
                  fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return True
 
@@ -294,7 +334,8 @@ def plot_scatter(res, rows: dict, summ: dict, scenario: str, path) -> None:
     ax.set_title(f"Reward vs tracking error, scenario '{scenario}' (stars: analytic; small dots: training seeds)",
                  fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
 
 
@@ -382,18 +423,19 @@ def results_section(cfg: ResultsConfig, res, rows: dict, run_dirs: dict, img_pre
 
 
 def _train_job(job):
-    row, tc, d = job
-    train(tc, run_dir=d)
+    row, tc, d, resume = job
+    sb3.resume(d) if resume else sb3.train(tc, run_dir=fresh_run_dir(d))
     return row, tc.seed
 
 
 def train_all(todo: list, jobs: int = 1) -> None:
-    """Train ``(row, TrainConfig, run_dir)`` jobs, ``jobs`` at a time in worker processes (in
-    this process when 1), printing a progress line with the time left as each one ends."""
+    """Train ``(row, TrainConfig, run_dir, resume)`` jobs (``resume``: continue the interrupted
+    run in ``run_dir``), ``jobs`` at a time in worker processes (in this process when 1),
+    printing a progress line with the time left as each one ends."""
     if not todo:
         return
     t0 = time.perf_counter()
-    total = sum(tc.total_timesteps for _, tc, _ in todo)
+    total = sum(tc.total_timesteps for _, tc, _, _ in todo)
     print(f"[results] training {len(todo)} runs ({total:,} agent-steps), {jobs} at a time", flush=True)
 
     def report(k, row, seed, done_steps):
@@ -411,7 +453,7 @@ def train_all(todo: list, jobs: int = 1) -> None:
             done_steps += job[1].total_timesteps
             report(k, job[0], job[1].seed, done_steps)
         return
-    steps = {(row, tc.seed): tc.total_timesteps for row, tc, _ in todo}
+    steps = {(row, tc.seed): tc.total_timesteps for row, tc, _, _ in todo}
     finished = []
 
     def done(_, result):
@@ -419,7 +461,7 @@ def train_all(todo: list, jobs: int = 1) -> None:
         row, seed = result
         report(len(finished), row, seed, sum(steps[r] for r in finished))
 
-    quiet = [(row, dataclasses.replace(tc, progress_bar=False), d) for row, tc, d in todo]
+    quiet = [(row, dataclasses.replace(tc, progress_bar=False), d, r) for row, tc, d, r in todo]
     fan_out(_train_job, quiet, jobs=jobs, use_ray=False, on_result=done)
 
 
@@ -431,16 +473,17 @@ def run_results(cfg: ResultsConfig, config_name: str = "results") -> Path:
         check_block(readme)  # its markers are checked before training starts
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "results_config.toml").write_text(dump_toml({k: v for k, v in vars(cfg).items()}))
+    study = {k: v for k, v in vars(cfg).items()}
+    write_text(out / "results_config.toml", dump_toml(study))
+    continuing = study_started(out, study, "results")
     configs = cfg.train_configs()
-    run_dirs, todo = plan_runs(configs, cfg.reuse_trained, "results")
-    todo = [(row, tc, _fresh_run_dir(d)) for row, tc, d in todo]
+    run_dirs, todo = plan_runs(configs, cfg.reuse_trained or continuing, "results")
     t0 = time.perf_counter()
     train_all(todo, cfg.jobs)
     all_dirs = [d for dirs in run_dirs.values() for d in dirs]
     for d in all_dirs:
-        if not (d / "model.zip").is_file():
-            raise FileNotFoundError(f"{d}: training did not write model.zip")
+        if not run_complete(d):
+            raise FileNotFoundError(f"{d}: training did not finish (no train_info.json)")
     wall = {"train": time.perf_counter() - t0, "trained": len(todo), "reused": len(all_dirs) - len(todo),
             "runs": sum(json.loads((d / "train_info.json").read_text())["wall_seconds"] for d in all_dirs)}
     ev = EvalConfig.from_dict(cfg.eval)
@@ -462,8 +505,7 @@ def run_results(cfg: ResultsConfig, config_name: str = "results") -> Path:
     res = evaluate_config(ev, policies, eval_dir, title="Results: learned vs analytic (every run)")
     wall["eval"] = time.perf_counter() - t_eval
     summ = row_summaries(res, rows, res.scenarios[0])
-    (eval_dir / "rows.json").write_text(json.dumps({"rows": rows, "scenario": res.scenarios[0], "summary": summ},
-                                                   indent=1))
+    write_json(eval_dir / "rows.json", {"rows": rows, "scenario": res.scenarios[0], "summary": summ}, indent=1)
     images = ["learning_curves"] if plot_learning_curves(run_dirs, summ, eval_dir / "learning_curves.png") else []
     plot_scatter(res, rows, summ, res.scenarios[0], eval_dir / "reward_vs_rms.png")
     first = [names[0] for names in rows.values()]  # one run per row in the time-series plot
@@ -472,19 +514,20 @@ def run_results(cfg: ResultsConfig, config_name: str = "results") -> Path:
     images += ["reward_vs_rms", "tracking_error"]
     prefix = f"{Path(cfg.docs_dir).as_posix()}/img/" if cfg.docs_dir else f"{eval_dir.as_posix()}/"
     section = results_section(cfg, res, rows, run_dirs, prefix, wall, config_name, images)
-    (out / "README_results.md").write_text(section)
+    write_text(out / "README_results.md", section)
     if cfg.docs_dir:
         docs = Path(cfg.docs_dir)
         (docs / "img").mkdir(parents=True, exist_ok=True)
         for name in images:
-            shutil.copy(eval_dir / f"{name}.png", docs / "img" / f"{name}.png")
-        shutil.copy(eval_dir / "results.md", docs / "results_all_scenarios.md")
-        shutil.copy(eval_dir / "results.json", docs / "results.json")
-        (docs / "results.md").write_text(results_section(cfg, res, rows, run_dirs, "img/", wall, config_name, images))
+            copy_file(eval_dir / f"{name}.png", docs / "img" / f"{name}.png")
+        copy_file(eval_dir / "results.md", docs / "results_all_scenarios.md")
+        copy_file(eval_dir / "results.json", docs / "results.json")
+        write_text(docs / "results.md", results_section(cfg, res, rows, run_dirs, "img/", wall, config_name, images))
     if cfg.readme:
         img = Path(os.path.relpath(Path(cfg.docs_dir).absolute() / "img", readme.absolute().parent)).as_posix() + "/"
         text = results_section(cfg, res, rows, run_dirs, img, wall, config_name, images, heading="")
         write_block(readme, f"<!-- written by `mas-quant-env results --config {config_name}`; "
                             f"edit baselines/run_results.py, not this block -->\n\n{text}", "results")
+    study_finished(out)
     print(section)
     return out

@@ -39,13 +39,16 @@ it, so only load run folders you trust.
 from __future__ import annotations
 
 import copy
-import json
 import pickle
+import shutil
 import time
 from pathlib import Path
 
 import numpy as np
 
+from mas_quant_env.files import atomic_path, write_json, write_text
+
+from . import checkpoint
 from .config import EvalConfig, TrainConfig
 from .metrics import METRICS, aggregate, episode_metrics
 from .errors import ConfigError, require
@@ -229,11 +232,12 @@ def _normalizer_of(env) -> ObsNormalizer:
     return ObsNormalizer(copy.deepcopy(rms), env.clip_obs, env.epsilon)
 
 
-def learning_curve_callback(config: TrainConfig, env):
+def learning_curve_callback(config: TrainConfig, env, state: dict | None = None):
     """SB3 callback evaluating the model in training ``config.curve_points`` times (and at the
     start) with the evaluation protocol of ``config.eval`` on the training scenario; the points
     (agent-steps, wall seconds, and the :data:`~.metrics.METRICS` means over the seeds) are in
-    its ``points``. Deterministic actions on a separate env: the training run is unchanged."""
+    its ``points``. Deterministic actions on a separate env: the training run is unchanged.
+    ``state`` (its ``state()`` in a checkpoint) continues a curve in a resumed run."""
     callbacks = require("stable_baselines3.common.callbacks", "train", "the learning curves")
     ev = EvalConfig.from_dict(config.eval)
     options, weights = ev.split_env()
@@ -243,7 +247,13 @@ def learning_curve_callback(config: TrainConfig, env):
     class LearningCurve(callbacks.BaseCallback):
         def __init__(self):
             super().__init__()
-            self.points, self.next, self.t0 = [], every, time.perf_counter()
+            s = state or {"points": [], "next": every, "seconds": 0.0}
+            self.points, self.next = list(s["points"]), s["next"]
+            self.t0 = time.perf_counter() - s["seconds"]
+            self.resumed = state is not None
+
+        def state(self) -> dict:
+            return {"points": list(self.points), "next": self.next, "seconds": time.perf_counter() - self.t0}
 
         def _measure(self):
             policy = SB3Policy.from_model(config, self.model, _normalizer_of(env), ev.deterministic)
@@ -255,7 +265,8 @@ def learning_curve_callback(config: TrainConfig, env):
                                 **{m: agg[m][0] for m in METRICS}})
 
         def _on_training_start(self):
-            self._measure()
+            if not self.resumed:
+                self._measure()
 
         def _on_step(self):
             if self.num_timesteps >= self.next:
@@ -266,7 +277,7 @@ def learning_curve_callback(config: TrainConfig, env):
     return LearningCurve()
 
 
-def progress_callback(total: int):
+def progress_callback(total: int, initial: int = 0):
     """SB3 callback drawing a tqdm progress bar of agent-steps (stderr), used instead of SB3's
     ``progress_bar=True``: its total is the number of agent-steps that will be trained
     (``total``: the rounded budget of :func:`trained_budget`, not the requested one), and its
@@ -274,7 +285,7 @@ def progress_callback(total: int):
     ``learn`` and redrawn when training ends), the ``agent_steps_per_second`` of
     ``train_info.json``. (SB3's bar counts against the requested budget and shows the speed
     of the last updates, i.e. of rollout collection alone, without the gradient updates.)
-    The bar is in ``pbar``, the total in ``total``."""
+    The bar is in ``pbar``, the total in ``total``; a resumed run's starts at ``initial``."""
     callbacks = require("stable_baselines3.common.callbacks", "train", "the progress bar")
     tqdm = require("tqdm", "train", "the progress bar").tqdm
 
@@ -283,14 +294,14 @@ def progress_callback(total: int):
         def format_dict(self):
             d = super().format_dict
             el = d.get("elapsed") or 0
-            d["agent_rate"] = f"{d['n'] / el:,.1f}" if el > 0 else "?"
+            d["agent_rate"] = f"{(d['n'] - d.get('initial', 0)) / el:,.1f}" if el > 0 else "?"
             return d
 
     class AgentStepProgress(callbacks.BaseCallback):
         def __init__(self):
             super().__init__()
             self.total = int(total)
-            self.pbar = Bar(total=self.total, smoothing=0, desc="[train]", dynamic_ncols=True,
+            self.pbar = Bar(total=self.total, initial=initial, smoothing=0, desc="[train]", dynamic_ncols=True,
                             bar_format="{desc} {percentage:3.0f}%|{bar}| {n:,}/{total:,} agent-steps "
                                        "[{elapsed}<{remaining}, {agent_rate} agent-steps/s]")
 
@@ -306,6 +317,14 @@ def progress_callback(total: int):
     return AgentStepProgress()
 
 
+def training_env(config: TrainConfig, venv):
+    """The wrappers SB3 trains through: VecMonitor (episode returns and lengths per slot, for
+    TensorBoard's rollout/ep_rew_mean), then VecNormalize when ``normalize``."""
+    vec = require("stable_baselines3.common.vec_env", "train", "SB3 training")
+    mon = vec.VecMonitor(venv)
+    return vec.VecNormalize(mon, norm_obs=True, norm_reward=config.norm_reward) if config.normalize else mon
+
+
 def train(config: TrainConfig, run_dir=None, verbose: bool = True) -> Path:
     """Train one model; returns the run folder (see the module docstring for its layout).
 
@@ -317,41 +336,125 @@ def train(config: TrainConfig, run_dir=None, verbose: bool = True) -> Path:
     verbose : bool
         Print a line before training when the budget is rounded up to whole rollouts
         (:func:`trained_budget`).
+
+    Raises
+    ------
+    checkpoint.Interrupted
+        After Ctrl-C (SIGINT), once the rollout in progress and its update are done and a
+        checkpoint is written; :func:`resume` continues the run.
     """
-    torch = require("torch", "train", "SB3 training")
-    vec = require("stable_baselines3.common.vec_env", "train", "SB3 training")
+    require("torch", "train", "SB3 training")
     set_threads(config.threads)
     np.random.seed(config.seed)
     venv = make_vec_env(config)  # validates env options and algo_kwargs before any folder is made
-    mon = vec.VecMonitor(venv)  # episode returns/lengths per slot -> rollout/ep_rew_mean in TensorBoard
-    env = vec.VecNormalize(mon, norm_obs=True, norm_reward=config.norm_reward) if config.normalize else mon
+    env = training_env(config, venv)
     model = build_model(config, env)
     if run_dir is None:
         run_dir = new_run_dir(config.out_dir, config.name)
     else:
         run_dir = prepare_dir(run_dir, what="run_dir")
-    (run_dir / "config.toml").write_text(dump_toml(config.to_dict()))
-    info = {"versions": versions(), "torch_threads": torch.get_num_threads()}
-    (run_dir / "versions.json").write_text(json.dumps(info, indent=2))
+    write_text(run_dir / "config.toml", dump_toml(config.to_dict()))
+    return _learn(config, Path(run_dir), model, venv, env, verbose=verbose)
 
+
+def resume(run_dir, verbose: bool = True) -> Path:
+    """Continue an interrupted run in its folder from its newest checkpoint (from the start when
+    it has none) with the configuration it was started with; returns the folder.
+
+    The finished run is the one an uninterrupted run would have made (:mod:`.checkpoint`). A
+    complete run folder is left as it is (a line says so).
+    """
+    run_dir = Path(run_dir)
+    config = read_run_config(run_dir)
+    if run_complete(run_dir):
+        print(f"[train] {run_dir} is complete (train_info.json): nothing to resume", flush=True)
+        return run_dir
+    require("torch", "train", "SB3 training")
+    set_threads(config.threads)
+    ckpt = checkpoint.latest(run_dir)
+    if ckpt is None:
+        print(f"[train] {run_dir} has no checkpoint yet: training it from the start", flush=True)
+        for p in run_dir.iterdir():  # what an interrupted start left, but the configuration
+            if p.name != "config.toml":
+                shutil.rmtree(p) if p.is_dir() else p.unlink()
+        np.random.seed(config.seed)
+        venv = make_vec_env(config)
+        env = training_env(config, venv)
+        return _learn(config, run_dir, build_model(config, env), venv, env, verbose=verbose)
+    model, venv, env, extra = checkpoint.load(ckpt, algo_class(config.algo), config,
+                                              lambda v: training_env(config, v))
+    print(f"[train] resuming {run_dir} from its checkpoint at {model.num_timesteps:,} agent-steps", flush=True)
+    return _learn(config, run_dir, model, venv, env, verbose=verbose, extra=extra)
+
+
+def checkpoint_callback(config: TrainConfig, run_dir: Path, env, extra, stop: dict):
+    """SB3 callback writing a checkpoint at the first rollout boundary past every
+    ``config.checkpoint_period`` agent-steps, and at the next one after Ctrl-C (then raising
+    :class:`checkpoint.Interrupted`). ``extra()`` gives what the checkpoint keeps beside the
+    model and the environment."""
+    callbacks = require("stable_baselines3.common.callbacks", "train", "checkpoints")
+    every = config.checkpoint_period
+
+    class Checkpoints(callbacks.BaseCallback):
+        def _on_training_start(self):
+            self.next = (self.num_timesteps // every + 1) * every
+
+        def _on_rollout_start(self):
+            n = self.num_timesteps
+            if n > 0 and (n >= self.next or stop["requested"]):
+                checkpoint.save(run_dir, self.model, env, extra())
+                self.next = (n // every + 1) * every
+            if stop["requested"]:
+                raise checkpoint.Interrupted(run_dir, n)
+
+        def _on_step(self):
+            return True
+
+    return Checkpoints()
+
+
+def _learn(config: TrainConfig, run_dir: Path, model, venv, env, verbose: bool, extra: dict | None = None) -> Path:
+    """Train ``model`` to the budget (from where it stands), checkpointing, then write the rest
+    of the run folder, ``train_info.json`` last (its presence marks the run complete)."""
+    torch = require("torch", "train", "SB3 training")
+    extra = extra or {"seconds": 0.0, "resumed_from": [], "curve": None}
+    resumed = model.num_timesteps > 0
+    write_json(run_dir / "versions.json", {"versions": versions(), "torch_threads": torch.get_num_threads()})
     model.tensorboard_log = str(run_dir / "tb")  # read by learn()
     planned, how = trained_budget(model, config.total_timesteps)
     msg = budget_message(config.total_timesteps, planned, how)
-    if verbose and msg:
+    if verbose and msg and not resumed:
         print(msg, flush=True)
-    curve = learning_curve_callback(config, env) if config.curve_points else None
+    curve = learning_curve_callback(config, env, extra["curve"]) if config.curve_points else None
+    resumed_from = extra["resumed_from"] + ([int(model.num_timesteps)] if resumed else [])
+    t0 = time.perf_counter()
+
+    def state():
+        return {"seconds": extra["seconds"] + time.perf_counter() - t0, "resumed_from": resumed_from,
+                "curve": None if curve is None else curve.state()}
+
+    stop = {"requested": False}
     cbs = [c for c in (curve,) if c is not None]
     if config.progress_bar:
-        cbs.append(progress_callback(planned if planned is not None else config.total_timesteps))
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=config.total_timesteps, tb_log_name=config.name,
-                callback=cbs[0] if len(cbs) == 1 else cbs or None)
-    wall = time.perf_counter() - t0
+        cbs.append(progress_callback(planned if planned is not None else config.total_timesteps,
+                                     initial=int(model.num_timesteps)))
+    cbs.append(checkpoint_callback(config, run_dir, env, state, stop))
+    with checkpoint.stop_on_sigint(stop):
+        try:
+            model.learn(total_timesteps=config.total_timesteps - model.num_timesteps, tb_log_name=config.name,
+                        callback=cbs, reset_num_timesteps=not resumed)
+        finally:
+            if config.progress_bar:
+                cbs[-2].pbar.close()
+            model.logger.close()
+    wall = state()["seconds"]
     if curve is not None:
-        (run_dir / "learning_curve.json").write_text(json.dumps(curve.points, indent=1))
-    model.save(run_dir / "model.zip")
+        write_json(run_dir / "learning_curve.json", curve.points, indent=1)
+    with atomic_path(run_dir / "model.zip") as tmp:
+        model.save(tmp)
     if config.normalize:
-        env.save(str(run_dir / "vecnormalize.pkl"))
+        with atomic_path(run_dir / "vecnormalize.pkl") as tmp:
+            env.save(str(tmp))
     steps = int(model.num_timesteps)
     slots = venv.num_envs
     period = venv_decision_period(venv)
@@ -363,18 +466,27 @@ def train(config: TrainConfig, run_dir=None, verbose: bool = True) -> Path:
         "wall_seconds": round(wall, 2), "agent_steps_per_second": round(steps / wall, 1),
         "torch_threads": torch.get_num_threads(), "cpu": cpu_name(),
         "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "resumed_from": resumed_from,
         "probe": {"seed": PROBE_SEED, "n_copies": 2, "actions": probe_actions(
             config, model, ObsNormalizer(env.obs_rms, env.clip_obs, env.epsilon)
             if config.normalize else ObsNormalizer())},
     }
-    (run_dir / "train_info.json").write_text(json.dumps(train_info, indent=2))
+    write_json(run_dir / "train_info.json", train_info)  # last: the run is complete
+    checkpoint.remove_all(run_dir)
     env.close()
     return run_dir
 
 
+def run_complete(path) -> bool:
+    """True if ``path`` is a finished SB3 run folder: ``train_info.json``, written last, is there."""
+    return (Path(path) / "train_info.json").is_file() and (Path(path) / "model.zip").is_file()
+
+
 def is_sb3_run(path) -> bool:
-    """True if ``path`` is an SB3 run folder (holds ``model.zip``)."""
-    return (Path(path) / "model.zip").is_file()
+    """True if ``path`` is an SB3 run folder (holds ``config.toml`` and ``model.zip``, or a
+    checkpoint to resume from)."""
+    p = Path(path)
+    return (p / "model.zip").is_file() or ((p / "config.toml").is_file() and checkpoint.latest(p) is not None)
 
 
 class SB3Policy(LearnedPolicy):
@@ -391,6 +503,9 @@ class SB3Policy(LearnedPolicy):
     """
 
     def __init__(self, run_dir, deterministic: bool = True, name: str | None = None):
+        if not run_complete(run_dir):
+            raise ConfigError(f"{run_dir} is not a finished run (no train_info.json, which training "
+                              f"writes last): continue it with mas-quant-env train --resume {run_dir}")
         config = read_run_config(run_dir)
         model, normalize = load_model(run_dir)
         self._setup(config, model, normalize, deterministic, name)

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ._argparse import OneLineParser
+from .files import os_error_text
 
 COMMAND_GROUP = "mas_quant_env.commands"
 #: what ``mas-quant-env --help`` says first
@@ -237,6 +238,12 @@ def main(argv=None) -> int:
     except BrokenPipeError:  # the reader went away (``mas-quant-env tasks | head``): stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no error at interpreter exit
         return 141  # 128 + SIGPIPE, as a shell reports it
+    except OSError as e:  # a full disk, a read-only or vanished folder: one line naming the file
+        print(f"{parser.prog} {args.command}: error: {os_error_text(e)}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{parser.prog} {args.command}: interrupted", file=sys.stderr)
+        return 130  # 128 + SIGINT
 
 
 if __name__ == "__main__":

@@ -9,7 +9,9 @@ as it was or complete, never truncated:
   clean exit the file is flushed to disk and renamed onto the target (``os.replace``, atomic on
   POSIX and Windows within one file system); on an exception it is removed;
 - :func:`write_text`, :func:`write_bytes`, :func:`write_json`, :func:`copy_file`: the common
-  cases on top of it.
+  cases on top of it;
+- :func:`atomic_dir`: the same for a folder of files (a checkpoint): it appears under its name
+  complete, or not at all.
 
 The temporary name is ``.<name>.tmp-<pid>-<random><suffix>`` (the suffix kept, as writers pick
 the format from it). A process killed between writing and renaming leaves such a file behind;
@@ -26,7 +28,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
-__all__ = ["atomic_path", "write_text", "write_bytes", "write_json", "copy_file", "temp_files"]
+__all__ = ["atomic_path", "atomic_dir", "write_text", "write_bytes", "write_json", "copy_file",
+           "temp_files", "os_error_text"]
 
 
 def _temp_prefix(target: Path) -> str:
@@ -60,7 +63,7 @@ def _remove_stale(target: Path) -> None:
         pid = p.name[len(prefix):].split("-", 1)[0]
         if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
             try:
-                p.unlink()
+                shutil.rmtree(p) if p.is_dir() else p.unlink()
             except OSError:
                 pass
 
@@ -99,11 +102,13 @@ def atomic_path(path) -> Iterator[Path]:
             raise FileNotFoundError(f"nothing was written for {str(target)!r}")
         _fsync(tmp)
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as exc:
         try:
             tmp.unlink()
         except OSError:
             pass
+        if isinstance(exc, OSError) and exc.errno is not None and exc.filename in (None, str(tmp)):
+            raise OSError(exc.errno, exc.strerror, str(target)) from exc  # name the file the user asked for
         raise
 
 
@@ -132,3 +137,34 @@ def copy_file(src, dst) -> Path:
     with atomic_path(dst) as tmp:
         shutil.copyfile(src, tmp)
     return Path(dst)
+
+
+@contextmanager
+def atomic_dir(path) -> Iterator[Path]:
+    """Yield a new temporary folder beside ``path``; on a clean exit its files are flushed to disk
+    and the folder is renamed to ``path`` (which must not exist: a folder rename cannot replace
+    one atomically); on an exception it is removed. Leftovers of killed writers are removed as
+    in :func:`atomic_path`.
+    """
+    target = Path(path)
+    if target.exists():
+        raise FileExistsError(f"{str(target)!r} exists")
+    _remove_stale(target)
+    tmp = target.with_name(f"{_temp_prefix(target)}{os.getpid()}-{secrets.token_hex(4)}{target.suffix}")
+    tmp.mkdir()
+    try:
+        yield tmp
+        for f in tmp.rglob("*"):
+            if f.is_file():
+                _fsync(f)
+        os.rename(tmp, target)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def os_error_text(exc: OSError) -> str:
+    """One line for an ``OSError``: the file it concerns and what went wrong
+    (``'runs/a/model.zip': No space left on device``)."""
+    what = exc.strerror or str(exc)
+    return f"{str(exc.filename)!r}: {what}" if exc.filename else what

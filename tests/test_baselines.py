@@ -374,13 +374,13 @@ def test_results_reuses_only_runs_of_the_same_config(tmp_path, algo):
 
 
 def test_results_replaces_only_run_folders(tmp_path):
-    from mas_quant_baselines.run_results import _fresh_run_dir
+    from mas_quant_baselines.run_results import fresh_run_dir
 
     run = tmp_path / "PPO"
     run.mkdir()
     (run / "config.toml").write_text("algo = 'ppo'\n")
-    assert not _fresh_run_dir(run).exists()
+    assert not fresh_run_dir(run).exists()
     other = tmp_path / "mine"
     other.mkdir()
     with pytest.raises(FileExistsError, match="not a run folder"):
-        _fresh_run_dir(other)
+        fresh_run_dir(other)

@@ -47,8 +47,8 @@ def ppo_v1_run(tmp_path_factory):
     made = []
     real = sb3.progress_callback
 
-    def recording(total):
-        cb = real(total)
+    def recording(total, initial=0):
+        cb = real(total, initial)
         made.append(cb)
         return cb
 

@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 
 from .config import RLlibTrainConfig, load_rllib_config
-from .train import train
+from .train import resume, train
 
 #: dest -> default of the options only the RLlib backend has (refused with ``--backend sb3``)
 RLLIB_ONLY_OPTIONS = {"num_env_runners": None, "address": None, "ray_tmp_dir": None,
@@ -71,3 +71,10 @@ def train_from_args(args, cfg: RLlibTrainConfig) -> Path:
     return train(cfg, address=getattr(args, "address", None), ray_tmp_dir=getattr(args, "ray_tmp_dir", None),
                  num_cpus=getattr(args, "num_cpus", None), run_dir=getattr(args, "run_dir", None),
                  quiet=not getattr(args, "verbose", False), progress=True)
+
+
+def resume_from_args(args, run_dir) -> Path:
+    """:func:`resume` of ``run_dir`` with the Ray options of parsed ``args``; returns the run folder."""
+    return resume(run_dir, address=getattr(args, "address", None), ray_tmp_dir=getattr(args, "ray_tmp_dir", None),
+                  num_cpus=getattr(args, "num_cpus", None), quiet=not getattr(args, "verbose", False),
+                  progress=True)

@@ -62,7 +62,8 @@ class RLlibTrainConfig:
     threads : int
         ``torch.set_num_threads`` in the driver (the learner).
     checkpoint_every : int
-        Also save ``checkpoints/iter_<k>`` every k iterations (0: final checkpoint only).
+        Also save ``checkpoints/iter_<k>`` every k iterations, the points ``train --resume``
+        continues from (0: every tenth of ``iterations``).
     env : dict
         Environment keywords besides the scenario (``max_cycles``, ``u_max``, reward
         weights, ``observation``, ``history``), passed to ``parallel_env`` and validated there.
@@ -146,6 +147,11 @@ class RLlibTrainConfig:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+    @property
+    def checkpoint_period(self) -> int:
+        """Iterations between checkpoints (``checkpoint_every``, or a tenth of ``iterations``)."""
+        return self.checkpoint_every or max(self.iterations // 10, 1)
 
     def env_config(self) -> dict:
         """The ``env_config`` handed to :func:`env_creator` on every env runner."""

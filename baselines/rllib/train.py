@@ -10,18 +10,20 @@ Ray, RLlib, torch and tensorboardX (the ``rllib`` extra) are imported when train
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
+import shutil
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from mas_quant_env.files import atomic_dir, atomic_path, write_json, write_text
+
 from ..errors import ConfigError, require
 from ..runs import check_empty_or_absent, jsonable, new_run_dir, prepare_dir, versions
-from ..tomlio import dump_toml
+from ..tomlio import dump_toml, read_toml
 from .cluster import check_env_runner_cpus, init_ray
 from .config import RLlibTrainConfig
 from .env import POLICY_ID, make_parallel_env, register, shared_policy_mapping
@@ -157,6 +159,52 @@ def train(cfg: RLlibTrainConfig, *, address: str | None = None, ray_tmp_dir: str
         Invalid environment keywords, a non-empty ``run_dir``, or more EnvRunner CPUs than the
         cluster has free (see :func:`check_env_runner_cpus`), before any actor starts.
     """
+    if run_dir is not None:  # refuse a file or a non-empty folder before Ray starts
+        check_empty_or_absent(run_dir, "run_dir")
+    return _run(cfg, run_dir, None, address, ray_tmp_dir, num_cpus, quiet, progress)
+
+
+def resume(run_dir, *, address: str | None = None, ray_tmp_dir: str | None = None, num_cpus: int | None = None,
+           quiet: bool = True, progress: bool = False) -> Path:
+    """Continue an interrupted run in its folder from its newest ``checkpoints/iter_<k>`` (from
+    the start when it has none), with the configuration it was started with.
+
+    RLlib restores the algorithm's state from the checkpoint (module weights, optimizer,
+    connector and counter states); the EnvRunners are built anew, so their environments start
+    new episodes and draw other random numbers: the resumed run is not the uninterrupted one bit
+    for bit. ``progress.csv`` keeps the rows up to the checkpoint. A complete run folder
+    (``train_info.json``) is left as it is. Options as in :func:`train`.
+    """
+    run_dir = Path(run_dir)
+    cfg = RLlibTrainConfig.from_dict(read_toml(run_dir / "config.toml"))
+    if (run_dir / "train_info.json").is_file():
+        print(f"[train] {run_dir} is complete (train_info.json): nothing to resume", flush=True)
+        return run_dir
+    ckpt = latest_checkpoint(run_dir)
+    if ckpt is None:
+        print(f"[train] {run_dir} has no checkpoint yet: training it from the start", flush=True)
+    else:
+        print(f"[train] resuming {run_dir} from {ckpt.name}", flush=True)
+    return _run(cfg, run_dir, ckpt, address, ray_tmp_dir, num_cpus, quiet, progress)
+
+
+def latest_checkpoint(run_dir) -> Path | None:
+    """The newest complete ``checkpoints/iter_<k>`` of a run folder (None if none)."""
+    d = Path(run_dir) / "checkpoints"
+    its = sorted((int(p.name[5:]), p) for p in d.glob("iter_*") if p.name[5:].isdigit()) if d.is_dir() else []
+    return its[-1][1] if its else None
+
+
+def _save(algo, path: Path) -> None:
+    """``algo.save_to_path`` into a temporary folder renamed to ``path`` (never a partial one)."""
+    if path.exists():  # an earlier try's, before its run was complete
+        shutil.rmtree(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_dir(path) as tmp:
+        algo.save_to_path(str(tmp.resolve()))
+
+
+def _run(cfg, run_dir, ckpt, address, ray_tmp_dir, num_cpus, quiet, progress) -> Path:
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     ray = require("ray", "rllib", "RLlib training")
     torch = require("torch", "rllib", "RLlib training")
@@ -169,14 +217,12 @@ def train(cfg: RLlibTrainConfig, *, address: str | None = None, ray_tmp_dir: str
     n_agents = len(probe.possible_agents)
     probe.close()
 
-    if run_dir is not None:  # refuse a file or a non-empty folder before Ray starts
-        check_empty_or_absent(run_dir, "run_dir")
-
     torch.set_num_threads(cfg.threads)
     np.random.seed(cfg.seed)
     t_setup = time.perf_counter()
     started = init_ray(address, ray_tmp_dir, num_cpus, quiet)
     algo = tb = None
+    resuming = ckpt is not None or (run_dir is not None and (Path(run_dir) / "config.toml").is_file())
     try:
         # refuse what Ray could never place before anything is written or started
         available = float(ray.available_resources().get("CPU", 0.0))
@@ -185,26 +231,37 @@ def train(cfg: RLlibTrainConfig, *, address: str | None = None, ray_tmp_dir: str
                                      cfg.num_cpus_for_main_process, cluster=where != "local")
         if run_dir is None:
             run_dir = new_run_dir(cfg.out_dir, cfg.name)
-        else:
+        elif not resuming:
             run_dir = prepare_dir(run_dir, what="run_dir")
-        (run_dir / "config.toml").write_text(dump_toml(cfg.to_dict()))
-        (run_dir / "seed.txt").write_text(f"{cfg.seed}\n")
+        run_dir = Path(run_dir)
+        write_text(run_dir / "config.toml", dump_toml(cfg.to_dict()))
+        write_text(run_dir / "seed.txt", f"{cfg.seed}\n")
         ray_info = {"address": where,
                     "cluster_cpus": float(ray.cluster_resources().get("CPU", 0.0)),
                     "available_cpus": available, "cpus_needed": need,
                     "nodes": len([n for n in ray.nodes() if n.get("Alive")])}
-        (run_dir / "versions.json").write_text(json.dumps(run_versions(ray_info), indent=2))
+        write_json(run_dir / "versions.json", run_versions(ray_info))
 
         with _results_dir_in(run_dir):
             algo = build_algo_config(cfg).build_algo()
+        first = 1
+        rows = []
+        if ckpt is not None:
+            algo.restore_from_path(str(ckpt.resolve()))
+            first = int(ckpt.name[5:]) + 1
+            rows = _progress_rows(run_dir / "progress.csv", first - 1)
         setup_s = time.perf_counter() - t_setup
         tb = require("tensorboardX", "rllib", "RLlib training's TensorBoard log").SummaryWriter(str(run_dir / "tb"))
         result, iter_s = {}, []
+        every = cfg.checkpoint_period
         t0 = time.perf_counter()
-        with open(run_dir / "progress.csv", "w", newline="") as fh:
+        with atomic_path(run_dir / "progress.csv") as tmp, open(tmp, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=PROGRESS_COLUMNS)
             w.writeheader()
-            for it in range(1, cfg.iterations + 1):
+            w.writerows(rows)  # a resumed run's rows up to its checkpoint
+        with open(run_dir / "progress.csv", "a", newline="") as fh:  # a log: one row per iteration
+            w = csv.DictWriter(fh, fieldnames=PROGRESS_COLUMNS)
+            for it in range(first, cfg.iterations + 1):
                 ti = time.perf_counter()
                 result = algo.train()
                 iter_s.append(round(time.perf_counter() - ti, 3))
@@ -220,12 +277,11 @@ def train(cfg: RLlibTrainConfig, *, address: str | None = None, ray_tmp_dir: str
                 if progress:
                     print(f"iter {it:4d}  env steps {row['env_steps']:.0f}  return/agent "
                           f"{row['episode_return_per_agent_mean']:.4g}  {iter_s[-1]:.2f} s", flush=True)
-                if cfg.checkpoint_every and it % cfg.checkpoint_every == 0 and it < cfg.iterations:
-                    algo.save_to_path(str((run_dir / "checkpoints" / f"iter_{it}").resolve()))
+                if it % every == 0 and it < cfg.iterations:
+                    _save(algo, run_dir / "checkpoints" / f"iter_{it}")
         wall = time.perf_counter() - t0
-        algo.save_to_path(str((run_dir / "checkpoint").resolve()))
-        (run_dir / "result.json").write_text(json.dumps(jsonable(
-            {k: v for k, v in result.items() if k != "config"}), indent=2))
+        _save(algo, run_dir / "checkpoint")
+        write_json(run_dir / "result.json", jsonable({k: v for k, v in result.items() if k != "config"}))
         last = progress_row(result, n_agents)
         info = {
             "algo": "rllib_ppo", "seed": cfg.seed, "iterations": cfg.iterations,
@@ -236,9 +292,10 @@ def train(cfg: RLlibTrainConfig, *, address: str | None = None, ray_tmp_dir: str
             "iteration_seconds": iter_s,
             "env_steps_per_second": round(last["env_steps"] / wall, 1) if wall > 0 else None,
             "ray_address": ray_info["address"],
+            "resumed_from_iteration": None if ckpt is None else first - 1,
             "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         }
-        (run_dir / "train_info.json").write_text(json.dumps(jsonable(info), indent=2))
+        write_json(run_dir / "train_info.json", jsonable(info))  # last: the run is complete
     finally:
         if tb is not None:
             tb.close()
@@ -249,6 +306,15 @@ def train(cfg: RLlibTrainConfig, *, address: str | None = None, ray_tmp_dir: str
         if run_dir is not None:
             _remove_empty_tree(Path(run_dir) / "ray_logdir")
     return run_dir
+
+
+def _progress_rows(path: Path, last_iteration: int) -> list:
+    """The rows of ``progress.csv`` up to ``last_iteration`` (as read back: strings)."""
+    if not path.is_file():
+        return []
+    with open(path, newline="") as fh:
+        return [r for r in csv.DictReader(fh) if r.get("iteration", "").isdigit()
+                and int(r["iteration"]) <= last_iteration]
 
 
 def _remove_empty_tree(p: Path) -> None:
