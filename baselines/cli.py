@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from mas_quant_env._argparse import HelpFormatter, OneLineParser
-from mas_quant_env.fanout import ray_requested
+from mas_quant_env.fanout import JobFailed, ray_requested
 from mas_quant_env.files import os_error_text
 from mas_quant_env.tasks import TASK_NAMES
 
@@ -58,6 +58,9 @@ def cli_errors(fn):
         except Interrupted as exc:  # Ctrl-C in training, after its checkpoint was written
             print(f"{getattr(args, 'prog', 'mas-quant-env')}: {exc}", file=sys.stderr)
             return 130  # 128 + SIGINT
+        except JobFailed as exc:  # a study's job that could not finish (its worker died)
+            print(f"{getattr(args, 'prog', 'mas-quant-env')}: error: {exc}", file=sys.stderr)
+            return 1
         except BrokenPipeError:
             raise
         except OSError as exc:  # a full disk, an unwritable folder: one line naming the file

@@ -7,7 +7,9 @@ a picklable value and depends on nothing but its item, so the three back ends gi
 results:
 
 - Ray, when ``use_ray`` is true or ``$RAY_ADDRESS`` is set: ``ray.init(address=$RAY_ADDRESS)``
-  (a local instance when unset), one Ray task per item with ``num_cpus`` CPUs each. Needs the
+  (a local instance when unset), one Ray task per item with ``num_cpus`` CPUs each; a task
+  whose worker process or node dies is run again, up to :data:`RAY_RETRIES` times, and then
+  :class:`JobFailed` names it. Needs the
   ``rllib`` extra (``pip install "mas_quant_env[rllib]"``); every node must have this package
   installed. Jobs that write files should return their content instead (the leaderboard
   returns each run folder as bytes), since a remote node's disk is not the driver's.
@@ -20,6 +22,15 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+
+
+#: times Ray runs a job again after its worker process (or node) died
+RAY_RETRIES = 3
+
+
+class JobFailed(RuntimeError):
+    """A fanned-out job that could not finish; the message names the job and why."""
 
 
 def ray_requested(use_ray: bool | None = None) -> bool:
@@ -76,7 +87,11 @@ def fan_out(fn, items, jobs: int | None = None, use_ray: bool | None = None, num
         try:
             for fut in as_completed(futures):
                 k = futures[fut]
-                out[k] = fut.result()
+                try:
+                    out[k] = fut.result()
+                except BrokenProcessPool as exc:
+                    raise JobFailed(f"job {k + 1} of {len(items)} ({_label(fn, items[k])}) failed: a worker "
+                                    f"process died (killed, or out of memory)") from exc
                 done(k, out[k])
         except BaseException:  # a failed job (or Ctrl-C): start no more of them
             pool.shutdown(wait=False, cancel_futures=True)
@@ -99,7 +114,9 @@ def _ray_map(fn, items, num_cpus: float, done) -> list:
             ray.init(address=address, **kw)
         else:
             ray.init(num_cpus=available_cores(), include_dashboard=False, **kw)
-    remote = ray.remote(num_cpus=num_cpus)(fn)
+    # a job whose worker process or node dies is run again, up to RAY_RETRIES times; an
+    # exception raised by the job itself is not retried (it would raise again)
+    remote = ray.remote(num_cpus=num_cpus, max_retries=RAY_RETRIES, retry_exceptions=False)(fn)
     refs = [remote.remote(item) for item in items]
     index = {ref: k for k, ref in enumerate(refs)}
     out = [None] * len(items)
@@ -108,10 +125,20 @@ def _ray_map(fn, items, num_cpus: float, done) -> list:
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             k = index[ready[0]]
-            out[k] = ray.get(ready[0])
+            try:
+                out[k] = ray.get(ready[0])
+            except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
+                    ray.exceptions.ObjectLostError) as exc:
+                raise JobFailed(f"job {k + 1} of {len(items)} ({_label(fn, items[k])}) failed for good: "
+                                f"its worker died {RAY_RETRIES + 1} times ({type(exc).__name__})") from exc
             done(k, out[k])
     except BaseException:  # a failed job (or Ctrl-C): cancel the others
         for ref in pending:
             ray.cancel(ref, force=True)
         raise
     return out
+
+
+def _label(fn, item) -> str:
+    text = repr(item)
+    return f"{getattr(fn, '__name__', 'job')}({text if len(text) <= 60 else text[:57] + '...'})"
