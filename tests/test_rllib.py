@@ -342,3 +342,36 @@ def test_too_many_env_runners_fail_fast_instead_of_hanging(tmp_path, ray_tmp):
     assert time.perf_counter() - t0 < 60
     assert not ray.is_initialized()
     assert not (tmp_path / "too_many").exists()  # refused before the run folder is made
+
+
+@requires_rllib
+def test_interrupted_run_resumes_from_its_last_checkpoint(tmp_path, ray_tmp, monkeypatch, capsys):
+    """Stopped right after the checkpoint of iteration 1 (as a kill there would), the run
+    continues from it: iterations 2 and 3 are trained, progress.csv keeps row 1."""
+    import importlib
+
+    rllib_train = importlib.import_module("mas_quant_baselines.rllib.train")  # the module, not the function
+    cfg = RLlibTrainConfig(name="rl", num_env_runners=0, out_dir=str(tmp_path),
+                           **{**SMALL, "iterations": 3, "checkpoint_every": 1})
+    real = rllib_train._save
+
+    def save_then_die(algo, path):
+        real(algo, path)
+        if path.name == "iter_1":
+            raise SystemExit("killed")
+
+    monkeypatch.setattr(rllib_train, "_save", save_then_die)
+    with pytest.raises(SystemExit):
+        rllib_train.train(cfg, ray_tmp_dir=ray_tmp, num_cpus=2, run_dir=tmp_path / "run")
+    monkeypatch.setattr(rllib_train, "_save", real)
+    run = tmp_path / "run"
+    assert not (run / "train_info.json").exists() and rllib_train.latest_checkpoint(run).name == "iter_1"
+    args = _cli_parser().parse_args(["train", "--resume", str(run), "--ray-tmp-dir", ray_tmp, "--num-cpus", "2"])
+    assert args.func(args) == 0
+    assert f"resuming {run} from iter_1" in capsys.readouterr().out
+    info = _check_run(run, cfg, 0)
+    assert info["resumed_from_iteration"] == 1
+    rows = list(csv.DictReader(open(run / "progress.csv")))
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
+    assert float(rows[-1]["env_steps"]) == 3 * cfg.train_batch_size  # RLlib's counters came back
+    _check_scored(_evaluate_command(run, tmp_path / "eval"), "rl")
