@@ -232,9 +232,9 @@ def evaluate_config(cfg: EvalConfig, policy_specs: list, out_dir=None, title="Ev
 
 def record_video(policy: Policy, scenario, path, seed: int, horizon: float, every: int | None = None) -> dict:
     """One episode of ``policy`` on ``scenario`` (seed ``seed``, ``horizon`` seconds) written to
-    the video ``path`` by :func:`mas_quant_env.render.record_episode`; returns its summary."""
+    the video ``path`` by :func:`mas_quant_env.video.record_episode`; returns its summary."""
     from mas_quant_env import consensus_tracking_v0
-    from mas_quant_env.render import record_episode
+    from mas_quant_env.video import record_episode
 
     if getattr(getattr(policy, "config", None), "residual", None):
         raise ConfigError(f"{policy.name}: videos of residual policies are not supported (their "

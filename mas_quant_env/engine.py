@@ -9,6 +9,8 @@ compiled observation kernel of :mod:`mas_quant_env.observation`.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ._compile import kernel_args
@@ -32,6 +34,28 @@ class NonFiniteActionError(ValueError):
     def __init__(self, message: str, copy: int, agent: int, value: float):
         super().__init__(message)
         self.copy, self.agent, self.value = copy, agent, value
+
+
+@dataclass(frozen=True)
+class FrameData:
+    """One instant of an episode as a frame shows it (:meth:`TrackingBatch.frame_data`).
+
+    Attributes
+    ----------
+    t : float
+        Simulated time (s).
+    y : numpy.ndarray
+        (N,) float64 outputs y_i (a copy; not finite after a divergence).
+    y_r : float
+        Reference y_r(t).
+    decision : int
+        Decisions (env steps) since the reset.
+    """
+
+    t: float
+    y: np.ndarray
+    y_r: float
+    decision: int
 
 
 class TrackingBatch:
@@ -221,13 +245,35 @@ class TrackingBatch:
         q = np.nan_to_num(np.clip(sysm.q, -3.4e38, 3.4e38), nan=0.0)
         return np.concatenate([x, q, self.ref, sysm.t[:, None]], axis=1).astype(np.float32)
 
+    @property
+    def decision_period(self) -> float:
+        """Simulated time of one decision (env step): ``dt * action_repeat`` (s)."""
+        return self.scenario.dt * self.action_repeat
+
+    @property
+    def episode_seconds(self) -> float:
+        """Simulated time of a whole episode: ``max_cycles`` decisions (s)."""
+        return self.max_cycles * self.action_repeat * self.scenario.dt
+
+    def frame_data(self, copy: int = 0) -> FrameData:
+        """What a frame of copy ``copy`` shows now: time, outputs, reference, decisions."""
+        sysm = self.system
+        return FrameData(t=float(sysm.t[copy]), y=sysm.x[copy, :, 0].copy(), y_r=float(self.ref[copy, 0]),
+                         decision=int(sysm.steps[copy]) // self.action_repeat)
+
+    def initial_frame_data(self) -> FrameData:
+        """The scenario's starting outputs and y_r(0), as a frame shows them before any reset."""
+        sc = self.scenario
+        return FrameData(t=0.0, y=np.asarray(sc.y0, dtype=float), y_r=float(sc.reference.evaluate(0.0)[0]),
+                         decision=0)
+
     def state_bounds(self):
         """(low, high) float32 of :meth:`state`; t is bounded by the episode length."""
         n = self.n_agents
         bound = self.scenario.state_bound
         qb = self.layout.high[6]
         rb = reference_limits(self.scenario)
-        t_max = self.max_cycles * self.action_repeat * self.scenario.dt
+        t_max = self.episode_seconds
         high = np.concatenate([np.full(2 * n, bound), np.full(n, qb), rb, [t_max]])
         low = -high
         low[-1] = 0.0

@@ -27,6 +27,11 @@ MAX_U = 1e15  # as Scenario's state_bound limit: Q(u_max) stays far inside float
 MAX_WEIGHT = 1e12
 
 
+def default_every(dt: float, fps: float = 30.0) -> int:
+    """Control steps per frame closest to ``fps`` frames per simulated second (at least 1)."""
+    return max(1, int(round(1.0 / (fps * dt))))
+
+
 def check_max_cycles(value) -> int:
     """``value`` as an int if it is an integer in [1, MAX_CYCLES], else an error naming ``max_cycles``."""
     return integer(value, "max_cycles (control steps per episode)", 1, MAX_CYCLES)

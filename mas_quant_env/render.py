@@ -1,36 +1,35 @@
-"""Matplotlib frames (outputs y_i vs the reference y_r so far, and the communication graph) and
-whole-episode videos.
+"""Matplotlib frames: the outputs y_i vs the reference y_r so far, and the communication graph.
 
 One figure and its artists are built once per env. The static parts (axes, legend, graph) are
 drawn once and cached; a frame of the same episode draws only the new pieces of the lines on
 top of the last frame (blitting), and the whole figure is redrawn only when an axis range has to
 grow. A frame costs a few milliseconds instead of a fresh figure's hundreds.
-:func:`record_episode` runs a policy for one episode and writes a frame every ``every`` control
-steps to an mp4 (through ffmpeg) or a GIF at ``1 / (every * dt)`` frames per second, so the
-video plays in simulated time.
+
+:class:`EpisodeView` keeps the trace of an episode that the frames draw; it reads the
+environment only through :class:`~mas_quant_env.engine.FrameData` samples and the episode's
+timing (:attr:`~mas_quant_env.engine.TrackingBatch.decision_period`,
+:attr:`~mas_quant_env.engine.TrackingBatch.episode_seconds`). Whole-episode videos are
+written by :mod:`mas_quant_env.video`.
 
 matplotlib is an optional extra (``pip install mas_quant_env[plot]``); it is imported only
-when a frame is drawn. mp4 needs an ffmpeg binary: ``pip install imageio-ffmpeg`` (ships
-one), or an ``ffmpeg`` on PATH that matplotlib's animation writers find.
+when a frame is drawn.
 """
 
 from __future__ import annotations
 
 import math
-import os
-import shutil
-import subprocess
 import time
 
 import numpy as np
 
 from .extras import check_extras
+from .options import default_every
 
 _NON_INTERACTIVE = {"agg", "pdf", "ps", "svg", "pgf", "cairo", "template"}
 #: agents drawn in the output panel (the first ones); all are in the graph panel
 MAX_LINES = 16
-FFMPEG_SUFFIXES = (".mp4", ".m4v", ".mov", ".mkv")
-VIDEO_SUFFIXES = FFMPEG_SUFFIXES + (".gif",)
+#: names that moved to :mod:`mas_quant_env.video`, still importable from here
+_VIDEO_NAMES = ("FFMPEG_SUFFIXES", "VIDEO_SUFFIXES", "ffmpeg_path", "record_episode", "video_writer")
 
 
 def _import_matplotlib():
@@ -43,9 +42,12 @@ def _import_matplotlib():
     return matplotlib, Figure
 
 
-def default_every(dt: float, fps: float = 30.0) -> int:
-    """Control steps per frame closest to ``fps`` frames per simulated second (at least 1)."""
-    return max(1, int(round(1.0 / (fps * dt))))
+def __getattr__(name):
+    if name in _VIDEO_NAMES:
+        from . import video
+
+        return getattr(video, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _grown_limits(lo, hi, cur):
@@ -284,6 +286,11 @@ class EpisodeView:
     """The episode so far of copy 0 of a :class:`~mas_quant_env.engine.TrackingBatch`, and a
     lazily built :class:`Renderer` for it: what the ParallelEnv and the Gymnasium view draw.
 
+    The batch is read through a small interface only: ``graph``, ``n_agents``, ``max_cycles``,
+    ``decision_period``, ``episode_seconds``, ``scenario.horizon``, and the
+    :class:`~mas_quant_env.engine.FrameData` samples of ``frame_data()`` and
+    ``initial_frame_data()``.
+
     Parameters
     ----------
     batch : TrackingBatch
@@ -308,7 +315,7 @@ class EpisodeView:
     def __init__(self, batch, mode, fps: float | None = None, every: int | None = None):
         if mode is not None:  # the extra is named when the env is built, not at the first frame
             check_extras((("matplotlib", "plot"),), f"render_mode={mode!r}")
-        dt = batch.scenario.dt * batch.action_repeat  # one env step: a decision
+        dt = batch.decision_period  # one env step: a decision
         if every is None:
             every = (default_every(dt, fps) if fps is not None
                      else default_every(dt) if mode == "human" else 1)
@@ -339,35 +346,35 @@ class EpisodeView:
             self._yr = np.empty(cap)
             self._n = 0
             self._fresh = True  # the next frame starts the lines anew
-            self._append()
+            self._append(b.frame_data())
 
-    def _append(self):
-        b, k = self.batch, self._n
+    def _append(self, d):
+        """Add the sample ``d`` (a FrameData) to the trace."""
+        k = self._n
         if k == len(self._t):  # grow by doubling (max_cycles changed, or beyond 65536 steps)
             self._t, self._y, self._yr = (np.concatenate([a, np.empty_like(a)])
                                           for a in (self._t, self._y, self._yr))
-        self._t[k] = b.system.t[0]
-        self._y[k] = b.system.x[0, :, 0]
-        self._yr[k] = b.ref[0, 0]
+        self._t[k] = d.t
+        self._y[k] = d.y
+        self._yr[k] = d.y_r
         self._n = k + 1
 
     def record(self) -> bool:
         """Append the current sample; True when a "human" frame is due."""
         if self._n == 0:
             return False
-        self._append()
-        b = self.batch
-        return self.mode == "human" and (int(b.system.steps[0]) // b.action_repeat) % self.every == 0
+        d = self.batch.frame_data()
+        self._append(d)
+        return self.mode == "human" and d.decision % self.every == 0
 
     def _t_max(self, t_now: float) -> float:
         """Right end of the time axis: the episode's length, or, for very long episodes, the
         scenario's horizon doubled as often as needed to hold ``t_now``."""
-        b = self.batch
-        sc = b.scenario
-        episode = b.max_cycles * b.action_repeat * sc.dt
-        if t_now <= episode and episode <= 4 * sc.horizon:
+        horizon = self.batch.scenario.horizon
+        episode = self.batch.episode_seconds
+        if t_now <= episode and episode <= 4 * horizon:
             return episode
-        grown = sc.horizon * 2.0 ** max(0, math.ceil(math.log2(max(t_now, 1e-300) / sc.horizon)))
+        grown = horizon * 2.0 ** max(0, math.ceil(math.log2(max(t_now, 1e-300) / horizon)))
         return grown if t_now > episode else min(episode, grown)
 
     def frame(self):
@@ -375,10 +382,8 @@ class EpisodeView:
         if self._renderer is None:
             self._renderer = Renderer(self.batch.graph, self.mode, self.fps)
         if self._n == 0:
-            sc = self.batch.scenario
-            t = np.zeros(1)
-            y = np.asarray(sc.y0, dtype=float)[None, :]
-            yr = np.array([sc.reference.evaluate(0.0)[0]], dtype=float)
+            d = self.batch.initial_frame_data()
+            t, y, yr = np.array([d.t]), d.y[None, :], np.array([d.y_r])
         else:
             k = self._n
             t, yr = self._t[:k], self._yr[:k]
@@ -395,196 +400,3 @@ class EpisodeView:
         d = self.__dict__.copy()
         d["_renderer"] = None  # matplotlib figures are rebuilt on demand
         return d
-
-
-# ---------------------------------------------------------------------- video files
-def ffmpeg_path() -> str:
-    """An ffmpeg executable: imageio-ffmpeg's bundled binary, else the one matplotlib's
-    animation writers find (``rcParams["animation.ffmpeg_path"]``, default ``ffmpeg`` on PATH).
-
-    Raises
-    ------
-    RuntimeError
-        Naming what to install when there is none.
-    """
-    try:
-        import imageio_ffmpeg
-    except ImportError:
-        pass
-    else:
-        return imageio_ffmpeg.get_ffmpeg_exe()
-    try:
-        from matplotlib import animation
-    except ImportError:
-        animation = None
-    if animation is not None and animation.writers.is_available("ffmpeg"):
-        return animation.FFMpegWriter.bin_path()
-    exe = shutil.which("ffmpeg")
-    if exe:
-        return exe
-    raise RuntimeError("writing an mp4 needs ffmpeg: install the 'video' extra, pip install "
-                       "\"mas_quant_env[video]\" (imageio-ffmpeg bundles an ffmpeg binary), or install "
-                       "ffmpeg on PATH (e.g. apt-get install ffmpeg); or write a .gif instead (needs only "
-                       "Pillow, which matplotlib installs)")
-
-
-class _FFmpegWriter:
-    """Raw RGB frames piped to ffmpeg (H.264, yuv420p): frames are not held in memory."""
-
-    def __init__(self, path, fps):
-        self.path, self.fps, self._proc = path, fps, None
-        self._exe = ffmpeg_path()
-
-    def write(self, frame):
-        h, w, _ = frame.shape
-        if self._proc is None:
-            if h % 2 or w % 2:
-                raise ValueError(f"H.264 needs even frame sizes, got {w}x{h}")
-            self._size = (h, w)
-            self._proc = subprocess.Popen(
-                [self._exe, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
-                 "-s", f"{w}x{h}", "-r", f"{self.fps:.6g}", "-i", "-", "-an", "-vcodec", "libx264",
-                 "-pix_fmt", "yuv420p", os.fspath(self.path)],
-                stdin=subprocess.PIPE, stderr=subprocess.PIPE)
-        elif (h, w) != self._size:
-            raise ValueError(f"frame size changed from {self._size} to {(h, w)} during the video")
-        try:
-            self._proc.stdin.write(np.ascontiguousarray(frame, dtype=np.uint8).tobytes())
-        except BrokenPipeError:
-            self.close()  # raises with ffmpeg's message
-
-    def close(self):
-        if self._proc is None:
-            return
-        proc, self._proc = self._proc, None
-        try:
-            proc.stdin.close()
-        except BrokenPipeError:
-            pass
-        err = proc.stderr.read().decode(errors="replace")
-        if proc.wait() != 0:
-            raise RuntimeError(f"ffmpeg ({self._exe}) failed writing {self.path}: {err.strip()}")
-
-
-class _GifWriter:
-    """Frames mapped to the first frame's palette as they come (a third of the RGB memory),
-    saved at close."""
-
-    def __init__(self, path, fps):
-        try:
-            from PIL import Image
-        except ImportError as e:  # pragma: no cover - Pillow comes with matplotlib
-            raise ImportError("writing a GIF needs Pillow: pip install pillow") from e
-        self._image = Image
-        self.path, self.fps, self._frames = path, fps, []
-
-    def write(self, frame):
-        img = self._image.fromarray(np.ascontiguousarray(frame, dtype=np.uint8))
-        if not self._frames:  # the first frame holds every colour (lines, legend, graph)
-            self._palette = img.quantize(colors=128, method=self._image.Quantize.FASTOCTREE)
-        self._frames.append(img.quantize(palette=self._palette, dither=self._image.Dither.NONE))
-
-    def close(self):
-        if self._frames:
-            first, *rest = self._frames
-            first.save(self.path, save_all=True, append_images=rest, loop=0,
-                       duration=max(10, int(round(1000.0 / self.fps))))
-        self._frames = []
-
-
-def video_writer(path, fps: float):
-    """A writer with ``write(frame)`` and ``close()`` for ``path`` by its suffix
-    (:data:`VIDEO_SUFFIXES`); mp4 and the other containers go through ffmpeg."""
-    suffix = os.path.splitext(os.fspath(path))[1].lower()
-    if suffix not in VIDEO_SUFFIXES:
-        raise ValueError(f"video path must end in one of {list(VIDEO_SUFFIXES)}, got {os.fspath(path)!r}")
-    if not (np.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be a finite number > 0, got {fps!r}")
-    return _GifWriter(path, fps) if suffix == ".gif" else _FFmpegWriter(path, fps)
-
-
-# ---------------------------------------------------------------------- episodes
-def _parallel_actions(env, actions):
-    if isinstance(actions, dict):
-        return actions
-    a = np.asarray(actions, dtype=np.float32).reshape(len(env.agents), -1)
-    return dict(zip(env.agents, a))
-
-
-def record_episode(env, policy, path, every: int | None = None, fps: float | None = None,
-                   seed: int | None = None, max_steps: int | None = None) -> dict:
-    """Run ``policy`` for one episode of ``env`` and write every ``every``-th frame to ``path``.
-
-    Parameters
-    ----------
-    env : ParallelEnv or gymnasium.Env
-        A ``consensus_tracking_v0.parallel_env(render_mode="rgb_array", ...)`` or the Gymnasium
-        view (``gymnasium.make(..., render_mode="rgb_array")``, wrappers allowed).
-    policy : callable
-        ``policy(obs) -> action``. ParallelEnv: the observation dict; return a dict of actions
-        or an array with one row per live agent. Gymnasium view: the observation array and the
-        (N,) action. A policy that needs ``env.measurements()`` closes over ``env``.
-    path : str or Path
-        ``.mp4``/``.m4v``/``.mov``/``.mkv`` (needs ffmpeg, see :func:`ffmpeg_path`) or ``.gif``.
-    every : int, optional
-        Control steps per frame (>= 1); default the env's ``render_every`` when it has one,
-        else the step count closest to 25 frames per simulated second (4 at dt = 0.01 s).
-    fps : float, optional
-        Frames per second of the file; default ``1 / (every * dt)``: the video plays in
-        simulated time. The first frame is the reset state and the last one the final state.
-    seed : int, optional
-        Passed to ``reset``.
-    max_steps : int, optional
-        Stop after this many steps (default: when the episode ends).
-
-    Returns
-    -------
-    dict
-        ``path``, ``frames``, ``fps``, ``every``, ``steps`` and ``sim_seconds`` (simulated time
-        covered), ``return`` (summed reward; per agent summed for a ParallelEnv).
-    """
-    base = getattr(env, "unwrapped", env)
-    if getattr(env, "render_mode", None) != "rgb_array":
-        raise ValueError("record_episode needs an env made with render_mode='rgb_array', got "
-                         f"render_mode={getattr(env, 'render_mode', None)!r}")
-    sc = getattr(base, "scenario", None)
-    if sc is None:
-        raise TypeError(f"record_episode needs a mas_quant_env ParallelEnv or Gymnasium env, got "
-                        f"{type(env).__name__}")
-    period = sc.dt * base.options.action_repeat  # simulated time of one env step (a decision)
-    if every is None:
-        every = base.options.render_every
-        every = default_every(period, 25.0) if every is None else every
-    if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
-        raise ValueError(f"every must be an integer >= 1 (control steps per frame), got {every!r}")
-    if max_steps is not None and (isinstance(max_steps, bool)
-                                  or not isinstance(max_steps, (int, np.integer)) or max_steps < 1):
-        raise ValueError(f"max_steps must be None or an integer >= 1, got {max_steps!r}")
-    fps = 1.0 / (every * period) if fps is None else float(fps)
-    writer = video_writer(path, fps)  # checks the suffix and finds ffmpeg before any step
-    parallel = hasattr(env, "possible_agents")
-    frames = steps = 0
-    total = 0.0
-    try:
-        obs, _ = env.reset(seed=seed)
-        writer.write(env.render())
-        frames = 1
-        done = False
-        while not done and (max_steps is None or steps < max_steps):
-            if parallel:
-                obs, rew, term, trunc, _ = env.step(_parallel_actions(env, policy(obs)))
-                total = total + np.fromiter(rew.values(), float, len(rew))
-                done = not env.agents
-            else:
-                obs, rew, term, trunc, _ = env.step(policy(obs))
-                total += float(rew)
-                done = bool(term or trunc)
-            steps += 1
-            if steps % every == 0 or done or steps == max_steps:
-                writer.write(env.render())
-                frames += 1
-    finally:
-        writer.close()
-    ret = total.tolist() if isinstance(total, np.ndarray) else total
-    return {"path": os.fspath(path), "frames": frames, "fps": fps, "every": int(every),
-            "steps": steps, "sim_seconds": steps * period, "return": ret}

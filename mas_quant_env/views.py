@@ -103,6 +103,11 @@ class TrackingView:
         """Episode length in control steps (may be changed between episodes)."""
         return self._batch.max_cycles
 
+    @property
+    def decision_period(self) -> float:
+        """Simulated time of one env step (a decision): ``dt * action_repeat`` (s)."""
+        return self._batch.decision_period
+
     @max_cycles.setter
     def max_cycles(self, value):
         self._batch.max_cycles = value  # validated there

@@ -1,5 +1,6 @@
-"""Frames and videos (mas_quant_env.render): correct arrays, one figure per env drawn
-incrementally (no fresh figure per frame), frame rate in simulated time, episodes to files.
+"""Frames (mas_quant_env.render) and videos (mas_quant_env.video): correct arrays, one figure
+per env drawn incrementally (no fresh figure per frame), frame rate in simulated time, episodes
+to files, written whole or not at all.
 
 No timing is asserted; the incremental drawing is checked against a full redraw instead.
 """
@@ -14,7 +15,8 @@ import pytest
 pytest.importorskip("matplotlib")
 
 import mas_quant_env  # noqa: E402,F401  (registers the Gymnasium id)
-from mas_quant_env import consensus_tracking_v0, render  # noqa: E402
+from mas_quant_env import consensus_tracking_v0, render, video  # noqa: E402
+from mas_quant_env.files import temp_files  # noqa: E402
 from mas_quant_env.render import EpisodeView, Renderer  # noqa: E402
 from mas_quant_env.topology import Graph  # noqa: E402
 
@@ -186,7 +188,7 @@ def test_record_parallel_episode_to_gif(tmp_path):
         seen.append(len(obs))
         return np.full((len(obs), 1), 0.2)
 
-    info = render.record_episode(e, policy, out, every=4, seed=3)
+    info = video.record_episode(e, policy, out, every=4, seed=3)
     # the reset frame, steps 4, 8, ..., 40, and the last (42)
     assert info["frames"] == 12 and info["steps"] == 42 and seen == [4] * 42
     assert info["fps"] == pytest.approx(25.0) and info["sim_seconds"] == pytest.approx(0.42)
@@ -197,7 +199,7 @@ def test_record_parallel_episode_to_gif(tmp_path):
 
 def test_record_gymnasium_episode_with_dict_free_policy(tmp_path):
     g = gymnasium.make("mas_quant_env/ConsensusTracking-v0", render_mode="rgb_array", max_cycles=10)
-    info = render.record_episode(g, lambda obs: np.zeros(4, np.float32), tmp_path / "g.gif",
+    info = video.record_episode(g, lambda obs: np.zeros(4, np.float32), tmp_path / "g.gif",
                                  every=3, fps=5.0, max_steps=7)
     assert info["steps"] == 7 and info["frames"] == 1 + 2 + 1 and info["fps"] == 5.0
     assert isinstance(info["return"], float)
@@ -207,13 +209,13 @@ def test_record_gymnasium_episode_with_dict_free_policy(tmp_path):
 
 def test_record_default_every_is_25_fps(tmp_path):
     e = _env(max_cycles=8)
-    info = render.record_episode(e, lambda obs: {a: ACT for a in obs}, tmp_path / "d.gif")
+    info = video.record_episode(e, lambda obs: {a: ACT for a in obs}, tmp_path / "d.gif")
     assert info["every"] == 4 and info["fps"] == pytest.approx(25.0) and info["frames"] == 3
 
 
 def _have_ffmpeg():
     try:
-        render.ffmpeg_path()
+        video.ffmpeg_path()
     except RuntimeError:
         return False
     return True
@@ -223,7 +225,7 @@ def _have_ffmpeg():
 def test_record_episode_to_mp4(tmp_path):
     e = _env(max_cycles=60)
     out = tmp_path / "ep.mp4"
-    info = render.record_episode(e, lambda obs: np.zeros((4, 1)), out, every=2, seed=0)
+    info = video.record_episode(e, lambda obs: np.zeros((4, 1)), out, every=2, seed=0)
     assert info["frames"] == 31 and info["fps"] == pytest.approx(50.0)
     data = out.read_bytes()
     assert data[4:8] == b"ftyp" and len(data) > 1000
@@ -243,7 +245,7 @@ def test_mp4_without_ffmpeg_names_what_to_install(tmp_path, monkeypatch):
     monkeypatch.setattr(shutil, "which", lambda name: None)
     e = _env(max_cycles=5)
     with pytest.raises(RuntimeError, match=r"pip install \"mas_quant_env\[video\]\".*imageio-ffmpeg.*\.gif"):
-        render.record_episode(e, lambda obs: np.zeros((4, 1)), tmp_path / "x.mp4")
+        video.record_episode(e, lambda obs: np.zeros((4, 1)), tmp_path / "x.mp4")
     assert not e.agents  # refused before the episode started
     assert not (tmp_path / "x.mp4").exists()
 
@@ -251,17 +253,17 @@ def test_mp4_without_ffmpeg_names_what_to_install(tmp_path, monkeypatch):
 def test_record_episode_rejects_bad_arguments(tmp_path):
     pol = lambda obs: np.zeros((4, 1))  # noqa: E731
     with pytest.raises(ValueError, match="render_mode='rgb_array'"):
-        render.record_episode(consensus_tracking_v0.parallel_env(), pol, tmp_path / "a.gif")
+        video.record_episode(consensus_tracking_v0.parallel_env(), pol, tmp_path / "a.gif")
     with pytest.raises(ValueError, match=r"\.mp4.*\.gif.*'.*a\.avi'"):
-        render.record_episode(_env(), pol, tmp_path / "a.avi")
+        video.record_episode(_env(), pol, tmp_path / "a.avi")
     with pytest.raises(ValueError, match="every must be an integer >= 1"):
-        render.record_episode(_env(), pol, tmp_path / "a.gif", every=0)
+        video.record_episode(_env(), pol, tmp_path / "a.gif", every=0)
     with pytest.raises(ValueError, match="max_steps"):
-        render.record_episode(_env(), pol, tmp_path / "a.gif", max_steps=0)
+        video.record_episode(_env(), pol, tmp_path / "a.gif", max_steps=0)
     with pytest.raises(ValueError, match="fps"):
-        render.record_episode(_env(), pol, tmp_path / "a.gif", fps=-1.0)
+        video.record_episode(_env(), pol, tmp_path / "a.gif", fps=-1.0)
     with pytest.raises(TypeError, match="mas_quant_env ParallelEnv or Gymnasium env"):
-        render.record_episode(gymnasium.make("CartPole-v1", render_mode="rgb_array"), pol,
+        video.record_episode(gymnasium.make("CartPole-v1", render_mode="rgb_array"), pol,
                               tmp_path / "a.gif")
 
 
@@ -279,3 +281,85 @@ def test_copies_of_a_rendering_env_render_on_their_own():
         f = clone.render()
         assert f.shape == (320, 720, 3) and clone._view._n == 26
     assert e._view._n == 21 and e.render().shape == (320, 720, 3)
+
+
+def test_video_names_stay_importable_from_render():
+    for name in ("record_episode", "video_writer", "ffmpeg_path", "VIDEO_SUFFIXES", "FFMPEG_SUFFIXES"):
+        assert getattr(render, name) is getattr(video, name)
+    with pytest.raises(AttributeError, match="no_such_name"):
+        render.no_such_name  # noqa: B018
+
+
+def test_frame_data_is_what_the_view_draws():
+    e = _env()
+    e.reset(seed=0)
+    _steps(e, 3)
+    d = e._batch.frame_data()
+    m = e.measurements()
+    assert d.t == pytest.approx(0.03) and d.decision == 3 and np.array_equal(d.y, m["y"])
+    assert d.y_r == e._batch.ref[0, 0] and e._view._t[e._view._n - 1] == d.t
+    with pytest.raises(AttributeError):
+        d.t = 1.0  # frozen
+    d0 = e._batch.initial_frame_data()
+    assert d0.t == 0.0 and d0.decision == 0 and np.array_equal(d0.y, e.scenario.y0)
+    assert e.decision_period == e._batch.decision_period == pytest.approx(0.01)
+
+
+class _PolicyError(Exception):
+    pass
+
+
+def _failing_policy(after):
+    calls = []
+
+    def policy(obs):
+        calls.append(1)
+        if len(calls) > after:
+            raise _PolicyError("the policy failed")
+        return np.zeros((len(obs), 1))
+
+    return policy
+
+
+@pytest.mark.parametrize("suffix", [".gif", ".mp4"])
+def test_a_failing_recording_leaves_no_video_and_no_temporary_file(tmp_path, suffix):
+    if suffix == ".mp4" and not _have_ffmpeg():
+        pytest.skip("no ffmpeg (pip install imageio-ffmpeg)")
+    out = tmp_path / f"ep{suffix}"
+    with pytest.raises(_PolicyError):
+        video.record_episode(_env(max_cycles=40), _failing_policy(12), out, every=2, seed=0)
+    assert not out.exists() and temp_files(out) == [] and list(tmp_path.iterdir()) == []
+    out.write_bytes(b"an earlier video")  # an existing target is left as it was
+    with pytest.raises(_PolicyError):
+        video.record_episode(_env(max_cycles=40), _failing_policy(12), out, every=2, seed=0)
+    assert out.read_bytes() == b"an earlier video" and temp_files(out) == []
+
+
+def test_writers_write_a_temporary_file_renamed_at_close(tmp_path):
+    out = tmp_path / "w.gif"
+    w = video.video_writer(out, 10.0)
+    frame = np.zeros((8, 8, 3), np.uint8)
+    frame[:4] = 200
+    w.write(frame)
+    w.write(frame[::-1])
+    assert not out.exists()  # nothing at the target before close
+    w.close()
+    assert out.exists() and temp_files(out) == [] and _gif_frames(out)[0] == 2
+    with pytest.raises(ValueError, match="bad frame"):
+        with video.video_writer(tmp_path / "x.gif", 10.0) as w:
+            w.write(frame)
+            raise ValueError("bad frame")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["w.gif"]
+    video.video_writer(tmp_path / "none.gif", 10.0).close()  # no frames: no file, no error
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["w.gif"]
+
+
+@pytest.mark.skipif(not _have_ffmpeg(), reason="no ffmpeg (pip install imageio-ffmpeg)")
+def test_ffmpeg_failure_leaves_no_video(tmp_path):
+    out = tmp_path / "odd.mp4"
+    with video.video_writer(out, 10.0) as w:
+        w.write(np.zeros((8, 8, 3), np.uint8))
+        with pytest.raises(ValueError, match="frame size changed"):
+            w.write(np.zeros((16, 8, 3), np.uint8))
+        w.discard()
+    assert list(tmp_path.iterdir()) == []
