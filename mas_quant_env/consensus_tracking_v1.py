@@ -47,19 +47,17 @@ action_repeat=1)`` gives the v1 reward at the v0 rate). Gymnasium: ``gymnasium.m
 
 from __future__ import annotations
 
-from pettingzoo.utils.wrappers import OrderEnforcingWrapper
-
-from .consensus_tracking_v0 import ConsensusTrackingParallelEnv as _V0, _CheckedAEC
 from .options import TASK_DEFAULTS
+from .pettingzoo_env import TrackingParallelEnv, aec_env, version_metadata
 
 #: the option defaults of v1 (every view: pass them to ConsensusVecEnv or gymnasium.make)
 DEFAULTS = TASK_DEFAULTS["v1"]
 
 
-class ConsensusTrackingParallelEnv(_V0):
-    """PettingZoo ParallelEnv of the v1 task (v0's class with the defaults :data:`DEFAULTS`)."""
+class ConsensusTrackingParallelEnv(TrackingParallelEnv):
+    """PettingZoo ParallelEnv of the v1 task (v0's env with the defaults :data:`DEFAULTS`)."""
 
-    metadata = dict(_V0.metadata, name="consensus_tracking_v1", render_fps=20)  # a decision per 0.05 s
+    metadata = version_metadata("consensus_tracking_v1", 20)  # a decision per 0.05 s
     task_defaults = DEFAULTS
 
 
@@ -73,7 +71,7 @@ def parallel_env(**kwargs) -> ConsensusTrackingParallelEnv:
 
 def env(**kwargs):
     """The AEC form of v1, each action checked at its own agent's ``step``."""
-    return OrderEnforcingWrapper(_CheckedAEC(ConsensusTrackingParallelEnv(**kwargs)))
+    return aec_env(ConsensusTrackingParallelEnv, kwargs)
 
 
 def vec_env(batch_size: int = 1, **kwargs):
