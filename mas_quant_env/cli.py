@@ -1,9 +1,9 @@
 """Command-line entry point: ``mas-quant-env <command> ...`` (also ``python -m mas_quant_env``).
 
-Commands of this package: ``open-loop``, ``simulate``, ``tasks``, ``bench``. Other installed packages add
-commands through the entry-point group ``mas_quant_env.commands`` (a function taking the
-argparse subparsers object); this project's ``baselines`` adds ``train``, ``evaluate``,
-``results`` and ``leaderboard`` that way, so this module imports nothing above it.
+Commands of this module: ``open-loop``, ``simulate``, ``tasks``. Other commands join through the
+entry-point group ``mas_quant_env.commands`` (a function taking the argparse subparsers object):
+``bench`` from :mod:`mas_quant_env.bench`, and this project's ``baselines`` adds ``train``,
+``evaluate``, ``results`` and ``leaderboard``, so this module imports nothing above it.
 
 Every bad option or input file is answered with one line, ``mas-quant-env <command>: error:
 ...``, and exit code 2, before any work starts.
@@ -159,12 +159,6 @@ def _check_extras(needs, what: str) -> None:
         raise CommandError(str(e)) from None
 
 
-def _cmd_bench(args) -> int:
-    from .bench import main as bench_main
-
-    return bench_main(args.bench_args, prog="mas-quant-env bench")
-
-
 def _add_scenario_option(p) -> None:
     from .tasks import TASK_NAMES
 
@@ -218,11 +212,8 @@ def build_parser() -> argparse.ArgumentParser:
     tk.add_argument("--write", metavar="DIR", type=folder_path, default=None,
                     help="write <DIR>/<task>.toml for every task (the files in examples/scenarios/tasks)")
     tk.set_defaults(func=_cmd_tasks)
-    bench = sub.add_parser("bench", help="benchmarks (same as python -m mas_quant_env.bench; "
-                           "its options follow)", add_help=False, prefix_chars="\0")
-    bench.add_argument("bench_args", nargs=argparse.REMAINDER)
-    bench.set_defaults(func=_cmd_bench)
-    for ep in entry_points(group=COMMAND_GROUP):
+    # this package's own (bench) first, then the other packages' in their order
+    for ep in sorted(entry_points(group=COMMAND_GROUP), key=lambda ep: ep.module.partition(".")[0] != __package__):
         ep.load()(sub)
     return p
 

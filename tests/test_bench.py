@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from mas_quant_env import bench
+from mas_quant_env.bench import compare
 
 #: import name of each distribution of the ``bench`` extra
 BENCH_IMPORTS = {"mpe2": "mpe2", "vmas": "vmas", "stable-baselines3": "stable_baselines3"}
@@ -104,10 +105,10 @@ def test_compare_runs_mpe2_and_vmas():
 def test_simple_spread_module_names(monkeypatch):
     pytest.importorskip("mpe2")
     _, name = bench.simple_spread_module()
-    monkeypatch.setattr(bench, "SIMPLE_SPREAD_MODULES", ("simple_spread_v99", name))
+    monkeypatch.setattr(compare, "SIMPLE_SPREAD_MODULES", ("simple_spread_v99", name))
     assert bench.simple_spread_module()[1] == name  # falls back to the next name
-    monkeypatch.setattr(bench, "SIMPLE_SPREAD_MODULES", ("simple_spread_v99",))
-    with pytest.raises(ImportError, match=r"mpe2 .* has none of \['simple_spread_v99'\]"):
+    monkeypatch.setattr(compare, "SIMPLE_SPREAD_MODULES", ("simple_spread_v99",))
+    with pytest.raises(ImportError, match=r"mpe2 .* has none of \['simple_spread_v99'\].*bench\.compare\.SIMPLE"):
         bench.simple_spread_module()
 
 
@@ -117,3 +118,15 @@ def test_compare_without_the_packages(monkeypatch):
     assert bench.simple_spread_module() == (None, None)
     assert bench.bench_compare(1, batches=(1,), steps=2) == [
         {"bench": "compare", "mpe2": "not installed"}, {"bench": "compare", "vmas": "not installed"}]
+
+
+def test_nothing_in_mas_quant_env_imports_the_bench():
+    """The bench sits above the environments: its modules import them, never the reverse
+    (``mas-quant-env bench`` joins the command line through an entry point)."""
+    from test_import_graph import _edges, _modules
+
+    graph = _edges(_modules())
+    importers = sorted(m for m, deps in graph.items() if not m.startswith("mas_quant_env.bench")
+                       and any(d == "mas_quant_env.bench" or d.startswith("mas_quant_env.bench.") for d in deps))
+    assert importers == [], importers
+    assert {"mas_quant_env.bench.cli", "mas_quant_env.bench.sections"} <= set(graph)
