@@ -125,7 +125,7 @@ class ConsensusVecEnv(TrackingView, VecEnv):
     def restart(self, copies) -> np.ndarray:
         """Start new episodes in ``copies`` now, each with its own Generator (as an auto-reset
         does); returns their first observations (len(copies) * N, D). For wrappers that end
-        episodes themselves (``baselines.residual``)."""
+        episodes themselves (``mas_quant_baselines.residual``)."""
         rows = np.atleast_1d(np.asarray(copies, dtype=np.int64))
         if rows.size and not (0 <= rows.min() and rows.max() < self.batch_size):
             raise IndexError(f"copies must be in [0, {self.batch_size - 1}], got {rows.tolist()}")

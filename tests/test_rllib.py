@@ -135,18 +135,17 @@ def test_train_command_backend_switch(monkeypatch, capsys):
         assert seen["sb3"].algo == algo
 
 
-def test_rllib_commands_old_and_new_names(tmp_path):
-    """``python -m mas_quant_baselines.rllib`` and its former name ``...rllib_ppo`` run the
-    same command; a bad value is one line and exit code 2, before Ray is imported."""
+def test_rllib_command_refuses_bad_values_before_ray(tmp_path):
+    """``python -m mas_quant_baselines.rllib``: a bad value is one line and exit code 2, before
+    Ray is imported."""
     import subprocess
     import sys
 
-    for mod in ("mas_quant_baselines.rllib", "mas_quant_baselines.rllib_ppo"):
-        r = subprocess.run([sys.executable, "-m", mod, "iterations=0", "--out-dir", str(tmp_path)],
-                           capture_output=True, text=True, timeout=120)
-        assert r.returncode == 2, (mod, r.stderr)
-        assert r.stderr.strip() == ("python -m mas_quant_baselines.rllib: error: rllib.iterations must be an "
-                                    "integer >= 1, got 0"), r.stderr
+    r = subprocess.run([sys.executable, "-m", "mas_quant_baselines.rllib", "iterations=0", "--out-dir", str(tmp_path)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip() == ("python -m mas_quant_baselines.rllib: error: rllib.iterations must be an "
+                                "integer >= 1, got 0"), r.stderr
     assert list(tmp_path.iterdir()) == []
 
 
