@@ -14,7 +14,6 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -79,12 +78,7 @@ def test_baselines_imports_point_down_only():
 
 
 # ---------------------------------------------------------------------------- installable
-def _run(code: str, cwd, env=None, timeout=240):
-    return subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True,
-                          timeout=timeout, env={**os.environ, **(env or {})})
-
-
-def test_installs_under_another_name_from_a_zip(tmp_path):
+def test_installs_under_another_name_from_a_zip(tmp_path, run_python):
     """The package, zipped and imported as ``mas_quant_baselines``: every module imports (no
     absolute ``baselines`` import) and the built-in configs load through importlib.resources."""
     archive = tmp_path / "site.zip"
@@ -108,14 +102,14 @@ assert load_config(TrainConfig, "ppo").n_copies == 128
 assert load_rllib_config("rllib_ppo").iterations == 244
 print(builtin_configs())
 """
-    r = _run(code, tmp_path)
+    r = run_python(code, timeout=240)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == str(["ablation_v1", "leaderboard", "ppo", "ppo_v1", "ppo_v1_output", "recurrent_ppo", "recurrent_ppo_v1",
                                     "residual_kfilter_v1", "residual_pd_v1", "results", "rllib_ppo",
                                     "rllib_ppo_v1", "sac", "sac_v1", "td3", "td3_v1"])
 
 
-def test_python_310_reads_toml_with_tomli(tmp_path):
+def test_python_310_reads_toml_with_tomli(run_python):
     """Without tomllib (Python 3.10) the configs are read by tomli (here: a module standing in for it)."""
     code = f"""
 import sys, tomllib
@@ -129,11 +123,11 @@ assert tomlio.tomllib is sys.modules["tomli"]
 assert load_config(TrainConfig, "sac", ["seed=3"]).seed == 3
 assert tomlio.parse_value("[1, 2]") == [1, 2]
 """
-    r = _run(code, tmp_path)
+    r = run_python(code, timeout=240)
     assert r.returncode == 0, r.stderr
 
 
-def test_missing_extra_names_the_extra(tmp_path):
+def test_missing_extra_names_the_extra(tmp_path, run_python):
     from mas_quant_baselines.errors import MissingExtra, require
 
     with pytest.raises(MissingExtra, match=r'the thing needs no_such_module_xyz.*pip install "mas_quant_env\[train\]"'):
@@ -146,7 +140,7 @@ def test_missing_extra_names_the_extra(tmp_path):
             (["matplotlib"], ["evaluate", "--baselines", "zero", f"--out={tmp_path / 'e'}"], "plot")):
         code = (f"import sys\nfor m in {mods!r}: sys.modules[m] = None\nsys.path.insert(0, {str(ROOT)!r})\n"
                 f"from mas_quant_baselines.__main__ import main\nsys.exit(main({argv!r}))")
-        r = _run(code, tmp_path)
+        r = run_python(code, timeout=240)
         assert r.returncode == 2, (argv, r.stderr)
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and f'pip install "mas_quant_env[{extra}]"' in lines[0], r.stderr
@@ -290,7 +284,7 @@ def _cases(tmp: Path):
     ]
 
 
-def test_bad_commands_exit_2_with_one_line_before_any_work(tmp_path):
+def test_bad_commands_exit_2_with_one_line_before_any_work(tmp_path, run_python):
     """Each bad invocation: exit code 2, one ``error:`` line naming the option, no traceback,
     and nothing written (the run and output folders are checked before any work starts)."""
     cases = _cases(tmp_path)
@@ -299,9 +293,8 @@ def test_bad_commands_exit_2_with_one_line_before_any_work(tmp_path):
             "for argv in json.loads(sys.argv[1]):\n"
             "    try:\n        rc = main(argv)\n    except SystemExit as e:\n        rc = e.code\n"
             "    print(json.dumps(rc), flush=True)\n    print('@@', file=sys.stderr, flush=True)\n")
-    r = subprocess.run([sys.executable, "-c", code, json.dumps([c[0] for c in cases])], cwd=tmp_path,
-                       capture_output=True, text=True, timeout=600,
-                       env={**os.environ, "NUMBA_CACHE_DIR": os.environ.get("NUMBA_CACHE_DIR", str(tmp_path / "nb"))})
+    r = run_python(code, json.dumps([c[0] for c in cases]), timeout=600,
+                   env={"NUMBA_CACHE_DIR": os.environ.get("NUMBA_CACHE_DIR", str(tmp_path / "nb"))})
     rcs = [json.loads(x) for x in r.stdout.split()]
     errs = r.stderr.split("@@\n")
     assert len(rcs) == len(cases), r.stderr[-3000:]

@@ -1,10 +1,6 @@
 """The v1 baselines stack: statistics over training seeds, version-independent evaluation,
 decision periods of the analytic rows, residual learning."""
 
-import os
-
-os.environ.setdefault("MPLBACKEND", "Agg")
-
 import numpy as np
 import pytest
 from hypothesis import given, settings

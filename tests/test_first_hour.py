@@ -22,9 +22,9 @@ sys.meta_path.insert(0, _Block())
 """
 
 
-def _run_without(blocked, code, cwd):
-    return subprocess.run([sys.executable, "-c", BLOCK.format(blocked=set(blocked)) + code], cwd=cwd,
-                          capture_output=True, text=True, timeout=300)
+def _without(blocked) -> str:
+    """The snippet that makes the modules ``blocked`` unimportable (prepended to a test's code)."""
+    return BLOCK.format(blocked=set(blocked))
 
 
 def _one_line(r):
@@ -33,10 +33,10 @@ def _one_line(r):
     return lines[0]
 
 
-def test_simulate_plot_without_matplotlib_names_the_extra_before_simulating(tmp_path):
+def test_simulate_plot_without_matplotlib_names_the_extra_before_simulating(tmp_path, run_python):
     code = ("from mas_quant_env.cli import main; "
             "raise SystemExit(main(['simulate', '--horizon', '5', '--csv', 'out.csv', '--plot', 'out.png']))")
-    r = _run_without({"matplotlib"}, code, tmp_path)
+    r = run_python(_without({"matplotlib"}) + code)
     assert r.returncode == 2, r.stderr
     line = _one_line(r)
     assert line.startswith("mas-quant-env simulate: error: simulate --plot needs matplotlib")
@@ -44,18 +44,18 @@ def test_simulate_plot_without_matplotlib_names_the_extra_before_simulating(tmp_
     assert r.stdout == "" and list(tmp_path.iterdir()) == []  # nothing simulated, nothing written
 
 
-def test_render_mode_without_matplotlib_is_refused_at_construction(tmp_path):
+def test_render_mode_without_matplotlib_is_refused_at_construction(run_python):
     code = ("from mas_quant_env import consensus_tracking_v1\n"
             "try:\n    consensus_tracking_v1.parallel_env(render_mode='rgb_array')\n"
             "except ImportError as e:\n    print('refused:', e)\n")
-    r = _run_without({"matplotlib"}, code, tmp_path)
+    r = run_python(_without({"matplotlib"}) + code)
     assert r.returncode == 0 and "refused: render_mode='rgb_array' needs matplotlib" in r.stdout, r.stdout + r.stderr
 
 
-def test_bench_checks_extras_and_its_output_path_before_timing(tmp_path):
+def test_bench_checks_extras_and_its_output_path_before_timing(tmp_path, run_python):
     code = ("from mas_quant_env.bench import main; "
             "raise SystemExit(main(['--only', 'compare', '--repeats', '1']))")
-    r = _run_without({"vmas", "mpe2"}, code, tmp_path)
+    r = run_python(_without({"vmas", "mpe2"}) + code)
     assert r.returncode == 2 and "bench section 'compare' needs mpe2" in _one_line(r)
     assert r.stdout == ""
     r = subprocess.run([sys.executable, "-m", "mas_quant_env.bench", "--only", "core", "--repeats", "1",
@@ -63,11 +63,11 @@ def test_bench_checks_extras_and_its_output_path_before_timing(tmp_path):
     assert r.returncode == 2 and "--json 'no/such/dir/b.json'" in _one_line(r) and r.stdout == ""
 
 
-def test_evaluate_without_matplotlib_names_the_extra_before_evaluating(tmp_path):
+def test_evaluate_without_matplotlib_names_the_extra_before_evaluating(tmp_path, run_python):
     pytest.importorskip("stable_baselines3")
     code = ("from mas_quant_env.cli import main; "
             "raise SystemExit(main(['evaluate', 'pd', '--out', 'ev', '--set', 'n_seeds=1']))")
-    r = _run_without({"matplotlib"}, code, tmp_path)
+    r = run_python(_without({"matplotlib"}) + code)
     assert r.returncode == 2 and "needs matplotlib" in _one_line(r) and "[plot]" in r.stderr
     assert not (tmp_path / "ev").exists()
 
@@ -172,12 +172,12 @@ def test_errors_have_one_prefix_style(tmp_path, capsys):
 @pytest.mark.parametrize("argv", [["--help"], ["tasks"], ["open-loop", "--horizon", "0.05"],
                                   ["simulate", "--practical", "--dt", "0.01", "--horizon", "0.05"]],
                          ids=["help", "tasks", "open-loop", "simulate"])
-def test_commands_that_do_not_train_never_import_torch(argv, tmp_path):
+def test_commands_that_do_not_train_never_import_torch(argv, run_python):
     code = ("import sys\nfrom mas_quant_env.cli import main\n"
             f"try:\n    rc = main({argv!r})\nexcept SystemExit as e:\n    rc = e.code\n"
             "heavy = sorted(m for m in ('torch', 'stable_baselines3', 'matplotlib', 'ray') if m in sys.modules)\n"
             "print(rc, heavy)\n")
-    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    r = run_python(code)
     assert r.stdout.strip().splitlines()[-1] in ("0 []", "None []"), r.stdout[-500:] + r.stderr[-2000:]
 
 

@@ -1,11 +1,8 @@
 """Centralized Gymnasium view: Gymnasium's and SB3's checkers, registry, equality, pickling."""
 
 import copy
-import os
 import pickle
 import warnings
-
-os.environ.setdefault("MPLBACKEND", "Agg")
 
 import gymnasium
 import numpy as np
@@ -104,11 +101,9 @@ def test_pickle_and_deepcopy():
         assert a[0].tobytes() == b[0].tobytes() and a[1] == b[1]
 
 
-def test_package_import_stays_light():
-    import subprocess
-    import sys
-
+def test_package_import_stays_light(run_python):
     code = ("import sys, mas_quant_env, mas_quant_env.consensus_tracking_v0, mas_quant_env.gym_env; "
             "heavy = [m for m in ('stable_baselines3', 'torch', 'matplotlib') if m in sys.modules]; "
             "assert not heavy, heavy")
-    subprocess.run([sys.executable, "-c", code], check=True)
+    r = run_python(code)
+    assert r.returncode == 0, r.stderr

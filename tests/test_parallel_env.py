@@ -1,11 +1,8 @@
 """ParallelEnv / AEC form: PettingZoo checkers, determinism, bounds, divergence, contract."""
 
 import copy
-import os
 import pickle
 import warnings
-
-os.environ.setdefault("MPLBACKEND", "Agg")
 
 import numpy as np
 import pytest

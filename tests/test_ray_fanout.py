@@ -2,9 +2,6 @@
 environment of the README ("Scale-out training with Ray RLlib"), as CI does."""
 
 import json
-import os
-
-os.environ.setdefault("MPLBACKEND", "Agg")
 
 import pytest
 

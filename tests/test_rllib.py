@@ -16,7 +16,6 @@ import shutil
 import tempfile
 import time
 
-os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
 
 import numpy as np

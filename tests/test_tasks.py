@@ -3,11 +3,8 @@ the cyclic task's refusal of the K-filter design, and the leaderboard command en
 
 import hashlib
 import json
-import os
 import warnings
 from pathlib import Path
-
-os.environ.setdefault("MPLBACKEND", "Agg")
 
 import gymnasium
 import numpy as np

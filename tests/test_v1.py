@@ -1,9 +1,5 @@
 """consensus_tracking_v1 and the options it is made of (action_repeat, reward modes, z1 history)."""
 
-import os
-
-os.environ.setdefault("MPLBACKEND", "Agg")
-
 import gymnasium
 import numpy as np
 import pytest

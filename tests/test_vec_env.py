@@ -9,6 +9,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 import torch  # noqa: E402
 from stable_baselines3 import PPO  # noqa: E402
+from stable_baselines3.common.logger import Logger  # noqa: E402
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize  # noqa: E402
 
 from mas_quant_env import Disturbance  # noqa: E402
@@ -209,6 +210,9 @@ def _train(seed):
     env = ConsensusVecEnv(batch_size=2, max_cycles=200)
     model = PPO("MlpPolicy", env, n_steps=256, batch_size=256, n_epochs=2, seed=seed,
                 policy_kwargs=dict(net_arch=[16, 16]), device="cpu")
+    # a logger that writes nothing: without one, learn() makes an empty SB3-<date> folder in
+    # the system temp folder
+    model.set_logger(Logger(folder=None, output_formats=[]))
     before = {k: t.clone() for k, t in model.policy.state_dict().items()}
     model.learn(total_timesteps=2048)
     return model, before
