@@ -1,12 +1,16 @@
 """What several test modules share: a headless matplotlib, a fresh interpreter for a snippet of
-code, and a system temp folder under pytest's own.
+code, SB3's default log folder in ``tmp_path``, and a system temp folder under pytest's own.
 
 No test writes outside pytest's temp folders. Libraries that write into the system temp folder
 on their own (SB3's ``learn()`` without a log folder makes an empty ``SB3-<date>`` folder there;
 torch caches compiled kernels in ``torchinductor_<user>``) get a folder under pytest's base
 temp folder instead, for this process and the subprocesses it starts (``TMPDIR``); at the end
-of the session, ``SB3-*`` folders in it fail the run, naming them: a test that trains should
-give SB3 a logger or a log folder in its ``tmp_path``.
+of the session, ``SB3-*`` folders in it fail the run, naming them: a test that trains gives
+SB3 a logger or a log folder in its ``tmp_path`` (:func:`sb3_log_in_tmp_path`).
+
+The real system temp folder is not compared before and after the session: other processes on a
+shared machine write there too (another test run, another user), so such a check would fail
+for files that are not this run's.
 """
 
 from __future__ import annotations
@@ -45,6 +49,16 @@ def system_temp_folder(tmp_path_factory):
         pytest.fail(f"tests left {left} in the system temp folder ({folder}): SB3's learn() makes "
                     "one per model without a logger; give the model one (model.set_logger) or a "
                     "tensorboard_log under tmp_path", pytrace=False)
+
+
+@pytest.fixture
+def sb3_log_in_tmp_path(tmp_path, monkeypatch):
+    """For code that trains as a user would, without a logger (documentation blocks, example
+    scripts): SB3's default log folder is ``tmp_path / "sb3"`` (``SB3_LOGDIR``) instead of a new
+    ``SB3-<date>`` folder in the system temp folder."""
+    folder = tmp_path / "sb3"
+    monkeypatch.setenv("SB3_LOGDIR", str(folder))
+    return folder
 
 
 @pytest.fixture

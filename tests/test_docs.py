@@ -85,7 +85,7 @@ def python_blocks():
 
 
 @pytest.mark.parametrize("page, block", list(python_blocks()))
-def test_code_block_runs(page, block, tmp_path, monkeypatch):
+def test_code_block_runs(page, block, tmp_path, monkeypatch, sb3_log_in_tmp_path):
     code, reason = prepared(block)
     if code is None:
         pytest.skip(reason)

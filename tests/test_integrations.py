@@ -48,7 +48,7 @@ def test_cleanrl_ppo():
     assert all(math.isfinite(r) and r < 0 for r in out["episode_returns"])
 
 
-def test_sb3_counts_each_agent_slot_as_an_episode():
+def test_sb3_counts_each_agent_slot_as_an_episode(sb3_log_in_tmp_path):
     pytest.importorskip("stable_baselines3")
     out = _script("sb3_vecenv_episodes").main(["--steps", "128", "--copies", "2",
                                                "--max-cycles", "8"])
@@ -72,7 +72,7 @@ def test_tianshou_collect():
     assert set(out["lens"]) == {40}  # AEC: 10 control steps x 4 agents' turns
 
 
-def test_supersuit_wrappers_and_sb3_fixes():
+def test_supersuit_wrappers_and_sb3_fixes(sb3_log_in_tmp_path):
     pytest.importorskip("supersuit")
     pytest.importorskip("stable_baselines3")
     module = _script("supersuit_sb3")
