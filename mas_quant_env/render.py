@@ -28,7 +28,7 @@ from .options import default_every
 _NON_INTERACTIVE = {"agg", "pdf", "ps", "svg", "pgf", "cairo", "template"}
 #: agents drawn in the output panel (the first ones); all are in the graph panel
 MAX_LINES = 16
-#: names that moved to :mod:`mas_quant_env.video`, still importable from here
+#: the names of :mod:`mas_quant_env.video` that are importable from here too
 _VIDEO_NAMES = ("FFMPEG_SUFFIXES", "VIDEO_SUFFIXES", "ffmpeg_path", "record_episode", "video_writer")
 
 
