@@ -5,8 +5,6 @@ import json
 import os
 import time
 
-os.environ.setdefault("MPLBACKEND", "Agg")
-
 import pytest
 
 ray = pytest.importorskip("ray")
