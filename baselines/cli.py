@@ -404,7 +404,7 @@ def _cmd_evaluate(args) -> int:
 
 def check_video_args(path, every) -> None:
     """``--video`` and ``--video-every`` checked before the evaluation starts."""
-    from mas_quant_env.render import FFMPEG_SUFFIXES, VIDEO_SUFFIXES, ffmpeg_path
+    from mas_quant_env.video import FFMPEG_SUFFIXES, VIDEO_SUFFIXES, ffmpeg_path
 
     p = Path(path)
     if p.suffix.lower() not in VIDEO_SUFFIXES:
