@@ -29,7 +29,7 @@ _NON_INTERACTIVE = {"agg", "pdf", "ps", "svg", "pgf", "cairo", "template"}
 #: agents drawn in the output panel (the first ones); all are in the graph panel
 MAX_LINES = 16
 #: the names of :mod:`mas_quant_env.video` that are importable from here too
-_VIDEO_NAMES = ("record_episode", "video_writer")
+_VIDEO_NAMES = ("FFMPEG_SUFFIXES", "VIDEO_SUFFIXES", "ffmpeg_path", "record_episode", "video_writer")
 
 
 def _import_matplotlib():
