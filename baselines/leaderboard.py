@@ -228,9 +228,8 @@ def unpack_dir(files: dict, path) -> Path:
     root.parent.mkdir(parents=True, exist_ok=True)
     with atomic_dir(root) as tmp:
         for rel, data in files.items():
-            p = tmp / rel
-            p.parent.mkdir(parents=True, exist_ok=True)
-            p.write_bytes(data)
+            (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
+            (tmp / rel).write_bytes(data)
     return root
 
 

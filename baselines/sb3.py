@@ -14,8 +14,13 @@ A run folder holds everything needed to reproduce and reuse the run::
     tb/                  TensorBoard logs
     train_info.json      budget, wall time, throughput (below)
     learning_curve.json  evaluations during training (when ``curve_points`` > 0)
+    train_info.json      written last: a folder without it is an interrupted run
+    checkpoints/         while training: the newest checkpoint (:mod:`.checkpoint`), removed at the end
     eval/                evaluation results (``train --evaluate`` or ``mas-quant-env evaluate``)
 
+Every file is written to a temporary name and renamed (:mod:`mas_quant_env.files`). An
+interrupted run (killed, or stopped by Ctrl-C after its checkpoint) continues with
+:func:`resume` (``mas-quant-env train --resume RUN``) and ends as the uninterrupted run would.
 ``model.zip`` and ``vecnormalize.pkl`` are pickles: loading a run folder executes code from
 it, so only load run folders you trust.
 
@@ -29,7 +34,9 @@ it, so only load run folders you trust.
 - ``decision_period``: seconds of simulated time per decision (``dt * action_repeat``) and
   ``simulated_seconds_per_copy``: ``env_steps * decision_period``;
 - ``wall_seconds`` and ``agent_steps_per_second`` (``agent_steps / wall_seconds``, the rate
-  the progress bar shows), ``torch_threads``, ``cpu``, ``finished_utc``;
+  the progress bar shows), ``torch_threads``, ``cpu``, ``finished_utc``; ``resumed_from``: the
+  agent-steps at which the run was resumed (empty for a run trained in one go), ``wall_seconds``
+  then summing the sessions up to their last checkpoints and the last session;
 - ``probe``: a reload check, not a result: the deterministic actions of the trained model
   (with its VecNormalize statistics) on the first observations of 2 copies seeded
   :data:`PROBE_SEED`, recorded in the training process; a reloaded run folder must reproduce
@@ -454,7 +461,7 @@ def _learn(config: TrainConfig, run_dir: Path, model, venv, env, verbose: bool, 
         model.save(tmp)
     if config.normalize:
         with atomic_path(run_dir / "vecnormalize.pkl") as tmp:
-            env.save(str(tmp))
+            env.save(tmp)
     steps = int(model.num_timesteps)
     slots = venv.num_envs
     period = venv_decision_period(venv)

@@ -27,6 +27,7 @@ import time
 import numpy as np
 
 from mas_quant_env import KFilterBackstepping, Scenario, simulate
+from mas_quant_env.files import write_text
 
 
 def main(argv=None):
@@ -66,8 +67,7 @@ def main(argv=None):
                  f"RMS: tau=6 {np.mean(m6[rkey]):.4g}, tau=10 {np.mean(m10[rkey]):.4g} -> "
                  + ("holds" if np.all(m10[key] < m6[key]) and np.all(m10[rkey] < m6[rkey]) else "does not hold for every agent"))
     text = "\n".join(lines)
-    with open(os.path.join(args.out, "metrics.md"), "w") as f:
-        f.write(text + "\n")
+    write_text(os.path.join(args.out, "metrics.md"), text + "\n")
     print(text)
     if not args.no_plots:
         names = {6.0: ("fig3_outputs_tau6.png", "fig4_inputs_tau6.png"),

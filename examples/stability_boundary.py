@@ -29,6 +29,7 @@ import time
 import numpy as np
 
 from mas_quant_env.fanout import available_cores, fan_out, ray_requested
+from mas_quant_env.files import write_text
 
 
 def _run(tau, dt, horizon, verbose=True):
@@ -117,8 +118,7 @@ def main(argv=None):
     lines.append(f"Total wall time {time.perf_counter() - t0:.0f} s with {backend}.")
     text = "\n".join(lines)
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-    with open(args.out, "w") as f:
-        f.write(text + "\n")
+    write_text(args.out, text + "\n")
     print(text)
 
 

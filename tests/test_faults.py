@@ -365,18 +365,23 @@ def _tmpfs(path: Path, size: str) -> bool:
     return r.returncode == 0
 
 
-def test_a_really_full_disk(tmp_path, capsys):
-    """The same on a 64 KiB tmpfs, where this machine lets a test mount one (root, as in CI's
-    containers); skipped elsewhere."""
+@pytest.mark.parametrize("fault,message", [("full", "No space left on device"), ("read-only", "Read-only file system")])
+def test_a_really_full_or_read_only_disk(tmp_path, capsys, fault, message):
+    """The same on a real 64 KiB tmpfs, full or remounted read-only, where this machine lets a
+    test mount one (root in a container, as CI's); skipped elsewhere. (Root writes to a folder
+    whatever its permission bits, so a read-only mount is what refuses it.)"""
     disk = tmp_path / "disk"
     if not _tmpfs(disk, "64k"):
         pytest.skip("cannot mount a tmpfs here")
     try:
         csv = disk / "sim.csv"
         csv.write_text("previous\n")
+        if fault == "read-only":
+            assert subprocess.run(["mount", "-o", "remount,ro", str(disk)]).returncode == 0
         assert cli_main(["simulate", "--horizon", "5", "--csv", str(csv)]) == 1
         err = capsys.readouterr().err.strip().splitlines()
-        assert err == [f"mas-quant-env simulate: error: '{csv}': No space left on device"]
+        assert len(err) == 1 and err[0].startswith("mas-quant-env simulate: error: ") and message in err[0], err
+        assert str(csv.parent) in err[0]
         assert csv.read_text() == "previous\n" and files.temp_files(csv) == []
     finally:
         subprocess.run(["umount", str(disk)], check=False)
@@ -392,3 +397,100 @@ def test_atomic_path_removes_its_temporary_file_on_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="nothing was written"):
         with files.atomic_path(target):
             pass
+
+
+# ---------------------------------------------------------------- no writer outside files.py
+ROOT = Path(__file__).resolve().parents[1]
+#: writes that need not be atomic: the append-only log of RLlib iterations
+NOT_ATOMIC = {("baselines/rllib/train.py", "open(run_dir / 'progress.csv', 'a', newline='')")}
+
+
+def _writes(tree):
+    """(call source, target source) of each file write in a module: ``open`` for writing,
+    ``X.write_text`` / ``X.write_bytes``, ``savefig(X)``, ``save(X)``, ``savetxt(X)``."""
+    import ast
+
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Call):
+            continue
+        f = node.func
+        name = f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else ""
+        if name == "open" and isinstance(f, ast.Name):
+            mode = node.args[1] if len(node.args) > 1 else next((k.value for k in node.keywords if k.arg == "mode"), None)
+            if isinstance(mode, ast.Constant) and any(c in str(mode.value) for c in "wax"):
+                yield ast.unparse(node), ast.unparse(node.args[0])
+        elif name in ("write_text", "write_bytes") and isinstance(f, ast.Attribute):
+            yield ast.unparse(node), ast.unparse(f.value)
+        elif name in ("savefig", "save", "savetxt", "save_replay_buffer") and node.args and \
+                ast.unparse(f) != "checkpoint.save":  # writes through atomic_dir
+            yield ast.unparse(node), ast.unparse(node.args[0])
+
+
+def test_every_file_is_written_through_the_atomic_helpers():
+    """Outside mas_quant_env/files.py, a file is written only to a temporary path that one of its
+    helpers gave (a name starting ``tmp``, or ``self._tmp``), or into an in-memory buffer."""
+    import ast
+
+    bad = []
+    for folder in ("mas_quant_env", "baselines", "examples", "docs/_ext"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            rel = path.relative_to(ROOT).as_posix()
+            if rel == "mas_quant_env/files.py":
+                continue
+            for call, target in _writes(ast.parse(path.read_text())):
+                root = target.lstrip("(").split("/")[0].strip()
+                if root.startswith(("tmp", "self._tmp", "buf")) or (rel, call) in NOT_ATOMIC:
+                    continue
+                bad.append(f"{rel}: {call}")
+    assert not bad, "write through mas_quant_env.files (atomic_path, write_text, ...):\n" + "\n".join(bad)
+
+
+def test_an_interrupted_results_run_invoked_again_resumes(tmp_path, monkeypatch, capsys):
+    """The results route: stopped while its second run trains (in process, right after that
+    run's first checkpoint), invoked again it finishes that run from the checkpoint and gives
+    the numbers of an uninterrupted invocation."""
+    from mas_quant_baselines import sb3
+
+    def results(out):
+        cfg = tmp_path / f"{out}.toml"
+        cfg.write_text(f'''out_dir = "{tmp_path / out}"
+docs_dir = ""
+baselines = ["zero"]
+[eval]
+n_seeds = 2
+horizon = 0.6
+settle = 0.3
+[train.ppo]
+config = "ppo_v1"
+seeds = [0, 1]
+total_timesteps = 1024
+n_copies = 2
+progress_bar = false
+checkpoint_every = 256
+algo_kwargs = {{n_steps = 16, batch_size = 64, n_epochs = 1, policy_kwargs = {{net_arch = [8]}}}}
+''')
+        return cli_main(["results", "--config", str(cfg)])
+
+    assert results("ref") == 0
+    ref = json.loads((tmp_path / "ref" / "eval" / "results.json").read_text())
+    real = checkpoint.save
+
+    def die_in_seed1(run_dir, *a, **k):
+        out = real(run_dir, *a, **k)
+        if Path(run_dir).name == "seed1":
+            raise SystemExit("killed")
+        return out
+
+    monkeypatch.setattr(checkpoint, "save", die_in_seed1)
+    with pytest.raises(SystemExit):
+        results("cut")
+    monkeypatch.setattr(checkpoint, "save", real)
+    runs = tmp_path / "cut" / "train" / "ppo"
+    assert sb3.run_complete(runs / "seed0") and not sb3.run_complete(runs / "seed1")
+    capsys.readouterr()
+    assert results("cut") == 0
+    log = capsys.readouterr().out
+    assert "continuing the interrupted invocation" in log and "reusing trained ppo seed 0" in log
+    assert "ppo seed 1 resumes from" in log
+    got = json.loads((tmp_path / "cut" / "eval" / "results.json").read_text())
+    assert json.dumps(got["per_seed"], sort_keys=True) == json.dumps(ref["per_seed"], sort_keys=True)

@@ -45,10 +45,13 @@ The run folder
 ``checkpoint/``       the final RLlib checkpoint (``Algorithm.save_to_path``; resume with
                       ``Algorithm.from_checkpoint``); the shared module is
                       ``checkpoint/learner_group/learner/rl_module/<POLICY_ID>``
-``checkpoints/iter_<k>/``  intermediate checkpoints (``checkpoint_every > 0``)
+``checkpoints/iter_<k>/``  intermediate checkpoints (every ``checkpoint_every`` iterations, by
+                      default a tenth of them): ``mas-quant-env train --resume RUN`` continues an
+                      interrupted run from the newest
 ``progress.csv``      one row per training iteration (:data:`.train.PROGRESS_COLUMNS`)
 ``result.json``       the last iteration's RLlib result
-``train_info.json``   env/agent steps, setup and training wall time, seconds per iteration
+``train_info.json``   env/agent steps, setup and training wall time, seconds per iteration;
+                      written last (a folder without it is an interrupted run)
 ``tb/``               TensorBoard scalars (``tensorboardX``, a dependency of ``ray[rllib]``)
 ``eval/``             evaluation results (``--evaluate``, or ``mas-quant-env evaluate RUN``)
 
