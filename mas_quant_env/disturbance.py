@@ -8,6 +8,7 @@ serves the paper's disturbance, none, and random smooth ones.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -81,18 +82,19 @@ class Disturbance:
         phase = np.zeros((n_agents, 2, k))
         if self.is_random and rng is None:
             raise ValueError(f"a {self.kind!r} disturbance with randomization needs a numpy Generator")
+        gen = cast(np.random.Generator, rng)  # not None wherever it is used (is_random)
         if self.kind == "paper":
             idx = np.arange(1, n_agents + 1, dtype=float)
             amp[:, 1, 0] = 0.1 * idx
             freq[:, 1, 0] = idx
             if self.randomize_phase:
-                phase[:, 1, 0] = rng.uniform(0.0, 2.0 * np.pi, n_agents)
+                phase[:, 1, 0] = gen.uniform(0.0, 2.0 * np.pi, n_agents)
         elif self.kind == "random":
-            weights = rng.dirichlet(np.ones(k), size=(n_agents, 2))
+            weights = gen.dirichlet(np.ones(k), size=(n_agents, 2))
             amp[:] = weights * (self.bound / np.sqrt(2.0))  # |w_ic| <= bound/sqrt(2)
-            freq[:] = rng.uniform(0.0, self.max_frequency, (n_agents, 2, k))
+            freq[:] = gen.uniform(0.0, self.max_frequency, (n_agents, 2, k))
             freq[freq == 0.0] = self.max_frequency
-            phase[:] = rng.uniform(0.0, 2.0 * np.pi, (n_agents, 2, k))
+            phase[:] = gen.uniform(0.0, 2.0 * np.pi, (n_agents, 2, k))
         return amp, freq, phase
 
     def evaluate(self, t, amp, freq, phase):

@@ -26,7 +26,7 @@ import secrets
 import shutil
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from typing import Generator
 
 __all__ = ["atomic_path", "atomic_dir", "write_text", "write_bytes", "write_json", "copy_file",
            "temp_files", "os_error_text"]
@@ -77,7 +77,7 @@ def _fsync(path: Path) -> None:
 
 
 @contextmanager
-def atomic_path(path) -> Iterator[Path]:
+def atomic_path(path) -> Generator[Path, None, None]:
     """Yield a temporary path in ``path``'s folder; rename it onto ``path`` on a clean exit.
 
     The folder must exist. If the block raises, or writes nothing at the temporary path, the
@@ -140,7 +140,7 @@ def copy_file(src, dst) -> Path:
 
 
 @contextmanager
-def atomic_dir(path) -> Iterator[Path]:
+def atomic_dir(path) -> Generator[Path, None, None]:
     """Yield a new temporary folder beside ``path``; on a clean exit its files are flushed to disk
     and the folder is renamed to ``path`` (which must not exist: a folder rename cannot replace
     one atomically); on an exception it is removed. Leftovers of killed writers are removed as

@@ -176,7 +176,7 @@ class CheckedAEC(parallel_to_aec_wrapper):
     def step(self, action):
         agent = self.agent_selection
         if not (self.terminations[agent] or self.truncations[agent]):
-            self.env.check_action(agent, action)
+            self.env.check_action(agent, action)  # ty: ignore[missing-attribute]  # the wrapped env is a TrackingParallelEnv
         super().step(action)
 
 

@@ -160,6 +160,7 @@ class EnvActor:
             self.view = find_view(env)
             self._fmt, self._cache, self.env = action_format(env, self.view), None, env
         view = self.view
+        assert view is not None  # set with env above
         meas = view.measurements()
         n = view.n_agents
         if self._fmt == "agent":

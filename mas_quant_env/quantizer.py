@@ -193,7 +193,7 @@ def hysteresis_bracketed(u, prev, rho, levels, start, top, raised, shift, first,
     is meaningless: take :func:`quantize_tabled` there. Elsewhere Q is its result, bit for bit.
     """
     v = np.abs(u)
-    key = (_float_bits(max(v, rho)) >> shift) - first  # v < rho reads bucket 0, then discards it
+    key = (_float_bits(max(v, rho)) >> shift) - first  # ty: ignore[missing-argument]  # v < rho reads bucket 0, then discards it
     exact = key < start.size and np.isfinite(v)
     l = start[min(key, start.size - 1)]
     l += levels[l] <= v  # l: q_l <= v < q_{l+1} (eq. 2)

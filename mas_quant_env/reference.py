@@ -145,7 +145,7 @@ class Reference:
         elif self.kind == "constant":
             b = (abs(p[0]), 0.0, 0.0)
         elif self.kind == "smooth_step":
-            y0, y1, _, d = np.float64(p)  # numpy floats: a tiny d gives inf, not an error
+            y0, y1, _, d = np.asarray(p, dtype=np.float64)  # numpy floats: a tiny d gives inf, not an error
             h = abs(y1 - y0)
             with np.errstate(over="ignore", divide="ignore"):
                 b = (max(abs(y0), abs(y1)), 1.875 * h / d, 5.7736 * h / (d * d) if h else 0.0)  # max of p', p''
@@ -183,6 +183,7 @@ class Reference:
         """Return (y_r, y_r', y_r'') with the shape of ``t``."""
         t = np.asarray(t, dtype=np.float64)
         if self.kind == "custom":
+            assert self.fn is not None  # a custom Reference is built with its fn (checked)
             out = self.fn(t)
             try:
                 r, rd, rdd = out

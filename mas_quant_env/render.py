@@ -19,11 +19,15 @@ from __future__ import annotations
 
 import math
 import time
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from .extras import check_extras
 from .options import default_every
+
+if TYPE_CHECKING:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 _NON_INTERACTIVE = {"agg", "pdf", "ps", "svg", "pgf", "cairo", "template"}
 #: agents drawn in the output panel (the first ones); all are in the graph panel
@@ -66,7 +70,7 @@ _RGB_OF_RGBA = np.dtype({"names": ["rgb"], "formats": ["V3"], "offsets": [0], "i
 def _rgb(rgba: np.ndarray) -> np.ndarray:
     """A contiguous uint8 (H, W, 3) copy of the RGB channels of a uint8 (H, W, 4) image."""
     h, w, _ = rgba.shape
-    packed = np.ascontiguousarray(np.ascontiguousarray(rgba).view(_RGB_OF_RGBA)[..., 0]["rgb"])
+    packed = np.ascontiguousarray(np.ascontiguousarray(rgba).view(_RGB_OF_RGBA)[..., 0]["rgb"])  # ty: ignore[invalid-argument-type]  # a field of the structured view
     return packed.view(np.uint8).reshape(h, w, 3)
 
 
@@ -169,10 +173,15 @@ class Renderer:
         ax.axis("off")
         ax.set_title("communication graph (r: reference)")
 
+    def _figure(self):
+        """(figure, its Agg canvas) of a built renderer."""
+        assert self._fig is not None, "the figure is built by the first draw"
+        return self._fig, cast("FigureCanvasAgg", self._fig.canvas)
+
     def _on_draw(self, event):
         """After every full draw (ours, a resize, a window expose): cache it, redraw the lines."""
-        canvas = self._fig.canvas
-        self._background = canvas.copy_from_bbox(self._fig.bbox)
+        fig, canvas = self._figure()
+        self._background = canvas.copy_from_bbox(fig.bbox)
         if self._legend is not None:
             self._legend_patch = canvas.copy_from_bbox(self._legend.get_window_extent())
         self._drawn = 0
@@ -183,6 +192,8 @@ class Renderer:
     def _draw_lines(self, start: int):
         """Draw samples ``start:`` of the current data over what the canvas holds (from
         ``start - 1``, so that the pieces join); the reference's dashes continue the pattern."""
+        assert self._data is not None
+        fig, canvas = self._figure()
         t, y, yr = self._data
         s = max(start - 1, 0)
         ts, rs = t[s:], yr[s:]
@@ -197,9 +208,9 @@ class Renderer:
             ax.draw_artist(line)
         if len(ts) > 1:  # arc length in points of this piece of the reference
             d = np.diff(ax.transData.transform(np.column_stack([ts, rs])), axis=0)
-            self._dash_offset += float(np.hypot(d[:, 0], d[:, 1]).sum()) * 72.0 / self._fig.dpi
+            self._dash_offset += float(np.hypot(d[:, 0], d[:, 1]).sum()) * 72.0 / fig.dpi
         if self._legend is not None:
-            self._fig.canvas.restore_region(self._legend_patch)
+            canvas.restore_region(self._legend_patch)
         self._drawn = len(t)
 
     # ------------------------------------------------------------------ per frame
@@ -225,7 +236,7 @@ class Renderer:
         """
         if self._fig is None:
             self._build()
-        ax, canvas = self._ax, self._fig.canvas
+        ax, (_, canvas) = self._ax, self._figure()
         t, yr = np.asarray(t, dtype=float), np.asarray(yr, dtype=float)
         y = np.asarray(y, dtype=float)[:, :len(self._lines)]
         if len(t) == 0 or y.shape[0] != len(t) or yr.shape != t.shape:
@@ -233,7 +244,7 @@ class Renderer:
         extends = bool(extends) and self._background is not None and len(t) >= self._drawn > 0
         new = slice(max(self._drawn - 1, 0) if extends else 0, None)
         lo, hi = min(y[new].min(), yr[new].min()), max(y[new].max(), yr[new].max())
-        if extends:
+        if extends and self._yrange is not None:
             lo, hi = min(lo, self._yrange[0]), max(hi, self._yrange[1])
         self._yrange = (lo, hi)
         t_hi = max(float(t[-1]), 1.0 if t_max is None else float(t_max))
@@ -267,7 +278,7 @@ class Renderer:
 
         if self._last_shown == 0.0:
             plt.show(block=False)
-        canvas.blit(self._fig.bbox)
+        canvas.blit(self._figure()[0].bbox)
         canvas.flush_events()
         wait = 1.0 / self.fps - (time.perf_counter() - self._last_shown)
         if wait > 0:
@@ -328,7 +339,7 @@ class EpisodeView:
         self.fps = 1.0 / (self.every * dt)
         self._n = 0  # samples in the trace; 0: no episode started
         self._fresh = True
-        self._t = self._y = self._yr = None
+        self._t, self._y, self._yr = np.empty(0), np.empty((0, batch.n_agents)), np.empty(0)  # filled by start()
         self._renderer = None
 
     @property

@@ -103,12 +103,12 @@ class Scenario:
     """
 
     graph: Graph = field(default_factory=Graph.paper)
-    agents: tuple | None = None
+    agents: tuple[AgentModel, ...] = None  # ty: ignore[invalid-assignment]  # None: the default, set in __post_init__
     reference: Reference = field(default_factory=Reference.paper)
     disturbance: Disturbance = field(default_factory=Disturbance)
     quantizer: QuantizerSpec = field(default_factory=QuantizerSpec)
-    y0: tuple | None = None
-    x2_0: tuple | None = None
+    y0: tuple[float, ...] = None  # ty: ignore[invalid-assignment]  # None: the default, set in __post_init__
+    x2_0: tuple[float, ...] = None  # ty: ignore[invalid-assignment]
     dt: float = 0.01
     substeps: int = 2
     horizon: float = 30.0
@@ -232,9 +232,11 @@ class Scenario:
         n = self.n_agents
         theta = self.nominal_theta()
         if self.theta_spread > 0:
+            assert rng is not None  # a spread makes the Scenario random: checked above
             theta = theta * rng.uniform(1 - self.theta_spread, 1 + self.theta_spread, theta.shape)
         y0 = np.array(self.y0)
         if self.y0_spread > 0:
+            assert rng is not None
             y0 = y0 + rng.uniform(-self.y0_spread, self.y0_spread, n)
         x0 = np.stack([y0, np.array(self.x2_0)], axis=1)
         amp, freq, phase = self.disturbance.tables(n, rng)

@@ -138,6 +138,7 @@ class _FFmpegWriter(_AtomicWriter):
                 stdin=subprocess.PIPE, stderr=subprocess.PIPE)
         elif (h, w) != self._size:
             raise ValueError(f"frame size changed from {self._size} to {(h, w)} during the video")
+        assert self._proc.stdin is not None  # opened with stdin=PIPE
         try:
             self._proc.stdin.write(np.ascontiguousarray(frame, dtype=np.uint8).tobytes())
         except BrokenPipeError:
@@ -147,6 +148,7 @@ class _FFmpegWriter(_AtomicWriter):
         if self._proc is None:
             return False
         proc, self._proc = self._proc, None
+        assert proc.stdin is not None and proc.stderr is not None  # opened with PIPE
         try:
             proc.stdin.close()
         except BrokenPipeError:
@@ -163,7 +165,8 @@ class _FFmpegWriter(_AtomicWriter):
             proc.kill()
             for pipe in (proc.stdin, proc.stderr):
                 try:
-                    pipe.close()
+                    if pipe is not None:
+                        pipe.close()
                 except OSError:
                     pass
             proc.wait()

@@ -296,7 +296,7 @@ def bench_scaling(repeats, sizes=(4, 16, 64, 256, 1024), b=16, steps=50):
         rows.append({"bench": "scaling", "N": n, "E": g.n_edges, "B": b,
                      "env_us_per_step": 1e6 / r_env["median"],
                      "controller_us_per_step": 1e6 / r_ctrl["median"]})
-    size = np.log([r["N"] + r["E"] for r in rows])
+    size = np.log([float(r["N"]) + float(r["E"]) for r in rows])
     fit = {"bench": "scaling"}
     for key in ("env_us_per_step", "controller_us_per_step"):
         t = np.log([r[key] for r in rows])

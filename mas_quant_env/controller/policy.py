@@ -247,8 +247,7 @@ class KFilterBackstepping:
         self.arrays = ControllerArrays(prm=self.prm, family=self.family, phi=self.phi,
                                        gam=self.Gamma, gamE=self.Gamma_ij, indptr=self.indptr,
                                        indices=self.indices, weights=self.weights)
-        self._C = None
-        self.reset()
+        self.reset()  # sets the controller state _C
 
     # ------------------------------------------------------------------ presets
     @classmethod
