@@ -4,6 +4,10 @@ Simulation core, PettingZoo / Gymnasium / SB3 environments and the K-filter adap
 backstepping reference controller of Machines 2023, 11(5), 524.
 """
 
+from . import _numba_cache
+
+_numba_cache.install()  # before any kernel is defined: cached kernels are keyed on every source file
+
 from ._checks import ConfigTypeError
 from .closed_loop import SimulationResult, SimulationResults, rollout_policy, simulate
 from .controller import ControllerDivergedError, KFilterBackstepping

@@ -1,0 +1,79 @@
+"""numba's disk cache for this package, keyed on every source file of the package.
+
+numba decides whether a cached kernel is fresh from the file that defines it alone. A kernel
+that calls (or inlines) functions of another file would run stale machine code after an edit
+or a partial upgrade of that file. :func:`install` puts, in front of numba's own cache
+locators, the same locators for the functions of this package with one change: their
+freshness stamp is a hash of the package's compiled sources (every file that uses numba) and
+its version, so that any change to any of them recompiles every kernel once. Where the cache goes is numba's choice, unchanged:
+``$NUMBA_CACHE_DIR`` when set, else ``__pycache__`` beside the sources, else (a read-only
+installation) numba's user-wide cache folder (``~/.cache/numba`` on Linux).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+from numba.core import caching
+
+PACKAGE = Path(__file__).resolve().parent
+
+
+def source_hash(root: Path = PACKAGE) -> str:
+    """SHA-256 of the relative path and bytes of the compiled sources under ``root``: every
+    ``.py`` file that mentions numba, and the top ``__init__.py`` (the version)."""
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*.py")):
+        data = p.read_bytes()
+        if b"numba" in data or p == root / "__init__.py":
+            h.update(p.relative_to(root).as_posix().encode())
+            h.update(b"\0")
+            h.update(data)
+            h.update(b"\0")
+    return h.hexdigest()
+
+
+_STAMP: str | None = None
+
+
+def _stamp() -> str:
+    global _STAMP
+    if _STAMP is None:
+        _STAMP = source_hash()
+    return _STAMP
+
+
+def _in_package(py_file) -> bool:
+    try:
+        return Path(py_file).resolve().is_relative_to(PACKAGE)
+    except (OSError, ValueError):
+        return False
+
+
+class _PackageStamp:
+    """Locator mixin: only this package's functions, stamped with :func:`source_hash`."""
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        if not _in_package(py_file):
+            return None
+        return super().from_function(py_func, py_file)  # ty: ignore[unresolved-attribute]
+
+    def get_source_stamp(self):
+        return _stamp()
+
+
+def _locators() -> list:
+    bases = [getattr(caching, name) for name in ("UserProvidedCacheLocator", "InTreeCacheLocator",
+                                                 "UserWideCacheLocator")]
+    return [type(f"Package{b.__name__}", (_PackageStamp, b), {}) for b in bases]
+
+
+def install() -> None:
+    """Put the package's locators first in numba's list (once; before any kernel compiles)."""
+    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # numba < 0.61 names it _CacheImpl
+    classes = impl._locator_classes
+    if any(issubclass(c, _PackageStamp) for c in classes):
+        return
+    classes[:0] = _locators()

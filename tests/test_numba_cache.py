@@ -1,0 +1,71 @@
+"""numba's disk cache is keyed on every source file of the package: editing a function that a
+cached kernel calls from another file recompiles the kernel (numba alone would load the stale
+machine code, keyed on the kernel's own file)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import mas_quant_env
+from mas_quant_env import _numba_cache
+
+PACKAGE = Path(mas_quant_env.__file__).resolve().parent
+
+CALLER = """from numba import njit
+from .cache_probe_callee import value
+
+@njit(cache=True)
+def probe():
+    return value() + 1
+"""
+CALLEE = """from numba import njit
+
+@njit(cache=True)
+def value():
+    return {v}
+"""
+RUN = "from mas_quant_env.cache_probe_caller import probe; print(probe(), sum(probe.stats.cache_hits.values()))"
+
+
+def _run(root: Path, env: dict) -> str:
+    r = subprocess.run([sys.executable, "-c", RUN], cwd=root, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return r.stdout.split()
+
+
+def test_editing_a_callee_in_another_file_recompiles_the_caller(tmp_path, monkeypatch):
+    root = tmp_path / "site"
+    shutil.copytree(PACKAGE, root / "mas_quant_env", ignore=shutil.ignore_patterns("__pycache__"))
+    (root / "mas_quant_env" / "cache_probe_caller.py").write_text(CALLER)
+    callee = root / "mas_quant_env" / "cache_probe_callee.py"
+    callee.write_text(CALLEE.format(v=1))
+    env = {k: v for k, v in __import__("os").environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["PYTHONPATH"] = str(root)
+    assert _run(root, env) == ["2", "0"]  # compiled, written to the cache
+    assert _run(root, env) == ["2", "1"]  # loaded from the cache
+    callee.write_text(CALLEE.format(v=41))  # an edit of the callee's file only
+    assert _run(root, env) == ["42", "0"]  # recompiled
+    assert _run(root, env) == ["42", "1"]
+
+
+def test_the_stamp_covers_every_source_file(tmp_path):
+    root = tmp_path / "pkg"
+    (root / "sub").mkdir(parents=True)
+    (root / "a.py").write_text("import numba\n")
+    (root / "sub" / "b.py").write_text("from numba import njit\ny = 2\n")
+    (root / "cli.py").write_text("print('no kernels here')\n")
+    before = _numba_cache.source_hash(root)
+    (root / "sub" / "b.py").write_text("from numba import njit\ny = 3\n")
+    assert _numba_cache.source_hash(root) != before
+    (root / "sub" / "b.py").write_text("from numba import njit\ny = 2\n")
+    assert _numba_cache.source_hash(root) == before
+    (root / "cli.py").write_text("print('edited')\n")  # no numba: no recompilation
+    assert _numba_cache.source_hash(root) == before
+    (root / "__init__.py").write_text("__version__ = '9'\n")  # the version: recompile
+    assert _numba_cache.source_hash(root) != before
+    before = _numba_cache.source_hash(root)
+    (root / "sub" / "b.py").rename(root / "b.py")  # same bytes, another file
+    assert _numba_cache.source_hash(root) != before
