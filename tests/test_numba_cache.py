@@ -69,3 +69,28 @@ def test_the_stamp_covers_every_source_file(tmp_path):
     before = _numba_cache.source_hash(root)
     (root / "sub" / "b.py").rename(root / "b.py")  # same bytes, another file
     assert _numba_cache.source_hash(root) != before
+
+
+def test_a_read_only_installation_caches_in_the_user_folder(tmp_path):
+    """The package on a read-only file system (a tmpfs remounted read-only, where this machine
+    lets a test mount one; skipped elsewhere): kernels are cached under $XDG_CACHE_HOME."""
+    import os
+
+    disk = tmp_path / "ro"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", str(disk)], capture_output=True).returncode:
+        import pytest
+
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        shutil.copytree(PACKAGE, disk / "mas_quant_env", ignore=shutil.ignore_patterns("__pycache__"))
+        (disk / "mas_quant_env" / "cache_probe_caller.py").write_text(CALLER)
+        (disk / "mas_quant_env" / "cache_probe_callee.py").write_text(CALLEE.format(v=1))
+        assert subprocess.run(["mount", "-o", "remount,ro", str(disk)]).returncode == 0
+        env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+        env.update(PYTHONPATH=str(disk), XDG_CACHE_HOME=str(tmp_path / "user-cache"), PYTHONDONTWRITEBYTECODE="1")
+        assert _run(tmp_path, env) == ["2", "0"]
+        assert _run(tmp_path, env) == ["2", "1"]
+        assert list((tmp_path / "user-cache" / "numba").rglob("*.nbi"))
+    finally:
+        subprocess.run(["umount", str(disk)], check=False)
