@@ -60,6 +60,16 @@ def test_sections_at_tiny_sizes():
         rows[0]["env_steps_per_s"]["median"] / 10.0)
 
 
+def test_coldstart_section_times_new_processes():
+    from mas_quant_env.bench.sections import COLD_PATHS, bench_coldstart
+
+    rows = bench_coldstart(1, paths={"import": "import mas_quant_env"})  # the real paths compile for minutes
+    assert [r["path"] for r in rows] == ["import", "mas-quant-env --help"]
+    assert rows[0]["empty_cache_s"] > 0 and rows[0]["warm_cache_s"]["median"] > 0
+    assert rows[1]["beyond_python_start_s"] > 0
+    assert set(COLD_PATHS) >= {"ParallelEnv v1: reset + step", "VecEnv B=4096: reset + step"}
+
+
 def test_cli_writes_json(tmp_path, capsys):
     pytest.importorskip("stable_baselines3")  # the memory section builds the VecEnv
     out = tmp_path / "b.json"

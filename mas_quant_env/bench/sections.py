@@ -322,11 +322,61 @@ def bench_memory(repeats, b=4096, steps=200):
 
 
 #: what each section needs beyond ``import mas_quant_env`` (the ``bench`` extra), checked first
+#: what a new user does first, each timed in a process of its own from before ``import
+#: mas_quant_env`` to the first result (the code after the setup line is what is timed)
+COLD_PATHS = {
+    "ParallelEnv v1: reset + step": "from mas_quant_env import consensus_tracking_v1 as m\n"
+                                    "env = m.parallel_env(); env.reset(seed=0)\n"
+                                    "env.step({a: env.action_space(a).sample() * 0 for a in env.agents})",
+    "Gymnasium v1: make + reset + step": "import gymnasium as gym, mas_quant_env\n"
+                                          "env = gym.make('mas_quant_env/ConsensusTracking-v1'); env.reset(seed=0)\n"
+                                          "env.step(env.action_space.sample() * 0)",
+    "VecEnv B=4096: reset + step": "import numpy as np\nfrom mas_quant_env.vec_env import ConsensusVecEnv\n"
+                                   "env = ConsensusVecEnv(4096); env.reset()\n"
+                                   "env.step(np.zeros((env.num_envs, 1), np.float32))",
+    "simulate (K-filter, 0.1 s)": "from mas_quant_env import KFilterBackstepping, Scenario, simulate\n"
+                                  "sc = Scenario.paper(); simulate(sc, KFilterBackstepping.practical(sc), horizon=0.1)",
+}
+
+
+def _timed_process(code: str, env: dict) -> float:
+    """Wall seconds of ``python -c code`` (the interpreter's start included)."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def bench_coldstart(repeats, paths=None):
+    """Seconds to the first result of each of :data:`COLD_PATHS` in a new process: with an empty
+    numba cache (a fresh ``NUMBA_CACHE_DIR``, as after ``pip install``) and with a warm one
+    (the same path run again); and ``mas-quant-env --help``, beyond Python's own start.
+    ``paths``: name -> code, default :data:`COLD_PATHS`."""
+    import tempfile
+
+    paths = COLD_PATHS if paths is None else paths
+    rows = []
+    base = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
+    python = stats([_timed_process("pass", base) for _ in range(repeats)])
+    for name, code in paths.items():
+        with tempfile.TemporaryDirectory() as cache:
+            env = {**base, "NUMBA_CACHE_DIR": cache}
+            empty = _timed_process(code, env)
+            warm = stats([_timed_process(code, env) for _ in range(repeats)])
+        rows.append({"bench": "coldstart", "path": name, "empty_cache_s": empty, "warm_cache_s": warm})
+    cli = stats([_timed_process("from mas_quant_env.cli import main; import sys; sys.argv = ['mas-quant-env', "
+                                "'--help']\ntry: main()\nexcept SystemExit: pass", base) for _ in range(repeats)])
+    rows.append({"bench": "coldstart", "path": "mas-quant-env --help", "warm_cache_s": cli,
+                 "beyond_python_start_s": cli["median"] - python["median"]})
+    return rows
+
+
 _SB3 = ("stable_baselines3", "bench")  # the VecEnv's base class
-SECTION_NEEDS = {**dict.fromkeys(("vec", "breakdown", "controller", "limit", "parts", "scaling", "memory"), (_SB3,)),
+SECTION_NEEDS = {**dict.fromkeys(("vec", "breakdown", "controller", "limit", "parts", "scaling", "memory",
+                                  "coldstart"), (_SB3,)),
                  "sb3": (("torch", "bench"), _SB3),
                  "compare": (("mpe2", "bench"), ("vmas", "bench"), ("torch", "bench"))}
 
 SECTIONS = {"parallel": bench_parallel, "vec": bench_vec, "core": bench_core,
             "breakdown": bench_breakdown, "controller": bench_controller, "sb3": bench_sb3, "scaling": bench_scaling,
-            "memory": bench_memory, "limit": bench_limit, "parts": bench_parts, "compare": bench_compare}
+            "memory": bench_memory, "limit": bench_limit, "parts": bench_parts, "compare": bench_compare,
+            "coldstart": bench_coldstart}
