@@ -70,6 +70,29 @@ def test_coldstart_section_times_new_processes():
     assert set(COLD_PATHS) >= {"ParallelEnv v1: reset + step", "VecEnv B=4096: reset + step"}
 
 
+def test_train_section_mirrors_ppo_v1_and_accounts_for_the_loop():
+    pytest.importorskip("torch")
+    from mas_quant_baselines.config import TrainConfig, load_config
+    from mas_quant_env.bench.sections import PPO_V1, bench_train
+
+    cfg = load_config(TrainConfig, "ppo_v1")
+    assert PPO_V1 == {"n_copies": cfg.n_copies, "threads": cfg.threads, "env": cfg.env, "scenario": cfg.scenario,
+                      "algo_kwargs": cfg.algo_kwargs} and cfg.version == "v1" and cfg.normalize and cfg.norm_reward
+    tiny = {**PPO_V1, "n_copies": 2, "algo_kwargs": {**PPO_V1["algo_kwargs"], "n_steps": 8, "batch_size": 16,
+                                                      "n_epochs": 1}}
+    rows = bench_train(1, config=tiny, rollouts=1)
+    assert [r["what"] for r in rows] == ["environment only", "environment + policy inference",
+                                         "PPO loop (rollouts + updates)", "learner compute floor"]
+    assert all(r["agent_steps_per_s"]["median"] > 0 for r in rows[:3])
+    from mas_quant_env.vec_env import ConsensusVecEnv
+    from mas_quant_env.options import TASK_DEFAULTS
+
+    obs_dim = ConsensusVecEnv(1, **{**TASK_DEFAULTS["v1"], **PPO_V1["env"]}).observation_space.shape[0]
+    forward = 2 * 2 * (obs_dim * 64 + 64 * 64 + 64)
+    assert rows[3]["flop_per_agent_step"] == forward * (1 + 3 * 1)
+    assert rows[3]["agent_steps_per_s_at_floor"] == pytest.approx(rows[3]["matmul_gflop_per_s"] * 1e9 / (forward * 4))
+
+
 def test_cli_writes_json(tmp_path, capsys):
     pytest.importorskip("stable_baselines3")  # the memory section builds the VecEnv
     out = tmp_path / "b.json"

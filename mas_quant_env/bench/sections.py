@@ -322,6 +322,93 @@ def bench_memory(repeats, b=4096, steps=200):
 
 
 #: what each section needs beyond ``import mas_quant_env`` (the ``bench`` extra), checked first
+#: the training run of ``baselines/configs/ppo_v1.toml`` (tests/test_bench.py checks that they agree)
+PPO_V1 = {"n_copies": 128, "threads": 1, "env": {"max_cycles": 200, "u_max": 10.0, "observation": "state"},
+          "scenario": {"theta_spread": 0.2, "y0_spread": 0.1},
+          "algo_kwargs": {"learning_rate": 3e-4, "n_steps": 128, "batch_size": 8192, "n_epochs": 10, "gamma": 0.99,
+                          "gae_lambda": 0.98, "clip_range": 0.2, "ent_coef": 0.0, "use_sde": False,
+                          "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.5}}}
+
+
+def _matmul_flops(threads: int, rows: int = 8192, width: int = 64, repeats: int = 50) -> float:
+    """float32 multiply-add throughput of torch on this CPU (FLOP/s) for the MLP's layer shape."""
+    import torch
+
+    torch.set_num_threads(threads)
+    a, w = torch.randn(rows, width), torch.randn(width, width)
+    for _ in range(5):
+        a @ w
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        a @ w
+    return 2.0 * rows * width * width * repeats / (time.perf_counter() - t0)
+
+
+def bench_train(repeats, config=None, rollouts=2):
+    """Where a training run's time goes, in Isaac Lab's format: agent-steps/s of the environment
+    alone (the training VecEnv of ``ppo_v1``, actions at random), of the environment with the
+    policy's inference (SB3's forward pass of rollout collection), and of the whole PPO loop
+    (rollouts and updates, as ``mas-quant-env train --config ppo_v1`` trains); and the learner's
+    compute floor: the MLP's floating-point operations per agent-step (one forward pass in the
+    rollout, forward and backward, about 3 forward passes, per epoch of the update) over torch's
+    measured matmul rate for the layer's shape on the threads of the config."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from ..options import TASK_DEFAULTS
+    from ..scenario import Scenario
+    from ..vec_env import ConsensusVecEnv
+
+    cfg = PPO_V1 if config is None else config
+    kw = cfg["algo_kwargs"]
+    torch.set_num_threads(cfg["threads"])
+    venv = ConsensusVecEnv(cfg["n_copies"], scenario=Scenario(**cfg["scenario"]), **{**TASK_DEFAULTS["v1"], **cfg["env"]})
+    venv.seed(0)
+    slots, n_steps = venv.num_envs, kw["n_steps"]
+    steps = n_steps * rollouts
+    acts = np.random.default_rng(0).uniform(-1, 1, (steps, slots, 1)).astype(np.float32)
+    obs = [venv.reset()]
+
+    def env_only():
+        for a in acts:
+            obs[0] = venv.step(a)[0]
+
+    env_rate = rate(env_only, steps * slots, repeats)
+    env = VecNormalize(VecMonitor(venv), norm_obs=True, norm_reward=True)
+    model = PPO("MlpPolicy", env, seed=0, device="cpu", verbose=0, **kw)
+    model.set_logger(Logger(folder=None, output_formats=[]))  # writes nothing
+
+    def with_inference():
+        o = env.reset()
+        for _ in range(steps):
+            with torch.no_grad():
+                a, _, _ = model.policy(torch.as_tensor(o))
+            o = env.step(np.clip(a.numpy(), -1, 1))[0]
+
+    infer_rate = rate(with_inference, steps * slots, repeats)
+    model.learn(total_timesteps=n_steps * slots)  # warm-up: the first rollout and update
+    walls = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=steps * slots, reset_num_timesteps=False)
+        walls.append(steps * slots / (time.perf_counter() - t0))
+    loop_rate = stats(walls)
+    d, widths = venv.observation_space.shape[0], kw["policy_kwargs"]["net_arch"]
+    layers = list(zip([d, *widths], [*widths, 1]))
+    forward = 2.0 * 2 * sum(a * b for a, b in layers)  # actor and critic, 2 FLOP per multiply-add
+    per_step = forward * (1 + 3 * kw["n_epochs"])
+    flops = _matmul_flops(cfg["threads"])
+    floor = flops / per_step
+    return [{"bench": "train", "what": "environment only", "agent_steps_per_s": env_rate},
+            {"bench": "train", "what": "environment + policy inference", "agent_steps_per_s": infer_rate},
+            {"bench": "train", "what": "PPO loop (rollouts + updates)", "agent_steps_per_s": loop_rate},
+            {"bench": "train", "what": "learner compute floor", "flop_per_agent_step": per_step,
+             "matmul_gflop_per_s": flops / 1e9, "agent_steps_per_s_at_floor": floor,
+             "ppo_loop_fraction_of_floor": loop_rate["median"] / floor}]
+
+
 #: what a new user does first, each timed in a process of its own from before ``import
 #: mas_quant_env`` to the first result (the code after the setup line is what is timed)
 COLD_PATHS = {
@@ -373,10 +460,10 @@ def bench_coldstart(repeats, paths=None):
 _SB3 = ("stable_baselines3", "bench")  # the VecEnv's base class
 SECTION_NEEDS = {**dict.fromkeys(("vec", "breakdown", "controller", "limit", "parts", "scaling", "memory",
                                   "coldstart"), (_SB3,)),
-                 "sb3": (("torch", "bench"), _SB3),
+                 "sb3": (("torch", "bench"), _SB3), "train": (("torch", "bench"), _SB3),
                  "compare": (("mpe2", "bench"), ("vmas", "bench"), ("torch", "bench"))}
 
 SECTIONS = {"parallel": bench_parallel, "vec": bench_vec, "core": bench_core,
             "breakdown": bench_breakdown, "controller": bench_controller, "sb3": bench_sb3, "scaling": bench_scaling,
             "memory": bench_memory, "limit": bench_limit, "parts": bench_parts, "compare": bench_compare,
-            "coldstart": bench_coldstart}
+            "coldstart": bench_coldstart, "train": bench_train}
