@@ -12,9 +12,9 @@ A run folder holds everything needed to reproduce and reuse the run::
     model.zip            the trained SB3 model
     vecnormalize.pkl     VecNormalize statistics (when ``normalize = true``)
     tb/                  TensorBoard logs
-    train_info.json      budget, wall time, throughput (below)
     learning_curve.json  evaluations during training (when ``curve_points`` > 0)
-    train_info.json      written last: a folder without it is an interrupted run
+    train_info.json      budget, wall time, throughput (below); written last: a folder
+                         without it is an interrupted run
     checkpoints/         while training: the newest checkpoint (:mod:`.checkpoint`), removed at the end
     eval/                evaluation results (``train --evaluate`` or ``mas-quant-env evaluate``)
 
@@ -441,19 +441,18 @@ def _learn(config: TrainConfig, run_dir: Path, model, venv, env, verbose: bool, 
                 "curve": None if curve is None else curve.state()}
 
     stop = {"requested": False}
-    cbs = [c for c in (curve,) if c is not None]
-    if config.progress_bar:
-        cbs.append(progress_callback(planned if planned is not None else config.total_timesteps,
-                                     initial=int(model.num_timesteps)))
-    cbs.append(checkpoint_callback(config, run_dir, env, state, stop))
+    bar = (progress_callback(planned if planned is not None else config.total_timesteps,
+                             initial=int(model.num_timesteps)) if config.progress_bar else None)
+    cbs = [c for c in (curve, bar, checkpoint_callback(config, run_dir, env, state, stop)) if c is not None]
     with checkpoint.stop_on_sigint(stop):
         try:
             model.learn(total_timesteps=config.total_timesteps - model.num_timesteps, tb_log_name=config.name,
                         callback=cbs, reset_num_timesteps=not resumed)
-        finally:
-            if config.progress_bar:
-                cbs[-2].pbar.close()
-            model.logger.close()
+        finally:  # also when stopped: the bar's line ends, TensorBoard's events are flushed
+            if bar is not None:
+                bar.pbar.close()
+            if getattr(model, "_logger", None) is not None:
+                model.logger.close()
     wall = state()["seconds"]
     if curve is not None:
         write_json(run_dir / "learning_curve.json", curve.points, indent=1)
