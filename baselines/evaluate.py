@@ -17,6 +17,7 @@ files of :func:`mas_quant_baselines.report.write_results`.
 from __future__ import annotations
 
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -196,6 +197,19 @@ def build_policy(spec, eval_cfg=None) -> Policy:
 
 
 # ---------------------------------------------------------------------------- config-driven
+def unique_names(policies: list) -> list:
+    """``policies`` with the learned ones that share a name (runs of one config on several
+    seeds) told apart by their folder, ``name (folder)``; ConfigError if names still repeat."""
+    counts = Counter(p.name for p in policies)
+    for p in policies:
+        if counts[p.name] > 1 and getattr(p, "run_dir", None) is not None:
+            p.name = f"{p.name} ({Path(p.run_dir).name})"
+    names = [p.name for p in policies]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"policy names must be unique, got {names}")
+    return policies
+
+
 def evaluate_config(cfg: EvalConfig, policy_specs: list, out_dir=None, title="Evaluation",
                     progress: bool = False):
     """Build policies and scenarios from an EvalConfig, evaluate, optionally write results.
@@ -207,7 +221,7 @@ def evaluate_config(cfg: EvalConfig, policy_specs: list, out_dir=None, title="Ev
     else from the first run folder's training scenario. ``progress``: progress lines (see
     :func:`evaluate`).
     """
-    policies = [build_policy(s, cfg) for s in policy_specs]
+    policies = unique_names([build_policy(s, cfg) for s in policy_specs])
     train_spec = dict(cfg.train_scenario)
     runs = [p for p in policies if not p.raw]
     if not train_spec and runs:

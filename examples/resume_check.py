@@ -81,7 +81,7 @@ def main(argv=None) -> int:
         inside = min(vals) <= resumed <= max(vals)
         print(f"| {m} | {', '.join(f'{v:.4g}' for v in vals)} | [{min(vals):.4g}, {max(vals):.4g}] | "
               f"[{s['ci'][0]:.4g}, {s['ci'][1]:.4g}] | {resumed:.4g} | {'yes' if inside else 'no'} |")
-    print(f"\nmean over uninterrupted seeds: " + ", ".join(f"{m} {np.mean([res['summary'][n][sc][m][0] for n in names[:args.seeds]]):.4g}" for m in METRICS))
+    print("\nmean over uninterrupted seeds: " + ", ".join(f"{m} {np.mean([res['summary'][n][sc][m][0] for n in names[:args.seeds]]):.4g}" for m in METRICS))
     return 0
 
 

@@ -494,3 +494,18 @@ algo_kwargs = {{n_steps = 16, batch_size = 64, n_epochs = 1, policy_kwargs = {{n
     assert "ppo seed 1 resumes from" in log
     got = json.loads((tmp_path / "cut" / "eval" / "results.json").read_text())
     assert json.dumps(got["per_seed"], sort_keys=True) == json.dumps(ref["per_seed"], sort_keys=True)
+
+
+def test_runs_of_one_config_on_several_seeds_are_told_apart_by_their_folder(tmp_path, capsys):
+    """``evaluate RUN RUN2`` of two runs of one config: the rows are named after their folders
+    (not a traceback about names that repeat)."""
+    runs = []
+    for seed in (0, 1):
+        run = tmp_path / f"seed{seed}"
+        assert cli_main([*TRAIN, "total_timesteps=128", f"seed={seed}", "--run-dir", str(run)]) == 0
+        runs.append(str(run))
+    out = tmp_path / "ev"
+    assert cli_main(["evaluate", *runs, "--baselines", "zero", "--out", str(out), "--set", "n_seeds=1",
+                     "--set", "horizon=0.5", "--set", "settle=0.25"]) == 0
+    assert json.loads((out / "results.json").read_text())["policies"] == [
+        "ppo_v1 (seed0)", "ppo_v1 (seed1)", "zero input"]
