@@ -187,6 +187,10 @@ def build_policy(spec, eval_cfg=None) -> Policy:
     det = getattr(eval_cfg, "deterministic", True)
     if is_sb3_run(p):
         return SB3Policy(p, deterministic=det)
+    unfinished = (p / "config.toml").is_file() and not (p / "train_info.json").is_file()
+    if unfinished:  # an interrupted RLlib run (SB3Policy says the same of an SB3 one)
+        raise ConfigError(f"{s} is not a finished run (no train_info.json, which training writes last): "
+                          f"continue it with mas-quant-env train --resume {s}")
     if is_rllib_run(p):
         return RLlibPolicy(p, deterministic=det)
     if not p.exists():

@@ -373,3 +373,19 @@ def test_interrupted_run_resumes_from_its_last_checkpoint(tmp_path, ray_tmp, mon
     assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
     assert float(rows[-1]["env_steps"]) == 3 * cfg.train_batch_size  # RLlib's counters came back
     _check_scored(_evaluate_command(run, tmp_path / "eval"), "rl")
+
+
+def test_an_unfinished_rllib_run_is_not_evaluated(tmp_path):
+    """A run folder with its final checkpoint but no train_info.json (killed while finishing):
+    evaluate says how to finish it instead of scoring it."""
+    from mas_quant_baselines.errors import ConfigError
+    from mas_quant_baselines.evaluate import build_policy
+    from mas_quant_baselines.config import EvalConfig
+
+    run = tmp_path / "run"
+    (run / "checkpoint").mkdir(parents=True)
+    (run / "checkpoint" / "rllib_checkpoint.json").write_text("{}")
+    (run / "config.toml").write_text('name = "x"\n')
+    (run / "seed.txt").write_text("0\n")
+    with pytest.raises(ConfigError, match="not a finished run .* train --resume"):
+        build_policy(str(run), EvalConfig())
