@@ -509,3 +509,20 @@ def test_runs_of_one_config_on_several_seeds_are_told_apart_by_their_folder(tmp_
                      "--set", "horizon=0.5", "--set", "settle=0.25"]) == 0
     assert json.loads((out / "results.json").read_text())["policies"] == [
         "ppo_v1 (seed0)", "ppo_v1 (seed1)", "zero input"]
+
+
+def test_a_job_that_failed_for_good_ends_a_study_with_one_line(capsys):
+    import argparse
+
+    from mas_quant_baselines.cli import cli_errors
+    from mas_quant_env.fanout import JobFailed
+
+    @cli_errors
+    def study(args):
+        raise JobFailed("job 3 of 8 (train_job({'task': 'paper', ...})) failed for good: its worker died 4 times "
+                        "(WorkerCrashedError)")
+
+    assert study(argparse.Namespace(prog="mas-quant-env leaderboard")) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["mas-quant-env leaderboard: error: job 3 of 8 (train_job({'task': 'paper', ...})) failed for "
+                   "good: its worker died 4 times (WorkerCrashedError)"]
