@@ -22,6 +22,7 @@ is relative (it can be installed under another top-level name) and points down t
 ``rllib/``          RLlib: config, env, cluster, train, policy, cli
 ``report``          Markdown tables, results files, plots
 ``evaluate``        evaluation, policies by name
+``study``           what the results run and the leaderboard share: planning runs, summaries, "beats"
 ``run_results``     the results run (``docs/results.md``)
 ``leaderboard``     the task-suite leaderboard (PD search, training, evaluation per task)
 ``cli``             the train / evaluate / results / leaderboard commands, train then evaluate

@@ -43,10 +43,10 @@ from .errors import ConfigError
 from .evaluate import evaluate
 from .metrics import METRIC_LABELS
 from .policies import KFilterPolicy, PDConsensus, ZeroInput
-from .run_results import (check_block, fmt_cell, fmt_value, fresh_run_dir, plan_runs, run_summary, study_finished,
-                          study_started, write_block)
 from .runs import versions
 from .sb3 import SB3Policy
+from .study import (beats, check_block, fmt_cell, fmt_value, fresh_run_dir, plan_runs, run_summary, study_finished,
+                    study_started, write_block)
 from .tomlio import deep_merge, dump_toml, read_toml
 
 COMMAND = "mas-quant-env leaderboard --config leaderboard"
@@ -300,23 +300,10 @@ CRITERIA = {"rms": ("rms_error",), "reward": ("mean_reward",), "both": ("rms_err
 
 
 def beats_all(per_seed: dict, run: str, analytic: list, metrics=("rms_error", "mean_reward")) -> bool:
-    """True if ``run`` never diverges and beats each analytic row that ran on every metric of
-    ``metrics`` (lower ``rms_error``, higher ``mean_reward``); a row that diverged on some
-    episode counts as beaten."""
-    mine = run_summary(per_seed, [run])
-    if mine["diverged"]["mean"] != 0:
-        return False
-    for a in analytic:
-        if a not in per_seed or not per_seed[a]:
-            continue  # refused (n/a)
-        s = run_summary(per_seed, [a])
-        if s["diverged"]["mean"] > 0:
-            continue
-        for m in metrics:
-            better = mine[m]["mean"] < s[m]["mean"] if m == "rms_error" else mine[m]["mean"] > s[m]["mean"]
-            if not better:
-                return False
-    return True
+    """True if ``run`` beats each analytic row that ran on every metric of ``metrics``
+    (:func:`~.study.beats`; a row that diverged on some episode counts as beaten)."""
+    refs = [run_summary(per_seed, [a]) for a in analytic if per_seed.get(a)]  # refused rows (n/a) left out
+    return beats(run_summary(per_seed, [run]), refs, metrics, diverged_reference_beaten=True)
 
 
 # ---------------------------------------------------------------------------- document
@@ -587,11 +574,11 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
         own = [run_name(lab, task, s) for s in cfg.learned["seeds"]]
         rows.append({"row": lab, "period": r["decision_period"][own[0]], "runs": own, "not_applicable": None,
                      "summary": run_summary(r["per_seed"], own)})
-        beats = {c: sum(beats_all(r["per_seed"], run, [ZERO, PD, KFILTER], ms) for run in own)
-                 for c, ms in CRITERIA.items()}
-        beats["any_task"] = [(src, s) for src in cfg.tasks for s in cfg.learned["seeds"]
+        counts = {c: sum(beats_all(r["per_seed"], run, [ZERO, PD, KFILTER], ms) for run in own)
+                  for c, ms in CRITERIA.items()}
+        counts["any_task"] = [(src, s) for src in cfg.tasks for s in cfg.learned["seeds"]
                              if beats_all(r["per_seed"], run_name(lab, src, s), [ZERO, PD, KFILTER])]
-        tasks_out[task] = {"rows": rows, "beats_all": beats, "per_seed": r["per_seed"]}
+        tasks_out[task] = {"rows": rows, "beats_all": counts, "per_seed": r["per_seed"]}
         for src in cfg.tasks:
             general[src][task] = run_summary(r["per_seed"], [run_name(lab, src, s) for s in cfg.learned["seeds"]])
     train_info = {t: [json.loads((d / "train_info.json").read_text()) for d in dirs] for t, dirs in run_dirs.items()}

@@ -26,99 +26,22 @@ import numpy as np
 from mas_quant_env.fanout import fan_out
 from mas_quant_env.files import atomic_path, copy_file, write_json, write_text
 
-from . import checkpoint, sb3
+from . import sb3
 from .config import EvalConfig, ResultsConfig
-from .errors import ConfigError
 from .evaluate import build_policy, evaluate_config
-from .metrics import METRIC_LABELS, METRICS, aggregate
+from .metrics import METRIC_LABELS
 from .report import plot_tracking_error, pyplot
 from .runs import versions
 from .sb3 import SB3Policy, read_run_config, run_complete
-from .stats import seed_summary
+from .study import (beats, check_block, fmt_cell, fmt_value, fresh_run_dir, plan_runs, run_summary,
+                    study_finished, study_started, write_block)
 from .tomlio import dump_toml
 
 COMMAND = "mas-quant-env results --config results"
 #: the analytic row the learned rows are counted against
 PD_ROW = "PD consensus"
-#: the lines around the README block that ``results.readme`` replaces
-README_BEGIN, README_END = "<!-- results: begin -->", "<!-- results: end -->"
 #: metrics of the main table
 TABLE_METRICS = ("rms_error", "max_error", "mean_reward", "train_reward", "energy", "diverged")
-
-
-def fresh_run_dir(path: Path) -> Path:
-    """Remove a previous run folder at ``path`` (only if it is one) so the run is fresh."""
-    if path.exists():
-        if not (path / "config.toml").is_file():
-            raise FileExistsError(f"{path} exists and is not a run folder; refusing to replace it")
-        shutil.rmtree(path)
-    return path
-
-
-def _same_config(run_dir: Path, config) -> bool:
-    """``run_dir`` was started with exactly ``config`` (where it was written, the progress bar
-    and how often it checkpoints aside)."""
-    try:
-        trained = read_run_config(run_dir).to_dict()
-    except ConfigError:  # no config.toml, or written by an older version whose keys no longer all exist
-        return False
-    ignored = {"progress_bar": None, "out_dir": None, "checkpoint_every": None}
-    return {**trained, **ignored} == {**config.to_dict(), **ignored}
-
-
-def reusable(run_dir: Path, config) -> bool:
-    """A finished run folder (:func:`~.sb3.run_complete`) trained with exactly ``config``."""
-    return run_complete(run_dir) and _same_config(run_dir, config)
-
-
-def resumable(run_dir: Path, config) -> bool:
-    """An interrupted run folder started with exactly ``config`` that has a checkpoint."""
-    return not run_complete(run_dir) and checkpoint.latest(run_dir) is not None and _same_config(run_dir, config)
-
-
-#: the file a study keeps in its output folder while it runs (removed when it finishes)
-IN_PROGRESS = "in_progress.json"
-
-
-def study_started(out: Path, config: dict, tag: str) -> bool:
-    """Record that a study with ``config`` runs in ``out``; True if the last invocation there
-    was the same study and did not finish (its finished runs are then kept and its interrupted
-    ones resumed, whatever ``reuse_trained`` says)."""
-    marker = out / IN_PROGRESS
-    try:
-        previous = json.loads(marker.read_text())
-    except (OSError, ValueError):
-        previous = None
-    cont = previous == json.loads(json.dumps(config, default=str))
-    if cont:
-        print(f"[{tag}] continuing the interrupted invocation in {out}: finished runs are kept, "
-              f"interrupted ones resume from their last checkpoint", flush=True)
-    write_json(marker, config, default=str)
-    return cont
-
-
-def study_finished(out: Path) -> None:
-    """The study in ``out`` is complete: the next invocation starts anew."""
-    (out / IN_PROGRESS).unlink(missing_ok=True)
-
-
-def plan_runs(configs: dict, reuse: bool, tag: str) -> tuple[dict, list]:
-    """Row -> its run folders (``<out_dir>/seed<k>`` of each config), and the ``(row, config,
-    folder, resume)`` of the runs to train: all of them, but with ``reuse`` those
-    :func:`reusable` ones are kept and the :func:`resumable` ones resume from their checkpoint
-    (each reuse or resume is printed with ``[tag]``)."""
-    run_dirs = {row: [Path(tc.out_dir) / f"seed{tc.seed}" for tc in tcs] for row, tcs in configs.items()}
-    todo = []
-    for row, tcs in configs.items():
-        for tc, d in zip(tcs, run_dirs[row]):
-            if reuse and reusable(d, tc):
-                print(f"[{tag}] reusing trained {row} seed {tc.seed} in {d}", flush=True)
-            elif reuse and resumable(d, tc):
-                print(f"[{tag}] {row} seed {tc.seed} resumes from {checkpoint.latest(d)}", flush=True)
-                todo.append((row, tc, d, True))
-            else:
-                todo.append((row, tc, d, False))
-    return run_dirs, todo
 
 
 def run_label(row: str, seed: int) -> str:
@@ -126,56 +49,7 @@ def run_label(row: str, seed: int) -> str:
     return f"{row} (seed {seed})"
 
 
-def readme_block(path: Path, text: str, markers: tuple = (README_BEGIN, README_END),
-                 key: str = "results.readme") -> str:
-    """``path``'s content with the lines between the begin line and the end line of ``markers``
-    replaced by ``text``; ConfigError (naming ``key``) unless each marker is a whole line once,
-    in that order."""
-    begin_mark, end_mark = markers
-    with open(path, encoding="utf-8", newline="") as f:  # keep the file's line endings
-        lines = f.read().splitlines(keepends=True)
-    begin = [k for k, line in enumerate(lines) if line.strip() == begin_mark]
-    end = [k for k, line in enumerate(lines) if line.strip() == end_mark]
-    if len(begin) != 1 or len(end) != 1 or end[0] < begin[0]:
-        raise ConfigError(f"{key}: {path} needs one line {begin_mark!r} followed by one line "
-                          f"{end_mark!r} around the block to replace")
-    nl = "\r\n" if lines[begin[0]].endswith("\r\n") else "\n"
-    body = nl.join(text.rstrip("\n").split("\n")) + nl
-    return "".join(lines[:begin[0] + 1]) + body + "".join(lines[end[0]:])
-
-
-def check_block(path: Path, markers: tuple = (README_BEGIN, README_END), key: str = "results.readme") -> None:
-    """Before any work: ConfigError (naming ``key``) if ``path`` exists without its markers."""
-    if path.is_file():
-        readme_block(path, "", markers, key)
-
-
-def write_block(path: Path, text: str, tag: str, markers: tuple = (README_BEGIN, README_END),
-                key: str = "results.readme") -> None:
-    """Replace ``path``'s marked block by ``text`` (:func:`readme_block`), keeping the rest and
-    its line endings; a missing file (a run outside a checkout) is reported with ``[tag]``."""
-    if not path.is_file():
-        print(f"[{tag}] {path} not found: its {tag} block is not updated", flush=True)
-        return
-    doc = readme_block(path, text, markers, key)
-    write_text(path, doc, newline="")
-    print(f"[{tag}] README block replaced in {path}", flush=True)
-
-
 # ---------------------------------------------------------------------------- aggregation
-def run_summary(per_seed: dict, names: list) -> dict:
-    """``metric -> {mean, ci, iqm, n_runs}`` (:func:`~.stats.seed_summary`) over the runs ``names``,
-    from ``per_seed[name]``, each run's per-episode metrics. A run's value is its
-    :func:`~.metrics.aggregate` mean (over the episodes that did not diverge); the IQM pools
-    those episodes of all runs; ``diverged`` is the rate over all episodes."""
-    means = [aggregate(per_seed.get(p, [])) for p in names]
-    out = {}
-    for m in METRICS:
-        eps = [e[m] for p in names for e in per_seed.get(p, []) if m == "diverged" or not e["diverged"]]
-        out[m] = seed_summary([a[m][0] for a in means], eps)
-    return out
-
-
 def row_summaries(res, groups: dict, scenario: str) -> dict:
     """``row -> metric -> {mean, ci, iqm, n_runs}``: :func:`run_summary` of each row's runs on
     ``scenario``. ``groups``: row -> the policy names of its training seeds (one name for an
@@ -184,38 +58,16 @@ def row_summaries(res, groups: dict, scenario: str) -> dict:
             for row, names in groups.items()}
 
 
-def beats(res, names: list, scenario: str, reference: str) -> int | None:
+def runs_beating(res, names: list, scenario: str, reference: str) -> int | None:
     """How many of the runs ``names`` beat ``reference`` on both RMS error and the v0-weight
-    reward (None if the reference did not run)."""
+    reward (:func:`~.study.beats`; None if the reference did not run)."""
     if reference not in res.summary or not res.per_seed[reference][scenario]:
         return None
-    ref = res.summary[reference][scenario]
-    n = 0
-    for p in names:
-        s = res.summary[p][scenario]
-        if s["diverged"][0] == 0 and s["rms_error"][0] < ref["rms_error"][0] and \
-                s["mean_reward"][0] > ref["mean_reward"][0]:
-            n += 1
-    return n
+    one = {p: run_summary({p: res.per_seed[p][scenario]}, [p]) for p in (*names, reference)}
+    return sum(beats(one[p], [one[reference]]) for p in names)
 
 
 # ---------------------------------------------------------------------------- tables
-def fmt_value(v: float) -> str:
-    """Three significant digits (two-digit exponent below 1e-3); a dash when not finite."""
-    if not math.isfinite(v):
-        return "—"
-    return f"{v:.3g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.2e}"
-
-
-def fmt_cell(s: dict, metric: str, n_runs: int = 1) -> str:
-    """Mean [95 % interval]; ``(k/n runs)`` when only k of the row's n runs have a value (the
-    others diverged on every evaluation episode)."""
-    if metric == "diverged":
-        return f"{s['mean']:.0%}" if math.isfinite(s["mean"]) else "—"
-    cell = fmt_value(s["mean"]) if s["n_runs"] <= 1 else f"{fmt_value(s['mean'])} [{fmt_value(s['ci'][0])}, {fmt_value(s['ci'][1])}]"
-    return cell + (f" ({s['n_runs']}/{n_runs} runs)" if 0 < s["n_runs"] < n_runs else "")
-
-
 def main_table(summ: dict, rows: dict, res, scenario: str) -> str:
     """Rows: every learned row and analytic baseline; cells: mean over training seeds with its
     95 % bootstrap interval, the IQM of the RMS error, and the runs that beat PD."""
@@ -226,7 +78,7 @@ def main_table(summ: dict, rows: dict, res, scenario: str) -> str:
     for row, names in rows.items():
         s = summ[row]
         learned = any(not d["raw"] for d in res.settings["policies"] if d["name"] in names)
-        b = beats(res, names, scenario, PD_ROW) if learned else None
+        b = runs_beating(res, names, scenario, PD_ROW) if learned else None
         n = len(names)
         cells = [row, f"{period[names[0]]:g} s", str(n), fmt_cell(s["rms_error"], "rms_error", n),
                  fmt_value(s["rms_error"]["iqm"]), *[fmt_cell(s[m], m, n) for m in TABLE_METRICS[1:]],

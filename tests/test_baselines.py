@@ -338,7 +338,7 @@ def test_results_command_tiny(tmp_path):
 
 
 def test_readme_block_is_replaced_only_between_its_markers(tmp_path):
-    from mas_quant_baselines.run_results import readme_block
+    from mas_quant_baselines.study import readme_block
 
     p = tmp_path / "R.md"
     p.write_text("a\n<!-- results: begin -->\nx\ny\n<!-- results: end -->\nb `<!-- results: end -->`\n")
@@ -357,7 +357,7 @@ def test_readme_block_is_replaced_only_between_its_markers(tmp_path):
 def test_results_reuses_only_runs_of_the_same_config(tmp_path, algo):
     """A run is reused only under its own config (SAC writes use_sde into the policy_kwargs it is
     given: the run's config.toml must still be the config as asked for)."""
-    from mas_quant_baselines.run_results import reusable
+    from mas_quant_baselines.study import reusable
     from mas_quant_baselines.sb3 import train
 
     kw = ({"n_steps": 8, "batch_size": 16, "n_epochs": 1} if algo == "ppo" else
@@ -374,7 +374,7 @@ def test_results_reuses_only_runs_of_the_same_config(tmp_path, algo):
 
 
 def test_results_replaces_only_run_folders(tmp_path):
-    from mas_quant_baselines.run_results import fresh_run_dir
+    from mas_quant_baselines.study import fresh_run_dir
 
     run = tmp_path / "PPO"
     run.mkdir()

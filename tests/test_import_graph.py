@@ -14,6 +14,13 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("mas_quant_env", "baselines")
+#: installed name -> folder (baselines/ installs as mas_quant_baselines): absolute imports count too
+INSTALLED_AS = {"mas_quant_baselines": "baselines"}
+
+
+def _folder_name(module: str) -> str:
+    top, dot, rest = module.partition(".")
+    return INSTALLED_AS.get(top, top) + dot + rest
 
 
 def _modules() -> dict:
@@ -35,14 +42,14 @@ def _edges(mods: dict) -> dict:
         targets = set()
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.Import):
-                targets.update(a.name for a in node.names)
+                targets.update(_folder_name(a.name) for a in node.names)
             elif isinstance(node, ast.ImportFrom):
                 if node.level:
                     base = package.split(".")
                     base = base[:len(base) - node.level + 1]
                     src = ".".join(base + ([node.module] if node.module else []))
                 else:
-                    src = node.module
+                    src = _folder_name(node.module or "")
                 for a in node.names:
                     sub = f"{src}.{a.name}"
                     targets.add(sub if sub in mods else src)
@@ -114,3 +121,13 @@ def test_every_package_folder_is_installed():
     assert found <= installed, sorted(map(str, found - installed))
     for extra in installed - found:  # data-only folders (the built-in configs)
         assert (ROOT / extra).is_dir() and not list((ROOT / extra).glob("*.py")), extra
+
+
+def test_studies_share_one_module_and_not_each_other():
+    """The results study and the leaderboard share :mod:`baselines.study`; neither imports the
+    other (what they share lives there)."""
+    graph = _edges(_modules())
+    pair = ("baselines.run_results", "baselines.leaderboard")
+    for a, b in (pair, pair[::-1]):
+        assert b not in graph[a], f"{a} imports {b}: move what they share to baselines.study"
+        assert "baselines.study" in graph[a]
