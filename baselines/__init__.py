@@ -12,7 +12,7 @@ is relative (it can be installed under another top-level name) and points down t
 ``policies``        Policy (with ``describe``), zero input, PD, K-filter, LearnedPolicy
 ``metrics``         episode metrics and their aggregation
 ``config``          shared validators; TrainConfig, EvalConfig, ResultsConfig
-``runs``            run folders, versions and git commit, JSON coercion
+``runs``            run folders (RunFolder, one layout for SB3 and RLlib), versions, JSON coercion
 ``scenarios``       scenario specs (presets, files, tasks) -> Scenario; the generalization split
 ``threads``         torch threads next to numba's
 ``stats``           bootstrap intervals and the interquartile mean over training seeds

@@ -34,7 +34,7 @@ from .rllib.cli import (RLLIB_ONLY_OPTIONS, add_ray_options, add_rllib_train_arg
                         resume_from_args, train_from_args)
 from .report import write_results
 from .run_results import run_results
-from .runs import check_empty_or_absent, check_folder_path, prepare_dir
+from .runs import RunFolder, check_empty_or_absent, check_folder_path, prepare_dir
 from .sb3 import read_run_config, resume as resume_sb3, train as train_sb3
 from .tomlio import apply_overrides, builtin_configs, read_toml
 
@@ -267,7 +267,7 @@ def _resume(args) -> int:
     run = Path(args.resume)
     if not (run / "config.toml").is_file():
         raise ConfigError(f"--resume {str(run)!r}: not a run folder (no config.toml)")
-    if (run / "seed.txt").is_file():  # RLlib run folders have one
+    if RunFolder(run).backend == "rllib":
         require_all(RLLIB_NEEDS, "RLlib training")
         t0 = time.perf_counter()
         run_dir = resume_from_args(args, run)

@@ -1,7 +1,9 @@
-"""Run folders: creation without overwriting, the versions record, JSON coercion.
+"""Run folders: one layout and one writer for every trainer, the versions record, JSON coercion.
 
 One copy each of what every trainer and the evaluation write next to their results:
 
+- :class:`RunFolder`: the run folder of a training run, SB3 (:mod:`.sb3`) or RLlib
+  (:mod:`.rllib.train`), with the layout below;
 - :func:`new_run_dir` (``<parent>/<name>``, then ``<name>-2``, ``-3``...) and
   :func:`prepare_dir` (an explicit folder: new or empty, or replaced with ``force``);
 - :func:`versions`: Python, packages, platform, CPU, and the git commit read from the
@@ -9,6 +11,25 @@ One copy each of what every trainer and the evaluation write next to their resul
   (:func:`git_commit`, :func:`git_dirty`);
 - :func:`jsonable` / :func:`json_default`: numpy scalars and arrays, non-finite floats and
   unknown objects made JSON-ready.
+
+The layout every trainer writes (``<out_dir>/<name>``, ``<name>-2``, ``-3``... if it exists, or
+the folder given as ``run_dir``)::
+
+    config.toml       the resolved configuration (feed it back with ``--config``)
+    seed.txt          the training seed
+    backend.txt       who trained it: ``sb3`` or ``rllib`` (``train --resume`` reads it)
+    versions.json     Python, packages, platform, CPU, git commit (:func:`versions`), torch
+                      threads; RLlib adds Ray's version, address and CPUs
+    train_info.json   budget, wall time, throughput; written last: a folder without it is an
+                      interrupted run (:attr:`RunFolder.complete`)
+    tb/               TensorBoard logs
+    eval/             evaluation results (``train --evaluate`` or ``mas-quant-env evaluate RUN``)
+
+and each trainer's own files beside them: SB3's ``model.zip``, ``vecnormalize.pkl``,
+``learning_curve.json`` and ``checkpoints/`` (:mod:`.sb3`); RLlib's ``checkpoint/``,
+``checkpoints/iter_<k>/``, ``progress.csv`` and ``result.json`` (:mod:`.rllib`). Every file is
+written to a temporary name and renamed (:mod:`mas_quant_env.files`). Folders written before
+``backend.txt`` existed tell the back end by ``seed.txt``, which only RLlib wrote then.
 
 Run folders hold pickles (SB3's ``model.zip`` and ``vecnormalize.pkl``, RLlib checkpoints):
 loading one executes code, so treat a run folder as trusted input, like any model file.
@@ -27,7 +48,10 @@ from pathlib import Path
 
 import numpy as np
 
+from mas_quant_env.files import write_json, write_text
+
 from .errors import ConfigError
+from .tomlio import dump_toml
 
 #: distributions whose versions every run records
 PACKAGES = ("numpy", "numba", "gymnasium", "pettingzoo", "torch", "stable-baselines3", "sb3-contrib",
@@ -81,6 +105,85 @@ def prepare_dir(path, force: bool = False, what: str = "output folder",
     check_empty_or_absent(p, what, hint)
     p.mkdir(parents=True, exist_ok=True)
     return p
+
+
+#: the back ends that write run folders (:attr:`RunFolder.backend`)
+BACKENDS = ("sb3", "rllib")
+
+
+class RunFolder:
+    """The run folder of one training run (layout in the module docstring).
+
+    :meth:`create` makes the folder and writes what identifies the run (``config.toml``,
+    ``seed.txt``, ``backend.txt``); the trainer then writes :meth:`write_versions`, its own
+    files, and :meth:`write_train_info` last, which marks the run :attr:`complete`.
+
+    Parameters
+    ----------
+    path : path
+        An existing run folder (use :meth:`create` for a new one).
+    """
+
+    #: what :meth:`create` writes: the files an interrupted run restarted from scratch keeps
+    IDENTITY = ("config.toml", "seed.txt", "backend.txt")
+    #: the files of every complete run folder, whoever trained it
+    FILES = (*IDENTITY, "versions.json", "train_info.json")
+
+    def __init__(self, path):
+        self.path = Path(path)
+
+    def __repr__(self) -> str:
+        return f"RunFolder({str(self.path)!r})"
+
+    @classmethod
+    def create(cls, backend: str, config: dict, seed: int, *, out_dir=None, name: str | None = None,
+               path=None) -> "RunFolder":
+        """A new run folder: ``path`` (new or empty), else ``<out_dir>/<name>`` (:func:`new_run_dir`),
+        with ``config`` (the resolved configuration as a dict), ``seed`` and ``backend`` written."""
+        d = new_run_dir(out_dir, name) if path is None else prepare_dir(path, what="run_dir")
+        run = cls(d)
+        run.write_config(backend, config, seed)
+        return run
+
+    def write_config(self, backend: str, config: dict, seed: int) -> None:
+        """Write ``config.toml``, ``seed.txt`` and ``backend.txt``."""
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        write_text(self.path / "config.toml", dump_toml(config))
+        write_text(self.path / "seed.txt", f"{seed}\n")
+        write_text(self.path / "backend.txt", f"{backend}\n")
+
+    def write_versions(self, record: dict) -> None:
+        """Write ``versions.json`` (:func:`versions` and what the trainer adds)."""
+        write_json(self.path / "versions.json", record)
+
+    def write_train_info(self, info: dict) -> None:
+        """Write ``train_info.json``: last, it marks the run complete."""
+        write_json(self.path / "train_info.json", info)
+
+    @property
+    def complete(self) -> bool:
+        """True once :meth:`write_train_info` has run (an interrupted run has no ``train_info.json``)."""
+        return (self.path / "train_info.json").is_file()
+
+    @property
+    def backend(self) -> str:
+        """``"sb3"`` or ``"rllib"``: ``backend.txt``, or for a folder written before it existed,
+        ``"rllib"`` if it has a ``seed.txt`` (only RLlib wrote one then), else ``"sb3"``."""
+        try:
+            recorded = (self.path / "backend.txt").read_text().strip()
+        except OSError:
+            return "rllib" if (self.path / "seed.txt").is_file() else "sb3"
+        if recorded not in BACKENDS:
+            raise ConfigError(f"{self.path / 'backend.txt'}: unknown back end {recorded!r}; expected one of "
+                              f"{list(BACKENDS)}")
+        return recorded
+
+    def clear(self) -> None:
+        """Remove everything but the :data:`IDENTITY` files (an interrupted run that starts over)."""
+        for p in self.path.iterdir():
+            if p.name not in self.IDENTITY:
+                shutil.rmtree(p) if p.is_dir() else p.unlink()
 
 
 # ---------------------------------------------------------------------------- versions

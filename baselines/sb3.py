@@ -5,18 +5,15 @@ shared by all agents on the batched :class:`mas_quant_env.vec_env.ConsensusVecEn
 :class:`SB3Policy` loads the result for :mod:`mas_quant_baselines.evaluate`. stable-baselines3,
 sb3-contrib and torch (the ``train`` extra) are imported when a function needs them.
 
-A run folder holds everything needed to reproduce and reuse the run::
+A run folder (:class:`~.runs.RunFolder`, the layout of every trainer: ``config.toml``,
+``seed.txt``, ``backend.txt`` = ``sb3``, ``versions.json``, ``tb/``, ``eval/``, and
+``train_info.json`` written last) holds everything needed to reproduce and reuse the run; SB3
+adds::
 
-    config.toml          resolved configuration (feed it back to ``train --config``)
-    versions.json        Python, packages, platform, CPU, git commit, torch threads
     model.zip            the trained SB3 model
     vecnormalize.pkl     VecNormalize statistics (when ``normalize = true``)
-    tb/                  TensorBoard logs
-    train_info.json      budget, wall time, throughput (below)
     learning_curve.json  evaluations during training (when ``curve_points`` > 0)
-    train_info.json      written last: a folder without it is an interrupted run
     checkpoints/         while training: the newest checkpoint (:mod:`.checkpoint`), removed at the end
-    eval/                evaluation results (``train --evaluate`` or ``mas-quant-env evaluate``)
 
 Every file is written to a temporary name and renamed (:mod:`mas_quant_env.files`). An
 interrupted run (killed, or stopped by Ctrl-C after its checkpoint) continues with
@@ -47,13 +44,12 @@ from __future__ import annotations
 
 import copy
 import pickle
-import shutil
 import time
 from pathlib import Path
 
 import numpy as np
 
-from mas_quant_env.files import atomic_path, write_json, write_text
+from mas_quant_env.files import atomic_path, write_json
 
 from . import checkpoint
 from .config import EvalConfig, TrainConfig
@@ -62,10 +58,10 @@ from .errors import ConfigError, require
 from .policies import LearnedPolicy, analytic_policy
 from . import residual
 from .rollout import rollout
-from .runs import cpu_name, new_run_dir, prepare_dir, versions
+from .runs import RunFolder, cpu_name, versions
 from .scenarios import build_scenario
 from .threads import set_threads
-from .tomlio import dump_toml, read_toml
+from .tomlio import read_toml
 
 ALGO_CLASSES = {
     "ppo": ("stable_baselines3", "PPO"),
@@ -356,12 +352,9 @@ def train(config: TrainConfig, run_dir=None, verbose: bool = True) -> Path:
     venv = make_vec_env(config)  # validates env options and algo_kwargs before any folder is made
     env = training_env(config, venv)
     model = build_model(config, env)
-    if run_dir is None:
-        run_dir = new_run_dir(config.out_dir, config.name)
-    else:
-        run_dir = prepare_dir(run_dir, what="run_dir")
-    write_text(run_dir / "config.toml", dump_toml(config.to_dict()))
-    return _learn(config, Path(run_dir), model, venv, env, verbose=verbose)
+    run = RunFolder.create("sb3", config.to_dict(), config.seed, out_dir=config.out_dir, name=config.name,
+                           path=run_dir)
+    return _learn(config, run.path, model, venv, env, verbose=verbose)
 
 
 def resume(run_dir, verbose: bool = True) -> Path:
@@ -381,9 +374,7 @@ def resume(run_dir, verbose: bool = True) -> Path:
     ckpt = checkpoint.latest(run_dir)
     if ckpt is None:
         print(f"[train] {run_dir} has no checkpoint yet: training it from the start", flush=True)
-        for p in run_dir.iterdir():  # what an interrupted start left, but the configuration
-            if p.name != "config.toml":
-                shutil.rmtree(p) if p.is_dir() else p.unlink()
+        RunFolder(run_dir).clear()  # what an interrupted start left, but the configuration
         np.random.seed(config.seed)
         venv = make_vec_env(config)
         env = training_env(config, venv)
@@ -426,7 +417,8 @@ def _learn(config: TrainConfig, run_dir: Path, model, venv, env, verbose: bool, 
     torch = require("torch", "train", "SB3 training")
     extra = extra or {"seconds": 0.0, "resumed_from": [], "curve": None}
     resumed = model.num_timesteps > 0
-    write_json(run_dir / "versions.json", {"versions": versions(), "torch_threads": torch.get_num_threads()})
+    run = RunFolder(run_dir)
+    run.write_versions({"versions": versions(), "torch_threads": torch.get_num_threads()})
     model.tensorboard_log = str(run_dir / "tb")  # read by learn()
     planned, how = trained_budget(model, config.total_timesteps)
     msg = budget_message(config.total_timesteps, planned, how)
@@ -478,7 +470,7 @@ def _learn(config: TrainConfig, run_dir: Path, model, venv, env, verbose: bool, 
             config, model, ObsNormalizer(env.obs_rms, env.clip_obs, env.epsilon)
             if config.normalize else ObsNormalizer())},
     }
-    write_json(run_dir / "train_info.json", train_info)  # last: the run is complete
+    run.write_train_info(train_info)  # last: the run is complete
     checkpoint.remove_all(run_dir)
     env.close()
     return run_dir
@@ -486,7 +478,7 @@ def _learn(config: TrainConfig, run_dir: Path, model, venv, env, verbose: bool, 
 
 def run_complete(path) -> bool:
     """True if ``path`` is a finished SB3 run folder: ``train_info.json``, written last, is there."""
-    return (Path(path) / "train_info.json").is_file() and (Path(path) / "model.zip").is_file()
+    return RunFolder(path).complete and (Path(path) / "model.zip").is_file()
 
 
 def is_sb3_run(path) -> bool:

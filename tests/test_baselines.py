@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -175,15 +176,64 @@ def trained(tmp_path_factory):
 
 @pytest.mark.parametrize("algo", list(TINY))
 def test_train_writes_run_folder(trained, algo):
+    from mas_quant_baselines.runs import RunFolder
+
     d = trained[algo]
-    for f in ("config.toml", "versions.json", "model.zip", "vecnormalize.pkl", "train_info.json"):
+    for f in (*RunFolder.FILES, "model.zip", "vecnormalize.pkl"):  # the common layout, then SB3's own files
         assert (d / f).is_file(), f
+    run = RunFolder(d)
+    assert run.backend == "sb3" and run.complete
+    assert (d / "seed.txt").read_text() == f"{load_config(TrainConfig, d / 'config.toml').seed}\n"
     assert any((d / "tb").rglob("events.out.tfevents*"))
     info = json.loads((d / "train_info.json").read_text())
     assert info["agent_steps"] >= load_config(TrainConfig, d / "config.toml").total_timesteps
     assert info["torch_threads"] == 1
     v = json.loads((d / "versions.json").read_text())["versions"]
     assert v["stable-baselines3"] and v["torch"]
+
+
+def test_run_folder_writer(tmp_path):
+    """One writer for every trainer: what identifies the run first, train_info.json last."""
+    from mas_quant_baselines.runs import RunFolder
+
+    run = RunFolder.create("rllib", {"name": "x", "seed": 3}, 3, out_dir=tmp_path, name="x")
+    assert run.path == tmp_path / "x" and sorted(p.name for p in run.path.iterdir()) == sorted(RunFolder.IDENTITY)
+    assert (run.path / "seed.txt").read_text() == "3\n" and run.backend == "rllib" and not run.complete
+    assert RunFolder.create("sb3", {}, 0, out_dir=tmp_path, name="x").path == tmp_path / "x-2"
+    run.write_versions({"versions": {}})
+    (run.path / "tb").mkdir()
+    run.clear()  # an interrupted start that begins again keeps what identifies the run
+    assert sorted(p.name for p in run.path.iterdir()) == sorted(RunFolder.IDENTITY)
+    run.write_versions({"versions": {}})
+    run.write_train_info({"seed": 3})
+    assert run.complete and all((run.path / f).is_file() for f in RunFolder.FILES)
+    with pytest.raises(ValueError, match="backend"):
+        RunFolder.create("tune", {}, 0, path=tmp_path / "bad")
+    with pytest.raises(ConfigError, match="not empty"):
+        RunFolder.create("sb3", {}, 0, path=run.path)
+    # folders from before backend.txt: a seed.txt meant RLlib (SB3 wrote none)
+    (run.path / "backend.txt").unlink()
+    assert run.backend == "rllib"
+    (run.path / "seed.txt").unlink()
+    assert run.backend == "sb3"
+    (run.path / "backend.txt").write_text("tune\n")
+    with pytest.raises(ConfigError, match="unknown back end"):
+        run.backend
+
+
+def test_run_folder_from_before_the_backend_record_still_resumes(trained, tmp_path, capsys):
+    """An SB3 run folder without seed.txt and backend.txt (written before them) resumes as SB3."""
+    legacy = tmp_path / "legacy"
+    shutil.copytree(trained["ppo"], legacy)
+    for f in ("seed.txt", "backend.txt"):
+        (legacy / f).unlink()
+    assert cli_main(["train", "--resume", str(legacy)]) == 0
+    assert "is complete (train_info.json): nothing to resume" in capsys.readouterr().out
+    (legacy / "train_info.json").unlink()  # interrupted before its first checkpoint
+    assert cli_main(["train", "--resume", str(legacy)]) == 0
+    assert "no checkpoint yet: training it from the start" in capsys.readouterr().out
+    assert (legacy / "train_info.json").is_file() and (legacy / "model.zip").is_file()
+    assert not (legacy / "seed.txt").exists()  # the folder keeps its old layout
 
 
 @pytest.mark.parametrize("algo", list(TINY))

@@ -211,21 +211,21 @@ def test_killed_between_the_model_and_train_info_the_run_is_unfinished_and_resum
                                                                                    monkeypatch):
     """The window a kill rarely hits (the model is saved, ``train_info.json`` not yet): the
     folder is not a finished run, and resuming redoes the rollouts after the last checkpoint."""
-    from mas_quant_baselines import sb3
+    from mas_quant_baselines import runs, sb3
 
     _, ref, _ = reference
-    real = sb3.write_json
+    real = runs.write_json
 
     def die_at_train_info(path, *a, **k):
         if Path(path).name == "train_info.json":
             raise SystemExit("killed")
         return real(path, *a, **k)
 
-    monkeypatch.setattr(sb3, "write_json", die_at_train_info)
+    monkeypatch.setattr(runs, "write_json", die_at_train_info)
     run = tmp_path / "run"
     with pytest.raises(SystemExit):
         cli_main([*TRAIN, "--run-dir", str(run)])
-    monkeypatch.setattr(sb3, "write_json", real)
+    monkeypatch.setattr(runs, "write_json", real)
     assert (run / "model.zip").is_file() and not sb3.run_complete(run)
     assert checkpoint.latest(run).name == "step-2816"
     assert cli_main(["train", "--resume", str(run)]) == 0

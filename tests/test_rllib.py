@@ -25,6 +25,7 @@ from mas_quant_baselines.errors import ConfigError
 from mas_quant_baselines.rllib import POLICY_ID, RLlibTrainConfig, find_checkpoint, make_parallel_env, shared_policy_mapping
 from mas_quant_baselines.rllib.cli import add_rllib_train_args, config_from_args
 from mas_quant_baselines.rllib.cluster import check_env_runner_cpus
+from mas_quant_baselines.runs import RunFolder
 
 
 def _has_rllib() -> bool:
@@ -215,8 +216,10 @@ def _check_run(run, cfg, runners):
     ckpt = run / "checkpoint"
     assert (ckpt / "rllib_checkpoint.json").is_file()
     assert (ckpt / "learner_group" / "learner" / "rl_module" / POLICY_ID).is_dir()
-    for f in ("config.toml", "seed.txt", "versions.json", "progress.csv", "result.json", "train_info.json"):
+    for f in (*RunFolder.FILES, "progress.csv", "result.json"):  # the common layout, then RLlib's own files
         assert (run / f).is_file(), f
+    assert RunFolder(run).backend == "rllib" and RunFolder(run).complete
+    assert (run / "seed.txt").read_text() == f"{cfg.seed}\n"
     assert any((run / "tb").iterdir())
     rows = list(csv.DictReader(open(run / "progress.csv")))
     assert len(rows) == cfg.iterations
@@ -364,6 +367,7 @@ def test_interrupted_run_resumes_from_its_last_checkpoint(tmp_path, ray_tmp, mon
     monkeypatch.setattr(rllib_train, "_save", real)
     run = tmp_path / "run"
     assert not (run / "train_info.json").exists() and rllib_train.latest_checkpoint(run).name == "iter_1"
+    (run / "backend.txt").unlink()  # as a folder written before the record: seed.txt still says RLlib
     args = _cli_parser().parse_args(["train", "--resume", str(run), "--ray-tmp-dir", ray_tmp, "--num-cpus", "2"])
     assert args.func(args) == 0
     assert f"resuming {run} from iter_1" in capsys.readouterr().out

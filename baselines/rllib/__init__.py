@@ -36,10 +36,12 @@ How it works
 
 The run folder
 --------------
-``<out_dir>/<name>`` (``<name>-2``, ``-3``... if it exists), like the SB3 runs:
+``<out_dir>/<name>`` (``<name>-2``, ``-3``... if it exists), with the layout of every trainer
+(:class:`mas_quant_baselines.runs.RunFolder` writes it, as for the SB3 runs):
 
 ``config.toml``       the resolved :class:`RLlibTrainConfig` (feed it back with ``--config``)
 ``seed.txt``          the seed
+``backend.txt``       ``rllib``
 ``versions.json``     Python, packages, platform, CPU, git commit (:func:`mas_quant_baselines.runs.versions`),
                       Ray version, address and the CPUs the cluster had and the run needed
 ``checkpoint/``       the final RLlib checkpoint (``Algorithm.save_to_path``; resume with

@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mas_quant_env.files import atomic_dir, atomic_path, write_json, write_text
+from mas_quant_env.files import atomic_dir, atomic_path, write_json
 
 from ..errors import ConfigError, require
-from ..runs import check_empty_or_absent, jsonable, new_run_dir, prepare_dir, versions
-from ..tomlio import dump_toml, read_toml
+from ..runs import RunFolder, check_empty_or_absent, jsonable, versions
+from ..tomlio import read_toml
 from .cluster import check_env_runner_cpus, init_ray
 from .config import RLlibTrainConfig
 from .env import POLICY_ID, make_parallel_env, register, shared_policy_mapping
@@ -177,7 +177,7 @@ def resume(run_dir, *, address: str | None = None, ray_tmp_dir: str | None = Non
     """
     run_dir = Path(run_dir)
     cfg = RLlibTrainConfig.from_dict(read_toml(run_dir / "config.toml"))
-    if (run_dir / "train_info.json").is_file():
+    if RunFolder(run_dir).complete:
         print(f"[train] {run_dir} is complete (train_info.json): nothing to resume", flush=True)
         return run_dir
     ckpt = latest_checkpoint(run_dir)
@@ -229,18 +229,18 @@ def _run(cfg, run_dir, ckpt, address, ray_tmp_dir, num_cpus, quiet, progress) ->
         where = address or os.environ.get("RAY_ADDRESS") or "local"
         need = check_env_runner_cpus(cfg.num_env_runners, cfg.num_cpus_per_env_runner, available,
                                      cfg.num_cpus_for_main_process, cluster=where != "local")
-        if run_dir is None:
-            run_dir = new_run_dir(cfg.out_dir, cfg.name)
-        elif not resuming:
-            run_dir = prepare_dir(run_dir, what="run_dir")
-        run_dir = Path(run_dir)
-        write_text(run_dir / "config.toml", dump_toml(cfg.to_dict()))
-        write_text(run_dir / "seed.txt", f"{cfg.seed}\n")
+        if resuming:
+            run = RunFolder(run_dir)
+            run.write_config("rllib", cfg.to_dict(), cfg.seed)
+        else:
+            run = RunFolder.create("rllib", cfg.to_dict(), cfg.seed, out_dir=cfg.out_dir, name=cfg.name,
+                                   path=run_dir)
+        run_dir = run.path
         ray_info = {"address": where,
                     "cluster_cpus": float(ray.cluster_resources().get("CPU", 0.0)),
                     "available_cpus": available, "cpus_needed": need,
                     "nodes": len([n for n in ray.nodes() if n.get("Alive")])}
-        write_json(run_dir / "versions.json", run_versions(ray_info))
+        run.write_versions(run_versions(ray_info))
 
         with _results_dir_in(run_dir):
             algo = build_algo_config(cfg).build_algo()
@@ -295,7 +295,7 @@ def _run(cfg, run_dir, ckpt, address, ray_tmp_dir, num_cpus, quiet, progress) ->
             "resumed_from_iteration": None if ckpt is None else first - 1,
             "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         }
-        write_json(run_dir / "train_info.json", jsonable(info))  # last: the run is complete
+        run.write_train_info(jsonable(info))  # last: the run is complete
     finally:
         if tb is not None:
             tb.close()
