@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mas_quant_env.options import TASK_DEFAULTS
+from mas_quant_env.options import TASK_DEFAULTS, EnvOptions
 
 from .errors import ConfigError
 from .metrics import score_weights
@@ -245,6 +245,15 @@ class TrainConfig:
     def env_options(self) -> dict:
         """The environment keywords of the task: the ``version`` defaults under ``env``."""
         return {**TASK_DEFAULTS[self.version], **self.env}
+
+    @property
+    def options(self) -> EnvOptions:
+        """:attr:`env_options` as validated :class:`~mas_quant_env.options.EnvOptions` (the one
+        place a config's ``env`` table becomes typed options; ConfigError naming ``train.env``)."""
+        try:
+            return EnvOptions(**self.env_options)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"train.env {self.env_options}: {exc}") from exc
 
     @property
     def checkpoint_period(self) -> int:

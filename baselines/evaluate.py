@@ -22,10 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
+from mas_quant_env.options import EnvOptions
+
 from .config import EvalConfig
 from .errors import ConfigError
 from .metrics import METRICS, aggregate, episode_metrics, score_weights
-from .policies import ANALYTIC, DEFAULT_U_MAX, Policy, analytic_policy
+from .policies import ANALYTIC, Policy, analytic_policy, env_kwargs
 from .report import metrics_table, write_results
 from .rollout import NotApplicable, policy_options, rollout
 from .rllib.policy import RLlibPolicy, is_rllib_run
@@ -146,7 +148,7 @@ def evaluate(policies: list, scenarios: dict, seeds: list, horizon: float = 10.0
     dt = dts.pop()
     settings = {"horizon": horizon, "settle": settle, "dt": dt, "seeds": list(seeds),
                 "env_options": env_options or {}, "score_weights": list(weights),
-                "decision_period": {p.name: dt * policy_options(p, env_options).get("action_repeat", 1)
+                "decision_period": {p.name: dt * policy_options(p, env_options).action_repeat
                                     for p in policies},
                 "saturate_u_max": saturate_u_max, "policies": [p.describe() for p in policies],
                 "scenarios": {k: v.to_dict() for k, v in scenarios.items()},
@@ -218,7 +220,7 @@ def evaluate_config(cfg: EvalConfig, policy_specs: list, out_dir=None, title="Ev
     weights = {"tracking_weight": w_track, "input_weight": w_input}
     u_max = None
     if cfg.saturate_analytic:
-        caps = {p.u_max for p in runs} or {env.get("u_max", DEFAULT_U_MAX)}
+        caps = {p.u_max for p in runs} or {env.get("u_max", EnvOptions().u_max)}
         if len(caps) != 1:
             raise ConfigError(f"eval.saturate_analytic needs one u_max for all learned policies, got {caps}")
         u_max = caps.pop()
@@ -240,8 +242,9 @@ def record_video(policy: Policy, scenario, path, seed: int, horizon: float, ever
         raise ConfigError(f"{policy.name}: videos of residual policies are not supported (their "
                           "observation is built by the residual VecEnv, not by the ParallelEnv)")
     opts = policy_options(policy)
-    n_dec = max(int(round(horizon / (scenario.dt * opts.get("action_repeat", 1)))), 1)
-    env = consensus_tracking_v0.parallel_env(render_mode="rgb_array", scenario=scenario, max_cycles=n_dec, **opts)
+    n_dec = max(int(round(horizon / (scenario.dt * opts.action_repeat))), 1)
+    env = consensus_tracking_v0.parallel_env(render_mode="rgb_array", scenario=scenario, max_cycles=n_dec,
+                                             **env_kwargs(opts))
     agents = env.possible_agents
     policy.reset(scenario, 1)
 

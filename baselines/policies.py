@@ -27,24 +27,26 @@ import json
 
 import numpy as np
 
-from mas_quant_env.options import OPTION_FIELDS
+from mas_quant_env.options import OPTION_FIELDS, EnvOptions
 from mas_quant_env.policy_io import EnvActor
 from mas_quant_env.scenario import Scenario
 
 from .errors import require
 from .kfilter import build_kfilter
 
-#: the environment's default input scale (``u_max``) for learned policies that do not set it
-DEFAULT_U_MAX = 10.0
 #: env options a learned policy's evaluation reproduces: all but the episode length and rendering
 POLICY_OPTIONS = tuple(k for k in OPTION_FIELDS if k not in ("max_cycles", "render_mode", "render_every"))
 
 
-def _check_repeat(action_repeat) -> int:
-    if isinstance(action_repeat, bool) or not isinstance(action_repeat, int) or not 1 <= action_repeat <= 1000:
-        raise ValueError(f"action_repeat (plant periods per decision) must be an integer in [1, 1000], "
-                         f"got {action_repeat!r}")
-    return action_repeat
+def env_kwargs(options: EnvOptions) -> dict:
+    """The :data:`POLICY_OPTIONS` of ``options`` as env keywords (the episode length and
+    rendering are the caller's)."""
+    return {k: getattr(options, k) for k in POLICY_OPTIONS}
+
+
+def _repeat_options(action_repeat) -> dict:
+    """``{"action_repeat": k}``, checked by :class:`~mas_quant_env.options.EnvOptions`."""
+    return {"action_repeat": EnvOptions(action_repeat=action_repeat).action_repeat}
 
 
 class Policy:
@@ -66,9 +68,15 @@ class Policy:
     env_options: dict = {}
 
     @property
+    def options(self) -> EnvOptions:
+        """:attr:`env_options` as validated :class:`~mas_quant_env.options.EnvOptions` (its
+        defaults for what they leave out)."""
+        return EnvOptions(**self.env_options)
+
+    @property
     def action_repeat(self) -> int:
         """Plant periods per decision (the policy's decision period is ``action_repeat * dt``)."""
-        return int(self.env_options.get("action_repeat", 1))
+        return self.options.action_repeat
 
     def make_env(self, scenario: Scenario, batch_size: int, **options):
         """The batched env the policy acts in (default: a ConsensusVecEnv with ``options``)."""
@@ -107,7 +115,7 @@ class LearnedPolicy(Policy):
     @property
     def u_max(self) -> float:
         """The input scale the policy acts through (the env default when its run left it out)."""
-        return self.env_options.get("u_max", DEFAULT_U_MAX)
+        return self.options.u_max
 
     def describe(self) -> dict:
         return {**super().describe(), "run_dir": None if self.run_dir is None else str(self.run_dir),
@@ -119,7 +127,7 @@ class ZeroInput(Policy):
 
     def __init__(self, name: str = "zero input", action_repeat: int = 1):
         self.name = name
-        self.env_options = {"action_repeat": _check_repeat(action_repeat)}
+        self.env_options = _repeat_options(action_repeat)
 
     def act(self, obs, meas):
         return np.zeros_like(meas["y"])
@@ -158,7 +166,7 @@ class PDConsensus(Policy):
             raise ValueError(f"PDConsensus u_max must be a finite number > 0 or None, got {u_max!r}")
         self.kp, self.kd, self.name = float(kp), float(kd), name
         self.u_max = None if u_max is None else float(u_max)
-        self.env_options = {"action_repeat": _check_repeat(action_repeat)}
+        self.env_options = _repeat_options(action_repeat)
         self._prev = None
         self._view = None
         self._actor = EnvActor("PDConsensus")
@@ -168,7 +176,7 @@ class PDConsensus(Policy):
         view = self._actor.view
         if view is not self._view:  # a new environment: its graph and decision period
             self.reset(view.scenario, 1)
-            self._dt = view.scenario.dt * view.options.action_repeat
+            self._dt = view.decision_period
             self._view = view
         n = view.n_agents
         m = {"t": np.asarray(meas["t"], dtype=np.float64).reshape(-1),
@@ -226,7 +234,7 @@ class KFilterPolicy(Policy):
         self.tuning = tuning
         self.kwargs = kwargs
         self.name = name or f"K-filter ({tuning})"
-        self.env_options = {"action_repeat": _check_repeat(action_repeat)}
+        self.env_options = _repeat_options(action_repeat)
         self._ctrl = None
 
     def reset(self, scenario, batch_size):

@@ -63,9 +63,9 @@ class _Residual:
                              f"(raw input: {base.raw}, action_repeat: {base.action_repeat})")
         kw = dict(kwargs)
         own = {key: kw.pop(key) for key in ("action_repeat", "u_max", "history", "history_signal") if key in kw}
-        if own.get("u_max", 10.0) is None:
-            raise ValueError("u_max (the scale of the residual correction) must be a number > 0, got None")
         opts = EnvOptions(**own)  # checks each value, naming the option and its range
+        if opts.u_max is None:
+            raise ValueError("u_max (the scale of the residual correction) must be a number > 0, got None")
         self.repeat, self.u_max, self.history, self.history_signal = (opts.action_repeat, opts.u_max,
                                                                       opts.history, opts.history_signal)
         k = self.repeat
@@ -94,6 +94,12 @@ class _Residual:
         self._period = {"y": np.full((b, k, n), np.nan), "q": np.full((b, k, n), np.nan)}
 
     # ------------------------------------------------------------------ VecEnv API
+    @property
+    def decision_period(self) -> float:
+        """Simulated time of one step (a decision), as the views': the inner env's plant period
+        (it steps every period) times ``action_repeat`` (s)."""
+        return self.scenario.dt * self.repeat
+
     def seed(self, seed=None):
         return self.venv.seed(seed)
 

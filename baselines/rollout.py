@@ -8,25 +8,30 @@ Used by :mod:`.evaluate` and by the learning curves recorded during training (:m
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
+from mas_quant_env.options import EnvOptions
+
 from .metrics import Trajectory
-from .policies import Policy
+from .policies import Policy, env_kwargs
 
 
 class NotApplicable(ValueError):
     """A policy refuses a scenario (e.g. the K-filter design on a cyclic graph, errata E28)."""
 
 
-def policy_options(policy: Policy, env_options: dict | None = None) -> dict:
+def policy_options(policy: Policy, env_options: dict | None = None) -> EnvOptions:
     """The env options of ``policy``'s evaluation env: ``env_options`` under the policy's own;
-    analytic (raw) policies act on the unscaled input u with the default observation."""
+    analytic (raw) policies act on the unscaled input u (``u_max = None``) with the default
+    observation."""
     opts = {**(env_options or {}), **policy.env_options}
     if policy.raw:
         for k in ("observation", "history", "history_signal"):
             opts.pop(k, None)
-        opts["u_max"] = None
-    return opts
+        return dataclasses.replace(EnvOptions(**opts), u_max=None)
+    return EnvOptions(**opts)
 
 
 def rollout(policy: Policy, scenario, seeds: list, horizon: float, env_options: dict | None = None,
@@ -44,7 +49,7 @@ def rollout(policy: Policy, scenario, seeds: list, horizon: float, env_options: 
         raise ValueError(f"seeds must be consecutive integers, got {seeds}")
     b, n, dt = len(seeds), scenario.n_agents, scenario.dt
     opts = policy_options(policy, env_options)
-    k = int(opts.get("action_repeat", 1))
+    k = opts.action_repeat
     n_dec = int(round(horizon / (dt * k)))
     if n_dec < 1:
         raise ValueError(f"horizon must cover at least one decision ({dt * k:g} s), got {horizon}")
@@ -53,7 +58,7 @@ def rollout(policy: Policy, scenario, seeds: list, horizon: float, env_options: 
         policy.reset(scenario, b)
     except ValueError as exc:
         raise NotApplicable(f"{policy.name}: {exc}") from exc
-    venv = policy.make_env(scenario, b, max_cycles=n_dec + 1, **opts)
+    venv = policy.make_env(scenario, b, max_cycles=n_dec + 1, **env_kwargs(opts))
     venv.record_periods(True)
     venv.seed(seeds[0])
     obs = venv.reset()
@@ -97,6 +102,6 @@ def rollout(policy: Policy, scenario, seeds: list, horizon: float, env_options: 
     for c in range(b):
         m = length[c]
         out.append(Trajectory(t[:m], y[c, :m], ref[:m], q[c, :m], rew[c, :-(-m // k)], dt,
-                              diverged=bool(diverged[c]), decision_period=dt * k))
+                              diverged=bool(diverged[c]), decision_period=venv.decision_period))
     venv.close()
     return out

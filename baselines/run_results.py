@@ -110,10 +110,9 @@ def budgets_table(run_dirs: dict) -> str:
     for name, dirs in run_dirs.items():
         infos = [json.loads((Path(d) / "train_info.json").read_text()) for d in dirs]
         cfg = read_run_config(dirs[0])
-        env = cfg.env_options
-        obs = env.get("observation", "output") + (f" + {env.get('history_signal', 'y')} history {env['history']}"
-                                                  if env.get("history") else "")
-        task = f"{cfg.version}, {obs}, repeat {env.get('action_repeat', 1)}"
+        env = cfg.options
+        obs = env.observation + (f" + {env.history_signal} history {env.history}" if env.history else "")
+        task = f"{cfg.version}, {obs}, repeat {env.action_repeat}"
         if cfg.residual:
             task += f", residual on {cfg.residual['base']}"
         wall = np.mean([i["wall_seconds"] for i in infos])

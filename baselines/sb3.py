@@ -103,25 +103,11 @@ def make_vec_env(config: TrainConfig, scenario=None, n_copies=None, **env_overri
     return venv
 
 
-def venv_dt(venv) -> float:
-    """The control period of a VecEnv's scenario (NaN if it has none)."""
-    sc = getattr(venv, "scenario", None)
-    return float(sc.dt) if sc is not None else float("nan")
-
-
-def venv_action_repeat(venv) -> int:
-    """Plant periods per decision of a training VecEnv: ``repeat`` of a ResidualVecEnv (asked
-    first: its ``options`` are those of the inner env, which steps every plant period),
-    ``options.action_repeat`` of a ConsensusVecEnv, else 1."""
-    k = getattr(venv, "repeat", None)
-    if k is None:
-        k = getattr(getattr(venv, "options", None), "action_repeat", 1)
-    return int(k)
-
-
 def venv_decision_period(venv) -> float:
-    """Simulated seconds per VecEnv step (one decision): ``dt * action_repeat``."""
-    return venv_dt(venv) * venv_action_repeat(venv)
+    """Simulated seconds per step of a training VecEnv (one decision): its ``decision_period``
+    (``dt * action_repeat``; a ResidualVecEnv's counts its own ``action_repeat``, not that of
+    the inner env, which steps every plant period)."""
+    return float(venv.decision_period)
 
 
 def trained_budget(model, total_timesteps: int) -> tuple[int | None, str]:

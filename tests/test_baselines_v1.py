@@ -101,6 +101,7 @@ def test_evaluation_measures_every_plant_period_for_any_decision_period():
 # ---------------------------------------------------------------------------- learned policies
 def test_trained_v1_run_is_evaluated_in_its_own_task(tmp_path):
     """A v1 run's evaluation env has the run's options (action repeat, reward, history)."""
+    from mas_quant_baselines.policies import env_kwargs
     from mas_quant_baselines.sb3 import SB3Policy, make_vec_env, train
 
     cfg = TrainConfig.from_dict({"algo": "ppo", "version": "v1", "total_timesteps": 64, "n_copies": 2,
@@ -109,8 +110,8 @@ def test_trained_v1_run_is_evaluated_in_its_own_task(tmp_path):
     run = train(cfg, run_dir=tmp_path / "run")
     policy = SB3Policy(run)
     opts = policy_options(policy)
-    assert {k: opts[k] for k in TASK_DEFAULTS["v1"]} == TASK_DEFAULTS["v1"]
-    venv = policy.make_env(SCENARIO, 2, max_cycles=20, **opts)
+    assert {k: getattr(opts, k) for k in TASK_DEFAULTS["v1"]} == TASK_DEFAULTS["v1"]
+    venv = policy.make_env(SCENARIO, 2, max_cycles=20, **env_kwargs(opts))
     assert venv.options == make_vec_env(cfg).options
     (tr,) = rollout(policy, SCENARIO, [5], horizon=0.5)
     assert len(tr.t) == 50 and len(tr.reward) == 10 and tr.decision_period == pytest.approx(0.05)

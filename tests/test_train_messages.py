@@ -144,7 +144,7 @@ def test_decision_period_of_every_builtin_training_env(name):
     plant period)."""
     cfg = load_config(TrainConfig, name, ["n_copies=1"])
     venv = sb3.make_vec_env(cfg)
-    assert sb3.venv_decision_period(venv) == pytest.approx(venv.scenario.dt * cfg.env_options.get("action_repeat", 1))
+    assert sb3.venv_decision_period(venv) == pytest.approx(venv.scenario.dt * cfg.options.action_repeat)
 
 
 # ---------------------------------------------------------------------------- 4. and 6. the summary

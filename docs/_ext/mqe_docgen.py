@@ -385,7 +385,7 @@ def _properties(ctx: _Context, card: _Card) -> list:
     sc, opts = env.scenario, env.options
     a0 = env.possible_agents[0]
     act, obs, state = env.action_space(a0), env.observation_space(a0), env.state_space
-    period = sc.dt * opts.action_repeat
+    period = env.decision_period
     seconds = env.max_cycles * period
     ids = _gym_ids(ctx, card)
     gym = ", ".join(f"`{i}`" for i in ids) if ids else "not registered"
@@ -423,8 +423,7 @@ def _observation_section(ctx: _Context, card: _Card) -> list:
     env = card.env
     box = env.observation_space(env.possible_agents[0])
     names = list(env.observation_names)
-    opts = env.options
-    period = _g(env.scenario.dt * opts.action_repeat)
+    period = _g(env.decision_period)
     rows = []
     for k, name in enumerate(names):
         meaning = ctx.obs_meaning.get(name)
@@ -588,7 +587,7 @@ def _controller_section(ctx: _Context, card: _Card) -> list:
         g = getattr(K, gains, None) if gains else None
         gtxt = (" Gains: " + ", ".join(f"{k} = {_g(v)}" for k, v in g.items()) + ".") if g else ""
         out.append(f"* `KFilterBackstepping.{meth}(env.scenario)`: {doc}{gtxt}")
-    period = sc.dt * card.env.options.action_repeat
+    period = card.env.decision_period
     which = K.tuning_for_period(period)  # what KFilterBackstepping.for_env(env) picks
     out += ["", f"At this card's decision period ({_g(period)} s) `KFilterBackstepping.for_env(env)` picks "
                 f"`{which}`; the baselines name it "

@@ -379,7 +379,7 @@ class KFilterBackstepping:
                              "so the K-filter design is ill-posed at any sampling period (errata E28); "
                              "use a model-free baseline (e.g. PD consensus) on this task, or pass "
                              "allow_cyclic=True to run it anyway")
-        return getattr(cls, cls.tuning_for_period(sc.dt * view.options.action_repeat))(sc, **overrides)
+        return getattr(cls, cls.tuning_for_period(view.decision_period))(sc, **overrides)
 
     @staticmethod
     def tuning_for_period(period: float) -> str:
