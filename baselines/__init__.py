@@ -12,7 +12,7 @@ is relative (it can be installed under another top-level name) and points down t
 ``policies``        Policy (with ``describe``), zero input, PD, K-filter, LearnedPolicy
 ``metrics``         episode metrics and their aggregation
 ``config``          shared validators; TrainConfig, EvalConfig, ResultsConfig
-``runs``            run folders, versions and git commit, JSON coercion
+``runs``            run folders (RunFolder, one layout for SB3 and RLlib), versions, JSON coercion
 ``scenarios``       scenario specs (presets, files, tasks) -> Scenario; the generalization split
 ``threads``         torch threads next to numba's
 ``stats``           bootstrap intervals and the interquartile mean over training seeds
@@ -22,6 +22,7 @@ is relative (it can be installed under another top-level name) and points down t
 ``rllib/``          RLlib: config, env, cluster, train, policy, cli
 ``report``          Markdown tables, results files, plots
 ``evaluate``        evaluation, policies by name
+``study``           what the results run and the leaderboard share: planning runs, summaries, "beats"
 ``run_results``     the results run (``docs/results.md``)
 ``leaderboard``     the task-suite leaderboard (PD search, training, evaluation per task)
 ``cli``             the train / evaluate / results / leaderboard commands, train then evaluate
