@@ -354,6 +354,7 @@ def resume(run_dir, verbose: bool = True) -> Path:
     config = read_run_config(run_dir)
     if run_complete(run_dir):
         print(f"[train] {run_dir} is complete (train_info.json): nothing to resume", flush=True)
+        checkpoint.remove_all(run_dir)  # left by a kill right after train_info.json was written
         return run_dir
     require("torch", "train", "SB3 training")
     set_threads(config.threads)
