@@ -121,7 +121,7 @@ def save(run_dir, model, env, extra: dict) -> Path:
         "model": {k: getattr(model, k) for k in _MODEL if hasattr(model, k)},
         "monitor": {k: getattr(mon, k) for k in _MONITOR},
         "normalize": None if norm is None else {k: getattr(norm, k) for k in _NORMALIZE},
-        "rng": {"numpy": np.random.get_state(), "torch": torch.get_rng_state(), "python": random.getstate(),
+        "rng": {"numpy": np.random.get_state(), "torch": torch.get_rng_state(), "python": random.getstate(),  # noqa: NPY002  # the global generator SB3 draws from
                 "action_space": model.action_space.np_random.bit_generator.state},
         "extra": extra,
     }
@@ -171,7 +171,7 @@ def load(ckpt, algo_cls, config, wrap_env):
     for k, v in state["model"].items():
         setattr(model, k, v)
     rng = state["rng"]
-    np.random.set_state(rng["numpy"])
+    np.random.set_state(rng["numpy"])  # noqa: NPY002  # the global generator SB3 draws from
     torch.set_rng_state(rng["torch"])
     random.setstate(rng["python"])
     model.action_space.np_random.bit_generator.state = rng["action_space"]

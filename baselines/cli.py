@@ -29,13 +29,21 @@ from .config import EvalConfig, ResultsConfig, TrainConfig, load_config
 from .errors import ConfigError, require
 from .evaluate import build_policy, evaluate_config, evaluate_runs, record_video
 from .leaderboard import LeaderboardConfig, render_recorded, run_leaderboard
-from .scenarios import build_scenario
-from .rllib.cli import (RLLIB_ONLY_OPTIONS, add_ray_options, add_rllib_train_args, config_from_args,
-                        resume_from_args, train_from_args)
 from .report import write_results
+from .rllib.cli import (
+    RLLIB_ONLY_OPTIONS,
+    add_ray_options,
+    add_rllib_train_args,
+    config_from_args,
+    resume_from_args,
+    train_from_args,
+)
 from .run_results import run_results
 from .runs import RunFolder, check_empty_or_absent, check_folder_path, prepare_dir
-from .sb3 import read_run_config, resume as resume_sb3, train as train_sb3
+from .sb3 import read_run_config
+from .sb3 import resume as resume_sb3
+from .sb3 import train as train_sb3
+from .scenarios import build_scenario
 from .tomlio import apply_overrides, builtin_configs, read_toml
 
 #: the analytic policies ``evaluate`` adds by default

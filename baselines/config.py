@@ -235,7 +235,7 @@ class TrainConfig:
         EvalConfig.from_dict(self.eval)  # validate early
 
     @classmethod
-    def from_dict(cls, data: dict) -> "TrainConfig":
+    def from_dict(cls, data: dict) -> TrainConfig:
         return from_dict(cls, data, "train")
 
     def to_dict(self) -> dict:
@@ -345,7 +345,7 @@ class EvalConfig:
         return {k: v for k, v in self.env.items() if k not in ("tracking_weight", "input_weight")}, weights
 
     @classmethod
-    def from_dict(cls, data: dict) -> "EvalConfig":
+    def from_dict(cls, data: dict) -> EvalConfig:
         return from_dict(cls, data, "eval")
 
     def to_dict(self) -> dict:
@@ -422,7 +422,7 @@ class ResultsConfig:
             raise ConfigError("results.readme needs results.docs_dir (where its images are copied)")
 
     @classmethod
-    def from_dict(cls, data: dict) -> "ResultsConfig":
+    def from_dict(cls, data: dict) -> ResultsConfig:
         return from_dict(cls, data, "results")
 
     def train_configs(self) -> dict[str, list[TrainConfig]]:

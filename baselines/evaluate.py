@@ -30,12 +30,11 @@ from .errors import ConfigError
 from .metrics import METRICS, aggregate, episode_metrics, score_weights
 from .policies import ANALYTIC, Policy, analytic_policy, env_kwargs
 from .report import metrics_table, write_results
-from .rollout import NotApplicable, policy_options, rollout
 from .rllib.policy import RLlibPolicy, is_rllib_run
+from .rollout import NotApplicable, policy_options, rollout
 from .sb3 import SB3Policy, is_sb3_run
 from .scenarios import build_scenario, default_eval_scenarios
 from .threads import set_threads
-
 
 
 @dataclass

@@ -45,8 +45,18 @@ from .metrics import METRIC_LABELS
 from .policies import KFilterPolicy, PDConsensus, ZeroInput
 from .runs import versions
 from .sb3 import SB3Policy
-from .study import (beats, check_block, fmt_cell, fmt_value, fresh_run_dir, plan_runs, run_summary, study_finished,
-                    study_started, write_block)
+from .study import (
+    beats,
+    check_block,
+    fmt_cell,
+    fmt_value,
+    fresh_run_dir,
+    plan_runs,
+    run_summary,
+    study_finished,
+    study_started,
+    write_block,
+)
 from .tomlio import deep_merge, dump_toml, read_toml
 
 COMMAND = "mas-quant-env leaderboard --config leaderboard"
@@ -178,7 +188,7 @@ class LeaderboardConfig:
                               f"got {self.readme!r}")
 
     @classmethod
-    def from_dict(cls, data: dict) -> "LeaderboardConfig":
+    def from_dict(cls, data: dict) -> LeaderboardConfig:
         return from_dict(cls, data, "leaderboard")
 
     @property

@@ -33,8 +33,18 @@ from .metrics import METRIC_LABELS
 from .report import plot_tracking_error, pyplot
 from .runs import versions
 from .sb3 import SB3Policy, read_run_config, run_complete
-from .study import (beats, check_block, fmt_cell, fmt_value, fresh_run_dir, plan_runs, run_summary,
-                    study_finished, study_started, write_block)
+from .study import (
+    beats,
+    check_block,
+    fmt_cell,
+    fmt_value,
+    fresh_run_dir,
+    plan_runs,
+    run_summary,
+    study_finished,
+    study_started,
+    write_block,
+)
 from .tomlio import dump_toml
 
 COMMAND = "mas-quant-env results --config results"

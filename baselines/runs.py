@@ -137,7 +137,7 @@ class RunFolder:
 
     @classmethod
     def create(cls, backend: str, config: dict, seed: int, *, out_dir=None, name: str | None = None,
-               path=None) -> "RunFolder":
+               path=None) -> RunFolder:
         """A new run folder: ``path`` (new or empty), else ``<out_dir>/<name>`` (:func:`new_run_dir`),
         with ``config`` (the resolved configuration as a dict), ``seed`` and ``backend`` written."""
         d = new_run_dir(out_dir, name) if path is None else prepare_dir(path, what="run_dir")

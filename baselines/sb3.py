@@ -51,12 +51,11 @@ import numpy as np
 
 from mas_quant_env.files import atomic_path, write_json
 
-from . import checkpoint
+from . import checkpoint, residual
 from .config import EvalConfig, TrainConfig
-from .metrics import METRICS, aggregate, episode_metrics
 from .errors import ConfigError, require
+from .metrics import METRICS, aggregate, episode_metrics
 from .policies import LearnedPolicy, analytic_policy
-from . import residual
 from .rollout import rollout
 from .runs import RunFolder, cpu_name, versions
 from .scenarios import build_scenario
@@ -334,7 +333,7 @@ def train(config: TrainConfig, run_dir=None, verbose: bool = True) -> Path:
     """
     require("torch", "train", "SB3 training")
     set_threads(config.threads)
-    np.random.seed(config.seed)
+    np.random.seed(config.seed)  # noqa: NPY002  # the global generator SB3 draws from
     venv = make_vec_env(config)  # validates env options and algo_kwargs before any folder is made
     env = training_env(config, venv)
     model = build_model(config, env)
@@ -362,7 +361,7 @@ def resume(run_dir, verbose: bool = True) -> Path:
     if ckpt is None:
         print(f"[train] {run_dir} has no checkpoint yet: training it from the start", flush=True)
         RunFolder(run_dir).clear()  # what an interrupted start left, but the configuration
-        np.random.seed(config.seed)
+        np.random.seed(config.seed)  # noqa: NPY002  # the global generator SB3 draws from
         venv = make_vec_env(config)
         env = training_env(config, venv)
         return _learn(config, run_dir, build_model(config, env), venv, env, verbose=verbose)
@@ -498,7 +497,7 @@ class SB3Policy(LearnedPolicy):
 
     @classmethod
     def from_model(cls, config: TrainConfig, model, normalize, deterministic: bool = True,
-                   name: str | None = None) -> "SB3Policy":
+                   name: str | None = None) -> SB3Policy:
         """A policy from a model in memory (the learning curves evaluate the model in training)."""
         self = cls.__new__(cls)
         self._setup(config, model, normalize, deterministic, name)

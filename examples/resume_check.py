@@ -24,7 +24,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from mas_quant_baselines.stats import seed_summary
 
 METRICS = ("rms_error", "mean_reward")

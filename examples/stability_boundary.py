@@ -40,7 +40,7 @@ def _run(tau, dt, horizon, verbose=True):
     r = simulate(sc, KFilterBackstepping.paper(sc, tau=tau), horizon=horizon, dt=dt,
                  out_dt=max(dt, 1e-2))
     if verbose:
-        print(f"  tau={tau:g} dt={dt:.4g}: {'bounded' if r.bounded else 'diverged at t=%.3g s' % r.t_end}"
+        print(f"  tau={tau:g} dt={dt:.4g}: {'bounded' if r.bounded else f'diverged at t={r.t_end:.3g} s'}"
               f" ({time.perf_counter() - t0:.0f} s)", flush=True)
     return r.bounded, r.t_end
 

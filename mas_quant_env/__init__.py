@@ -16,12 +16,11 @@ from .disturbance import Disturbance
 from .engine import NonFiniteActionError
 from .models import AgentModel
 from .options import EnvOptions
-from .quantizer import (HysteresisQuantizer, IdentityQuantizer, LogarithmicQuantizer, QuantizerSpec,
-                        UniformQuantizer)
+from .quantizer import HysteresisQuantizer, IdentityQuantizer, LogarithmicQuantizer, QuantizerSpec, UniformQuantizer
 from .reference import Reference
+from .registration import GYM_ID, GYM_IDS, PETTINGZOO_ID, PETTINGZOO_IDS, register_envs
 from .scenario import Scenario
 from .topology import Graph
-from .registration import GYM_ID, GYM_IDS, PETTINGZOO_ID, PETTINGZOO_IDS, register_envs
 
 register_envs()
 

@@ -182,9 +182,8 @@ def folder_path(text: str) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .scenario_file import CONTROLLER_KINDS  # the K-filter constructors simulate offers
-
     from . import __version__
+    from .scenario_file import CONTROLLER_KINDS  # the K-filter constructors simulate offers
 
     p = OneLineParser(prog="mas-quant-env", description=DESCRIPTION)
     p.add_argument("--version", action="version", version=f"mas-quant-env {__version__}")

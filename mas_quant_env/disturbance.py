@@ -107,7 +107,7 @@ class Disturbance:
                 "max_frequency": self.max_frequency, "randomize_phase": self.randomize_phase}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Disturbance":
+    def from_dict(cls, d: dict) -> Disturbance:
         """Inverse of :meth:`to_dict` (missing keys take their defaults)."""
         return cls(**mapping(d, "Disturbance",
                              ("kind", "bound", "n_modes", "max_frequency", "randomize_phase")))

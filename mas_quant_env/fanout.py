@@ -24,7 +24,6 @@ import os
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
-
 #: times Ray runs a job again after its worker process (or node) died
 RAY_RETRIES = 3
 

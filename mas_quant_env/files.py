@@ -24,9 +24,9 @@ import json
 import os
 import secrets
 import shutil
+from collections.abc import Generator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Generator
 
 __all__ = ["atomic_path", "atomic_dir", "write_text", "write_bytes", "write_json", "copy_file",
            "temp_files", "os_error_text"]

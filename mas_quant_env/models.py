@@ -166,13 +166,13 @@ class AgentModel:
         return FAMILIES[self.family]
 
     @classmethod
-    def ship(cls, omega: float, m: float, l: float) -> "AgentModel":
+    def ship(cls, omega: float, m: float, l: float) -> AgentModel:
         """Ship course model (40): y'' + Omega y' + M y^3 + l y = Q(u)."""
         return cls("ship", tuple(real(v, f"AgentModel.ship {k}") for k, v in
                                  (("omega", omega), ("m", m), ("l", l))), 1.0)
 
     @classmethod
-    def manipulator(cls, damping: float, inertia: float, gravity: float) -> "AgentModel":
+    def manipulator(cls, damping: float, inertia: float, gravity: float) -> AgentModel:
         """Single-link manipulator: M q'' + B q' + mgl sin q = u.
 
         ``damping`` is B, ``inertia`` is M (> 0), ``gravity`` is m g l. In the form of eq. (1):
@@ -187,7 +187,7 @@ class AgentModel:
         return {"family": self.family, "theta": list(self.theta), "phi": self.phi}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "AgentModel":
+    def from_dict(cls, d: dict) -> AgentModel:
         """Inverse of :meth:`to_dict`: keys ``family``, ``theta`` and (optional) ``phi``."""
         d = mapping(d, "AgentModel", ("family", "theta", "phi"), required=("family", "theta"))
         return cls(**d)

@@ -299,7 +299,7 @@ class QuantizerSpec:
             return float(self.step), 0.0
         return float(self.rho), float(self.epsilon)
 
-    def build(self) -> "Quantizer":
+    def build(self) -> Quantizer:
         """A stateful quantizer object of this kind."""
         if self.kind == "hysteresis":
             return HysteresisQuantizer(self.rho, self.epsilon)
@@ -313,7 +313,7 @@ class QuantizerSpec:
         return {"kind": self.kind, "rho": self.rho, "epsilon": self.epsilon, "step": self.step}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "QuantizerSpec":
+    def from_dict(cls, d: dict) -> QuantizerSpec:
         """Inverse of :meth:`to_dict` (missing keys take their defaults)."""
         return cls(**mapping(d, "quantizer", ("kind", "rho", "epsilon", "step")))
 

@@ -6,8 +6,8 @@ closed loops and the Python API share the same formulas.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 from numba import njit
@@ -154,24 +154,24 @@ class Reference:
         return np.array(b, dtype=np.float64)
 
     @classmethod
-    def paper(cls) -> "Reference":
+    def paper(cls) -> Reference:
         """y_r = sin(t) cos(2t) (Section 4)."""
         return cls("paper")
 
     @classmethod
-    def sinusoid(cls, amplitude=1.0, frequency=1.0, phase=0.0, offset=0.0) -> "Reference":
+    def sinusoid(cls, amplitude=1.0, frequency=1.0, phase=0.0, offset=0.0) -> Reference:
         return cls("sinusoid", (amplitude, frequency, phase, offset))
 
     @classmethod
-    def constant(cls, value=0.0) -> "Reference":
+    def constant(cls, value=0.0) -> Reference:
         return cls("constant", (value,))
 
     @classmethod
-    def smooth_step(cls, start=0.0, end=1.0, t0=1.0, duration=1.0) -> "Reference":
+    def smooth_step(cls, start=0.0, end=1.0, t0=1.0, duration=1.0) -> Reference:
         return cls("smooth_step", (start, end, t0, duration))
 
     @classmethod
-    def custom(cls, fn: Callable) -> "Reference":
+    def custom(cls, fn: Callable) -> Reference:
         """User trajectory: ``fn(t)`` takes an array of times and returns (y_r, y_r', y_r'').
 
         Custom references work everywhere the reference is sampled from Python (the
@@ -202,7 +202,7 @@ class Reference:
         return {"kind": self.kind, "params": list(self.params)}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Reference":
+    def from_dict(cls, d: dict) -> Reference:
         """Inverse of :meth:`to_dict`: keys ``kind`` (default ``"paper"``) and ``params``."""
         d = mapping(d, "Reference", ("kind", "params"))
         return cls(d.get("kind", "paper"), d.get("params", ()))

@@ -9,8 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._checks import (ConfigTypeError, boolean, integer, mapping, nbytes, num, real, real_array, sequence,
-                      show)
+from ._checks import ConfigTypeError, boolean, integer, mapping, nbytes, num, real, real_array, sequence, show
 from .disturbance import Disturbance
 from .models import FAMILIES, AgentModel
 from .quantizer import QuantizerSpec
@@ -175,7 +174,7 @@ class Scenario:
 
     # ------------------------------------------------------------------ constructors
     @classmethod
-    def paper(cls, ydot_zero: bool = False, **overrides) -> "Scenario":
+    def paper(cls, ydot_zero: bool = False, **overrides) -> Scenario:
         """Section 4: four ship-course agents, graph of errata E20, y_r = sin t cos 2t,
         w_i = [0, 0.1 i sin(i t)], rho = 0.2, eps = 0.6, y_i(0) = 0.1 i.
 
@@ -188,7 +187,7 @@ class Scenario:
             s = s.replace(x2_0=x2)
         return s
 
-    def replace(self, **changes) -> "Scenario":
+    def replace(self, **changes) -> Scenario:
         """A copy with some fields changed (validated again)."""
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
         if unknown:
@@ -260,7 +259,7 @@ class Scenario:
         return out
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Scenario":
+    def from_dict(cls, d: dict) -> Scenario:
         """Inverse of :meth:`to_dict`; missing keys take their defaults.
 
         Nested parts are dicts in the form ``to_dict`` writes (or already built objects):
@@ -283,7 +282,7 @@ class Scenario:
         return json.dumps(self.to_dict(), **kw)
 
     @classmethod
-    def from_json(cls, text: str) -> "Scenario":
+    def from_json(cls, text: str) -> Scenario:
         """Inverse of :meth:`to_json`: ``text`` must hold one JSON object."""
         if not isinstance(text, (str, bytes, bytearray)):
             raise ConfigTypeError(f"Scenario.from_json needs a JSON text (str), got {type(text).__name__}")

@@ -12,8 +12,7 @@ from collections import deque
 
 import numpy as np
 
-from ._checks import (ConfigTypeError, boolean, integer, mapping, nbytes, num, real, real_array,
-                      sequence, show)
+from ._checks import ConfigTypeError, boolean, integer, mapping, nbytes, num, real, real_array, sequence, show
 
 #: most agents a Graph holds (dense (N, N) adjacency and Laplacian: 256 MiB at the limit)
 MAX_AGENTS = 4096
@@ -147,31 +146,31 @@ class Graph:
 
     # ------------------------------------------------------------------ presets
     @classmethod
-    def paper(cls) -> "Graph":
+    def paper(cls) -> Graph:
         """Errata E20: h = [1,0,0,0]; agent 2 <- 1, agent 3 <- 1, agent 4 <- 2 and 3 (1-based)."""
         return cls.from_edges(4, [(0, 1), (0, 2), (1, 3), (2, 3)], pinned=[0])
 
     @classmethod
-    def chain(cls, n: int) -> "Graph":
+    def chain(cls, n: int) -> Graph:
         """Leader -> 0 -> 1 -> ... -> n-1."""
         _check_n(n)
         return cls.from_edges(n, [(k, k + 1) for k in range(n - 1)], pinned=[0])
 
     @classmethod
-    def ring(cls, n: int) -> "Graph":
+    def ring(cls, n: int) -> Graph:
         """Directed ring 0 -> 1 -> ... -> n-1 -> 0 with agent 0 pinned (cyclic: see E28)."""
         _check_n(n, minimum=2)
         return cls.from_edges(n, [(k, (k + 1) % n) for k in range(n)], pinned=[0])
 
     @classmethod
-    def star(cls, n: int) -> "Graph":
+    def star(cls, n: int) -> Graph:
         """Agent 0 pinned; every other agent receives from agent 0."""
         _check_n(n)
         return cls.from_edges(n, [(0, k) for k in range(1, n)], pinned=[0])
 
     @classmethod
     def random(cls, n: int, rng, mean_in_degree: float = 2.0, acyclic: bool = True,
-               n_pinned: int = 1) -> "Graph":
+               n_pinned: int = 1) -> Graph:
         """Seeded random digraph that contains a spanning tree rooted at a pinned agent.
 
         A random spanning tree (each agent k > 0 receives from one earlier agent of a random
@@ -207,7 +206,7 @@ class Graph:
         return cls.from_edges(n, sorted(edges), pinned=pinned)
 
     @classmethod
-    def from_edges(cls, n: int, edges, pinned, weights=None, pinning_gain: float = 1.0) -> "Graph":
+    def from_edges(cls, n: int, edges, pinned, weights=None, pinning_gain: float = 1.0) -> Graph:
         """Build from directed edges ``(j, i)`` meaning information flows from j to i.
 
         ``pinned`` lists the agents with ``h_i = pinning_gain``; ``weights`` (optional) gives
@@ -236,7 +235,7 @@ class Graph:
         return {"adjacency": self.adjacency.tolist(), "pinning": self.pinning.tolist()}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Graph":
+    def from_dict(cls, d: dict) -> Graph:
         """Inverse of :meth:`to_dict`: a dict with keys ``adjacency`` and ``pinning``."""
         d = mapping(d, "Graph", ("adjacency", "pinning"), required=("adjacency", "pinning"))
         return cls(d["adjacency"], d["pinning"])

@@ -23,6 +23,7 @@ a seed).
 from __future__ import annotations
 
 from collections.abc import Sequence
+
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
@@ -103,7 +104,7 @@ class ConsensusVecEnv(TrackingView, VecEnv):
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Seed copy b with ``seed + b`` at the next reset; returns the seed of every slot."""
         if seed is None:
-            seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))
+            seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))  # noqa: NPY002  # as SB3's VecEnv.seed(None)
         seed = integer(seed, "seed", 0)  # copy b gets seed + b (numpy seeds are integers >= 0)
         self._copy_seeds = [seed + b for b in range(self.batch_size)]
         self._seeds = list(np.repeat(self._copy_seeds, self.n_agents).tolist())

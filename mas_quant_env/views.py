@@ -17,7 +17,6 @@ from gymnasium import spaces
 from .engine import NonFiniteActionError, TrackingBatch
 from .options import split_kwargs
 
-
 _DTYPE = operator.attrgetter("dtype")
 _BOOL = np.dtype(bool)
 

@@ -17,16 +17,28 @@ import pytest
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("sb3_contrib")
 
-from mas_quant_baselines.__main__ import main as cli_main  # noqa: E402
-from mas_quant_baselines.config import (ConfigError, EvalConfig, ResultsConfig, TrainConfig,  # noqa: E402
-                              apply_overrides, dump_toml, load_config, read_toml)
-from mas_quant_baselines.evaluate import evaluate, evaluate_config, rollout  # noqa: E402
-from mas_quant_baselines.report import metrics_table  # noqa: E402
-from mas_quant_baselines.metrics import METRICS, Trajectory, aggregate, episode_metrics  # noqa: E402
-from mas_quant_baselines.evaluate import build_policy  # noqa: E402
-from mas_quant_baselines.policies import PDConsensus, ZeroInput  # noqa: E402
-from mas_quant_baselines.sb3 import SB3Policy  # noqa: E402
-from mas_quant_baselines.scenarios import build_scenario, default_eval_scenarios  # noqa: E402
+from mas_quant_baselines.__main__ import main as cli_main
+from mas_quant_baselines.config import (
+    ConfigError,
+    EvalConfig,
+    ResultsConfig,
+    TrainConfig,
+    apply_overrides,
+    dump_toml,
+    load_config,
+    read_toml,
+)
+from mas_quant_baselines.evaluate import (
+    build_policy,
+    evaluate,
+    evaluate_config,
+    rollout,
+)
+from mas_quant_baselines.metrics import METRICS, Trajectory, aggregate, episode_metrics
+from mas_quant_baselines.policies import PDConsensus, ZeroInput
+from mas_quant_baselines.report import metrics_table
+from mas_quant_baselines.sb3 import SB3Policy
+from mas_quant_baselines.scenarios import build_scenario, default_eval_scenarios
 
 TINY_ENV = ["env.max_cycles=50", "n_copies=2", "progress_bar=false"]
 TINY = {
@@ -218,7 +230,7 @@ def test_run_folder_writer(tmp_path):
     assert run.backend == "sb3"
     (run.path / "backend.txt").write_text("tune\n")
     with pytest.raises(ConfigError, match="unknown back end"):
-        run.backend
+        _ = run.backend
 
 
 def test_run_folder_from_before_the_backend_record_still_resumes(trained, tmp_path, capsys):
@@ -313,8 +325,8 @@ def test_evaluate_cli(trained, tmp_path, capsys):
 
 
 def test_kfilter_on_cyclic_graph_is_reported_not_applicable():
-    from mas_quant_baselines.report import results_markdown
     from mas_quant_baselines.policies import KFilterPolicy
+    from mas_quant_baselines.report import results_markdown
 
     res = evaluate([KFilterPolicy(), PDConsensus()], {"ring": build_scenario({"graph": "ring"})},
                    [0], horizon=0.5, settle=0.2)
@@ -407,8 +419,8 @@ def test_readme_block_is_replaced_only_between_its_markers(tmp_path):
 def test_results_reuses_only_runs_of_the_same_config(tmp_path, algo):
     """A run is reused only under its own config (SAC writes use_sde into the policy_kwargs it is
     given: the run's config.toml must still be the config as asked for)."""
-    from mas_quant_baselines.study import reusable
     from mas_quant_baselines.sb3 import train
+    from mas_quant_baselines.study import reusable
 
     kw = ({"n_steps": 8, "batch_size": 16, "n_epochs": 1} if algo == "ppo" else
           {"learning_starts": 16, "batch_size": 16})

@@ -311,10 +311,11 @@ def test_bad_commands_exit_2_with_one_line_before_any_work(tmp_path, run_python)
 def test_scenario_files_in_specs_and_commands(tmp_path, capsys):
     """``scenario.file`` (what ``--scenario FILE`` writes) builds the file's Scenario, with scalar
     and table keys on top; preset keys cannot be combined with it."""
-    from mas_quant_env import Scenario
     from mas_quant_baselines.__main__ import main
     from mas_quant_baselines.errors import ConfigError
     from mas_quant_baselines.scenarios import build_scenario
+
+    from mas_quant_env import Scenario
 
     example = ROOT / "examples" / "scenarios" / "paper_section4.toml"
     assert build_scenario({"file": str(example)}) == Scenario.paper()
@@ -336,9 +337,8 @@ def test_evaluate_records_a_video(tmp_path):
     pytest.importorskip("matplotlib")
     if not HAS_SB3:
         pytest.skip("evaluate needs the train extra")
-    from PIL import Image
-
     from mas_quant_baselines.__main__ import main
+    from PIL import Image
 
     common = ["evaluate", "--baselines", "pd", "--set", "n_seeds=1", "--set", "horizon=0.5",
               "--set", "settle=0.1", "--set", "scenarios={nominal={}}"]

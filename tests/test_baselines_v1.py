@@ -8,14 +8,15 @@ from hypothesis import strategies as st
 
 pytest.importorskip("stable_baselines3")
 
-from mas_quant_baselines.config import ConfigError, TrainConfig, slug  # noqa: E402
-from mas_quant_baselines.evaluate import build_policy, evaluate  # noqa: E402
-from mas_quant_baselines.policies import PDConsensus, analytic_policy  # noqa: E402
-from mas_quant_baselines.residual import ResidualVecEnv  # noqa: E402
-from mas_quant_baselines.rollout import policy_options, rollout  # noqa: E402
-from mas_quant_baselines.stats import bootstrap_ci, iqm, seed_summary  # noqa: E402
-from mas_quant_env import Scenario  # noqa: E402
-from mas_quant_env.options import TASK_DEFAULTS  # noqa: E402
+from mas_quant_baselines.config import ConfigError, TrainConfig, slug
+from mas_quant_baselines.evaluate import build_policy, evaluate
+from mas_quant_baselines.policies import PDConsensus, analytic_policy
+from mas_quant_baselines.residual import ResidualVecEnv
+from mas_quant_baselines.rollout import policy_options, rollout
+from mas_quant_baselines.stats import bootstrap_ci, iqm, seed_summary
+
+from mas_quant_env import Scenario
+from mas_quant_env.options import TASK_DEFAULTS
 
 SCENARIO = Scenario.paper(theta_spread=0.2, y0_spread=0.1)
 
@@ -186,6 +187,7 @@ def test_ablation_rows_each_put_back_one_v0_default():
     """ablation_v1.toml: every row but the references differs from its v1 reference row in
     exactly one option, set to its v0 value (max_cycles follows action_repeat)."""
     from mas_quant_baselines.config import ResultsConfig, load_config
+
     from mas_quant_env.options import EnvOptions
 
     rows = {k: v[0] for k, v in load_config(ResultsConfig, "ablation_v1").train_configs().items()}
@@ -248,7 +250,7 @@ def test_residual_base_failure_ends_the_episode_as_divergence():
     env = ResidualVecEnv(2, _FailingBase(), scenario=SCENARIO, **TASK_DEFAULTS["v1"], max_cycles=40)
     env.seed(0)
     env.reset()
-    for step in range(4):
+    for step in range(4):  # noqa: B007  # read after the loop
         obs, r, done, infos = env.step(np.zeros((8, 1)))
         assert np.isfinite(obs).all() and np.isfinite(r).all()
         if done[0]:

@@ -73,6 +73,7 @@ def test_coldstart_section_times_new_processes():
 def test_train_section_mirrors_ppo_v1_and_accounts_for_the_loop():
     pytest.importorskip("torch")
     from mas_quant_baselines.config import TrainConfig, load_config
+
     from mas_quant_env.bench.sections import PPO_V1, bench_train
 
     cfg = load_config(TrainConfig, "ppo_v1")
@@ -84,8 +85,8 @@ def test_train_section_mirrors_ppo_v1_and_accounts_for_the_loop():
     assert [r["what"] for r in rows] == ["environment only", "environment + policy inference",
                                          "PPO loop (rollouts + updates)", "learner compute floor"]
     assert all(r["agent_steps_per_s"]["median"] > 0 for r in rows[:3])
-    from mas_quant_env.vec_env import ConsensusVecEnv
     from mas_quant_env.options import TASK_DEFAULTS
+    from mas_quant_env.vec_env import ConsensusVecEnv
 
     obs_dim = ConsensusVecEnv(1, **{**TASK_DEFAULTS["v1"], **PPO_V1["env"]}).observation_space.shape[0]
     forward = 2 * 2 * (obs_dim * 64 + 64 * 64 + 64)

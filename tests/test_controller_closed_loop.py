@@ -4,8 +4,13 @@ import numpy as np
 import pytest
 
 from mas_quant_env import Disturbance, Graph, KFilterBackstepping, Scenario, simulate
-from mas_quant_env.closed_loop import (SimulationResult, SimulationResults, random_scenario,
-                                       rollout_policy, theorem1_sweep)
+from mas_quant_env.closed_loop import (
+    SimulationResult,
+    SimulationResults,
+    random_scenario,
+    rollout_policy,
+    theorem1_sweep,
+)
 
 
 @pytest.fixture(scope="module")

@@ -12,11 +12,16 @@ import numpy as np
 import pytest
 
 from mas_quant_env import AgentModel, Disturbance, Graph, KFilterBackstepping, Scenario
-from mas_quant_env.controller.backstepping import (agent_terms, alpha1_core, alpha1_partials,
-                                                    controller_rhs, pack_all, pack_message)
 from mas_quant_env.closed_loop.kernel import reference_rows
-from mas_quant_env.controller.layout import (ETA, P_H, THE, TH, XI, ZETA, controller_scratch,
-                                             msg_width)
+from mas_quant_env.controller.backstepping import (
+    agent_terms,
+    alpha1_core,
+    alpha1_partials,
+    controller_rhs,
+    pack_all,
+    pack_message,
+)
+from mas_quant_env.controller.layout import ETA, P_H, TH, THE, XI, ZETA, controller_scratch, msg_width
 from mas_quant_env.core import plant_rhs
 
 
@@ -47,7 +52,7 @@ def _case(graph, seed):
 
 
 def _V(ctrl, x, C, t, theta, sc):
-    n, s, e = ctrl.n_agents, ctrl.n_params, ctrl.n_edges
+    n, s = ctrl.n_agents, ctrl.n_params
     ref = np.zeros((n, 3))
     reference_rows(sc.reference.code, np.asarray(sc.reference.params, float), t, ctrl.prm, n, ref)
     msg = np.zeros((n, msg_width(s)))
@@ -74,7 +79,7 @@ def test_lyapunov_derivative_matches_derivation(kind, seed):
         4, [(0, 1), (0, 2), (1, 3), (2, 3), (1, 2)], pinned=[0, 1],
         weights=[0.6, 1.7, 2.2, 0.45, 1.3], pinning_gain=0.8)
     sc, ctrl, rng = _case(graph, seed)
-    n, s, e = ctrl.n_agents, ctrl.n_params, ctrl.n_edges
+    n, s = ctrl.n_agents, ctrl.n_params
     theta = sc.nominal_theta()
     C = rng.normal(size=ctrl.n_state) * 0.5
     t = float(rng.uniform(0, 10))

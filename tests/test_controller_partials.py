@@ -5,7 +5,7 @@ import pytest
 
 from mas_quant_env import AgentModel, Disturbance, Graph, KFilterBackstepping, Scenario
 from mas_quant_env.controller.backstepping import alpha1_core, alpha1_partials, pack_all
-from mas_quant_env.controller.layout import ETA, THE, TH, XI, ZETA, msg_width
+from mas_quant_env.controller.layout import ETA, TH, THE, XI, ZETA, msg_width
 
 
 def _graphs():

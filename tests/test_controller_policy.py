@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from mas_quant_env import KFilterBackstepping, Scenario
-from mas_quant_env.controller import ControllerDivergedError
 from mas_quant_env.closed_loop import rollout_policy
+from mas_quant_env.controller import ControllerDivergedError
 from mas_quant_env.controller.layout import msg_width
 
 consensus_tracking_v0 = pytest.importorskip("mas_quant_env.consensus_tracking_v0")

@@ -25,8 +25,8 @@ from pathlib import Path
 
 import pytest
 
-from mas_quant_env.cli import main as cli_main
 from mas_quant_env import files
+from mas_quant_env.cli import main as cli_main
 
 torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
@@ -184,7 +184,7 @@ def test_resume_refuses_a_config_and_a_folder_that_is_not_a_run(tmp_path, capsys
 def test_resume_is_exact_for_recurrent_and_off_policy_algorithms(tmp_path, algo, kw, monkeypatch):
     """In process: the run stops right after its second checkpoint (as a kill there would)."""
     from mas_quant_baselines import sb3
-    from mas_quant_baselines.config import load_config, TrainConfig
+    from mas_quant_baselines.config import TrainConfig, load_config
 
     kw = [k if not k.startswith("policy_kwargs") else "algo_kwargs." + k for k in kw]
     cfg = load_config(TrainConfig, "recurrent_ppo_v1" if algo == "recurrent_ppo" else "sac_v1",
@@ -392,7 +392,7 @@ def test_atomic_path_removes_its_temporary_file_on_error(tmp_path):
     with pytest.raises(ZeroDivisionError):
         with files.atomic_path(target) as tmp:
             tmp.write_text("partial")
-            1 / 0
+            raise ZeroDivisionError
     assert not target.exists() and files.temp_files(target) == []
     with pytest.raises(FileNotFoundError, match="nothing was written"):
         with files.atomic_path(target):
@@ -515,6 +515,7 @@ def test_a_job_that_failed_for_good_ends_a_study_with_one_line(capsys):
     import argparse
 
     from mas_quant_baselines.cli import cli_errors
+
     from mas_quant_env.fanout import JobFailed
 
     @cli_errors

@@ -12,12 +12,12 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-import matplotlib  # noqa: E402
+import matplotlib
 
 matplotlib.use("Agg")
-from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.figure import Figure
 
-from mas_quant_env.closed_loop.result import SimulationResult  # noqa: E402
+from mas_quant_env.closed_loop.result import SimulationResult
 
 
 @pytest.fixture

@@ -15,8 +15,16 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mas_quant_env import (AgentModel, Disturbance, Graph, NonFiniteActionError, QuantizerSpec, Reference,
-                           Scenario, consensus_tracking_v0)
+from mas_quant_env import (
+    AgentModel,
+    Disturbance,
+    Graph,
+    NonFiniteActionError,
+    QuantizerSpec,
+    Reference,
+    Scenario,
+    consensus_tracking_v0,
+)
 from mas_quant_env.gym_env import ConsensusTrackingEnv
 from mas_quant_env.gym_vector_env import ConsensusTrackingVectorEnv
 

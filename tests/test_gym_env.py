@@ -45,7 +45,7 @@ def test_registration_is_idempotent():
     env = gymnasium.make("mas_quant_env/ConsensusTracking-v0", max_cycles=3)
     assert isinstance(env.unwrapped, ConsensusTrackingEnv)
     env.reset(seed=0)
-    for k in range(3):
+    for _k in range(3):
         *_, term, trunc, _ = env.step(env.action_space.sample())
     assert trunc and not term
 

@@ -58,7 +58,7 @@ def test_registered_time_limit_matches_sync():
     """A max_episode_steps given to make_vec truncates both modes at the same step."""
     native, sync = _pair(2, max_episode_steps=4)
     native.reset(seed=0), sync.reset(seed=0)
-    for k in range(4):
+    for _k in range(4):
         t1 = native.step(np.zeros((2, 4)))[3]
         t2 = sync.step(np.zeros((2, 4)))[3]
         np.testing.assert_array_equal(t1, t2)

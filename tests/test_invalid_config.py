@@ -15,8 +15,16 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mas_quant_env import (AgentModel, BatchedSystem, Disturbance, Graph, QuantizerSpec, Reference, Scenario,
-                           consensus_tracking_v0)
+from mas_quant_env import (
+    AgentModel,
+    BatchedSystem,
+    Disturbance,
+    Graph,
+    QuantizerSpec,
+    Reference,
+    Scenario,
+    consensus_tracking_v0,
+)
 from mas_quant_env.gym_vector_env import ConsensusTrackingVectorEnv
 from mas_quant_env.quantizer import HysteresisQuantizer, LogarithmicQuantizer, UniformQuantizer
 from mas_quant_env.scenario import MAX_STATE_BOUND, MAX_STEPS, MAX_SUBSTEPS

@@ -6,8 +6,15 @@ import warnings
 
 import numpy as np
 import pytest
-from pettingzoo.test import (api_test, max_cycles_test, parallel_api_test, parallel_seed_test,
-                             render_test, seed_test, state_test)
+from pettingzoo.test import (
+    api_test,
+    max_cycles_test,
+    parallel_api_test,
+    parallel_seed_test,
+    render_test,
+    seed_test,
+    state_test,
+)
 
 from mas_quant_env import BatchedSystem, Disturbance, Graph, Scenario, consensus_tracking_v0
 from mas_quant_env.consensus_tracking_v0 import parallel_env

@@ -29,7 +29,7 @@ def _outputs_aec(policy, **kw):
     env = consensus_tracking_v1.env(**kw)
     env.reset(seed=3)
     ys, n = [], len(env.possible_agents)
-    for k, agent in enumerate(env.agent_iter(max_iter=STEPS * n)):
+    for k, _agent in enumerate(env.agent_iter(max_iter=STEPS * n)):
         env.last()
         env.step(policy(env))
         if (k + 1) % n == 0:

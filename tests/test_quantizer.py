@@ -4,13 +4,24 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from numba import njit
 
-from mas_quant_env.quantizer import (HYSTERESIS, MAX_TABLE_LEVELS, UNIFORM, HysteresisQuantizer,
-                                     IdentityQuantizer, LogarithmicQuantizer, QuantizerSpec,
-                                     UniformQuantizer, bracket_table, hysteresis_bracketed, level_table,
-                                     quantize, quantize_tabled, remark3_decomposition)
+from mas_quant_env.quantizer import (
+    HYSTERESIS,
+    MAX_TABLE_LEVELS,
+    UNIFORM,
+    HysteresisQuantizer,
+    IdentityQuantizer,
+    LogarithmicQuantizer,
+    QuantizerSpec,
+    UniformQuantizer,
+    bracket_table,
+    hysteresis_bracketed,
+    level_table,
+    quantize,
+    quantize_tabled,
+    remark3_decomposition,
+)
 
 RHO, EPS = 0.2, 0.6
 DELTA = (1 - EPS) / (1 + EPS)  # 0.25

@@ -9,12 +9,12 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
+from test_tasks import TINY  # noqa: E402
+
 from mas_quant_env.cli import main as cli_main  # noqa: E402
 from mas_quant_env.closed_loop import theorem1_sweep  # noqa: E402
 from mas_quant_env.fanout import fan_out  # noqa: E402
 from mas_quant_env.tasks import TASK_NAMES, get_task  # noqa: E402
-
-from test_tasks import TINY  # noqa: E402
 
 
 @pytest.fixture(scope="module", autouse=True)

@@ -14,11 +14,11 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-import mas_quant_env  # noqa: E402,F401  (registers the Gymnasium id)
-from mas_quant_env import consensus_tracking_v0, render, video  # noqa: E402
-from mas_quant_env.files import temp_files  # noqa: E402
-from mas_quant_env.render import EpisodeView, Renderer  # noqa: E402
-from mas_quant_env.topology import Graph  # noqa: E402
+import mas_quant_env  # noqa: F401  (registers the Gymnasium id)
+from mas_quant_env import consensus_tracking_v0, render, video
+from mas_quant_env.files import temp_files
+from mas_quant_env.render import EpisodeView, Renderer
+from mas_quant_env.topology import Graph
 
 ACT = np.array([0.3], np.float32)
 

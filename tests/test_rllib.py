@@ -20,9 +20,14 @@ os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
 
 import numpy as np
 import pytest
-
 from mas_quant_baselines.errors import ConfigError
-from mas_quant_baselines.rllib import POLICY_ID, RLlibTrainConfig, find_checkpoint, make_parallel_env, shared_policy_mapping
+from mas_quant_baselines.rllib import (
+    POLICY_ID,
+    RLlibTrainConfig,
+    find_checkpoint,
+    make_parallel_env,
+    shared_policy_mapping,
+)
 from mas_quant_baselines.rllib.cli import add_rllib_train_args, config_from_args
 from mas_quant_baselines.rllib.cluster import check_env_runner_cpus
 from mas_quant_baselines.runs import RunFolder
@@ -249,9 +254,9 @@ def _check_scored(res, name):
 @requires_rllib
 def test_one_iteration_no_env_runners_then_evaluate(tmp_path, ray_tmp):
     import ray
-
     from mas_quant_baselines.evaluate import rollout
     from mas_quant_baselines.rllib import RLlibPolicy, train
+
     from mas_quant_env import consensus_tracking_v0
     from mas_quant_env.scenario import Scenario
 
@@ -333,7 +338,6 @@ def test_one_iteration_two_env_runners_then_evaluate(tmp_path, ray_tmp):
 @requires_rllib
 def test_too_many_env_runners_fail_fast_instead_of_hanging(tmp_path, ray_tmp):
     import ray
-
     from mas_quant_baselines.rllib import train
 
     cfg = RLlibTrainConfig(name="too_many", num_env_runners=2, out_dir=str(tmp_path), **SMALL)
@@ -382,9 +386,9 @@ def test_interrupted_run_resumes_from_its_last_checkpoint(tmp_path, ray_tmp, mon
 def test_an_unfinished_rllib_run_is_not_evaluated(tmp_path):
     """A run folder with its final checkpoint but no train_info.json (killed while finishing):
     evaluate says how to finish it instead of scoring it."""
+    from mas_quant_baselines.config import EvalConfig
     from mas_quant_baselines.errors import ConfigError
     from mas_quant_baselines.evaluate import build_policy
-    from mas_quant_baselines.config import EvalConfig
 
     run = tmp_path / "run"
     (run / "checkpoint").mkdir(parents=True)

@@ -14,8 +14,8 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from mas_quant_env import consensus_tracking_v0, consensus_tracking_v1  # noqa: E402
-from mas_quant_env.tasks import TASK_NAMES  # noqa: E402
+from mas_quant_env import consensus_tracking_v0, consensus_tracking_v1
+from mas_quant_env.tasks import TASK_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
 EXT = ROOT / "docs" / "_ext" / "mqe_docgen.py"

@@ -319,7 +319,7 @@ def test_ray_is_chosen_by_flag_or_ray_address(monkeypatch):
 
 def test_ray_fan_out_without_ray_names_the_extra():
     try:
-        import ray  # noqa: F401
+        import ray
     except ImportError:
         ray = None
     if ray is not None:
@@ -330,8 +330,8 @@ def test_ray_fan_out_without_ray_names_the_extra():
 
 # ---------------------------------------------------------------- the task in training and evaluation specs
 def test_spec_with_a_task_merges_like_a_scenario_file():
-    from mas_quant_baselines.scenarios import build_scenario, default_eval_scenarios
     from mas_quant_baselines.errors import ConfigError
+    from mas_quant_baselines.scenarios import build_scenario, default_eval_scenarios
 
     sc = build_scenario({"task": "coarse", "horizon": 5.0, "disturbance": {"bound": 0.5}})
     assert sc.horizon == 5.0 and sc.quantizer == get_task("coarse").scenario.quantizer

@@ -3,7 +3,6 @@
 import json
 
 import pytest
-
 from traces import CASES, PATH, record
 
 RECORDED = json.loads(PATH.read_text())

@@ -18,12 +18,13 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-import mas_quant_baselines.cli as bcli  # noqa: E402
-import mas_quant_baselines.sb3 as sb3  # noqa: E402
-from mas_quant_baselines.config import TrainConfig, load_config  # noqa: E402
-from mas_quant_baselines.errors import ConfigError  # noqa: E402
-from mas_quant_baselines.tomlio import builtin_configs, read_toml  # noqa: E402
-from mas_quant_env.cli import main as cli_main  # noqa: E402
+import mas_quant_baselines.cli as bcli
+import mas_quant_baselines.sb3 as sb3
+from mas_quant_baselines.config import TrainConfig, load_config
+from mas_quant_baselines.errors import ConfigError
+from mas_quant_baselines.tomlio import builtin_configs, read_toml
+
+from mas_quant_env.cli import main as cli_main
 
 #: ppo_v1 at a tiny size: 2 copies x 4 agents = 8 slots, rollouts of 128 x 8 = 1,024 agent-steps
 TINY_PPO_V1 = ["n_copies=2", "algo_kwargs.n_steps=128", "algo_kwargs.batch_size=256", "algo_kwargs.n_epochs=1"]

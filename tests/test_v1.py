@@ -4,8 +4,15 @@ import gymnasium
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from pettingzoo.test import (api_test, max_cycles_test, parallel_api_test, parallel_seed_test,
-                             render_test, seed_test, state_test)
+from pettingzoo.test import (
+    api_test,
+    max_cycles_test,
+    parallel_api_test,
+    parallel_seed_test,
+    render_test,
+    seed_test,
+    state_test,
+)
 
 import mas_quant_env
 from mas_quant_env import EnvOptions, Graph, consensus_tracking_v0, consensus_tracking_v1

@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 
 pytest.importorskip("stable_baselines3")
-import torch  # noqa: E402
-from stable_baselines3 import PPO  # noqa: E402
-from stable_baselines3.common.logger import Logger  # noqa: E402
-from stable_baselines3.common.vec_env import VecMonitor, VecNormalize  # noqa: E402
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-from mas_quant_env import Disturbance  # noqa: E402
-from mas_quant_env.consensus_tracking_v0 import parallel_env  # noqa: E402
-from mas_quant_env.vec_env import ConsensusVecEnv  # noqa: E402
+from mas_quant_env import Disturbance
+from mas_quant_env.consensus_tracking_v0 import parallel_env
+from mas_quant_env.vec_env import ConsensusVecEnv
 
 RANDOM = dict(theta_spread=0.3, y0_spread=0.5, disturbance=Disturbance("random", bound=0.5))
 
@@ -63,7 +63,7 @@ def test_matches_parallel_env_across_auto_resets():
     vec = [v.step(actions[k].reshape(-1, 1)) for k in range(steps)]
     for c in range(b):
         ref = par_rollout(seed + c, actions[:, c], **kw)
-        for k, (o, r, done, term_obs, trunc) in enumerate(ref):
+        for k, (o, r, done, term_obs, _trunc) in enumerate(ref):
             vo, vr, vd, vi = vec[k]
             sl = slice(c * n, (c + 1) * n)
             np.testing.assert_array_equal(vo[sl], o)
@@ -185,7 +185,7 @@ def test_vec_monitor_and_vec_normalize():
     v.seed(0)
     obs = v.reset()
     assert obs.shape == (8, 7)
-    for k in range(10):
+    for _k in range(10):
         obs, r, d, infos = v.step(np.full((8, 1), 0.2, np.float32))
     assert d.all()
     assert all(i["episode"]["l"] == 10 for i in infos)

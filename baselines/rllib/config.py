@@ -142,7 +142,7 @@ class RLlibTrainConfig:
         EvalConfig.from_dict(self.eval)  # validate early
 
     @classmethod
-    def from_dict(cls, data: dict) -> "RLlibTrainConfig":
+    def from_dict(cls, data: dict) -> RLlibTrainConfig:
         return from_dict(cls, data, W)
 
     def to_dict(self) -> dict:

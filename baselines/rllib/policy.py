@@ -98,7 +98,7 @@ class RLlibPolicy(LearnedPolicy):
         self.env_options = self.pick_env_options(dict(self.config.env))
 
     @classmethod
-    def load(cls, path, **kwargs) -> "RLlibPolicy":
+    def load(cls, path, **kwargs) -> RLlibPolicy:
         """Same as the constructor (SB3-style ``load``)."""
         return cls(path, **kwargs)
 

@@ -218,7 +218,7 @@ def _run(cfg, run_dir, ckpt, address, ray_tmp_dir, num_cpus, quiet, progress) ->
     probe.close()
 
     torch.set_num_threads(cfg.threads)
-    np.random.seed(cfg.seed)
+    np.random.seed(cfg.seed)  # noqa: NPY002  # numpy's global generator, seeded as SB3 runs are
     t_setup = time.perf_counter()
     started = init_ray(address, ray_tmp_dir, num_cpus, quiet)
     algo = tb = None

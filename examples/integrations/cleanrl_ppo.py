@@ -26,7 +26,7 @@ from torch.distributions import Normal
 from mas_quant_env import consensus_tracking_v1
 
 
-def layer(n_in, n_out, std=np.sqrt(2)):
+def layer(n_in, n_out, std=2**0.5):
     lin = nn.Linear(n_in, n_out)
     nn.init.orthogonal_(lin.weight, std)
     nn.init.zeros_(lin.bias)

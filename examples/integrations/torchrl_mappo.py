@@ -17,6 +17,7 @@ import argparse
 
 import torch
 from tensordict.nn import NormalParamExtractor, TensorDictModule
+
 try:
     from torchrl.collectors import Collector  # torchrl >= 0.15
 except ImportError:  # older releases

@@ -16,9 +16,21 @@ imports it (``mas-quant-env bench`` joins the command line through the entry-poi
 from .cli import main
 from .compare import SIMPLE_SPREAD_MODULES, bench_compare, ratios, simple_spread_module
 from .machine import RECORDED_PACKAGES, machine_info, package_version
-from .sections import (LIMIT_MODEL, SECTION_NEEDS, SECTIONS, bench_breakdown, bench_controller, bench_core,
-                       bench_limit, bench_memory, bench_parallel, bench_parts, bench_sb3, bench_scaling,
-                       bench_vec)
+from .sections import (
+                       LIMIT_MODEL,
+                       SECTION_NEEDS,
+                       SECTIONS,
+                       bench_breakdown,
+                       bench_controller,
+                       bench_core,
+                       bench_limit,
+                       bench_memory,
+                       bench_parallel,
+                       bench_parts,
+                       bench_sb3,
+                       bench_scaling,
+                       bench_vec,
+)
 from .timing import BATCHES
 
 __all__ = ["BATCHES", "LIMIT_MODEL", "RECORDED_PACKAGES", "SECTIONS", "SECTION_NEEDS", "SIMPLE_SPREAD_MODULES",

@@ -22,8 +22,7 @@ import numpy as np
 from ..controller import KFilterBackstepping
 from ..quantizer import HYSTERESIS, LOGARITHMIC, HysteresisQuantizer
 from ..scenario import Scenario
-from .kernel import (DIVERGED, OK, STEP_LIMIT, LoopPlant, LoopSettings, Outcome, Trace,
-                     closed_loop_kernel)
+from .kernel import DIVERGED, OK, STEP_LIMIT, LoopPlant, LoopSettings, Outcome, Trace, closed_loop_kernel
 from .result import SimulationResult, SimulationResults
 
 _STATUS = {OK: "ok", DIVERGED: "diverged", STEP_LIMIT: "step limit"}

@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..controller import KFilterBackstepping
-from ..fanout import fan_out
 from ..disturbance import Disturbance
+from ..fanout import fan_out
 from ..models import AgentModel
 from ..scenario import PAPER_L, PAPER_M, PAPER_OMEGA, Scenario
 from ..topology import Graph

@@ -29,9 +29,38 @@ import numpy as np
 from numba import njit
 
 from .k_filter import k_filter_rhs, pack_message
-from .layout import (ETA, M_ETA1, M_ETA2, M_G2, M_PHI, M_Q, M_TAU, M_XI1, M_Y, M_ZETA1, M_ZETA2,
-                     MU, P_GAMMA, P_H, P_K1, P_K2, P_SIG1, P_SIG2, P_SIG3, P_TAU, P_G2, P_VARRHO,
-                     TH, THE, XI, ZETA, m_df1, m_f1, m_f2, m_xi2)
+from .layout import (
+    ETA,
+    M_ETA1,
+    M_ETA2,
+    M_G2,
+    M_PHI,
+    M_Q,
+    M_TAU,
+    M_XI1,
+    M_Y,
+    M_ZETA1,
+    M_ZETA2,
+    MU,
+    P_G2,
+    P_GAMMA,
+    P_H,
+    P_K1,
+    P_K2,
+    P_SIG1,
+    P_SIG2,
+    P_SIG3,
+    P_TAU,
+    P_VARRHO,
+    TH,
+    THE,
+    XI,
+    ZETA,
+    m_df1,
+    m_f1,
+    m_f2,
+    m_xi2,
+)
 
 
 @njit(cache=True, inline="always")

@@ -17,8 +17,28 @@ from __future__ import annotations
 from numba import njit
 
 from ..models import regressors_into
-from .layout import (ETA, M_ETA1, M_ETA2, M_G2, M_PHI, M_Q, M_TAU, M_XI1, M_Y, M_ZETA1, M_ZETA2,
-                     P_G1, P_G2, P_TAU, XI, ZETA, m_df1, m_f1, m_f2, m_xi2)
+from .layout import (
+    ETA,
+    M_ETA1,
+    M_ETA2,
+    M_G2,
+    M_PHI,
+    M_Q,
+    M_TAU,
+    M_XI1,
+    M_Y,
+    M_ZETA1,
+    M_ZETA2,
+    P_G1,
+    P_G2,
+    P_TAU,
+    XI,
+    ZETA,
+    m_df1,
+    m_f1,
+    m_f2,
+    m_xi2,
+)
 
 
 @njit(cache=True, inline="always")

@@ -34,6 +34,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+
 class ControllerArrays(NamedTuple):
     """The controller's compiled design data, one argument of every kernel.
 

@@ -60,8 +60,28 @@ from ..models import FAMILIES
 from ..policy_io import EnvActor, InputScaling, find_view
 from ..scenario import Scenario
 from .kernels import PolicySamples, policy_kernel
-from .layout import (ETA, MU, NP, ControllerArrays, P_G1, P_G2, P_GAMMA, P_H, P_K1, P_K2, P_SIG1, P_SIG2, P_SIG3,
-                     P_TAU, P_VARRHO, TH, THE, XI, ZETA, n_ctrl_state)
+from .layout import (
+    ETA,
+    MU,
+    NP,
+    P_G1,
+    P_G2,
+    P_GAMMA,
+    P_H,
+    P_K1,
+    P_K2,
+    P_SIG1,
+    P_SIG2,
+    P_SIG3,
+    P_TAU,
+    P_VARRHO,
+    TH,
+    THE,
+    XI,
+    ZETA,
+    ControllerArrays,
+    n_ctrl_state,
+)
 
 
 @dataclass(frozen=True)
@@ -251,7 +271,7 @@ class KFilterBackstepping:
 
     # ------------------------------------------------------------------ presets
     @classmethod
-    def paper(cls, scenario: Scenario, tau: float = 6.0, **overrides) -> "KFilterBackstepping":
+    def paper(cls, scenario: Scenario, tau: float = 6.0, **overrides) -> KFilterBackstepping:
         """Section 4 design (tau = 6 or 10, everything else as printed, errata E16-E18)."""
         return cls(scenario, tau=tau, **overrides)
 
@@ -261,7 +281,7 @@ class KFilterBackstepping:
                      sigma2=0.011, sigma3=1.1, varrho=0.018, mu_hat0=1.5)
 
     @classmethod
-    def practical(cls, scenario: Scenario, **overrides) -> "KFilterBackstepping":
+    def practical(cls, scenario: Scenario, **overrides) -> KFilterBackstepping:
         """The same controller structure with gains that stay bounded at the environments'
         control period (0.01 s), found by ``examples/practical_tuning.py`` (docs: practical tuning)."""
         kw = dict(cls.PRACTICAL)
@@ -275,7 +295,7 @@ class KFilterBackstepping:
                         sigma2=0.97, sigma3=0.082, varrho=0.04, mu_hat0=1.1)
 
     @classmethod
-    def practical_v1(cls, scenario: Scenario, **overrides) -> "KFilterBackstepping":
+    def practical_v1(cls, scenario: Scenario, **overrides) -> KFilterBackstepping:
         """Gains that stay bounded when the controller is sampled at ``consensus_tracking_v1``'s
         decision period (0.05 s = 5 plant periods), so that it can be compared with learned
         policies at their rate."""
@@ -350,7 +370,7 @@ class KFilterBackstepping:
 
     # ------------------------------------------------------------------ policy
     @classmethod
-    def for_env(cls, env, **overrides) -> "KFilterBackstepping":
+    def for_env(cls, env, **overrides) -> KFilterBackstepping:
         """The shipped tuning that suits ``env``'s decision period, on ``env``'s scenario.
 
         ``env`` is any view of this package, wrapped or not. A decision period up to 0.02 s
