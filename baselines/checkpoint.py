@@ -48,8 +48,10 @@ class Interrupted(Exception):
 
     def __init__(self, run_dir, agent_steps: int):
         self.run_dir, self.agent_steps = Path(run_dir), int(agent_steps)
-        super().__init__(f"interrupted at {self.agent_steps:,} agent-steps; a checkpoint is in "
-                         f"{self.run_dir / FOLDER}; continue with: mas-quant-env train --resume {self.run_dir}")
+        super().__init__(
+            f"interrupted at {self.agent_steps:,} agent-steps; a checkpoint is in "
+            f"{self.run_dir / FOLDER}; continue with: mas-quant-env train --resume {self.run_dir}"
+        )
 
 
 @contextmanager
@@ -65,9 +67,12 @@ def stop_on_sigint(stop: dict):
         if stop["requested"]:
             raise KeyboardInterrupt
         stop["requested"] = True
-        print("\n[train] Ctrl-C: stopping after this rollout and its update, once a checkpoint is "
-              "written (Ctrl-C again to stop at once, losing the progress since the last checkpoint)",
-              file=sys.stderr, flush=True)
+        print(
+            "\n[train] Ctrl-C: stopping after this rollout and its update, once a checkpoint is "
+            "written (Ctrl-C again to stop at once, losing the progress since the last checkpoint)",
+            file=sys.stderr,
+            flush=True,
+        )
 
     old = signal.signal(signal.SIGINT, handler)
     try:
@@ -121,8 +126,12 @@ def save(run_dir, model, env, extra: dict) -> Path:
         "model": {k: getattr(model, k) for k in _MODEL if hasattr(model, k)},
         "monitor": {k: getattr(mon, k) for k in _MONITOR},
         "normalize": None if norm is None else {k: getattr(norm, k) for k in _NORMALIZE},
-        "rng": {"numpy": np.random.get_state(), "torch": torch.get_rng_state(), "python": random.getstate(),  # noqa: NPY002  # the global generator SB3 draws from
-                "action_space": model.action_space.np_random.bit_generator.state},
+        "rng": {
+            "numpy": np.random.get_state(),  # noqa: NPY002  # the global generator SB3 draws from
+            "torch": torch.get_rng_state(),
+            "python": random.getstate(),
+            "action_space": model.action_space.np_random.bit_generator.state,
+        },
         "extra": extra,
     }
     folder = Path(run_dir) / FOLDER

@@ -128,8 +128,9 @@ def _print_run(run_dir: Path, evaluated: bool, seconds: float | None = None) -> 
 
 # ---------------------------------------------------------------------------- train
 def add_scenario_option(p, text: str, task_text: str) -> None:
-    p.add_argument("--scenario", metavar="FILE", default=None,
-                   help=f"{text}; .json (Scenario.to_json) or .toml with the same keys")
+    p.add_argument(
+        "--scenario", metavar="FILE", default=None, help=f"{text}; .json (Scenario.to_json) or .toml with the same keys"
+    )
     p.add_argument("--task", choices=TASK_NAMES, default=None, help=task_text)
 
 
@@ -153,7 +154,7 @@ def scenario_overrides(args, key: str) -> list:
     spec = scenario_spec(args)
     if spec is None:
         return []
-    (name, value), = spec[1].items()
+    ((name, value),) = spec[1].items()
     return [f"{key}={{{name} = {json.dumps(value)}}}"]
 
 
@@ -162,8 +163,10 @@ HELP_WIDTH = 78
 #: the built-in config ``train`` (SB3 backend) uses without ``--config``
 DEFAULT_TRAIN_CONFIG = "ppo_v1"
 #: how ``train --help`` introduces the configs of each task version, newest first
-TRAIN_CONFIG_VERSIONS = {"v1": "consensus_tracking_v1, recommended",
-                         "v0": "consensus_tracking_v0, the baselines before 0.3.0"}
+TRAIN_CONFIG_VERSIONS = {
+    "v1": "consensus_tracking_v1, recommended",
+    "v0": "consensus_tracking_v0, the baselines before 0.3.0",
+}
 
 
 def builtin_train_configs() -> dict:
@@ -200,40 +203,62 @@ def _train_configs_epilog() -> str:
             if not names:
                 continue
             what = TRAIN_CONFIG_VERSIONS.get(version, version)
-            shown = ", ".join(f"{n} (default)" if backend == "sb3" and n == DEFAULT_TRAIN_CONFIG else n
-                              for n in names)
-            lines.append(textwrap.fill(shown, width=HELP_WIDTH, initial_indent=f"    {version} ({what}): ",
-                                       subsequent_indent="        "))
+            shown = ", ".join(f"{n} (default)" if backend == "sb3" and n == DEFAULT_TRAIN_CONFIG else n for n in names)
+            lines.append(
+                textwrap.fill(
+                    shown, width=HELP_WIDTH, initial_indent=f"    {version} ({what}): ", subsequent_indent="        "
+                )
+            )
     return "\n".join(lines)
 
 
 def add_train_command(subparsers):
     """Register ``train``: ``mas-quant-env train [--backend sb3|rllib] [--config ppo_v1] [key=value ...]``."""
-    description = ("Train a PPO / SAC / TD3 / RecurrentPPO policy shared by all agents into a run "
-                   "folder. Config: a TOML file or a built-in name (listed below; default "
-                   f"{DEFAULT_TRAIN_CONFIG}), overridden by key=value arguments (dotted keys nest: "
-                   "algo_kwargs.learning_rate=1e-3). total_timesteps is rounded up to whole SB3 "
-                   "rollouts (a line says so when it is). At the end: the run folder and the "
-                   "command that evaluates it.")
+    description = (
+        "Train a PPO / SAC / TD3 / RecurrentPPO policy shared by all agents into a run "
+        "folder. Config: a TOML file or a built-in name (listed below; default "
+        f"{DEFAULT_TRAIN_CONFIG}), overridden by key=value arguments (dotted keys nest: "
+        "algo_kwargs.learning_rate=1e-3). total_timesteps is rounded up to whole SB3 "
+        "rollouts (a line says so when it is). At the end: the run folder and the "
+        "command that evaluates it."
+    )
     p = subparsers.add_parser(
-        "train", help="train an SB3 (or RLlib) baseline into a run folder",
-        description=textwrap.fill(description, width=HELP_WIDTH), epilog=_train_configs_epilog(),
-        formatter_class=HelpFormatter)
-    p.add_argument("--config", default=None,
-                   help=f"TOML file or built-in config name (default: {DEFAULT_TRAIN_CONFIG}; with "
-                        "--backend rllib the RLlibTrainConfig defaults, or rllib_ppo_v1 with --task)")
+        "train",
+        help="train an SB3 (or RLlib) baseline into a run folder",
+        description=textwrap.fill(description, width=HELP_WIDTH),
+        epilog=_train_configs_epilog(),
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument(
+        "--config",
+        default=None,
+        help=f"TOML file or built-in config name (default: {DEFAULT_TRAIN_CONFIG}; with "
+        "--backend rllib the RLlibTrainConfig defaults, or rllib_ppo_v1 with --task)",
+    )
     p.add_argument("--run-dir", default=None, help="write into this folder instead of <out_dir>/<name>")
-    p.add_argument("--resume", metavar="RUN", default=None,
-                   help="continue the interrupted run in folder RUN from its last checkpoint, with the "
-                        "configuration it was started with (no --config or key=value)")
-    p.add_argument("--evaluate", action="store_true",
-                   help="evaluate the trained model with the analytic baselines afterwards")
-    p.add_argument("--backend", choices=("sb3", "rllib"), default="sb3",
-                   help="sb3 (default): Stable-Baselines3 on one machine; rllib: Ray RLlib PPO, local "
-                        "or on a Ray cluster (needs the rllib extra)")
+    p.add_argument(
+        "--resume",
+        metavar="RUN",
+        default=None,
+        help="continue the interrupted run in folder RUN from its last checkpoint, with the "
+        "configuration it was started with (no --config or key=value)",
+    )
+    p.add_argument(
+        "--evaluate", action="store_true", help="evaluate the trained model with the analytic baselines afterwards"
+    )
+    p.add_argument(
+        "--backend",
+        choices=("sb3", "rllib"),
+        default="sb3",
+        help="sb3 (default): Stable-Baselines3 on one machine; rllib: Ray RLlib PPO, local "
+        "or on a Ray cluster (needs the rllib extra)",
+    )
     add_ray_options(p)
-    add_scenario_option(p, "train on the system of this scenario file (sets scenario.file)",
-                        "train on a task of the v1 suite (sets scenario.task)")
+    add_scenario_option(
+        p,
+        "train on the system of this scenario file (sets scenario.file)",
+        "train on a task of the v1 suite (sets scenario.task)",
+    )
     p.add_argument("overrides", nargs="*", metavar="key=value")
     p.set_defaults(func=_cmd_train)
     return p
@@ -249,14 +274,17 @@ def _cmd_train(args) -> int:
     if used:
         raise ConfigError(", ".join("--" + k.replace("_", "-") for k in used) + " only apply to --backend rllib")
     # --scenario / --task first, so that scenario.<field>=... overrides apply on top of them
-    cfg = load_config(TrainConfig, args.config or DEFAULT_TRAIN_CONFIG,
-                      scenario_overrides(args, "scenario") + args.overrides)
+    cfg = load_config(
+        TrainConfig, args.config or DEFAULT_TRAIN_CONFIG, scenario_overrides(args, "scenario") + args.overrides
+    )
     if args.run_dir is not None:
         check_empty_or_absent(args.run_dir, "--run-dir")
     else:
         check_folder_path(cfg.out_dir, "train.out_dir")
-    require_all(SB3_NEEDS + ((("sb3_contrib", "train"),) if cfg.algo == "recurrent_ppo" else ()),
-                f"mas-quant-env train ({cfg.algo})")
+    require_all(
+        SB3_NEEDS + ((("sb3_contrib", "train"),) if cfg.algo == "recurrent_ppo" else ()),
+        f"mas-quant-env train ({cfg.algo})",
+    )
     if args.evaluate:
         require_all(EVALUATE_NEEDS, "train --evaluate")
     run_dir = train_sb3(cfg, run_dir=args.run_dir)
@@ -268,8 +296,17 @@ def _cmd_train(args) -> int:
 
 def _resume(args) -> int:
     """``train --resume RUN``: the run's own configuration, from its newest checkpoint."""
-    given = [o for o, v in (("--config", args.config), ("--run-dir", args.run_dir), ("--scenario", args.scenario),
-                            ("--task", args.task), ("key=value", args.overrides)) if v]
+    given = [
+        o
+        for o, v in (
+            ("--config", args.config),
+            ("--run-dir", args.run_dir),
+            ("--scenario", args.scenario),
+            ("--task", args.task),
+            ("key=value", args.overrides),
+        )
+        if v
+    ]
     if given:
         raise ConfigError(f"--resume continues a run with the configuration in its folder; drop {', '.join(given)}")
     run = Path(args.resume)
@@ -282,8 +319,10 @@ def _resume(args) -> int:
         seconds = time.perf_counter() - t0
     else:
         cfg = read_run_config(run)
-        require_all(SB3_NEEDS + ((("sb3_contrib", "train"),) if cfg.algo == "recurrent_ppo" else ()),
-                    f"mas-quant-env train --resume ({cfg.algo})")
+        require_all(
+            SB3_NEEDS + ((("sb3_contrib", "train"),) if cfg.algo == "recurrent_ppo" else ()),
+            f"mas-quant-env train --resume ({cfg.algo})",
+        )
         run_dir, seconds = resume_sb3(run), None
     if args.evaluate:
         require_all(EVALUATE_NEEDS, "train --evaluate")
@@ -316,9 +355,10 @@ def _train_rllib(args) -> int:
 
 def rllib_main(argv=None) -> int:
     """``python -m mas_quant_baselines.rllib [--config FILE] [key=value ...] [--num-env-runners K] ...``."""
-    p = OneLineParser(prog=f"python -m {__package__}.rllib",
-                                description="Scale-out training with Ray RLlib: multi-agent PPO, one "
-                                            "policy shared by every agent.")
+    p = OneLineParser(
+        prog=f"python -m {__package__}.rllib",
+        description="Scale-out training with Ray RLlib: multi-agent PPO, one policy shared by every agent.",
+    )
     add_rllib_train_args(p)
     p.set_defaults(func=cli_errors(_train_rllib), prog=p.prog)
     args = p.parse_args(argv)
@@ -329,30 +369,59 @@ def rllib_main(argv=None) -> int:
 def add_evaluate_command(subparsers):
     """Register ``evaluate``: ``mas-quant-env evaluate RUN_DIR ... [--baselines ...] [key=value]``."""
     p = subparsers.add_parser(
-        "evaluate", help="evaluate trained models and analytic controllers on the same seeds",
+        "evaluate",
+        help="evaluate trained models and analytic controllers on the same seeds",
         description="Evaluate any set of policies (training run folders and the built-in "
-                    "kfilter, pd, zero controllers) on the same seeds and scenarios; writes a "
-                    "Markdown table, a JSON file and plots to --out. Run folders hold pickles: "
-                    "evaluate only run folders you trust.")
-    p.add_argument("runs", nargs="*", metavar="RUN_DIR_OR_POLICY",
-                   help="training run folders (SB3 with model.zip, RLlib with checkpoint/) or policy names")
+        "kfilter, pd, zero controllers) on the same seeds and scenarios; writes a "
+        "Markdown table, a JSON file and plots to --out. Run folders hold pickles: "
+        "evaluate only run folders you trust.",
+    )
+    p.add_argument(
+        "runs",
+        nargs="*",
+        metavar="RUN_DIR_OR_POLICY",
+        help="training run folders (SB3 with model.zip, RLlib with checkpoint/) or policy names",
+    )
     p.add_argument("--config", default=None, help="TOML file with an [eval] table (or a bare EvalConfig table)")
-    p.add_argument("--baselines", default=DEFAULT_BASELINES,
-                   help="comma-separated analytic policies to add (kfilter, kfilter:<tuning>, pd, zero; "
-                        "'' for none)")
-    p.add_argument("--out", default=None,
-                   help="output folder, new or empty (default: <first run>/eval, or eval-2, eval-3... "
-                        "if that exists; runs/eval without a run folder)")
+    p.add_argument(
+        "--baselines",
+        default=DEFAULT_BASELINES,
+        help="comma-separated analytic policies to add (kfilter, kfilter:<tuning>, pd, zero; '' for none)",
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        help="output folder, new or empty (default: <first run>/eval, or eval-2, eval-3... "
+        "if that exists; runs/eval without a run folder)",
+    )
     p.add_argument("--force", action="store_true", help="replace the contents of an existing output folder")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="key=value",
-                   help="override an eval setting (repeatable), e.g. --set horizon=20")
-    add_scenario_option(p, "evaluate on this scenario file only (one column named after the file)",
-                        "evaluate on a task of the v1 suite only (one column named after the task)")
-    p.add_argument("--video", metavar="FILE", default=None,
-                   help="also record one episode of the first policy (first scenario, first seed) to "
-                        "this .mp4/.mov/.mkv/.m4v (ffmpeg) or .gif file, played in simulated time")
-    p.add_argument("--video-every", type=int, default=None, metavar="K",
-                   help="control steps per video frame (default: 25 frames per simulated second)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="key=value",
+        help="override an eval setting (repeatable), e.g. --set horizon=20",
+    )
+    add_scenario_option(
+        p,
+        "evaluate on this scenario file only (one column named after the file)",
+        "evaluate on a task of the v1 suite only (one column named after the task)",
+    )
+    p.add_argument(
+        "--video",
+        metavar="FILE",
+        default=None,
+        help="also record one episode of the first policy (first scenario, first seed) to "
+        "this .mp4/.mov/.mkv/.m4v (ffmpeg) or .gif file, played in simulated time",
+    )
+    p.add_argument(
+        "--video-every",
+        type=int,
+        default=None,
+        metavar="K",
+        help="control steps per video frame (default: 25 frames per simulated second)",
+    )
     p.set_defaults(func=_cmd_evaluate)
     return p
 
@@ -397,16 +466,17 @@ def _cmd_evaluate(args) -> int:
         check_video_args(args.video, args.video_every)
     policies = [build_policy(s, cfg) for s in specs]  # unknown names, bad folders: refused here
     res = evaluate_config(cfg, policies, progress=True)
-    write_results(res, prepare_dir(out, force=args.force, what="--out"), "Evaluation", cfg.plot_scenario,
-                  cfg.plot_seed)
+    write_results(res, prepare_dir(out, force=args.force, what="--out"), "Evaluation", cfg.plot_scenario, cfg.plot_seed)
     print((out / "results.md").read_text())
     print(f"written to {out}")
     if args.video is not None:
         sc_name = res.scenarios[0]
         scenario = build_scenario(res.settings["scenario_specs"][sc_name])
         v = record_video(policies[0], scenario, args.video, cfg.seeds[0], cfg.horizon, args.video_every)
-        print(f"video of {policies[0].name} on {sc_name} (seed {cfg.seeds[0]}): {v['frames']} frames at "
-              f"{v['fps']:g} fps, {v['sim_seconds']:g} s simulated, written to {args.video}")
+        print(
+            f"video of {policies[0].name} on {sc_name} (seed {cfg.seeds[0]}): {v['frames']} frames at "
+            f"{v['fps']:g} fps, {v['sim_seconds']:g} s simulated, written to {args.video}"
+        )
     return 0
 
 
@@ -418,8 +488,11 @@ def check_video_args(path, every) -> None:
     if p.suffix.lower() not in VIDEO_SUFFIXES:
         raise ConfigError(f"--video must end in one of {list(VIDEO_SUFFIXES)}, got {path!r}")
     if p.is_dir() or not p.parent.is_dir():
-        raise ConfigError(f"--video: folder {str(p.parent)!r} does not exist" if not p.parent.is_dir()
-                          else f"--video: {path!r} is a folder")
+        raise ConfigError(
+            f"--video: folder {str(p.parent)!r} does not exist"
+            if not p.parent.is_dir()
+            else f"--video: {path!r} is a folder"
+        )
     if every is not None and every < 1:
         raise ConfigError(f"--video-every must be an integer >= 1, got {every}")
     if p.suffix.lower() in FFMPEG_SUFFIXES:
@@ -433,13 +506,16 @@ def check_video_args(path, every) -> None:
 def add_results_command(subparsers):
     """Register ``results``: ``mas-quant-env results [--config results] [key=value ...]``."""
     p = subparsers.add_parser(
-        "results", help="regenerate docs/results.md (train all baselines, evaluate, write tables/plots)",
+        "results",
+        help="regenerate docs/results.md (train all baselines, evaluate, write tables/plots)",
         description="Train every [train.*] row of the results config, evaluate them with the "
-                    "K-filter, PD and zero-input baselines on the same seeds, and write the "
-                    "results section (docs/results.md), tables and plots.")
+        "K-filter, PD and zero-input baselines on the same seeds, and write the "
+        "results section (docs/results.md), tables and plots.",
+    )
     p.add_argument("--config", default="results", help="TOML file or built-in name (default results)")
-    p.add_argument("overrides", nargs="*", metavar="key=value",
-                   help="e.g. train.ppo.total_timesteps=50000 eval.n_seeds=3")
+    p.add_argument(
+        "overrides", nargs="*", metavar="key=value", help="e.g. train.ppo.total_timesteps=50000 eval.n_seeds=3"
+    )
     p.set_defaults(func=_cmd_results)
     return p
 
@@ -452,8 +528,9 @@ def _cmd_results(args) -> int:
     if cfg.docs_dir:
         check_folder_path(cfg.docs_dir, "results.docs_dir")
     recurrent = any(tc.algo == "recurrent_ppo" for tcs in rows.values() for tc in tcs)
-    require_all(SB3_NEEDS + EVALUATE_NEEDS + ((("sb3_contrib", "train"),) if recurrent else ()),
-                "mas-quant-env results")
+    require_all(
+        SB3_NEEDS + EVALUATE_NEEDS + ((("sb3_contrib", "train"),) if recurrent else ()), "mas-quant-env results"
+    )
     run_results(cfg, config_name=args.config)
     return 0
 
@@ -462,18 +539,28 @@ def _cmd_results(args) -> int:
 def add_leaderboard_command(subparsers):
     """Register ``leaderboard``: ``mas-quant-env leaderboard [--config leaderboard] [--ray] [key=value ...]``."""
     p = subparsers.add_parser(
-        "leaderboard", help="regenerate docs/leaderboard.md (every task: PD search, training, evaluation)",
+        "leaderboard",
+        help="regenerate docs/leaderboard.md (every task: PD search, training, evaluation)",
         description="For every task of the v1 suite: tune the PD gains, train the learned baseline on "
-                    "every seed, evaluate zero input, PD, the K-filter and every task's learned runs "
-                    "on every task, and write the leaderboard.")
+        "every seed, evaluate zero input, PD, the K-filter and every task's learned runs "
+        "on every task, and write the leaderboard.",
+    )
     p.add_argument("--config", default="leaderboard", help="TOML file or built-in name (default leaderboard)")
-    p.add_argument("--ray", action="store_true",
-                   help="fan the jobs out over Ray (also when RAY_ADDRESS is set; needs the rllib extra)")
-    p.add_argument("--from-json", metavar="FILE", default=None,
-                   help="rewrite leaderboard.md, its docs copy and the README block from a recorded "
-                        "leaderboard.json, without training or evaluating (default: run the leaderboard)")
-    p.add_argument("overrides", nargs="*", metavar="key=value",
-                   help='e.g. learned.total_timesteps=50000 tasks=["paper","cyclic"]')
+    p.add_argument(
+        "--ray",
+        action="store_true",
+        help="fan the jobs out over Ray (also when RAY_ADDRESS is set; needs the rllib extra)",
+    )
+    p.add_argument(
+        "--from-json",
+        metavar="FILE",
+        default=None,
+        help="rewrite leaderboard.md, its docs copy and the README block from a recorded "
+        "leaderboard.json, without training or evaluating (default: run the leaderboard)",
+    )
+    p.add_argument(
+        "overrides", nargs="*", metavar="key=value", help='e.g. learned.total_timesteps=50000 tasks=["paper","cyclic"]'
+    )
     p.set_defaults(func=_cmd_leaderboard)
     return p
 
@@ -490,7 +577,9 @@ def _cmd_leaderboard(args) -> int:
     if args.ray:
         cfg.ray = True
     cfg.train_configs()  # every run resolves (config file, keys, ranges) before any job starts
-    require_all(SB3_NEEDS + EVALUATE_NEEDS + ((("ray", "rllib"),) if ray_requested(cfg.ray or None) else ()),
-                "mas-quant-env leaderboard")
+    require_all(
+        SB3_NEEDS + EVALUATE_NEEDS + ((("ray", "rllib"),) if ray_requested(cfg.ray or None) else ()),
+        "mas-quant-env leaderboard",
+    )
     run_leaderboard(cfg, config_name=args.config)
     return 0

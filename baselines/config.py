@@ -28,20 +28,43 @@ MAX_COPIES = 1_000_000
 #: numeric SB3 keyword arguments checked before training: name -> (integer?, lo, strict, hi);
 #: others pass through to SB3, which checks them when the model is built
 ALGO_KWARG_RANGES = {
-    "learning_rate": (False, 0, True, None), "gamma": (False, 0, False, 1),
-    "gae_lambda": (False, 0, False, 1), "clip_range": (False, 0, True, None),
-    "vf_coef": (False, 0, False, None), "max_grad_norm": (False, 0, True, None),
-    "tau": (False, 0, False, 1), "target_policy_noise": (False, 0, False, None),
-    "target_noise_clip": (False, 0, False, None), "ent_coef": (False, 0, False, None),
-    "n_steps": (True, 1, False, None), "batch_size": (True, 1, False, None),
-    "n_epochs": (True, 1, False, None), "learning_starts": (True, 0, False, None),
-    "buffer_size": (True, 1, False, None), "policy_delay": (True, 1, False, None),
+    "learning_rate": (False, 0, True, None),
+    "gamma": (False, 0, False, 1),
+    "gae_lambda": (False, 0, False, 1),
+    "clip_range": (False, 0, True, None),
+    "vf_coef": (False, 0, False, None),
+    "max_grad_norm": (False, 0, True, None),
+    "tau": (False, 0, False, 1),
+    "target_policy_noise": (False, 0, False, None),
+    "target_noise_clip": (False, 0, False, None),
+    "ent_coef": (False, 0, False, None),
+    "n_steps": (True, 1, False, None),
+    "batch_size": (True, 1, False, None),
+    "n_epochs": (True, 1, False, None),
+    "learning_starts": (True, 0, False, None),
+    "buffer_size": (True, 1, False, None),
+    "policy_delay": (True, 1, False, None),
 }
 
 # the TOML helpers of .tomlio are re-exported: they were defined here before
-__all__ = ["ALGOS", "ConfigError", "EvalConfig", "ResultsConfig", "TrainConfig", "apply_overrides",
-           "check_bool", "check_int", "check_num", "check_table", "dump_toml", "from_dict", "load_config",
-           "parse_value", "read_toml", "resolve_config_path"]
+__all__ = [
+    "ALGOS",
+    "ConfigError",
+    "EvalConfig",
+    "ResultsConfig",
+    "TrainConfig",
+    "apply_overrides",
+    "check_bool",
+    "check_int",
+    "check_num",
+    "check_table",
+    "dump_toml",
+    "from_dict",
+    "load_config",
+    "parse_value",
+    "read_toml",
+    "resolve_config_path",
+]
 
 
 # ---------------------------------------------------------------------------- dataclasses
@@ -58,14 +81,12 @@ def from_dict(cls, data: dict, where: str):
 
 def check_int(where: str, name: str, v, lo: int | None = None, hi: int | None = None) -> None:
     """``<where>.<name>`` must be an integer (not a bool) in [lo, hi]."""
-    if (isinstance(v, bool) or not isinstance(v, int) or (lo is not None and v < lo)
-            or (hi is not None and v > hi)):
+    if isinstance(v, bool) or not isinstance(v, int) or (lo is not None and v < lo) or (hi is not None and v > hi):
         rng = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
         raise ConfigError(f"{where}.{name} must be an integer {rng}, got {v!r}")
 
 
-def check_num(where: str, name: str, v, lo: float | None = None, strict: bool = False,
-              hi: float | None = None) -> None:
+def check_num(where: str, name: str, v, lo: float | None = None, strict: bool = False, hi: float | None = None) -> None:
     """``<where>.<name>`` must be a finite number (not a bool) >= lo (> lo if strict), <= hi."""
     ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
     if ok and lo is not None:
@@ -329,11 +350,12 @@ class EvalConfig:
         check_bool(w, "saturate_analytic", self.saturate_analytic)
         check_bool(w, "deterministic", self.deterministic)
         if self.plot_seed is not None and self.plot_seed not in self.seeds:
-            raise ConfigError(f"eval.plot_seed must be one of the evaluation seeds "
-                              f"[{self.first_seed}, {self.first_seed + self.n_seeds - 1}], got {self.plot_seed}")
+            raise ConfigError(
+                f"eval.plot_seed must be one of the evaluation seeds "
+                f"[{self.first_seed}, {self.first_seed + self.n_seeds - 1}], got {self.plot_seed}"
+            )
         if self.plot_scenario is not None and self.scenarios and self.plot_scenario not in self.scenarios:
-            raise ConfigError(f"eval.plot_scenario must be one of {sorted(self.scenarios)}, "
-                              f"got {self.plot_scenario!r}")
+            raise ConfigError(f"eval.plot_scenario must be one of {sorted(self.scenarios)}, got {self.plot_scenario!r}")
 
     @property
     def seeds(self) -> list[int]:
@@ -404,11 +426,12 @@ class ResultsConfig:
         for name, spec in self.train.items():
             check_table("results", f"train.{name}", spec)
             if "config" not in spec:
-                raise ConfigError(f"results.train.{name} needs config = \"<built-in name or path>\"")
+                raise ConfigError(f'results.train.{name} needs config = "<built-in name or path>"')
             seeds = spec.get("seeds", [0])
             if not isinstance(seeds, list) or not seeds or len(set(map(str, seeds))) != len(seeds):
-                raise ConfigError(f"results.train.{name}.seeds must be a nonempty list of distinct "
-                                  f"integers >= 0, got {seeds!r}")
+                raise ConfigError(
+                    f"results.train.{name}.seeds must be a nonempty list of distinct integers >= 0, got {seeds!r}"
+                )
             for s in seeds:
                 check_int(f"results.train.{name}", "seeds[]", s, 0)
         if not isinstance(self.baselines, list) or not all(isinstance(b, str) for b in self.baselines):

@@ -42,5 +42,7 @@ def require(module: str, extra: str, what: str):
     try:
         return importlib.import_module(module)
     except ImportError as exc:
-        raise MissingExtra(f"{what} needs {module.split('.')[0]}, which is not installed ({exc}); "
-                           f"install the {extra!r} extra: {install_hint(extra)}") from exc
+        raise MissingExtra(
+            f"{what} needs {module.split('.')[0]}, which is not installed ({exc}); "
+            f"install the {extra!r} extra: {install_hint(extra)}"
+        ) from exc

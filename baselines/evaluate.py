@@ -70,13 +70,28 @@ class EvalResult:
         return metrics_table(self, scenario)
 
     def to_json(self) -> dict:
-        return {"policies": self.policies, "scenarios": self.scenarios, "seeds": self.seeds,
-                "settings": self.settings, "summary": self.summary, "per_seed": self.per_seed}
+        return {
+            "policies": self.policies,
+            "scenarios": self.scenarios,
+            "seeds": self.seeds,
+            "settings": self.settings,
+            "summary": self.summary,
+            "per_seed": self.per_seed,
+        }
 
 
-def evaluate(policies: list, scenarios: dict, seeds: list, horizon: float = 10.0, settle: float = 5.0,
-             env_options: dict | None = None, reward_weights: dict | None = None,
-             saturate_u_max: float | None = None, threads: int = 1, progress: bool = False) -> EvalResult:
+def evaluate(
+    policies: list,
+    scenarios: dict,
+    seeds: list,
+    horizon: float = 10.0,
+    settle: float = 5.0,
+    env_options: dict | None = None,
+    reward_weights: dict | None = None,
+    saturate_u_max: float | None = None,
+    threads: int = 1,
+    progress: bool = False,
+) -> EvalResult:
     """Evaluate every policy on every scenario and seed.
 
     Parameters
@@ -118,9 +133,12 @@ def evaluate(policies: list, scenarios: dict, seeds: list, horizon: float = 10.0
     per_seed, summary, trajs, wall, skipped = {}, {}, {}, {}, {}
     n_pairs, done, t_start = len(policies) * len(scenarios), 0, time.perf_counter()
     if progress:
-        print(f"[evaluate] {len(policies)} polic{'y' if len(policies) == 1 else 'ies'} x {len(scenarios)} "
-              f"scenario{'' if len(scenarios) == 1 else 's'}, {len(seeds)} seed{'' if len(seeds) == 1 else 's'} "
-              f"of {horizon:g} s each", flush=True)
+        print(
+            f"[evaluate] {len(policies)} polic{'y' if len(policies) == 1 else 'ies'} x {len(scenarios)} "
+            f"scenario{'' if len(scenarios) == 1 else 's'}, {len(seeds)} seed{'' if len(seeds) == 1 else 's'} "
+            f"of {horizon:g} s each",
+            flush=True,
+        )
     for p in policies:
         per_seed[p.name], summary[p.name], trajs[p.name], wall[p.name] = {}, {}, {}, {}
         for sname, sc in scenarios.items():
@@ -134,8 +152,11 @@ def evaluate(policies: list, scenarios: dict, seeds: list, horizon: float = 10.0
                 summary[p.name][sname] = {m: (float("nan"), float("nan")) for m in METRICS}
                 trajs[p.name][sname] = []
                 if progress:
-                    print(f"[evaluate] {done}/{n_pairs} {p.name} on {sname}: not applicable  "
-                          f"[{time.perf_counter() - t_start:.1f} s elapsed]", flush=True)
+                    print(
+                        f"[evaluate] {done}/{n_pairs} {p.name} on {sname}: not applicable  "
+                        f"[{time.perf_counter() - t_start:.1f} s elapsed]",
+                        flush=True,
+                    )
                 continue
             wall[p.name][sname] = round(time.perf_counter() - t0, 2)
             ms = [episode_metrics(x, settle, weights) for x in tr]
@@ -143,16 +164,26 @@ def evaluate(policies: list, scenarios: dict, seeds: list, horizon: float = 10.0
             summary[p.name][sname] = aggregate(ms)
             trajs[p.name][sname] = tr
             if progress:
-                print(f"[evaluate] {done}/{n_pairs} {p.name} on {sname}: {time.perf_counter() - t0:.1f} s  "
-                      f"[{time.perf_counter() - t_start:.1f} s elapsed]", flush=True)
+                print(
+                    f"[evaluate] {done}/{n_pairs} {p.name} on {sname}: {time.perf_counter() - t0:.1f} s  "
+                    f"[{time.perf_counter() - t_start:.1f} s elapsed]",
+                    flush=True,
+                )
     dt = dts.pop()
-    settings = {"horizon": horizon, "settle": settle, "dt": dt, "seeds": list(seeds),
-                "env_options": env_options or {}, "score_weights": list(weights),
-                "decision_period": {p.name: dt * policy_options(p, env_options).action_repeat
-                                    for p in policies},
-                "saturate_u_max": saturate_u_max, "policies": [p.describe() for p in policies],
-                "scenarios": {k: v.to_dict() for k, v in scenarios.items()},
-                "rollout_wall_seconds": wall, "not_applicable": skipped}
+    settings = {
+        "horizon": horizon,
+        "settle": settle,
+        "dt": dt,
+        "seeds": list(seeds),
+        "env_options": env_options or {},
+        "score_weights": list(weights),
+        "decision_period": {p.name: dt * policy_options(p, env_options).action_repeat for p in policies},
+        "saturate_u_max": saturate_u_max,
+        "policies": [p.describe() for p in policies],
+        "scenarios": {k: v.to_dict() for k, v in scenarios.items()},
+        "rollout_wall_seconds": wall,
+        "not_applicable": skipped,
+    }
     return EvalResult(names, list(scenarios), per_seed, summary, trajs, list(seeds), settings)
 
 
@@ -177,8 +208,10 @@ def build_policy(spec, eval_cfg=None) -> Policy:
         try:
             k = int(repeat) if at else None
         except ValueError:
-            raise ConfigError(f"policy {s!r}: the number after '@' is the decision period in plant "
-                              f"periods (an integer in [1, 1000]), got {repeat!r}") from None
+            raise ConfigError(
+                f"policy {s!r}: the number after '@' is the decision period in plant "
+                f"periods (an integer in [1, 1000]), got {repeat!r}"
+            ) from None
         gains = dict(getattr(eval_cfg, "pd" if name == "pd" else "kfilter", {}) or {}) if name != "zero" else {}
         try:
             return analytic_policy(name, gains, k)
@@ -190,15 +223,21 @@ def build_policy(spec, eval_cfg=None) -> Policy:
         return SB3Policy(p, deterministic=det)
     unfinished = (p / "config.toml").is_file() and not (p / "train_info.json").is_file()
     if unfinished:  # an interrupted RLlib run (SB3Policy says the same of an SB3 one)
-        raise ConfigError(f"{s} is not a finished run (no train_info.json, which training writes last): "
-                          f"continue it with mas-quant-env train --resume {s}")
+        raise ConfigError(
+            f"{s} is not a finished run (no train_info.json, which training writes last): "
+            f"continue it with mas-quant-env train --resume {s}"
+        )
     if is_rllib_run(p):
         return RLlibPolicy(p, deterministic=det)
     if not p.exists():
-        raise ConfigError(f"policy {s!r} must be one of {list(ANALYTIC)}, 'kfilter:<tuning>', or the "
-                          f"path of a run folder (no such file or folder)")
-    raise ConfigError(f"policy {s!r} is neither an SB3 run folder (no model.zip) nor an RLlib run "
-                      f"folder or checkpoint (no rllib_checkpoint.json)")
+        raise ConfigError(
+            f"policy {s!r} must be one of {list(ANALYTIC)}, 'kfilter:<tuning>', or the "
+            f"path of a run folder (no such file or folder)"
+        )
+    raise ConfigError(
+        f"policy {s!r} is neither an SB3 run folder (no model.zip) nor an RLlib run "
+        f"folder or checkpoint (no rllib_checkpoint.json)"
+    )
 
 
 # ---------------------------------------------------------------------------- config-driven
@@ -215,8 +254,7 @@ def unique_names(policies: list) -> list:
     return policies
 
 
-def evaluate_config(cfg: EvalConfig, policy_specs: list, out_dir=None, title="Evaluation",
-                    progress: bool = False):
+def evaluate_config(cfg: EvalConfig, policy_specs: list, out_dir=None, title="Evaluation", progress: bool = False):
     """Build policies and scenarios from an EvalConfig, evaluate, optionally write results.
 
     ``policy_specs``: names (``zero``, ``pd``, ``kfilter``, ``pd@5``...), run folders or
@@ -241,8 +279,7 @@ def evaluate_config(cfg: EvalConfig, policy_specs: list, out_dir=None, title="Ev
         if len(caps) != 1:
             raise ConfigError(f"eval.saturate_analytic needs one u_max for all learned policies, got {caps}")
         u_max = caps.pop()
-    res = evaluate(policies, scenarios, cfg.seeds, cfg.horizon, cfg.settle, env, weights, u_max,
-                   progress=progress)
+    res = evaluate(policies, scenarios, cfg.seeds, cfg.horizon, cfg.settle, env, weights, u_max, progress=progress)
     res.settings["scenario_specs"] = specs
     if out_dir is not None:
         write_results(res, out_dir, title, cfg.plot_scenario, cfg.plot_seed)
@@ -256,12 +293,15 @@ def record_video(policy: Policy, scenario, path, seed: int, horizon: float, ever
     from mas_quant_env.video import record_episode
 
     if getattr(getattr(policy, "config", None), "residual", None):
-        raise ConfigError(f"{policy.name}: videos of residual policies are not supported (their "
-                          "observation is built by the residual VecEnv, not by the ParallelEnv)")
+        raise ConfigError(
+            f"{policy.name}: videos of residual policies are not supported (their "
+            "observation is built by the residual VecEnv, not by the ParallelEnv)"
+        )
     opts = policy_options(policy)
     n_dec = max(int(round(horizon / (scenario.dt * opts.action_repeat))), 1)
-    env = consensus_tracking_v0.parallel_env(render_mode="rgb_array", scenario=scenario, max_cycles=n_dec,
-                                             **env_kwargs(opts))
+    env = consensus_tracking_v0.parallel_env(
+        render_mode="rgb_array", scenario=scenario, max_cycles=n_dec, **env_kwargs(opts)
+    )
     agents = env.possible_agents
     policy.reset(scenario, 1)
 
@@ -277,8 +317,14 @@ def record_video(policy: Policy, scenario, path, seed: int, horizon: float, ever
         env.close()
 
 
-def evaluate_runs(run_dirs: list, eval_table: dict | EvalConfig, out_dir=None,
-                  baselines=("kfilter", "pd", "zero"), title="Evaluation", progress: bool = False):
+def evaluate_runs(
+    run_dirs: list,
+    eval_table: dict | EvalConfig,
+    out_dir=None,
+    baselines=("kfilter", "pd", "zero"),
+    title="Evaluation",
+    progress: bool = False,
+):
     """Evaluate training runs side by side with the analytic baselines."""
     cfg = eval_table if isinstance(eval_table, EvalConfig) else EvalConfig.from_dict(eval_table)
     return evaluate_config(cfg, [str(r) for r in run_dirs] + list(baselines), out_dir, title, progress)

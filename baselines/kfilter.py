@@ -30,8 +30,12 @@ def build_kfilter(scenario, batch_size: int, tuning: str = "practical", **kwargs
     from mas_quant_env.controller import KFilterBackstepping
 
     factory = getattr(KFilterBackstepping, tuning, None)
-    if tuning.startswith("_") or not callable(factory) or not isinstance(
-            KFilterBackstepping.__dict__.get(tuning), classmethod):
-        raise ValueError(f"K-filter tuning {tuning!r} is not a KFilterBackstepping constructor; "
-                         f"use 'practical' or 'paper'")
+    if (
+        tuning.startswith("_")
+        or not callable(factory)
+        or not isinstance(KFilterBackstepping.__dict__.get(tuning), classmethod)
+    ):
+        raise ValueError(
+            f"K-filter tuning {tuning!r} is not a KFilterBackstepping constructor; use 'practical' or 'paper'"
+        )
     return _BatchedKFilter(factory(scenario, **kwargs), batch_size)

@@ -118,10 +118,15 @@ class LeaderboardConfig:
 
     def __post_init__(self):
         w = "leaderboard"
-        if not isinstance(self.tasks, list) or not self.tasks or len(set(map(str, self.tasks))) != len(self.tasks) \
-                or any(t not in TASK_NAMES for t in self.tasks):
-            raise ConfigError(f"{w}.tasks must be a nonempty list of distinct names from {list(TASK_NAMES)}, "
-                              f"got {self.tasks!r}")
+        if (
+            not isinstance(self.tasks, list)
+            or not self.tasks
+            or len(set(map(str, self.tasks))) != len(self.tasks)
+            or any(t not in TASK_NAMES for t in self.tasks)
+        ):
+            raise ConfigError(
+                f"{w}.tasks must be a nonempty list of distinct names from {list(TASK_NAMES)}, got {self.tasks!r}"
+            )
         for t in ("learned", "pd_search", "kfilter", "eval"):
             check_table(w, t, getattr(self, t))
         for table, keys in (("learned", LEARNED_KEYS), ("pd_search", PD_KEYS), ("kfilter", ("tuning",))):
@@ -129,8 +134,15 @@ class LeaderboardConfig:
             if unknown:
                 raise ConfigError(f"{w}.{table}: unknown key(s) {sorted(unknown)}; allowed: {list(keys)}")
         lw = f"{w}.learned"
-        self.learned = {"label": "PPO (state)", "config": "ppo_v1", "seeds": [0], "total_timesteps": 5_000_000,
-                        "slots": 512, "overrides": {}, **self.learned}
+        self.learned = {
+            "label": "PPO (state)",
+            "config": "ppo_v1",
+            "seeds": [0],
+            "total_timesteps": 5_000_000,
+            "slots": 512,
+            "overrides": {},
+            **self.learned,
+        }
         if not isinstance(self.learned["label"], str) or not self.learned["label"]:
             raise ConfigError(f"{lw}.label must be a nonempty string, got {self.learned['label']!r}")
         seeds = self.learned["seeds"]
@@ -143,11 +155,19 @@ class LeaderboardConfig:
         check_table(lw, "overrides", self.learned["overrides"])
         fixed = sorted(set(self.learned["overrides"]) & set(SET_BY_LEADERBOARD))
         if fixed:
-            raise ConfigError(f"{lw}.overrides cannot set {fixed}: the leaderboard sets them per task and seed "
-                              f"(use learned.total_timesteps, learned.slots, learned.seeds, eval)")
+            raise ConfigError(
+                f"{lw}.overrides cannot set {fixed}: the leaderboard sets them per task and seed "
+                f"(use learned.total_timesteps, learned.slots, learned.seeds, eval)"
+            )
         pw = f"{w}.pd_search"
-        self.pd_search = {"kp": [100.0], "kd": [15.0], "first_seed": 2000, "n_seeds": 5, "u_max": 10.0,
-                          **self.pd_search}
+        self.pd_search = {
+            "kp": [100.0],
+            "kd": [15.0],
+            "first_seed": 2000,
+            "n_seeds": 5,
+            "u_max": 10.0,
+            **self.pd_search,
+        }
         for g in ("kp", "kd"):
             grid = self.pd_search[g]
             if not isinstance(grid, list) or not grid:
@@ -158,10 +178,15 @@ class LeaderboardConfig:
         check_int(pw, "n_seeds", self.pd_search["n_seeds"], 1)
         check_num(pw, "u_max", self.pd_search["u_max"], 0, strict=True)
         tuning = self.kfilter.get("tuning", "practical")
-        if not (isinstance(tuning, str) and not tuning.startswith("_")
-                and isinstance(KFilterBackstepping.__dict__.get(tuning), classmethod)):
-            raise ConfigError(f"{w}.kfilter.tuning must name a KFilterBackstepping constructor "
-                              f"('practical', 'practical_v1', 'paper'), got {tuning!r}")
+        if not (
+            isinstance(tuning, str)
+            and not tuning.startswith("_")
+            and isinstance(KFilterBackstepping.__dict__.get(tuning), classmethod)
+        ):
+            raise ConfigError(
+                f"{w}.kfilter.tuning must name a KFilterBackstepping constructor "
+                f"('practical', 'practical_v1', 'paper'), got {tuning!r}"
+            )
         unknown = set(self.eval) - set(EVAL_KEYS)
         if unknown:
             raise ConfigError(f"{w}.eval: unknown key(s) {sorted(unknown)}; allowed: {list(EVAL_KEYS)}")
@@ -170,8 +195,9 @@ class LeaderboardConfig:
         except ConfigError as exc:
             raise ConfigError(f"{w}.{exc}") from None
         if not isinstance(self.learned["config"], str) or not self.learned["config"]:
-            raise ConfigError(f"{lw}.config must be a built-in config name or a TOML path, got "
-                              f"{self.learned['config']!r}")
+            raise ConfigError(
+                f"{lw}.config must be a built-in config name or a TOML path, got {self.learned['config']!r}"
+            )
         check_int(w, "jobs", self.jobs, 1, 256)
         check_bool(w, "ray", self.ray)
         check_bool(w, "reuse_trained", self.reuse_trained)
@@ -181,11 +207,11 @@ class LeaderboardConfig:
         if not self.out_dir:
             raise ConfigError(f"{w}.out_dir must be a folder path, got ''")
         if self.docs and (not self.docs.endswith(".md") or Path(self.docs).is_dir()):
-            raise ConfigError(f"{w}.docs must be the path of a Markdown file (ending in .md) or '', "
-                              f"got {self.docs!r}")
+            raise ConfigError(f"{w}.docs must be the path of a Markdown file (ending in .md) or '', got {self.docs!r}")
         if self.readme and (not self.readme.endswith(".md") or Path(self.readme).is_dir()):
-            raise ConfigError(f"{w}.readme must be the path of a Markdown file (ending in .md) or '', "
-                              f"got {self.readme!r}")
+            raise ConfigError(
+                f"{w}.readme must be the path of a Markdown file (ending in .md) or '', got {self.readme!r}"
+            )
 
     @classmethod
     def from_dict(cls, data: dict) -> LeaderboardConfig:
@@ -204,17 +230,24 @@ class LeaderboardConfig:
             out = {}
             for task in self.tasks:
                 n = get_task(task).scenario.n_agents
-                cfg = dict(merged, name=f"{slug(self.learned['label'])}-{task}", scenario={"task": task},
-                           n_copies=max(1, self.learned["slots"] // n),
-                           total_timesteps=self.learned["total_timesteps"],
-                           out_dir=str(Path(self.out_dir) / "train" / task), eval=dict(self.eval))
+                cfg = dict(
+                    merged,
+                    name=f"{slug(self.learned['label'])}-{task}",
+                    scenario={"task": task},
+                    n_copies=max(1, self.learned["slots"] // n),
+                    total_timesteps=self.learned["total_timesteps"],
+                    out_dir=str(Path(self.out_dir) / "train" / task),
+                    eval=dict(self.eval),
+                )
                 out[task] = [TrainConfig.from_dict({**cfg, "seed": s}) for s in self.learned["seeds"]]
         except ConfigError as exc:
             raise ConfigError(f"{where}: {exc}") from None
         version = out[self.tasks[0]][0].version
         if version != SUITE_VERSION:
-            raise ConfigError(f"{where}: the suite is consensus_tracking_{SUITE_VERSION}'s, so its config needs "
-                              f"version = \"{SUITE_VERSION}\", got {version!r}")
+            raise ConfigError(
+                f"{where}: the suite is consensus_tracking_{SUITE_VERSION}'s, so its config needs "
+                f'version = "{SUITE_VERSION}", got {version!r}'
+            )
         return out
 
 
@@ -254,8 +287,15 @@ def pd_search_job(item: dict) -> dict:
     rows = []
     for (kp, kd), p in zip(grid, pols):
         s = res.summary[p.name]["task"]
-        rows.append({"kp": kp, "kd": kd, "rms_error": s["rms_error"][0], "mean_reward": s["mean_reward"][0],
-                     "diverged": s["diverged"][0]})
+        rows.append(
+            {
+                "kp": kp,
+                "kd": kd,
+                "rms_error": s["rms_error"][0],
+                "mean_reward": s["mean_reward"][0],
+                "diverged": s["diverged"][0],
+            }
+        )
     ok = [r for r in rows if r["diverged"] == 0 and math.isfinite(r["mean_reward"])]
     best = max(ok, key=lambda r: r["mean_reward"]) if ok else min(rows, key=lambda r: r["diverged"])
     return {"task": item["task"], "kp": best["kp"], "kd": best["kd"], "all_diverged": not ok, "grid": rows}
@@ -287,17 +327,23 @@ def eval_job(item: dict) -> dict:
     """Every policy of ``item`` on one task: the analytic rows of the task and the learned runs
     (given as packed folders) of every task. Returns per-seed metrics, refusals and periods."""
     ev = item["eval"]
-    pols = [ZeroInput(ZERO), PDConsensus(item["pd"]["kp"], item["pd"]["kd"], name=PD, u_max=item["pd"]["u_max"]),
-            KFilterPolicy(item["kfilter"], name=KFILTER)]
+    pols = [
+        ZeroInput(ZERO),
+        PDConsensus(item["pd"]["kp"], item["pd"]["kd"], name=PD, u_max=item["pd"]["u_max"]),
+        KFilterPolicy(item["kfilter"], name=KFILTER),
+    ]
     with tempfile.TemporaryDirectory() as tmp:
         for k, (name, files) in enumerate(item["learned"].items()):
             pols.append(SB3Policy(unpack_dir(files, Path(tmp) / str(k)), name=name))
         seeds = list(range(ev["first_seed"], ev["first_seed"] + ev["n_seeds"]))
         res = evaluate(pols, {"task": get_task(item["task"]).scenario}, seeds, ev["horizon"], ev["settle"])
     st = res.settings
-    return {"task": item["task"], "per_seed": {p: res.per_seed[p]["task"] for p in res.policies},
-            "not_applicable": {p: v["task"] for p, v in st["not_applicable"].items()},
-            "decision_period": st["decision_period"]}
+    return {
+        "task": item["task"],
+        "per_seed": {p: res.per_seed[p]["task"] for p in res.policies},
+        "not_applicable": {p: v["task"] for p, v in st["not_applicable"].items()},
+        "decision_period": st["decision_period"],
+    }
 
 
 # ---------------------------------------------------------------------------- aggregation
@@ -338,8 +384,11 @@ def _runs_by_task(runs: list, total: int) -> str:
 def _ranked_analytic(task_out: dict) -> list:
     """The analytic rows of a task (all but the learned last one) that ran and never diverged:
     the ones the "best analytic" cells rank."""
-    return [row for row in task_out["rows"][:-1]
-            if not row.get("not_applicable") and row["summary"]["diverged"]["mean"] == 0]
+    return [
+        row
+        for row in task_out["rows"][:-1]
+        if not row.get("not_applicable") and row["summary"]["diverged"]["mean"] == 0
+    ]
 
 
 def _best(rows: list, metric: str, pick) -> str:
@@ -355,11 +404,14 @@ def leaderboard_markdown(cfg: LeaderboardConfig, out: dict) -> str:
     v, lab, ev = out["versions"], cfg.learned["label"], cfg.eval_config
     wall = out["wall"]
     lines = [
-        "# Task-suite leaderboard (consensus_tracking_v1)", "",
-        f"Written by `{out['command']}`; do not edit by hand. Every number below comes from that run.", "",
+        "# Task-suite leaderboard (consensus_tracking_v1)",
+        "",
+        f"Written by `{out['command']}`; do not edit by hand. Every number below comes from that run.",
+        "",
         f"Machine: {v['cpu']}, {v['cpu_count']} cores; torch {v['torch']} CPU, stable-baselines3 "
         f"{v['stable-baselines3']}. Back end: {out['backend']}. Wall time: PD search {wall['pd_search'] / 60:.1f} min, "
-        f"training {_training_note(out)}, evaluation {wall['eval'] / 60:.1f} min.", "",
+        f"training {_training_note(out)}, evaluation {wall['eval'] / 60:.1f} min.",
+        "",
         f"Protocol: evaluation seeds {ev.first_seed}–{ev.first_seed + ev.n_seeds - 1}, {ev.horizon:g} s episodes, "
         f"RMS and max tracking error |y_i − y_r| over t ≥ {ev.settle:g} s, **reward** −(e² + 0.01 Q²) "
         "(the default v0 weights, every plant period), control energy (1/N) Σ_i ∫Q_i² dt, divergence rate; "
@@ -371,23 +423,30 @@ def leaderboard_markdown(cfg: LeaderboardConfig, out: dict) -> str:
         f"clipped to ±{cfg.pd_search['u_max']:g}, with the (kp, kd) of the grid kp ∈ {cfg.pd_search['kp']}, "
         f"kd ∈ {cfg.pd_search['kd']} that has the best reward on tuning seeds {cfg.pd_search['first_seed']}–"
         f"{cfg.pd_search['first_seed'] + cfg.pd_search['n_seeds'] - 1} without divergence. **K-filter (practical)**: "
-        "the paper's controller with `KFilterBackstepping.practical` gains, unsaturated, at 0.01 s.", "",
-        "| task | N | graph depth | purpose |", "|---|---|---|---|",
+        "the paper's controller with `KFilterBackstepping.practical` gains, unsaturated, at 0.01 s.",
+        "",
+        "| task | N | graph depth | purpose |",
+        "|---|---|---|---|",
     ]
     for task in cfg.tasks:
         t = get_task(task)
         depth = t.scenario.graph.depth()
         lines.append(f"| `{task}` | {t.scenario.n_agents} | {'cyclic' if depth < 0 else depth} | {t.purpose} |")
     n_seeds = len(cfg.learned["seeds"])
-    lines += ["", "## Summary", "",
-              f"Best analytic row by RMS error and by reward (rows that diverge on some episode excluded), "
-              f"{lab} trained on the task, the best {lab} of any training task on it (the generalization "
-              f"matrix below), how many of the task's {n_seeds} training runs beat every analytic row "
-              "on RMS error, on reward, and on both, and how many runs of any training task beat every "
-              "analytic row on both.", "",
-              f"| task | best analytic RMS | best analytic reward | {lab} RMS | {lab} reward | best {lab} RMS (trained on) "
-              "| own runs beating every analytic row: RMS / reward / both | runs of any task beating every analytic row on both |",
-              "|---|---|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "## Summary",
+        "",
+        f"Best analytic row by RMS error and by reward (rows that diverge on some episode excluded), "
+        f"{lab} trained on the task, the best {lab} of any training task on it (the generalization "
+        f"matrix below), how many of the task's {n_seeds} training runs beat every analytic row "
+        "on RMS error, on reward, and on both, and how many runs of any training task beat every "
+        "analytic row on both.",
+        "",
+        f"| task | best analytic RMS | best analytic reward | {lab} RMS | {lab} reward | best {lab} RMS (trained on) "
+        "| own runs beating every analytic row: RMS / reward / both | runs of any task beating every analytic row on both |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for task in cfg.tasks:
         r = out["tasks"][task]
         ok = _ranked_analytic(r)
@@ -401,35 +460,59 @@ def leaderboard_markdown(cfg: LeaderboardConfig, out: dict) -> str:
             f"{fmt_cell(own['rms_error'], 'rms_error')} | {fmt_cell(own['mean_reward'], 'mean_reward')} | "
             f"{fmt_value(cross[src]) + f' (`{src}`)' if src else '—'} | "
             f"{b['rms']}/{n_seeds} / {b['reward']}/{n_seeds} / {b['both']}/{n_seeds} | "
-            f"{_runs_by_task(b['any_task'], n_seeds * len(cfg.tasks))} |")
+            f"{_runs_by_task(b['any_task'], n_seeds * len(cfg.tasks))} |"
+        )
     for task in cfg.tasks:
         r = out["tasks"][task]
-        lines += ["", f"## `{task}`", "", get_task(task).purpose + ".", "",
-                  "| policy | decision period | " + " | ".join(METRIC_LABELS[m] for m in TABLE_METRICS) + " |",
-                  "|" + "---|" * (len(TABLE_METRICS) + 2)]
+        lines += [
+            "",
+            f"## `{task}`",
+            "",
+            get_task(task).purpose + ".",
+            "",
+            "| policy | decision period | " + " | ".join(METRIC_LABELS[m] for m in TABLE_METRICS) + " |",
+            "|" + "---|" * (len(TABLE_METRICS) + 2),
+        ]
         pd = out["pd_search"][task]
         for row in r["rows"]:
             label = f"PD consensus (kp {pd['kp']:g}, kd {pd['kd']:g})" if row["row"] == PD else row["row"]
-            cells = (["ill-posed"] * len(TABLE_METRICS) if row.get("not_applicable")
-                     else [fmt_cell(row["summary"][m], m) for m in TABLE_METRICS])
+            cells = (
+                ["ill-posed"] * len(TABLE_METRICS)
+                if row.get("not_applicable")
+                else [fmt_cell(row["summary"][m], m) for m in TABLE_METRICS]
+            )
             lines.append(f"| {label} | {row['period']:g} s | " + " | ".join(cells) + " |")
-        lines += ["", f"PD gains from the search: kp = {pd['kp']:g}, kd = {pd['kd']:g}" +
-                  (" (every grid point diverged on some tuning seed: these diverged least)." if pd.get("all_diverged")
-                   else ".")]
+        lines += [
+            "",
+            f"PD gains from the search: kp = {pd['kp']:g}, kd = {pd['kd']:g}"
+            + (
+                " (every grid point diverged on some tuning seed: these diverged least)."
+                if pd.get("all_diverged")
+                else "."
+            ),
+        ]
         for row in r["rows"]:
             if row.get("not_applicable"):
                 # the controller's message ends with an option for direct users; the config has none
                 reason = row["not_applicable"].split(": ", 1)[-1].split("; pass allow_cyclic")[0]
                 lines += ["", f"{row['row']} is refused on this task: {reason}."]
             elif row["summary"]["diverged"]["mean"] > 0:
-                lines += ["", f"{row['row']} diverges on {row['summary']['diverged']['mean']:.0%} of the episodes "
-                              "(its other cells average the episodes that did not)."]
-    lines += ["", "## Generalization", "",
-              f"RMS tracking error of {lab} trained on the row's task and evaluated on the column's task "
-              "(mean over training seeds [95 % interval]; divergence rate in parentheses when > 0). The diagonal "
-              "is the leaderboard's own row.", "",
-              "| trained on \\ evaluated on | " + " | ".join(f"`{t}`" for t in cfg.tasks) + " |",
-              "|" + "---|" * (len(cfg.tasks) + 1)]
+                lines += [
+                    "",
+                    f"{row['row']} diverges on {row['summary']['diverged']['mean']:.0%} of the episodes "
+                    "(its other cells average the episodes that did not).",
+                ]
+    lines += [
+        "",
+        "## Generalization",
+        "",
+        f"RMS tracking error of {lab} trained on the row's task and evaluated on the column's task "
+        "(mean over training seeds [95 % interval]; divergence rate in parentheses when > 0). The diagonal "
+        "is the leaderboard's own row.",
+        "",
+        "| trained on \\ evaluated on | " + " | ".join(f"`{t}`" for t in cfg.tasks) + " |",
+        "|" + "---|" * (len(cfg.tasks) + 1),
+    ]
     for src in cfg.tasks:
         cells = []
         for dst in cfg.tasks:
@@ -447,23 +530,37 @@ def leaderboard_readme(cfg: LeaderboardConfig, out: dict) -> str:
     """The per-task summary table for a README: the best analytic row and the learned row of
     each task, with the command, machine and budget they come from."""
     lab, n_seeds, v, ev = cfg.learned["label"], len(cfg.learned["seeds"]), out["versions"], cfg.eval_config
-    lines = [f"<!-- written by `{out['command']}`; edit baselines/leaderboard.py, not this block -->", "",
-             f"| task | N | what makes it hard | best analytic RMS | {lab} RMS [95 % CI] | "
-             f"{lab} reward vs best analytic reward | {lab} runs beating every analytic row on both |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        f"<!-- written by `{out['command']}`; edit baselines/leaderboard.py, not this block -->",
+        "",
+        f"| task | N | what makes it hard | best analytic RMS | {lab} RMS [95 % CI] | "
+        f"{lab} reward vs best analytic reward | {lab} runs beating every analytic row on both |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for task in cfg.tasks:
         t, r = get_task(task), out["tasks"][task]
         ok = _ranked_analytic(r)
         own = r["rows"][-1]["summary"]
-        lines.append(f"| `{task}` | {t.scenario.n_agents} | {t.purpose} | {_best(ok, 'rms_error', min)} | "
-                     f"{fmt_cell(own['rms_error'], 'rms_error')} | {fmt_value(own['mean_reward']['mean'])} vs "
-                     f"{_best(ok, 'mean_reward', max)} | {r['beats_all']['both']}/{n_seeds} |")
-    periods = sorted({f"{row['row']} every {row['period']:g} s" for r in out["tasks"].values() for row in r["rows"]
-                      if not row.get("not_applicable")})
-    lines += ["", f"RMS tracking error over t ≥ {ev.settle:g} s and reward −(e² + 0.01 Q²), {ev.n_seeds} evaluation "
-                  f"seeds; {lab} is `{cfg.learned['config']}` trained on the task, {cfg.learned['total_timesteps']:,} "
-                  f"agent-steps per run, {n_seeds} training seeds (mean and 95 % bootstrap interval over them); "
-                  f"decisions: {', '.join(periods)}; measured on {v['cpu']}, {v['cpu_count']} cores."]
+        lines.append(
+            f"| `{task}` | {t.scenario.n_agents} | {t.purpose} | {_best(ok, 'rms_error', min)} | "
+            f"{fmt_cell(own['rms_error'], 'rms_error')} | {fmt_value(own['mean_reward']['mean'])} vs "
+            f"{_best(ok, 'mean_reward', max)} | {r['beats_all']['both']}/{n_seeds} |"
+        )
+    periods = sorted(
+        {
+            f"{row['row']} every {row['period']:g} s"
+            for r in out["tasks"].values()
+            for row in r["rows"]
+            if not row.get("not_applicable")
+        }
+    )
+    lines += [
+        "",
+        f"RMS tracking error over t ≥ {ev.settle:g} s and reward −(e² + 0.01 Q²), {ev.n_seeds} evaluation "
+        f"seeds; {lab} is `{cfg.learned['config']}` trained on the task, {cfg.learned['total_timesteps']:,} "
+        f"agent-steps per run, {n_seeds} training seeds (mean and 95 % bootstrap interval over them); "
+        f"decisions: {', '.join(periods)}; measured on {v['cpu']}, {v['cpu_count']} cores.",
+    ]
     return "\n".join(lines)
 
 
@@ -492,8 +589,9 @@ def render_recorded(cfg: LeaderboardConfig, path) -> dict:
     ``readme``) ``cfg``'s."""
     try:
         out = json.loads(Path(path).read_text(encoding="utf-8"))
-        recorded = LeaderboardConfig.from_dict({**out["config"], "out_dir": cfg.out_dir, "docs": cfg.docs,
-                                                "readme": cfg.readme})
+        recorded = LeaderboardConfig.from_dict(
+            {**out["config"], "out_dir": cfg.out_dir, "docs": cfg.docs, "readme": cfg.readme}
+        )
         for key in ("command", "versions", "tasks", "generalization", "pd_search", "wall"):
             out[key]
     except (OSError, ValueError, KeyError, TypeError) as exc:
@@ -532,20 +630,43 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
 
     t0 = time.perf_counter()
     ps = cfg.pd_search
-    items = [{"task": t, "kp": ps["kp"], "kd": ps["kd"], "u_max": ps["u_max"], "horizon": ev.horizon,
-              "settle": ev.settle, "seeds": list(range(ps["first_seed"], ps["first_seed"] + ps["n_seeds"]))}
-             for t in cfg.tasks]
-    print(f"[leaderboard] PD search: {len(ps['kp']) * len(ps['kd'])} gain pairs x {len(items)} tasks ({backend})", flush=True)
+    items = [
+        {
+            "task": t,
+            "kp": ps["kp"],
+            "kd": ps["kd"],
+            "u_max": ps["u_max"],
+            "horizon": ev.horizon,
+            "settle": ev.settle,
+            "seeds": list(range(ps["first_seed"], ps["first_seed"] + ps["n_seeds"])),
+        }
+        for t in cfg.tasks
+    ]
+    print(
+        f"[leaderboard] PD search: {len(ps['kp']) * len(ps['kd'])} gain pairs x {len(items)} tasks ({backend})",
+        flush=True,
+    )
     pd = {r["task"]: r for r in fan_out(pd_search_job, items, on_result=_progress("PD search", len(items)), **fan)}
     t_pd = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     run_dirs, todo = plan_runs(configs, cfg.reuse_trained or continuing, "leaderboard")
     host = socket.gethostname()
-    todo = [{"task": t, "config": tc.to_dict(), "run_dir": str(d.absolute()), "host": host, "resume": resume,
-             "partial": pack_dir(d, skip=("tb",)) if resume and use_ray else None} for t, tc, d, resume in todo]
-    print(f"[leaderboard] training {len(todo)} runs of {cfg.learned['total_timesteps']:,} agent-steps ({backend})",
-          flush=True)
+    todo = [
+        {
+            "task": t,
+            "config": tc.to_dict(),
+            "run_dir": str(d.absolute()),
+            "host": host,
+            "resume": resume,
+            "partial": pack_dir(d, skip=("tb",)) if resume and use_ray else None,
+        }
+        for t, tc, d, resume in todo
+    ]
+    print(
+        f"[leaderboard] training {len(todo)} runs of {cfg.learned['total_timesteps']:,} agent-steps ({backend})",
+        flush=True,
+    )
     progress = _progress("training", len(todo))
 
     def save(k, result):  # a run trained on another node is written as soon as its job ends
@@ -562,14 +683,26 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
 
     t0 = time.perf_counter()
     lab = cfg.learned["label"]
-    learned = {run_name(lab, t, tc.seed): pack_dir(d, skip=("tb", checkpoint.FOLDER)) for t, tcs in configs.items()
-               for tc, d in zip(tcs, run_dirs[t])}
+    learned = {
+        run_name(lab, t, tc.seed): pack_dir(d, skip=("tb", checkpoint.FOLDER))
+        for t, tcs in configs.items()
+        for tc, d in zip(tcs, run_dirs[t])
+    }
     ev_table = {k: getattr(ev, k) for k in EVAL_KEYS}
-    items = [{"task": t, "eval": ev_table,
-              "pd": {"kp": pd[t]["kp"], "kd": pd[t]["kd"], "u_max": ps["u_max"]},
-              "kfilter": cfg.kfilter.get("tuning", "practical"), "learned": learned} for t in cfg.tasks]
-    print(f"[leaderboard] evaluating {len(learned)} runs and 3 analytic rows on {len(items)} tasks ({backend})",
-          flush=True)
+    items = [
+        {
+            "task": t,
+            "eval": ev_table,
+            "pd": {"kp": pd[t]["kp"], "kd": pd[t]["kd"], "u_max": ps["u_max"]},
+            "kfilter": cfg.kfilter.get("tuning", "practical"),
+            "learned": learned,
+        }
+        for t in cfg.tasks
+    ]
+    print(
+        f"[leaderboard] evaluating {len(learned)} runs and 3 analytic rows on {len(items)} tasks ({backend})",
+        flush=True,
+    )
     evals = {r["task"]: r for r in fan_out(eval_job, items, on_result=_progress("evaluation", len(items)), **fan)}
     t_eval = time.perf_counter() - t0
 
@@ -578,28 +711,57 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
         r = evals[task]
         rows = []
         for name in (ZERO, PD, KFILTER):
-            rows.append({"row": name, "period": r["decision_period"][name], "runs": [name],
-                         "not_applicable": r["not_applicable"].get(name),
-                         "summary": run_summary(r["per_seed"], [name])})
+            rows.append(
+                {
+                    "row": name,
+                    "period": r["decision_period"][name],
+                    "runs": [name],
+                    "not_applicable": r["not_applicable"].get(name),
+                    "summary": run_summary(r["per_seed"], [name]),
+                }
+            )
         own = [run_name(lab, task, s) for s in cfg.learned["seeds"]]
-        rows.append({"row": lab, "period": r["decision_period"][own[0]], "runs": own, "not_applicable": None,
-                     "summary": run_summary(r["per_seed"], own)})
-        counts = {c: sum(beats_all(r["per_seed"], run, [ZERO, PD, KFILTER], ms) for run in own)
-                  for c, ms in CRITERIA.items()}
-        counts["any_task"] = [(src, s) for src in cfg.tasks for s in cfg.learned["seeds"]
-                             if beats_all(r["per_seed"], run_name(lab, src, s), [ZERO, PD, KFILTER])]
+        rows.append(
+            {
+                "row": lab,
+                "period": r["decision_period"][own[0]],
+                "runs": own,
+                "not_applicable": None,
+                "summary": run_summary(r["per_seed"], own),
+            }
+        )
+        counts = {
+            c: sum(beats_all(r["per_seed"], run, [ZERO, PD, KFILTER], ms) for run in own) for c, ms in CRITERIA.items()
+        }
+        counts["any_task"] = [
+            (src, s)
+            for src in cfg.tasks
+            for s in cfg.learned["seeds"]
+            if beats_all(r["per_seed"], run_name(lab, src, s), [ZERO, PD, KFILTER])
+        ]
         tasks_out[task] = {"rows": rows, "beats_all": counts, "per_seed": r["per_seed"]}
         for src in cfg.tasks:
             general[src][task] = run_summary(r["per_seed"], [run_name(lab, src, s) for s in cfg.learned["seeds"]])
     train_info = {t: [json.loads((d / "train_info.json").read_text()) for d in dirs] for t, dirs in run_dirs.items()}
     infos = [i for runs in train_info.values() for i in runs]
-    out = {"command": COMMAND if config_name == "leaderboard" else f"mas-quant-env leaderboard --config {config_name}",
-           "versions": versions(), "backend": backend, "config": dataclasses.asdict(cfg),
-           "trained": len(todo), "reused": len(infos) - len(todo),
-           "wall": {"pd_search": t_pd, "train": t_train, "eval": t_eval,
-                    "train_runs": sum(i["wall_seconds"] for i in infos)},
-           "train_info": train_info,
-           "pd_search": pd, "tasks": tasks_out, "generalization": general}
+    out = {
+        "command": COMMAND if config_name == "leaderboard" else f"mas-quant-env leaderboard --config {config_name}",
+        "versions": versions(),
+        "backend": backend,
+        "config": dataclasses.asdict(cfg),
+        "trained": len(todo),
+        "reused": len(infos) - len(todo),
+        "wall": {
+            "pd_search": t_pd,
+            "train": t_train,
+            "eval": t_eval,
+            "train_runs": sum(i["wall_seconds"] for i in infos),
+        },
+        "train_info": train_info,
+        "pd_search": pd,
+        "tasks": tasks_out,
+        "generalization": general,
+    }
     text = write_documents(cfg, out)
     study_finished(out_dir)
     print(text)

@@ -115,11 +115,11 @@ def episode_metrics(traj: Trajectory, settle: float, weights=SCORE_WEIGHTS) -> d
     w_track, w_input = weights
     score = -(w_track * e[1:] ** 2 + w_input * q[:-1] ** 2)
     return {
-        "rms_error": float(np.sqrt(np.mean(tail ** 2))) if tail.size else float("nan"),
+        "rms_error": float(np.sqrt(np.mean(tail**2))) if tail.size else float("nan"),
         "max_error": float(np.max(np.abs(tail))) if tail.size else float("nan"),
         "mean_reward": float(np.mean(score)) if steps > 1 else float("nan"),
         "train_reward": float(np.mean(traj.reward)) if len(traj.reward) else float("nan"),
-        "energy": float(np.sum(q ** 2) * traj.dt / n),
+        "energy": float(np.sum(q**2) * traj.dt / n),
         "switch_rate": float(switches / (n * steps * traj.dt)) if steps else float("nan"),
         "diverged": float(bool(traj.diverged)),
     }

@@ -92,8 +92,7 @@ class Policy:
 
     def describe(self) -> dict:
         """JSON-ready description for the results files (subclasses add their settings)."""
-        return {"name": self.name, "class": type(self).__name__, "raw": self.raw,
-                "action_repeat": self.action_repeat}
+        return {"name": self.name, "class": type(self).__name__, "raw": self.raw, "action_repeat": self.action_repeat}
 
 
 class LearnedPolicy(Policy):
@@ -118,8 +117,13 @@ class LearnedPolicy(Policy):
         return self.options.u_max
 
     def describe(self) -> dict:
-        return {**super().describe(), "run_dir": None if self.run_dir is None else str(self.run_dir),
-                "algo": self.algo, "env_options": self.env_options, "u_max": self.u_max}
+        return {
+            **super().describe(),
+            "run_dir": None if self.run_dir is None else str(self.run_dir),
+            "algo": self.algo,
+            "env_options": self.env_options,
+            "u_max": self.u_max,
+        }
 
 
 class ZeroInput(Policy):
@@ -157,8 +161,14 @@ class PDConsensus(Policy):
     period, as :meth:`mas_quant_env.KFilterBackstepping.act` does.
     """
 
-    def __init__(self, kp: float = 100.0, kd: float = 15.0, name: str = "PD consensus",
-                 action_repeat: int = 1, u_max: float | None = None):
+    def __init__(
+        self,
+        kp: float = 100.0,
+        kd: float = 15.0,
+        name: str = "PD consensus",
+        action_repeat: int = 1,
+        u_max: float | None = None,
+    ):
         for k, v in (("kp", kp), ("kd", kd)):
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise ValueError(f"PDConsensus {k} must be a finite number >= 0, got {v!r}")
@@ -179,9 +189,11 @@ class PDConsensus(Policy):
             self._dt = view.decision_period
             self._view = view
         n = view.n_agents
-        m = {"t": np.asarray(meas["t"], dtype=np.float64).reshape(-1),
-             "y": np.asarray(meas["y"], dtype=np.float64).reshape(-1, n),
-             "reference": np.asarray(meas["reference"], dtype=np.float64).reshape(-1, n, 3)}
+        m = {
+            "t": np.asarray(meas["t"], dtype=np.float64).reshape(-1),
+            "y": np.asarray(meas["y"], dtype=np.float64).reshape(-1, n),
+            "reference": np.asarray(meas["reference"], dtype=np.float64).reshape(-1, n, 3),
+        }
         return self.act(None, m)
 
     def reset(self, scenario, batch_size):
@@ -229,8 +241,7 @@ class KFilterPolicy(Policy):
         Passed to the controller constructor.
     """
 
-    def __init__(self, tuning: str = "practical", name: str | None = None, action_repeat: int = 1,
-                 **kwargs):
+    def __init__(self, tuning: str = "practical", name: str | None = None, action_repeat: int = 1, **kwargs):
         self.tuning = tuning
         self.kwargs = kwargs
         self.name = name or f"K-filter ({tuning})"
@@ -244,8 +255,7 @@ class KFilterPolicy(Policy):
         return self._ctrl.act(meas)
 
     def describe(self) -> dict:
-        return {**super().describe(), "tuning": self.tuning,
-                "kwargs": json.loads(json.dumps(self.kwargs, default=str))}
+        return {**super().describe(), "tuning": self.tuning, "kwargs": json.loads(json.dumps(self.kwargs, default=str))}
 
 
 #: the analytic policies by name (``kfilter:<tuning>`` picks a K-filter tuning)

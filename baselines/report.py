@@ -37,7 +37,7 @@ def _num(v: float, digits: int) -> str:
         return "0"
     if a >= 1e5 or a < 1e-3:
         return f"{v:.{max(digits - 1, 0)}e}"
-    return f"{v:.{digits}g}" if a < 10 ** digits else f"{v:.0f}"
+    return f"{v:.{digits}g}" if a < 10**digits else f"{v:.0f}"
 
 
 def _fmt(mean: float, std: float, metric: str) -> str:
@@ -86,8 +86,7 @@ def metrics_table(result, scenario: str) -> str:
 def generalization_table(result, metric: str = "rms_error") -> str:
     """Markdown table: rows policies, one column per scenario, cell = metric mean ± std
     (and the divergence rate when nonzero)."""
-    lines = ["| policy | " + " | ".join(result.scenarios) + " |",
-             "|" + "---|" * (len(result.scenarios) + 1)]
+    lines = ["| policy | " + " | ".join(result.scenarios) + " |", "|" + "---|" * (len(result.scenarios) + 1)]
     for p in result.policies:
         cells = []
         for s in result.scenarios:
@@ -106,12 +105,16 @@ def generalization_table(result, metric: str = "rms_error") -> str:
 def results_markdown(result, title: str = "Evaluation") -> str:
     st = result.settings
     seeds = result.seeds
-    out = [f"# {title}", "",
-           f"Seeds {seeds[0]}–{seeds[-1]} ({len(seeds)} episodes per policy and scenario), "
-           f"horizon {st['horizon']:g} s at dt = {st['dt']:g} s, RMS / max error over "
-           f"t ≥ {st['settle']:g} s; mean ± std over seeds (divergence: rate over seeds; other "
-           f"metrics over non-diverged seeds). Best mean per column in bold, except own reward (each "
-           "policy's own training reward, which differs between rows).", ""]
+    out = [
+        f"# {title}",
+        "",
+        f"Seeds {seeds[0]}–{seeds[-1]} ({len(seeds)} episodes per policy and scenario), "
+        f"horizon {st['horizon']:g} s at dt = {st['dt']:g} s, RMS / max error over "
+        f"t ≥ {st['settle']:g} s; mean ± std over seeds (divergence: rate over seeds; other "
+        f"metrics over non-diverged seeds). Best mean per column in bold, except own reward (each "
+        "policy's own training reward, which differs between rows).",
+        "",
+    ]
     out += ["## Generalization: RMS tracking error per scenario", "", generalization_table(result), ""]
     for s in result.scenarios:
         out += [f"## Scenario `{s}`", "", metrics_table(result, s), ""]
@@ -157,8 +160,7 @@ def plot_tracking_error(result, path, scenario: str | None = None, seed: int | N
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7, ncol=4, loc="upper right")
     axes[-1, 0].set_xlabel("t [s]")
-    fig.suptitle(f"Tracking error, scenario '{scenario}', seed {seed} (note the different y ranges)",
-                 fontsize=10)
+    fig.suptitle(f"Tracking error, scenario '{scenario}', seed {seed} (note the different y ranges)", fontsize=10)
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)
@@ -180,13 +182,13 @@ def _value_scale(ax, values) -> str:
     few = v.max() <= 100 * lo  # two decades or less: label 1, 2 and 5 times each power of ten
     ax.yaxis.set_major_locator(SymmetricalLogLocator(linthresh=lo, base=10, subs=(1.0, 2.0, 5.0) if few else (1.0,)))
     ax.yaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:.3g}"))
-    ax.yaxis.set_minor_locator(NullLocator() if few else
-                               SymmetricalLogLocator(linthresh=lo, base=10, subs=np.arange(2.0, 10.0)))
+    ax.yaxis.set_minor_locator(
+        NullLocator() if few else SymmetricalLogLocator(linthresh=lo, base=10, subs=np.arange(2.0, 10.0))
+    )
     return "symlog"
 
 
-def plot_metrics(result, path, metrics=("rms_error", "max_error", "energy", "switch_rate",
-                                                    "mean_reward", "diverged")):
+def plot_metrics(result, path, metrics=("rms_error", "max_error", "energy", "switch_rate", "mean_reward", "diverged")):
     """Bar chart: one panel per metric, grouped by scenario, one bar per policy (± std).
 
     A metric that is 0 for every policy and scenario (typically ``diverged``) gets a line of
@@ -198,8 +200,7 @@ def plot_metrics(result, path, metrics=("rms_error", "max_error", "energy", "swi
     n_p, n_s = len(result.policies), len(result.scenarios)
 
     def column(m, k):
-        return np.array([result.summary[p][s][m][k] for p in result.policies for s in result.scenarios],
-                        dtype=float)
+        return np.array([result.summary[p][s][m][k] for p in result.policies for s in result.scenarios], dtype=float)
 
     shown, notes = [], []
     for m in metrics:
@@ -208,8 +209,11 @@ def plot_metrics(result, path, metrics=("rms_error", "max_error", "energy", "swi
         if not mean.size:
             notes.append(f"{METRIC_LABELS[m]}: no value")
         elif np.all(mean == 0):
-            notes.append("no episode diverged (rate 0 for every policy and scenario)" if m == "diverged"
-                         else f"{METRIC_LABELS[m]}: 0 for every policy and scenario")
+            notes.append(
+                "no episode diverged (rate 0 for every policy and scenario)"
+                if m == "diverged"
+                else f"{METRIC_LABELS[m]}: 0 for every policy and scenario"
+            )
         else:
             shown.append(m)
     n_m = max(len(shown), 1)
@@ -222,9 +226,15 @@ def plot_metrics(result, path, metrics=("rms_error", "max_error", "energy", "swi
         for k, p in enumerate(result.policies):
             mean = np.array([result.summary[p][s][m][0] for s in result.scenarios])
             std = np.array([result.summary[p][s][m][1] for s in result.scenarios])
-            ax.bar(x + (k - (n_p - 1) / 2) * width, np.nan_to_num(mean), width,
-                   yerr=None if m == "diverged" else np.nan_to_num(std), label=p, capsize=2,
-                   color=f"C{k}")
+            ax.bar(
+                x + (k - (n_p - 1) / 2) * width,
+                np.nan_to_num(mean),
+                width,
+                yerr=None if m == "diverged" else np.nan_to_num(std),
+                label=p,
+                capsize=2,
+                color=f"C{k}",
+            )
         ax.set_xticks(x, result.scenarios, fontsize=8)
         if m in ("rms_error", "max_error"):
             ax.set_yscale("log")
@@ -237,16 +247,18 @@ def plot_metrics(result, path, metrics=("rms_error", "max_error", "energy", "swi
         if m == "diverged":
             ax.set_ylim(0, 1)
         ax.grid(alpha=0.3, axis="y")
-    for ax in axes.ravel()[len(shown):]:
+    for ax in axes.ravel()[len(shown) :]:
         fig.delaxes(ax)
-    handles, labels = (axes[0, 0].get_legend_handles_labels() if shown else
-                       ([plt.Rectangle((0, 0), 1, 1, color=f"C{k}") for k in range(n_p)], result.policies))
+    handles, labels = (
+        axes[0, 0].get_legend_handles_labels()
+        if shown
+        else ([plt.Rectangle((0, 0), 1, 1, color=f"C{k}") for k in range(n_p)], result.policies)
+    )
     n_leg = math.ceil(n_p / 4)
     fig.legend(handles, labels, loc="lower center", ncol=min(n_p, 4), fontsize=8, frameon=False)
     bottom = 0.04 + 0.03 * n_leg
     if notes:
-        fig.text(0.5, bottom + 0.005, "; ".join(notes), ha="center", va="bottom", fontsize=8.5,
-                 color="0.25")
+        fig.text(0.5, bottom + 0.005, "; ".join(notes), ha="center", va="bottom", fontsize=8.5, color="0.25")
         bottom += 0.05
     fig.tight_layout(rect=(0, bottom, 1, 1))
     with atomic_path(path) as tmp:
@@ -254,8 +266,7 @@ def plot_metrics(result, path, metrics=("rms_error", "max_error", "energy", "swi
     plt.close(fig)
 
 
-def write_results(result, out_dir, title: str = "Evaluation", plot_scenario=None,
-                  plot_seed=None) -> Path:
+def write_results(result, out_dir, title: str = "Evaluation", plot_scenario=None, plot_seed=None) -> Path:
     """results.md, results.json, tracking_error.png, metrics.png into ``out_dir`` (created)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

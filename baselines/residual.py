@@ -58,21 +58,33 @@ class _Residual:
 
     def __init__(self, batch_size: int, base: Policy, **kwargs):
         if not base.raw or base.action_repeat != 1:
-            raise ValueError(f"train.residual.base must be an analytic policy (pd, kfilter, kfilter:<tuning>) "
-                             f"acting every plant period (action_repeat 1), got {base.name!r} "
-                             f"(raw input: {base.raw}, action_repeat: {base.action_repeat})")
+            raise ValueError(
+                f"train.residual.base must be an analytic policy (pd, kfilter, kfilter:<tuning>) "
+                f"acting every plant period (action_repeat 1), got {base.name!r} "
+                f"(raw input: {base.raw}, action_repeat: {base.action_repeat})"
+            )
         kw = dict(kwargs)
         own = {key: kw.pop(key) for key in ("action_repeat", "u_max", "history", "history_signal") if key in kw}
         opts = EnvOptions(**own)  # checks each value, naming the option and its range
         if opts.u_max is None:
             raise ValueError("u_max (the scale of the residual correction) must be a number > 0, got None")
-        self.repeat, self.u_max, self.history, self.history_signal = (opts.action_repeat, opts.u_max,
-                                                                      opts.history, opts.history_signal)
+        self.repeat, self.u_max, self.history, self.history_signal = (
+            opts.action_repeat,
+            opts.u_max,
+            opts.history,
+            opts.history_signal,
+        )
         k = self.repeat
         max_cycles = kw.pop("max_cycles", None)
         vec_env = require("mas_quant_env.vec_env", "train", "the residual VecEnv")
-        inner = vec_env.ConsensusVecEnv(batch_size, action_repeat=1, u_max=None, history=0,
-                                        max_cycles=None if max_cycles is None else max_cycles * k, **kw)
+        inner = vec_env.ConsensusVecEnv(
+            batch_size,
+            action_repeat=1,
+            u_max=None,
+            history=0,
+            max_cycles=None if max_cycles is None else max_cycles * k,
+            **kw,
+        )
         if max_cycles is None:
             inner.max_cycles = max(inner.max_cycles // k, 1) * k
         self.base = base
@@ -81,10 +93,10 @@ class _Residual:
         self._past = past = float(lay.high[1]) if self.history_signal == "z1" else float(lay.high[0])
         low = np.concatenate([lay.low, np.full(self.history, -past), [-BASE_CLIP]]).astype(np.float32)
         high = np.concatenate([lay.high, np.full(self.history, past), [BASE_CLIP]]).astype(np.float32)
-        self.observation_names = lay.names + tuple(f"{self.history_signal}_prev_{j}"
-                                                    for j in range(1, self.history + 1)) + ("u_base",)
-        super().__init__(inner, spaces.Box(low, high, dtype=np.float32),
-                         spaces.Box(-1.0, 1.0, (1,), dtype=np.float32))
+        self.observation_names = (
+            lay.names + tuple(f"{self.history_signal}_prev_{j}" for j in range(1, self.history + 1)) + ("u_base",)
+        )
+        super().__init__(inner, spaces.Box(low, high, dtype=np.float32), spaces.Box(-1.0, 1.0, (1,), dtype=np.float32))
         b, n = self.batch_size, self.n_agents
         self._hist = np.zeros((b, self.history, n))
         self._u_base = np.zeros((b, n))
@@ -151,9 +163,13 @@ class _Residual:
             failed = ~ended & ~np.isfinite(self._u_base).all(axis=1)
             for c in np.flatnonzero(failed):  # the base diverged: the episode ends before this period
                 for i in range(n):
-                    infos[c * n + i] = {"terminal_observation": self._obs[c * n + i] if j == 0 else
-                                        self._terminal(obs.reshape(b, n, -1)[c, i], c, i),
-                                        "TimeLimit.truncated": False, "diverged": True}
+                    infos[c * n + i] = {
+                        "terminal_observation": self._obs[c * n + i]
+                        if j == 0
+                        else self._terminal(obs.reshape(b, n, -1)[c, i], c, i),
+                        "TimeLimit.truncated": False,
+                        "diverged": True,
+                    }
             ended |= failed
             u = np.where(ended[:, None], 0.0, np.nan_to_num(self._u_base) + a)
             obs, r, dones, step_infos = self.venv.step(u.reshape(b * n, 1))
@@ -186,8 +202,7 @@ class _Residual:
         of the last period (0 where the base failed; the base's input for the final state is
         not computed)."""
         base = np.clip(np.nan_to_num(self._u_base[c, i] / self.u_max), -BASE_CLIP, BASE_CLIP)
-        return np.concatenate([np.asarray(inner_obs, dtype=np.float32), self._hist[c, :, i],
-                               [base]]).astype(np.float32)
+        return np.concatenate([np.asarray(inner_obs, dtype=np.float32), self._hist[c, :, i], [base]]).astype(np.float32)
 
     # ------------------------------------------------------------------ evaluation hooks
     def measurements(self):

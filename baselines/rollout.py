@@ -34,8 +34,14 @@ def policy_options(policy: Policy, env_options: dict | None = None) -> EnvOption
     return EnvOptions(**opts)
 
 
-def rollout(policy: Policy, scenario, seeds: list, horizon: float, env_options: dict | None = None,
-            saturate_u_max: float | None = None) -> list:
+def rollout(
+    policy: Policy,
+    scenario,
+    seeds: list,
+    horizon: float,
+    env_options: dict | None = None,
+    saturate_u_max: float | None = None,
+) -> list:
     """Run ``policy`` on one copy per seed for ``horizon`` seconds; one Trajectory per seed.
 
     The env is built by ``policy.make_env`` with :func:`policy_options`; the policy decides
@@ -85,7 +91,7 @@ def rollout(policy: Policy, scenario, seeds: list, horizon: float, env_options: 
         obs, r, done, infos = venv.step(a.reshape(b * n, 1))
         pm = venv.period_metrics()
         span = slice(d * k, (d + 1) * k)
-        y[alive, d * k + 1:(d + 1) * k + 1] = pm["y"][alive]
+        y[alive, d * k + 1 : (d + 1) * k + 1] = pm["y"][alive]
         q[alive, span] = pm["q"][alive]
         rew[alive, d] = r.reshape(b, n)[alive]
         ended = alive & done.reshape(b, n).any(axis=1)
@@ -101,7 +107,17 @@ def rollout(policy: Policy, scenario, seeds: list, horizon: float, env_options: 
     out = []
     for c in range(b):
         m = length[c]
-        out.append(Trajectory(t[:m], y[c, :m], ref[:m], q[c, :m], rew[c, :-(-m // k)], dt,
-                              diverged=bool(diverged[c]), decision_period=venv.decision_period))
+        out.append(
+            Trajectory(
+                t[:m],
+                y[c, :m],
+                ref[:m],
+                q[c, :m],
+                rew[c, : -(-m // k)],
+                dt,
+                diverged=bool(diverged[c]),
+                decision_period=venv.decision_period,
+            )
+        )
     venv.close()
     return out

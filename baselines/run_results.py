@@ -64,8 +64,7 @@ def row_summaries(res, groups: dict, scenario: str) -> dict:
     """``row -> metric -> {mean, ci, iqm, n_runs}``: :func:`run_summary` of each row's runs on
     ``scenario``. ``groups``: row -> the policy names of its training seeds (one name for an
     analytic row)."""
-    return {row: run_summary({p: res.per_seed[p][scenario] for p in names}, names)
-            for row, names in groups.items()}
+    return {row: run_summary({p: res.per_seed[p][scenario] for p in names}, names) for row, names in groups.items()}
 
 
 def runs_beating(res, names: list, scenario: str, reference: str) -> int | None:
@@ -81,8 +80,15 @@ def runs_beating(res, names: list, scenario: str, reference: str) -> int | None:
 def main_table(summ: dict, rows: dict, res, scenario: str) -> str:
     """Rows: every learned row and analytic baseline; cells: mean over training seeds with its
     95 % bootstrap interval, the IQM of the RMS error, and the runs that beat PD."""
-    head = ["policy", "decision period", "runs", "RMS err", "IQM RMS", *[METRIC_LABELS[m] for m in TABLE_METRICS[1:]],
-            f"runs beating {PD_ROW} (RMS and reward)"]
+    head = [
+        "policy",
+        "decision period",
+        "runs",
+        "RMS err",
+        "IQM RMS",
+        *[METRIC_LABELS[m] for m in TABLE_METRICS[1:]],
+        f"runs beating {PD_ROW} (RMS and reward)",
+    ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     period = res.settings["decision_period"]
     for row, names in rows.items():
@@ -90,9 +96,15 @@ def main_table(summ: dict, rows: dict, res, scenario: str) -> str:
         learned = any(not d["raw"] for d in res.settings["policies"] if d["name"] in names)
         b = runs_beating(res, names, scenario, PD_ROW) if learned else None
         n = len(names)
-        cells = [row, f"{period[names[0]]:g} s", str(n), fmt_cell(s["rms_error"], "rms_error", n),
-                 fmt_value(s["rms_error"]["iqm"]), *[fmt_cell(s[m], m, n) for m in TABLE_METRICS[1:]],
-                 "—" if b is None else f"{b}/{len(names)}"]
+        cells = [
+            row,
+            f"{period[names[0]]:g} s",
+            str(n),
+            fmt_cell(s["rms_error"], "rms_error", n),
+            fmt_value(s["rms_error"]["iqm"]),
+            *[fmt_cell(s[m], m, n) for m in TABLE_METRICS[1:]],
+            "—" if b is None else f"{b}/{len(names)}",
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -115,8 +127,10 @@ def generalization_rows(res, rows: dict, metric: str = "rms_error") -> str:
 
 
 def budgets_table(run_dirs: dict) -> str:
-    lines = ["| row | algorithm | task | agent-steps per run | wall time per run | agent-steps/s |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "| row | algorithm | task | agent-steps per run | wall time per run | agent-steps/s |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, dirs in run_dirs.items():
         infos = [json.loads((Path(d) / "train_info.json").read_text()) for d in dirs]
         cfg = read_run_config(dirs[0])
@@ -127,7 +141,9 @@ def budgets_table(run_dirs: dict) -> str:
             task += f", residual on {cfg.residual['base']}"
         wall = np.mean([i["wall_seconds"] for i in infos])
         rate = np.mean([i["agent_steps_per_second"] for i in infos])
-        lines.append(f"| {name} | {cfg.algo} | {task} | {infos[0]['agent_steps']:,} | {wall / 60:.1f} min | {rate:,.0f} |")
+        lines.append(
+            f"| {name} | {cfg.algo} | {task} | {infos[0]['agent_steps']:,} | {wall / 60:.1f} min | {rate:,.0f} |"
+        )
     return "\n".join(lines)
 
 
@@ -138,8 +154,11 @@ def plot_learning_curves(run_dirs: dict, summ: dict, path) -> bool:
     horizontal lines. Returns False (and writes nothing) if no run recorded a curve."""
     curves = {}
     for row, dirs in run_dirs.items():
-        pts = [json.loads((Path(d) / "learning_curve.json").read_text()) for d in dirs
-               if (Path(d) / "learning_curve.json").is_file()]
+        pts = [
+            json.loads((Path(d) / "learning_curve.json").read_text())
+            for d in dirs
+            if (Path(d) / "learning_curve.json").is_file()
+        ]
         if pts:
             curves[row] = pts
     if not curves:
@@ -166,8 +185,9 @@ def plot_learning_curves(run_dirs: dict, summ: dict, path) -> bool:
         ax.set_xlabel("agent-steps (decisions)")
         ax.grid(alpha=0.3)
     axes[1].legend(fontsize=7, loc="lower right")
-    fig.suptitle("Learning curves (training scenario, evaluation seeds; band: min–max over training seeds)",
-                 fontsize=10)
+    fig.suptitle(
+        "Learning curves (training scenario, evaluation seeds; band: min–max over training seeds)", fontsize=10
+    )
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)
@@ -185,15 +205,24 @@ def plot_scatter(res, rows: dict, summ: dict, scenario: str, path) -> None:
         raw = all(d["raw"] for d in res.settings["policies"] if d["name"] in names)
         if len(names) > 1:
             ax.scatter(xs, ys, s=14, color=f"C{k}", alpha=0.6)
-        ax.scatter([summ[row]["rms_error"]["mean"]], [summ[row]["mean_reward"]["mean"]], s=70,
-                   color=f"C{k}", marker="*" if raw else "o", label=row, edgecolor="k", lw=0.5)
+        ax.scatter(
+            [summ[row]["rms_error"]["mean"]],
+            [summ[row]["mean_reward"]["mean"]],
+            s=70,
+            color=f"C{k}",
+            marker="*" if raw else "o",
+            label=row,
+            edgecolor="k",
+            lw=0.5,
+        )
     ax.set_xscale("log")
     ax.set_xlabel("RMS tracking error (t ≥ settle)")
     ax.set_ylabel("mean reward, v0 weights −(e² + 0.01 Q²)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))  # outside: no point hidden
-    ax.set_title(f"Reward vs tracking error, scenario '{scenario}' (stars: analytic; small dots: training seeds)",
-                 fontsize=9)
+    ax.set_title(
+        f"Reward vs tracking error, scenario '{scenario}' (stars: analytic; small dots: training seeds)", fontsize=9
+    )
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)
@@ -213,15 +242,25 @@ def _saturation_note(settings: dict) -> str:
     """How the analytic rows' input is bounded (the evaluation's clip, or a policy's own u_max)."""
     if settings["saturate_u_max"] is not None:
         return f" clipped to ±{settings['saturate_u_max']:g}"
-    own = sorted({d["name"]: d["u_max"] for d in settings["policies"]
-                  if d["raw"] and d.get("u_max") is not None}.items())
+    own = sorted(
+        {d["name"]: d["u_max"] for d in settings["policies"] if d["raw"] and d.get("u_max") is not None}.items()
+    )
     if not own:
         return " (unsaturated)"
-    return (", unsaturated except " + ", ".join(f"{name} (clipped to ±{u:g})" for name, u in own))
+    return ", unsaturated except " + ", ".join(f"{name} (clipped to ±{u:g})" for name, u in own)
 
 
-def results_section(cfg: ResultsConfig, res, rows: dict, run_dirs: dict, img_prefix: str, wall: dict,
-                    config_name: str, images: list, heading: str = "## Results") -> str:
+def results_section(
+    cfg: ResultsConfig,
+    res,
+    rows: dict,
+    run_dirs: dict,
+    img_prefix: str,
+    wall: dict,
+    config_name: str,
+    images: list,
+    heading: str = "## Results",
+) -> str:
     ev = EvalConfig.from_dict(cfg.eval)
     v = versions()
     st = res.settings
@@ -262,10 +301,13 @@ def results_section(cfg: ResultsConfig, res, rows: dict, run_dirs: dict, img_pre
         "u = u_base + u_max·a); the analytic "
         "controllers act on the raw input" + _saturation_note(st) + ".",
         "",
-        ("Scenarios: `train` = the training distribution (new seeds); held out: `params` (θ × "
-         "U(0.6, 1.4), y(0) ± 0.3, random disturbance phases), `topology` (star graph), `mixed` "
-         "(agents 2 and 4 are single-link manipulators)." if not ev.scenarios else
-         "Scenarios: " + ", ".join(f"`{k}` = `{json.dumps(v)}`" for k, v in ev.scenarios.items()) + "."),
+        (
+            "Scenarios: `train` = the training distribution (new seeds); held out: `params` (θ × "
+            "U(0.6, 1.4), y(0) ± 0.3, random disturbance phases), `topology` (star graph), `mixed` "
+            "(agents 2 and 4 are single-link manipulators)."
+            if not ev.scenarios
+            else "Scenarios: " + ", ".join(f"`{k}` = `{json.dumps(v)}`" for k, v in ev.scenarios.items()) + "."
+        ),
         "",
         f"Scenario `{sc0}`:",
         "",
@@ -302,14 +344,20 @@ def train_all(todo: list, jobs: int = 1) -> None:
     def report(k, row, seed, done_steps):
         spent = time.perf_counter() - t0
         left = spent / done_steps * (total - done_steps)
-        print(f"[results] {k}/{len(todo)} done: {row} seed {seed}  [{spent / 60:.1f} min, "
-              f"about {left / 60:.0f} min left]", flush=True)
+        print(
+            f"[results] {k}/{len(todo)} done: {row} seed {seed}  [{spent / 60:.1f} min, "
+            f"about {left / 60:.0f} min left]",
+            flush=True,
+        )
 
     done_steps = 0
     if jobs == 1:
         for k, job in enumerate(todo, 1):
-            print(f"[results] training {job[0]} seed {job[1].seed} ({job[1].algo}, "
-                  f"{job[1].total_timesteps:,} agent-steps) -> {job[2]}", flush=True)
+            print(
+                f"[results] training {job[0]} seed {job[1].seed} ({job[1].algo}, "
+                f"{job[1].total_timesteps:,} agent-steps) -> {job[2]}",
+                flush=True,
+            )
             _train_job(job)
             done_steps += job[1].total_timesteps
             report(k, job[0], job[1].seed, done_steps)
@@ -345,8 +393,12 @@ def run_results(cfg: ResultsConfig, config_name: str = "results") -> Path:
     for d in all_dirs:
         if not run_complete(d):
             raise FileNotFoundError(f"{d}: training did not finish (no train_info.json)")
-    wall = {"train": time.perf_counter() - t0, "trained": len(todo), "reused": len(all_dirs) - len(todo),
-            "runs": sum(json.loads((d / "train_info.json").read_text())["wall_seconds"] for d in all_dirs)}
+    wall = {
+        "train": time.perf_counter() - t0,
+        "trained": len(todo),
+        "reused": len(all_dirs) - len(todo),
+        "runs": sum(json.loads((d / "train_info.json").read_text())["wall_seconds"] for d in all_dirs),
+    }
     ev = EvalConfig.from_dict(cfg.eval)
     print("[results] evaluating", flush=True)
     eval_dir = out / "eval"
@@ -355,8 +407,10 @@ def run_results(cfg: ResultsConfig, config_name: str = "results") -> Path:
     t_eval = time.perf_counter()
     rows, policies = {}, []
     for row, tcs in configs.items():
-        pols = [SB3Policy(d, deterministic=ev.deterministic, name=run_label(row, tc.seed))
-                for tc, d in zip(tcs, run_dirs[row])]
+        pols = [
+            SB3Policy(d, deterministic=ev.deterministic, name=run_label(row, tc.seed))
+            for tc, d in zip(tcs, run_dirs[row])
+        ]
         rows[row] = [p.name for p in pols]
         policies += pols
     for spec in cfg.baselines:
@@ -370,8 +424,9 @@ def run_results(cfg: ResultsConfig, config_name: str = "results") -> Path:
     images = ["learning_curves"] if plot_learning_curves(run_dirs, summ, eval_dir / "learning_curves.png") else []
     plot_scatter(res, rows, summ, res.scenarios[0], eval_dir / "reward_vs_rms.png")
     first = [names[0] for names in rows.values()]  # one run per row in the time-series plot
-    plot_tracking_error(dataclasses.replace(res, policies=first), eval_dir / "tracking_error.png",
-                        ev.plot_scenario, ev.plot_seed)
+    plot_tracking_error(
+        dataclasses.replace(res, policies=first), eval_dir / "tracking_error.png", ev.plot_scenario, ev.plot_seed
+    )
     images += ["reward_vs_rms", "tracking_error"]
     prefix = f"{Path(cfg.docs_dir).as_posix()}/img/" if cfg.docs_dir else f"{eval_dir.as_posix()}/"
     section = results_section(cfg, res, rows, run_dirs, prefix, wall, config_name, images)
@@ -387,8 +442,12 @@ def run_results(cfg: ResultsConfig, config_name: str = "results") -> Path:
     if cfg.readme:
         img = Path(os.path.relpath(Path(cfg.docs_dir).absolute() / "img", readme.absolute().parent)).as_posix() + "/"
         text = results_section(cfg, res, rows, run_dirs, img, wall, config_name, images, heading="")
-        write_block(readme, f"<!-- written by `mas-quant-env results --config {config_name}`; "
-                            f"edit baselines/run_results.py, not this block -->\n\n{text}", "results")
+        write_block(
+            readme,
+            f"<!-- written by `mas-quant-env results --config {config_name}`; "
+            f"edit baselines/run_results.py, not this block -->\n\n{text}",
+            "results",
+        )
     study_finished(out)
     print(section)
     return out

@@ -54,8 +54,17 @@ from .errors import ConfigError
 from .tomlio import dump_toml
 
 #: distributions whose versions every run records
-PACKAGES = ("numpy", "numba", "gymnasium", "pettingzoo", "torch", "stable-baselines3", "sb3-contrib",
-            "tensorboard", "mas_quant_env")
+PACKAGES = (
+    "numpy",
+    "numba",
+    "gymnasium",
+    "pettingzoo",
+    "torch",
+    "stable-baselines3",
+    "sb3-contrib",
+    "tensorboard",
+    "mas_quant_env",
+)
 
 
 # ---------------------------------------------------------------------------- folders
@@ -92,8 +101,7 @@ def check_empty_or_absent(path, what: str = "output folder", hint: str = "choose
         raise ConfigError(f"{what} {str(p)!r} is not empty; {hint}")
 
 
-def prepare_dir(path, force: bool = False, what: str = "output folder",
-                hint: str = "choose another folder") -> Path:
+def prepare_dir(path, force: bool = False, what: str = "output folder", hint: str = "choose another folder") -> Path:
     """Create ``path`` if needed and return it; it must be a folder and empty unless ``force``.
 
     With ``force`` an existing non-empty folder is emptied first. ``what`` names the option in
@@ -136,8 +144,9 @@ class RunFolder:
         return f"RunFolder({str(self.path)!r})"
 
     @classmethod
-    def create(cls, backend: str, config: dict, seed: int, *, out_dir=None, name: str | None = None,
-               path=None) -> RunFolder:
+    def create(
+        cls, backend: str, config: dict, seed: int, *, out_dir=None, name: str | None = None, path=None
+    ) -> RunFolder:
         """A new run folder: ``path`` (new or empty), else ``<out_dir>/<name>`` (:func:`new_run_dir`),
         with ``config`` (the resolved configuration as a dict), ``seed`` and ``backend`` written."""
         d = new_run_dir(out_dir, name) if path is None else prepare_dir(path, what="run_dir")
@@ -175,8 +184,9 @@ class RunFolder:
         except OSError:
             return "rllib" if (self.path / "seed.txt").is_file() else "sb3"
         if recorded not in BACKENDS:
-            raise ConfigError(f"{self.path / 'backend.txt'}: unknown back end {recorded!r}; expected one of "
-                              f"{list(BACKENDS)}")
+            raise ConfigError(
+                f"{self.path / 'backend.txt'}: unknown back end {recorded!r}; expected one of {list(BACKENDS)}"
+            )
         return recorded
 
     def clear(self) -> None:
@@ -252,8 +262,13 @@ def git_dirty(root) -> bool | None:
     """
     env = {**os.environ, "GIT_OPTIONAL_LOCKS": "0"}
     try:
-        r = subprocess.run(["git", "--no-optional-locks", "-c", "core.fsmonitor=false", "-C", str(root),
-                            "status", "--porcelain"], capture_output=True, text=True, timeout=10, env=env)
+        r = subprocess.run(
+            ["git", "--no-optional-locks", "-c", "core.fsmonitor=false", "-C", str(root), "status", "--porcelain"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            env=env,
+        )
     except (OSError, subprocess.SubprocessError):
         return None
     return bool(r.stdout.strip()) if r.returncode == 0 else None
@@ -261,8 +276,12 @@ def git_dirty(root) -> bool | None:
 
 def versions(extra_packages=()) -> dict:
     """Package versions, platform, CPU and git commit, for a run folder's ``versions.json``."""
-    out = {"python": sys.version.split()[0], "platform": platform.platform(), "cpu": cpu_name(),
-           "cpu_count": os.cpu_count()}
+    out = {
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "cpu": cpu_name(),
+        "cpu_count": os.cpu_count(),
+    }
     for p in (*PACKAGES, *extra_packages):
         try:
             out[p] = metadata.version(p)

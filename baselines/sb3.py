@@ -132,16 +132,14 @@ def trained_budget(model, total_timesteps: int) -> tuple[int | None, str]:
     k = -(-total_timesteps // chunk)
     if steps == 1:
         return k * chunk, f"{k:,} environment step{'' if k == 1 else 's'} x {n_envs:,} slots"
-    return k * chunk, (f"{k:,} collection{'' if k == 1 else 's'} of {steps:,} steps (train_freq) x "
-                       f"{n_envs:,} slots")
+    return k * chunk, (f"{k:,} collection{'' if k == 1 else 's'} of {steps:,} steps (train_freq) x {n_envs:,} slots")
 
 
 def budget_message(total_timesteps: int, trained: int | None, how: str) -> str | None:
     """The line ``train`` prints when the budget is rounded up (None when it is not)."""
     if trained is None or trained == total_timesteps:
         return None
-    return (f"[train] total_timesteps={total_timesteps:,} is rounded up to {how} = "
-            f"{trained:,} agent-steps")
+    return f"[train] total_timesteps={total_timesteps:,} is rounded up to {how} = {trained:,} agent-steps"
 
 
 def read_run_config(run_dir) -> TrainConfig:
@@ -161,8 +159,9 @@ class ObsNormalizer:
     def __call__(self, obs):
         if self.obs_rms is None:
             return obs
-        return np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon),
-                       -self.clip_obs, self.clip_obs)
+        return np.clip(
+            (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon), -self.clip_obs, self.clip_obs
+        )
 
 
 def load_model(run_dir):
@@ -173,8 +172,9 @@ def load_model(run_dir):
     try:
         model = cls.load(run_dir / "model.zip", device="cpu")
     except Exception as exc:  # a corrupt or foreign file: zipfile, pickle, torch or SB3 errors
-        raise ConfigError(f"{run_dir}/model.zip: cannot load the {cfg.algo} model: "
-                          f"{type(exc).__name__}: {exc}") from exc
+        raise ConfigError(
+            f"{run_dir}/model.zip: cannot load the {cfg.algo} model: {type(exc).__name__}: {exc}"
+        ) from exc
     vn = run_dir / "vecnormalize.pkl"
     if vn.is_file():
         try:
@@ -182,8 +182,7 @@ def load_model(run_dir):
                 norm = pickle.load(fh)
             return model, ObsNormalizer(norm.obs_rms, norm.clip_obs, norm.epsilon)
         except Exception as exc:  # a corrupt or foreign pickle
-            raise ConfigError(f"{vn}: cannot load the VecNormalize statistics: "
-                              f"{type(exc).__name__}: {exc}") from exc
+            raise ConfigError(f"{vn}: cannot load the VecNormalize statistics: {type(exc).__name__}: {exc}") from exc
     return model, ObsNormalizer()
 
 
@@ -206,8 +205,15 @@ def build_model(config: TrainConfig, venv, tb_dir=None):
     cls = algo_class(config.algo)
     kw = copy.deepcopy(config.algo_kwargs)  # SB3 writes into policy_kwargs (SAC adds use_sde)
     try:
-        return cls(config.policy, venv, seed=config.seed, device=config.device, verbose=0,
-                   tensorboard_log=None if tb_dir is None else str(tb_dir), **kw)
+        return cls(
+            config.policy,
+            venv,
+            seed=config.seed,
+            device=config.device,
+            verbose=0,
+            tensorboard_log=None if tb_dir is None else str(tb_dir),
+            **kw,
+        )
     except (TypeError, ValueError, AssertionError) as exc:
         raise ConfigError(f"train.algo_kwargs for {config.algo}: {exc}") from exc
 
@@ -245,12 +251,18 @@ def learning_curve_callback(config: TrainConfig, env, state: dict | None = None)
 
         def _measure(self):
             policy = SB3Policy.from_model(config, self.model, _normalizer_of(env), ev.deterministic)
-            ms = [episode_metrics(tr, ev.settle, weights)
-                  for tr in rollout(policy, scenario, ev.seeds, ev.horizon, options)]
+            ms = [
+                episode_metrics(tr, ev.settle, weights)
+                for tr in rollout(policy, scenario, ev.seeds, ev.horizon, options)
+            ]
             agg = aggregate(ms)
-            self.points.append({"agent_steps": int(self.num_timesteps),
-                                "wall_seconds": round(time.perf_counter() - self.t0, 2),
-                                **{m: agg[m][0] for m in METRICS}})
+            self.points.append(
+                {
+                    "agent_steps": int(self.num_timesteps),
+                    "wall_seconds": round(time.perf_counter() - self.t0, 2),
+                    **{m: agg[m][0] for m in METRICS},
+                }
+            )
 
         def _on_training_start(self):
             if not self.resumed:
@@ -289,9 +301,15 @@ def progress_callback(total: int, initial: int = 0):
         def __init__(self):
             super().__init__()
             self.total = int(total)
-            self.pbar = Bar(total=self.total, initial=initial, smoothing=0, desc="[train]", dynamic_ncols=True,
-                            bar_format="{desc} {percentage:3.0f}%|{bar}| {n:,}/{total:,} agent-steps "
-                                       "[{elapsed}<{remaining}, {agent_rate} agent-steps/s]")
+            self.pbar = Bar(
+                total=self.total,
+                initial=initial,
+                smoothing=0,
+                desc="[train]",
+                dynamic_ncols=True,
+                bar_format="{desc} {percentage:3.0f}%|{bar}| {n:,}/{total:,} agent-steps "
+                "[{elapsed}<{remaining}, {agent_rate} agent-steps/s]",
+            )
 
         def _on_step(self):
             self.pbar.update(int(self.num_timesteps) - self.pbar.n)
@@ -337,8 +355,7 @@ def train(config: TrainConfig, run_dir=None, verbose: bool = True) -> Path:
     venv = make_vec_env(config)  # validates env options and algo_kwargs before any folder is made
     env = training_env(config, venv)
     model = build_model(config, env)
-    run = RunFolder.create("sb3", config.to_dict(), config.seed, out_dir=config.out_dir, name=config.name,
-                           path=run_dir)
+    run = RunFolder.create("sb3", config.to_dict(), config.seed, out_dir=config.out_dir, name=config.name, path=run_dir)
     return _learn(config, run.path, model, venv, env, verbose=verbose)
 
 
@@ -365,8 +382,7 @@ def resume(run_dir, verbose: bool = True) -> Path:
         venv = make_vec_env(config)
         env = training_env(config, venv)
         return _learn(config, run_dir, build_model(config, env), venv, env, verbose=verbose)
-    model, venv, env, extra = checkpoint.load(ckpt, algo_class(config.algo), config,
-                                              lambda v: training_env(config, v))
+    model, venv, env, extra = checkpoint.load(ckpt, algo_class(config.algo), config, lambda v: training_env(config, v))
     print(f"[train] resuming {run_dir} from its checkpoint at {model.num_timesteps:,} agent-steps", flush=True)
     return _learn(config, run_dir, model, venv, env, verbose=verbose, extra=extra)
 
@@ -415,17 +431,27 @@ def _learn(config: TrainConfig, run_dir: Path, model, venv, env, verbose: bool, 
     t0 = time.perf_counter()
 
     def state():
-        return {"seconds": extra["seconds"] + time.perf_counter() - t0, "resumed_from": resumed_from,
-                "curve": None if curve is None else curve.state()}
+        return {
+            "seconds": extra["seconds"] + time.perf_counter() - t0,
+            "resumed_from": resumed_from,
+            "curve": None if curve is None else curve.state(),
+        }
 
     stop = {"requested": False}
-    bar = (progress_callback(planned if planned is not None else config.total_timesteps,
-                             initial=int(model.num_timesteps)) if config.progress_bar else None)
+    bar = (
+        progress_callback(planned if planned is not None else config.total_timesteps, initial=int(model.num_timesteps))
+        if config.progress_bar
+        else None
+    )
     cbs = [c for c in (curve, bar, checkpoint_callback(config, run_dir, env, state, stop)) if c is not None]
     with checkpoint.stop_on_sigint(stop):
         try:
-            model.learn(total_timesteps=config.total_timesteps - model.num_timesteps, tb_log_name=config.name,
-                        callback=cbs, reset_num_timesteps=not resumed)
+            model.learn(
+                total_timesteps=config.total_timesteps - model.num_timesteps,
+                tb_log_name=config.name,
+                callback=cbs,
+                reset_num_timesteps=not resumed,
+            )
         finally:  # also when stopped: the bar's line ends, TensorBoard's events are flushed
             if bar is not None:
                 bar.pbar.close()
@@ -443,17 +469,29 @@ def _learn(config: TrainConfig, run_dir: Path, model, venv, env, verbose: bool, 
     slots = venv.num_envs
     period = venv_decision_period(venv)
     train_info = {
-        "algo": config.algo, "seed": config.seed,
-        "requested_agent_steps": config.total_timesteps, "agent_steps": steps,
-        "env_steps": steps // slots, "slots": slots, "decision_period": period,
+        "algo": config.algo,
+        "seed": config.seed,
+        "requested_agent_steps": config.total_timesteps,
+        "agent_steps": steps,
+        "env_steps": steps // slots,
+        "slots": slots,
+        "decision_period": period,
         "simulated_seconds_per_copy": steps / slots * period,
-        "wall_seconds": round(wall, 2), "agent_steps_per_second": round(steps / wall, 1),
-        "torch_threads": torch.get_num_threads(), "cpu": cpu_name(),
+        "wall_seconds": round(wall, 2),
+        "agent_steps_per_second": round(steps / wall, 1),
+        "torch_threads": torch.get_num_threads(),
+        "cpu": cpu_name(),
         "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "resumed_from": resumed_from,
-        "probe": {"seed": PROBE_SEED, "n_copies": 2, "actions": probe_actions(
-            config, model, ObsNormalizer(env.obs_rms, env.clip_obs, env.epsilon)
-            if config.normalize else ObsNormalizer())},
+        "probe": {
+            "seed": PROBE_SEED,
+            "n_copies": 2,
+            "actions": probe_actions(
+                config,
+                model,
+                ObsNormalizer(env.obs_rms, env.clip_obs, env.epsilon) if config.normalize else ObsNormalizer(),
+            ),
+        },
     }
     run.write_train_info(train_info)  # last: the run is complete
     checkpoint.remove_all(run_dir)
@@ -489,15 +527,18 @@ class SB3Policy(LearnedPolicy):
     def __init__(self, run_dir, deterministic: bool = True, name: str | None = None):
         config = read_run_config(run_dir)
         if not run_complete(run_dir):
-            raise ConfigError(f"{run_dir} is not a finished run (no train_info.json, which training "
-                              f"writes last): continue it with mas-quant-env train --resume {run_dir}")
+            raise ConfigError(
+                f"{run_dir} is not a finished run (no train_info.json, which training "
+                f"writes last): continue it with mas-quant-env train --resume {run_dir}"
+            )
         model, normalize = load_model(run_dir)
         self._setup(config, model, normalize, deterministic, name)
         self.run_dir = Path(run_dir)
 
     @classmethod
-    def from_model(cls, config: TrainConfig, model, normalize, deterministic: bool = True,
-                   name: str | None = None) -> SB3Policy:
+    def from_model(
+        cls, config: TrainConfig, model, normalize, deterministic: bool = True, name: str | None = None
+    ) -> SB3Policy:
         """A policy from a model in memory (the learning curves evaluate the model in training)."""
         self = cls.__new__(cls)
         self._setup(config, model, normalize, deterministic, name)
@@ -528,8 +569,9 @@ class SB3Policy(LearnedPolicy):
     def act(self, obs, meas):
         o = self.normalize(np.asarray(obs))
         if self.recurrent:
-            a, self._state = self.model.predict(o, state=self._state, episode_start=self._start,
-                                                deterministic=self.deterministic)
+            a, self._state = self.model.predict(
+                o, state=self._state, episode_start=self._start, deterministic=self.deterministic
+            )
             self._start = np.zeros_like(self._start)
         else:
             a, _ = self.model.predict(o, deterministic=self.deterministic)

@@ -44,8 +44,18 @@ from mas_quant_env.topology import Graph
 from .errors import ConfigError
 
 GRAPHS = ("paper", "chain", "ring", "star", "random")
-SPEC_KEYS = ("graph", "n_agents", "graph_seed", "manipulators", "manipulator", "disturbance",
-             "quantizer", "reference", "file", "task")
+SPEC_KEYS = (
+    "graph",
+    "n_agents",
+    "graph_seed",
+    "manipulators",
+    "manipulator",
+    "disturbance",
+    "quantizer",
+    "reference",
+    "file",
+    "task",
+)
 PRESET_KEYS = ("graph", "n_agents", "graph_seed", "manipulators", "manipulator")  # not with "file" or "task"
 SCALAR_FIELDS = ("theta_spread", "y0_spread", "dt", "substeps", "horizon", "state_bound", "y0", "x2_0")
 #: spec keys that are Scenario fields given as tables, and the class that reads each
@@ -57,7 +67,7 @@ def build_graph(name: str, n_agents: int = 4, seed: int = 0) -> Graph:
     """A topology preset by name (see :data:`GRAPHS`)."""
     if name == "paper":
         if n_agents != 4:
-            raise ConfigError(f"scenario.n_agents must be 4 for graph = \"paper\", got {n_agents}")
+            raise ConfigError(f'scenario.n_agents must be 4 for graph = "paper", got {n_agents}')
         return Graph.paper()
     if name == "random":
         return Graph.random(n_agents, seed)
@@ -71,8 +81,7 @@ def build_scenario(spec: dict | None = None) -> Scenario:
     spec = dict(spec or {})
     unknown = set(spec) - set(SPEC_KEYS) - set(SCALAR_FIELDS)
     if unknown:
-        raise ConfigError(f"scenario: unknown key(s) {sorted(unknown)}; allowed: "
-                          f"{sorted(SPEC_KEYS + SCALAR_FIELDS)}")
+        raise ConfigError(f"scenario: unknown key(s) {sorted(unknown)}; allowed: {sorted(SPEC_KEYS + SCALAR_FIELDS)}")
     if "file" in spec and "task" in spec:
         raise ConfigError("scenario: give either file or task, not both")
     if "file" in spec or "task" in spec:
@@ -85,8 +94,7 @@ def build_scenario(spec: dict | None = None) -> Scenario:
         agents = list(paper_ships(n))
         manip = spec.get("manipulators", [])
         if not isinstance(manip, list) or not all(isinstance(i, int) and 0 <= i < n for i in manip):
-            raise ConfigError(f"scenario.manipulators must be a list of agent indices in [0, {n - 1}], "
-                              f"got {manip!r}")
+            raise ConfigError(f"scenario.manipulators must be a list of agent indices in [0, {n - 1}], got {manip!r}")
         mp = {**DEFAULT_MANIPULATOR, **spec.get("manipulator", {})}
         if set(mp) != set(DEFAULT_MANIPULATOR):
             raise ConfigError(f"scenario.manipulator keys must be {sorted(DEFAULT_MANIPULATOR)}, got {sorted(mp)}")
@@ -140,8 +148,12 @@ def default_eval_scenarios(train_spec: dict | None = None) -> dict[str, dict]:
     base = copy.deepcopy(train_spec or {})
     if "file" in base or "task" in base:
         return {"train": base}
-    params = {**base, "theta_spread": 0.4, "y0_spread": 0.3,
-              "disturbance": {**base.get("disturbance", {}), "randomize_phase": True}}
+    params = {
+        **base,
+        "theta_spread": 0.4,
+        "y0_spread": 0.3,
+        "disturbance": {**base.get("disturbance", {}), "randomize_phase": True},
+    }
     topology = {**base, "graph": "chain" if base.get("graph") == "star" else "star"}
     mixed = {**base, "manipulators": [1, 3]}
     return {"train": base, "params": params, "topology": topology, "mixed": mixed}

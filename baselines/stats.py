@@ -28,11 +28,12 @@ def iqm(values) -> float:
     if x.size == 0:
         return float("nan")
     cut = x.size // 4
-    return float(x[cut:x.size - cut].mean())
+    return float(x[cut : x.size - cut].mean())
 
 
-def bootstrap_ci(values, statistic=np.mean, level: float = 0.95, n_boot: int = N_BOOTSTRAP,
-                 seed: int = BOOTSTRAP_SEED) -> tuple[float, float]:
+def bootstrap_ci(
+    values, statistic=np.mean, level: float = 0.95, n_boot: int = N_BOOTSTRAP, seed: int = BOOTSTRAP_SEED
+) -> tuple[float, float]:
     """Percentile-bootstrap interval of ``statistic`` over ``values`` (one per training seed).
 
     Resamples the values with replacement ``n_boot`` times; NaN values are dropped. With one
@@ -67,5 +68,9 @@ def seed_summary(per_run: list, per_episode: list) -> dict:
     x = np.asarray(per_run, dtype=float)
     x = x[np.isfinite(x)]
     lo, hi = bootstrap_ci(x)
-    return {"mean": float(x.mean()) if x.size else float("nan"), "ci": [lo, hi],
-            "iqm": iqm(per_episode), "n_runs": int(x.size)}
+    return {
+        "mean": float(x.mean()) if x.size else float("nan"),
+        "ci": [lo, hi],
+        "iqm": iqm(per_episode),
+        "n_runs": int(x.size),
+    }

@@ -78,8 +78,11 @@ def study_started(out: Path, config: dict, tag: str) -> bool:
         previous = None
     cont = previous == json.loads(json.dumps(config, default=str))
     if cont:
-        print(f"[{tag}] continuing the interrupted invocation in {out}: finished runs are kept, "
-              f"interrupted ones resume from their last checkpoint", flush=True)
+        print(
+            f"[{tag}] continuing the interrupted invocation in {out}: finished runs are kept, "
+            f"interrupted ones resume from their last checkpoint",
+            flush=True,
+        )
     write_json(marker, config, default=str)
     return cont
 
@@ -121,12 +124,14 @@ def run_summary(per_seed: dict, names: list) -> dict:
         out[m] = seed_summary([a[m][0] for a in means], eps)
     return out
 
+
 #: what "lower is better" means for :func:`beats`; every other metric is better higher
 LOWER_IS_BETTER = ("rms_error", "max_error", "energy", "diverged")
 
 
-def beats(run: dict, references: list, metrics=("rms_error", "mean_reward"),
-          diverged_reference_beaten: bool = False) -> bool:
+def beats(
+    run: dict, references: list, metrics=("rms_error", "mean_reward"), diverged_reference_beaten: bool = False
+) -> bool:
     """Whether one run beats every reference on every metric of ``metrics``.
 
     The single rule of both studies. ``run`` and each reference are :func:`run_summary`
@@ -168,13 +173,18 @@ def fmt_cell(s: dict, metric: str, n_runs: int = 1) -> str:
     others diverged on every evaluation episode)."""
     if metric == "diverged":
         return f"{s['mean']:.0%}" if math.isfinite(s["mean"]) else "—"
-    cell = fmt_value(s["mean"]) if s["n_runs"] <= 1 else f"{fmt_value(s['mean'])} [{fmt_value(s['ci'][0])}, {fmt_value(s['ci'][1])}]"
+    cell = (
+        fmt_value(s["mean"])
+        if s["n_runs"] <= 1
+        else f"{fmt_value(s['mean'])} [{fmt_value(s['ci'][0])}, {fmt_value(s['ci'][1])}]"
+    )
     return cell + (f" ({s['n_runs']}/{n_runs} runs)" if 0 < s["n_runs"] < n_runs else "")
 
 
 # ---------------------------------------------------------------------------- README blocks
-def readme_block(path: Path, text: str, markers: tuple = (README_BEGIN, README_END),
-                 key: str = "results.readme") -> str:
+def readme_block(
+    path: Path, text: str, markers: tuple = (README_BEGIN, README_END), key: str = "results.readme"
+) -> str:
     """``path``'s content with the lines between the begin line and the end line of ``markers``
     replaced by ``text``; ConfigError (naming ``key``) unless each marker is a whole line once,
     in that order."""
@@ -184,11 +194,12 @@ def readme_block(path: Path, text: str, markers: tuple = (README_BEGIN, README_E
     begin = [k for k, line in enumerate(lines) if line.strip() == begin_mark]
     end = [k for k, line in enumerate(lines) if line.strip() == end_mark]
     if len(begin) != 1 or len(end) != 1 or end[0] < begin[0]:
-        raise ConfigError(f"{key}: {path} needs one line {begin_mark!r} followed by one line "
-                          f"{end_mark!r} around the block to replace")
+        raise ConfigError(
+            f"{key}: {path} needs one line {begin_mark!r} followed by one line {end_mark!r} around the block to replace"
+        )
     nl = "\r\n" if lines[begin[0]].endswith("\r\n") else "\n"
     body = nl.join(text.rstrip("\n").split("\n")) + nl
-    return "".join(lines[:begin[0] + 1]) + body + "".join(lines[end[0]:])
+    return "".join(lines[: begin[0] + 1]) + body + "".join(lines[end[0] :])
 
 
 def check_block(path: Path, markers: tuple = (README_BEGIN, README_END), key: str = "results.readme") -> None:
@@ -197,8 +208,9 @@ def check_block(path: Path, markers: tuple = (README_BEGIN, README_END), key: st
         readme_block(path, "", markers, key)
 
 
-def write_block(path: Path, text: str, tag: str, markers: tuple = (README_BEGIN, README_END),
-                key: str = "results.readme") -> None:
+def write_block(
+    path: Path, text: str, tag: str, markers: tuple = (README_BEGIN, README_END), key: str = "results.readme"
+) -> None:
     """Replace ``path``'s marked block by ``text`` (:func:`readme_block`), keeping the rest and
     its line endings; a missing file (a run outside a checkout) is reported with ``[tag]``."""
     if not path.is_file():

@@ -54,8 +54,9 @@ def resolve_config_path(name_or_path):
         return builtin
     if p.exists():
         raise ConfigError(f"config {str(name_or_path)!r} is a folder, not a TOML file")
-    raise ConfigError(f"config {str(name_or_path)!r} is neither a file nor a built-in config; "
-                      f"built-in: {builtin_configs()}")
+    raise ConfigError(
+        f"config {str(name_or_path)!r} is neither a file nor a built-in config; built-in: {builtin_configs()}"
+    )
 
 
 def read_toml(path) -> dict:

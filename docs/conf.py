@@ -37,7 +37,7 @@ autodoc_typehints = "description"
 autodoc_mock_imports = ["torch", "stable_baselines3", "sb3_contrib", "ray"]
 napoleon_numpy_docstring = True
 napoleon_google_docstring = False
-napoleon_use_ivar = True           # "Attributes" sections as fields: no second entry beside autodoc's
+napoleon_use_ivar = True  # "Attributes" sections as fields: no second entry beside autodoc's
 autodoc_inherit_docstrings = False  # Gymnasium's and PettingZoo's docstrings are not ours
 # napoleon's "Attributes" fields cross-reference their names; a name used by two classes
 # (n_agents) is then ambiguous, which is not an error in the documentation

@@ -48,8 +48,10 @@ def main(argv=None):
         res = simulate(sc, ctrl, horizon=args.horizon, tol=args.tol)
         el = time.perf_counter() - t0
         results[tau] = res
-        print(f"tau = {tau:g}: {res.status}, {res.total_steps} samples, "
-              f"smallest period {np.nanmin(res.h_min):.2e} s, {el:.1f} s wall (incl. compile on first run)")
+        print(
+            f"tau = {tau:g}: {res.status}, {res.total_steps} samples, "
+            f"smallest period {np.nanmin(res.h_min):.2e} s, {el:.1f} s wall (incl. compile on first run)"
+        )
         if args.csv:
             res.to_csv(os.path.join(args.out, f"tau{tau:g}.csv"))
     sim_wall = time.perf_counter() - t_all
@@ -62,22 +64,28 @@ def main(argv=None):
     m10 = results[10.0].metrics(windows=windows)
     key = [k for k in m6 if k.startswith("max_err_10")][0]
     rkey = [k for k in m6 if k.startswith("rms_err")][0]
-    lines.append(f"Remark 6 (larger tau, smaller error): max |y_i - y_r| on [10, {args.horizon:g}] s, "
-                 f"mean over agents: tau=6 {np.mean(m6[key]):.4g}, tau=10 {np.mean(m10[key]):.4g}; "
-                 f"RMS: tau=6 {np.mean(m6[rkey]):.4g}, tau=10 {np.mean(m10[rkey]):.4g} -> "
-                 + ("holds" if np.all(m10[key] < m6[key]) and np.all(m10[rkey] < m6[rkey]) else "does not hold for every agent"))
+    lines.append(
+        f"Remark 6 (larger tau, smaller error): max |y_i - y_r| on [10, {args.horizon:g}] s, "
+        f"mean over agents: tau=6 {np.mean(m6[key]):.4g}, tau=10 {np.mean(m10[key]):.4g}; "
+        f"RMS: tau=6 {np.mean(m6[rkey]):.4g}, tau=10 {np.mean(m10[rkey]):.4g} -> "
+        + ("holds" if np.all(m10[key] < m6[key]) and np.all(m10[rkey] < m6[rkey]) else "does not hold for every agent")
+    )
     text = "\n".join(lines)
     write_text(os.path.join(args.out, "metrics.md"), text + "\n")
     print(text)
     if not args.no_plots:
-        names = {6.0: ("fig3_outputs_tau6.png", "fig4_inputs_tau6.png"),
-                 10.0: ("fig5_outputs_tau10.png", "fig6_inputs_tau10.png")}
+        names = {
+            6.0: ("fig3_outputs_tau6.png", "fig4_inputs_tau6.png"),
+            10.0: ("fig5_outputs_tau10.png", "fig6_inputs_tau10.png"),
+        }
         for tau, res in results.items():
             fo, fi = names[tau]
             res.plot(os.path.join(args.out, fo), what="outputs", title=f"Outputs and tracking errors, tau = {tau:g}")
             res.plot(os.path.join(args.out, fi), what="inputs", title=f"Quantized inputs, tau = {tau:g}")
-    print(f"simulation wall time (both runs, incl. compile if not cached): {sim_wall:.1f} s; "
-          f"total {time.perf_counter() - t_all:.1f} s; files in {args.out}")
+    print(
+        f"simulation wall time (both runs, incl. compile if not cached): {sim_wall:.1f} s; "
+        f"total {time.perf_counter() - t_all:.1f} s; files in {args.out}"
+    )
     return 0 if all(res.bounded for res in results.values()) else 1
 
 

@@ -31,8 +31,15 @@ from mas_quant_env import Disturbance, KFilterBackstepping, Scenario, simulate
 from mas_quant_env.closed_loop import rollout_policy
 
 RANGES = {  # log-uniform unless noted
-    "tau": (1.0, 4.0), "k1": (0.1, 3.0), "k2": (0.1, 3.0), "g1": (1.0, 8.0), "g2": (1.0, 8.0),
-    "gamma": (1e-3, 2.0), "sigma1": (0.01, 1.0), "sigma3": (0.01, 3.0), "varrho": (0.01, 2.0),
+    "tau": (1.0, 4.0),
+    "k1": (0.1, 3.0),
+    "k2": (0.1, 3.0),
+    "g1": (1.0, 8.0),
+    "g2": (1.0, 8.0),
+    "gamma": (1e-3, 2.0),
+    "sigma1": (0.01, 1.0),
+    "sigma3": (0.01, 3.0),
+    "varrho": (0.01, 2.0),
 }
 MU0 = (0.0, 0.5, 1.0, 1.5, 2.0)
 
@@ -77,14 +84,16 @@ def main(argv=None):
     p.add_argument("--horizon", type=float, default=30.0)
     p.add_argument("--top", type=int, default=5)
     p.add_argument("--refine", type=int, default=200, help="local perturbations of the best 3")
-    p.add_argument("--margin", type=float, default=2.0,
-                   help="a candidate must also stay bounded at margin * dt (robustness)")
+    p.add_argument(
+        "--margin", type=float, default=2.0, help="a candidate must also stay bounded at margin * dt (robustness)"
+    )
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     sc = Scenario.paper(dt=args.dt)
     rng = np.random.default_rng(args.seed)
     cands = [dict(KFilterBackstepping.PRACTICAL)] + [draw(rng) for _ in range(args.samples)]
     scored = []
+
     def evaluate(kw):
         ctrl = KFilterBackstepping(sc, **kw)
         s_ = score(simulate(sc, ctrl, horizon=args.horizon, dt=args.dt, out_dt=args.dt))
@@ -97,7 +106,9 @@ def main(argv=None):
     def progress(k, total):
         if (k + 1) % 50 == 0 or k + 1 == total:
             best = min(s for s, _ in scored)
-            print(f"  {k + 1}/{total} candidates, best score {best:.4g}  [{time.perf_counter() - t0:.0f} s]", flush=True)
+            print(
+                f"  {k + 1}/{total} candidates, best score {best:.4g}  [{time.perf_counter() - t0:.0f} s]", flush=True
+            )
 
     total = len(cands) + args.refine
     for k, kw in enumerate(cands):
@@ -112,12 +123,16 @@ def main(argv=None):
         progress(n_glob + r, total)
     cands = cands + [None] * args.refine
     n_ok = sum(np.isfinite(s) for s, _ in scored)
-    print(f"{n_glob} global + {args.refine} local candidates at dt = {args.dt} s: {n_ok} bounded over {args.horizon:g} s "
-          f"and at {args.margin:g} x dt ({time.perf_counter() - t0:.1f} s)")
+    print(
+        f"{n_glob} global + {args.refine} local candidates at dt = {args.dt} s: {n_ok} bounded over {args.horizon:g} s "
+        f"and at {args.margin:g} x dt ({time.perf_counter() - t0:.1f} s)"
+    )
     rand = sc.replace(theta_spread=0.3, disturbance=Disturbance("paper", randomize_phase=True))
-    print("| rank | score sim | policy max err [10,30] per agent | policy RMS [10,30] | max abs Q | randomized (8 draws): bounded, mean max err | gains |")
+    print(
+        "| rank | score sim | policy max err [10,30] per agent | policy RMS [10,30] | max abs Q | randomized (8 draws): bounded, mean max err | gains |"
+    )
     print("|---|---|---|---|---|---|---|")
-    for rank, (s, kw) in enumerate(scored[:args.top]):
+    for rank, (s, kw) in enumerate(scored[: args.top]):
         ctrl = KFilterBackstepping(sc, **kw)
         r = rollout_policy(sc, ctrl, args.horizon)
         m = r.metrics(windows=((10.0, None),))
@@ -127,9 +142,11 @@ def main(argv=None):
         okr = [x for x in rr if x.bounded]
         mr = np.mean([np.mean(x.metrics(windows=((10.0, None),))[ke]) for x in okr]) if okr else np.nan
         gains = ", ".join(f"{k}={v:.3g}" for k, v in kw.items())
-        print(f"| {rank + 1} | {s:.4f} | {np.array2string(m[ke], precision=4)} | "
-              f"{np.array2string(m[kr], precision=4)} | {np.nanmax(m['max_q']):.3g} | "
-              f"{len(okr)}/8, {mr:.4f} | {gains} |")
+        print(
+            f"| {rank + 1} | {s:.4f} | {np.array2string(m[ke], precision=4)} | "
+            f"{np.array2string(m[kr], precision=4)} | {np.nanmax(m['max_q']):.3g} | "
+            f"{len(okr)}/8, {mr:.4f} | {gains} |"
+        )
     print(f"total {time.perf_counter() - t0:.1f} s")
 
 

@@ -64,23 +64,33 @@ def main(argv=None) -> int:
         subprocess.run(cli("train", "--resume", str(cut)), check=True, stdout=subprocess.DEVNULL)
     info = json.loads((cut / "train_info.json").read_text())
     ev = out / "eval"
-    subprocess.run(cli("evaluate", *map(str, runs), str(cut), "--baselines", "zero", "--out", str(ev), "--force"),
-                   check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(
+        cli("evaluate", *map(str, runs), str(cut), "--baselines", "zero", "--out", str(ev), "--force"),
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
     res = json.loads((ev / "results.json").read_text())
     names = res["policies"]
     sc = res["scenarios"][0]
-    print(f"\n{args.config} {' '.join(args.overrides)}: {args.seeds} uninterrupted seeds and seed 0 resumed "
-          f"from iteration {info['resumed_from_iteration']} (scenario {sc!r}, {len(res['seeds'])} evaluation seeds)\n")
+    print(
+        f"\n{args.config} {' '.join(args.overrides)}: {args.seeds} uninterrupted seeds and seed 0 resumed "
+        f"from iteration {info['resumed_from_iteration']} (scenario {sc!r}, {len(res['seeds'])} evaluation seeds)\n"
+    )
     print("| metric | uninterrupted runs | range | 95 % interval of the mean | resumed seed 0 | inside the range |")
     print("|---|---|---|---|---|---|")
     for m in METRICS:
-        vals = [res["summary"][n][sc][m][0] for n in names[:args.seeds]]
+        vals = [res["summary"][n][sc][m][0] for n in names[: args.seeds]]
         resumed = res["summary"][names[args.seeds]][sc][m][0]
         s = seed_summary(vals, vals)
         inside = min(vals) <= resumed <= max(vals)
-        print(f"| {m} | {', '.join(f'{v:.4g}' for v in vals)} | [{min(vals):.4g}, {max(vals):.4g}] | "
-              f"[{s['ci'][0]:.4g}, {s['ci'][1]:.4g}] | {resumed:.4g} | {'yes' if inside else 'no'} |")
-    print("\nmean over uninterrupted seeds: " + ", ".join(f"{m} {np.mean([res['summary'][n][sc][m][0] for n in names[:args.seeds]]):.4g}" for m in METRICS))
+        print(
+            f"| {m} | {', '.join(f'{v:.4g}' for v in vals)} | [{min(vals):.4g}, {max(vals):.4g}] | "
+            f"[{s['ci'][0]:.4g}, {s['ci'][1]:.4g}] | {resumed:.4g} | {'yes' if inside else 'no'} |"
+        )
+    print(
+        "\nmean over uninterrupted seeds: "
+        + ", ".join(f"{m} {np.mean([res['summary'][n][sc][m][0] for n in names[: args.seeds]]):.4g}" for m in METRICS)
+    )
     return 0
 
 

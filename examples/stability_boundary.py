@@ -37,11 +37,13 @@ def _run(tau, dt, horizon, verbose=True):
 
     sc = Scenario.paper()
     t0 = time.perf_counter()
-    r = simulate(sc, KFilterBackstepping.paper(sc, tau=tau), horizon=horizon, dt=dt,
-                 out_dt=max(dt, 1e-2))
+    r = simulate(sc, KFilterBackstepping.paper(sc, tau=tau), horizon=horizon, dt=dt, out_dt=max(dt, 1e-2))
     if verbose:
-        print(f"  tau={tau:g} dt={dt:.4g}: {'bounded' if r.bounded else f'diverged at t={r.t_end:.3g} s'}"
-              f" ({time.perf_counter() - t0:.0f} s)", flush=True)
+        print(
+            f"  tau={tau:g} dt={dt:.4g}: {'bounded' if r.bounded else f'diverged at t={r.t_end:.3g} s'}"
+            f" ({time.perf_counter() - t0:.0f} s)",
+            flush=True,
+        )
     return r.bounded, r.t_end
 
 
@@ -102,18 +104,29 @@ def main(argv=None):
     _run(1.0, 1e-2, 0.01, verbose=False)  # compile (and cache) once before the workers start
     items = [(tau, args.horizon, args.refine) for tau in sorted(args.taus, reverse=True)]  # longest first
     results = sorted(fan_out(boundary_job, items, jobs=args.jobs, use_ray=args.ray), key=lambda r: r["tau"])
-    lines = [f"Fixed-period ZOH sampling, Scenario.paper(), Section 4 gains, horizon {args.horizon:g} s",
-             "", "| tau | largest bounded period (s) | smallest diverging period tried above it (s) | diverged at t (s) | search wall (s) |",
-             "|---|---|---|---|---|"]
+    lines = [
+        f"Fixed-period ZOH sampling, Scenario.paper(), Section 4 gains, horizon {args.horizon:g} s",
+        "",
+        "| tau | largest bounded period (s) | smallest diverging period tried above it (s) | diverged at t (s) | search wall (s) |",
+        "|---|---|---|---|---|",
+    ]
     for r in results:
         b = f"{r['bounded']:.3g}" if r["bounded"] else "none >= 1e-8"
         d, te = r["diverged"] if r["diverged"] else (None, None)
-        lines.append(f"| {r['tau']:g} | {b} | {d:.3g} | {te:.3g} | {r['wall']:.0f} |" if d else
-                     f"| {r['tau']:g} | {b} | (none up to 1 s) | - | {r['wall']:.0f} |")
+        lines.append(
+            f"| {r['tau']:g} | {b} | {d:.3g} | {te:.3g} | {r['wall']:.0f} |"
+            if d
+            else f"| {r['tau']:g} | {b} | (none up to 1 s) | - | {r['wall']:.0f} |"
+        )
     lines.append("")
-    lines.append("Runs: " + "; ".join(f"tau={r['tau']:g}: " + ", ".join(
-        f"{dt:.3g}{'+' if ok else '-'}" for dt, ok, _ in r["log"]) for r in results)
-        + "  (+ bounded, - diverged)")
+    lines.append(
+        "Runs: "
+        + "; ".join(
+            f"tau={r['tau']:g}: " + ", ".join(f"{dt:.3g}{'+' if ok else '-'}" for dt, ok, _ in r["log"])
+            for r in results
+        )
+        + "  (+ bounded, - diverged)"
+    )
     backend = "Ray" if ray_requested(args.ray) else f"{args.jobs} processes"
     lines.append(f"Total wall time {time.perf_counter() - t0:.0f} s with {backend}.")
     text = "\n".join(lines)

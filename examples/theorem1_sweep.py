@@ -29,12 +29,16 @@ from mas_quant_env.fanout import available_cores
 
 
 def table(rows):
-    lines = ["| # | N | edges | depth | families | status | t_end (s) | max err, last third | RMS, last third | max abs u | samples |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| # | N | edges | depth | families | status | t_end (s) | max err, last third | RMS, last third | max abs u | samples |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['index']} | {r['n_agents']} | {r['n_edges']} | {r['depth']} | {r['families']} | "
-                     f"{r['status']} | {r['t_end']:.3g} | {r['max_err_late']:.4g} | "
-                     f"{r['rms_late']:.4g} | {r['max_u']:.3g} | {r['steps']} |")
+        lines.append(
+            f"| {r['index']} | {r['n_agents']} | {r['n_edges']} | {r['depth']} | {r['families']} | "
+            f"{r['status']} | {r['t_end']:.3g} | {r['max_err_late']:.4g} | "
+            f"{r['rms_late']:.4g} | {r['max_u']:.3g} | {r['steps']} |"
+        )
     return "\n".join(lines)
 
 
@@ -47,26 +51,38 @@ def main(argv=None):
     p.add_argument("--max-steps", type=int, default=4_000_000)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--jobs", type=int, default=available_cores(), help="local processes (default: the cores)")
-    p.add_argument("--ray", action="store_true", default=None, help="one Ray task per scenario (also with $RAY_ADDRESS)")
+    p.add_argument(
+        "--ray", action="store_true", default=None, help="one Ray task per scenario (also with $RAY_ADDRESS)"
+    )
     args = p.parse_args(argv)
     if args.jobs < 1:
         p.error(f"--jobs must be >= 1, got {args.jobs}")
     fan = dict(jobs=args.jobs, use_ray=args.ray)
     t0 = time.perf_counter()
-    rows = theorem1_sweep(args.n, seed=args.seed, tau=args.tau, horizon=args.horizon, max_steps=args.max_steps,
-                          **fan)
+    rows = theorem1_sweep(args.n, seed=args.seed, tau=args.tau, horizon=args.horizon, max_steps=args.max_steps, **fan)
     ok = [r for r in rows if r["bounded"]]
     lim = sum(r["status"] == "step limit" for r in rows)
-    print(f"Acyclic graphs (tau = {args.tau:g}, {args.horizon:g} s): {len(ok)}/{len(rows)} bounded, "
-          f"{sum(r['status'] == 'diverged' for r in rows)} diverged, {lim} unresolved (step limit)")
+    print(
+        f"Acyclic graphs (tau = {args.tau:g}, {args.horizon:g} s): {len(ok)}/{len(rows)} bounded, "
+        f"{sum(r['status'] == 'diverged' for r in rows)} diverged, {lim} unresolved (step limit)"
+    )
     if ok:
         e = np.array([r["max_err_late"] for r in ok])
-        print(f"worst-agent max |y_i - y_r| over the last third: median {np.median(e):.4g}, "
-              f"max {e.max():.4g}; RMS median {np.median([r['rms_late'] for r in ok]):.4g}")
+        print(
+            f"worst-agent max |y_i - y_r| over the last third: median {np.median(e):.4g}, "
+            f"max {e.max():.4g}; RMS median {np.median([r['rms_late'] for r in ok]):.4g}"
+        )
     print(table(rows))
     if args.n_cyclic:
-        cyc = theorem1_sweep(args.n_cyclic, seed=args.seed + 1000, tau=args.tau,
-                             horizon=args.horizon, acyclic=False, max_steps=args.max_steps, **fan)
+        cyc = theorem1_sweep(
+            args.n_cyclic,
+            seed=args.seed + 1000,
+            tau=args.tau,
+            horizon=args.horizon,
+            acyclic=False,
+            max_steps=args.max_steps,
+            **fan,
+        )
         okc = [r for r in cyc if r["bounded"]]
         print(f"\nCyclic graphs (errata E28): {len(okc)}/{len(cyc)} bounded")
         print(table(cyc))

@@ -26,9 +26,32 @@ register_envs()
 
 __version__ = "0.5.0"
 
-__all__ = ["AgentModel", "BatchedSystem", "ConfigTypeError", "ControllerDivergedError", "Disturbance",
-           "EnvOptions", "GYM_ID", "GYM_IDS", "Graph", "HysteresisQuantizer", "IdentityQuantizer",
-           "KFilterBackstepping", "LogarithmicQuantizer", "NonFiniteActionError", "PETTINGZOO_ID",
-           "PETTINGZOO_IDS", "QuantizerSpec", "Reference", "Scenario", "SimulationResult",
-           "SimulationResults", "UniformQuantizer", "__version__", "open_loop", "register_envs",
-           "rollout_policy", "simulate"]
+__all__ = [
+    "AgentModel",
+    "BatchedSystem",
+    "ConfigTypeError",
+    "ControllerDivergedError",
+    "Disturbance",
+    "EnvOptions",
+    "GYM_ID",
+    "GYM_IDS",
+    "Graph",
+    "HysteresisQuantizer",
+    "IdentityQuantizer",
+    "KFilterBackstepping",
+    "LogarithmicQuantizer",
+    "NonFiniteActionError",
+    "PETTINGZOO_ID",
+    "PETTINGZOO_IDS",
+    "QuantizerSpec",
+    "Reference",
+    "Scenario",
+    "SimulationResult",
+    "SimulationResults",
+    "UniformQuantizer",
+    "__version__",
+    "open_loop",
+    "register_envs",
+    "rollout_policy",
+    "simulate",
+]

@@ -18,8 +18,12 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
 
     def _get_help_string(self, action):
         text = action.help or ""
-        if ("default" in text.lower() or action.default in (None, False, argparse.SUPPRESS)
-                or action.option_strings == [] and action.nargs in ("*", "?", argparse.REMAINDER)):
+        if (
+            "default" in text.lower()
+            or action.default in (None, False, argparse.SUPPRESS)
+            or action.option_strings == []
+            and action.nargs in ("*", "?", argparse.REMAINDER)
+        ):
             return text
         return f"{text} (default: %(default)s)"
 

@@ -73,8 +73,11 @@ def real(value, name: str, low=None, high=None, *, low_open=False, high_open=Fal
         v = float(value)
     except (OverflowError, ValueError, TypeError):
         raise ValueError(f"{name} must be {what}, got {show(value)}") from None
-    bad = (not math.isfinite(v) or (low is not None and (v <= low if low_open else v < low))
-           or (high is not None and (v >= high if high_open else v > high)))
+    bad = (
+        not math.isfinite(v)
+        or (low is not None and (v <= low if low_open else v < low))
+        or (high is not None and (v >= high if high_open else v > high))
+    )
     if bad:
         raise ValueError(f"{name} must be {what}, got {show(value)}")
     return v
@@ -132,12 +135,12 @@ def did_you_mean(unknown, allowed) -> str:
 def mapping(value, name: str, allowed, required=()) -> dict:
     """``value`` as a dict with string keys from ``allowed``, holding every key of ``required``."""
     if not isinstance(value, Mapping):
-        raise ConfigTypeError(f"{name} must be a dict (JSON object) with keys {sorted(allowed)}, "
-                              f"got {type(value).__name__}")
+        raise ConfigTypeError(
+            f"{name} must be a dict (JSON object) with keys {sorted(allowed)}, got {type(value).__name__}"
+        )
     unknown = sorted(map(str, set(value) - set(allowed)))
     if unknown:
-        raise ValueError(f"unknown {name} keys {unknown}{did_you_mean(unknown, allowed)}; "
-                         f"allowed: {sorted(allowed)}")
+        raise ValueError(f"unknown {name} keys {unknown}{did_you_mean(unknown, allowed)}; allowed: {sorted(allowed)}")
     missing = sorted(set(required) - set(value))
     if missing:
         raise ValueError(f"{name} is missing key(s) {missing}")
@@ -156,7 +159,8 @@ def real_array(value, name: str, ndim: int | None = None) -> np.ndarray:
         raise ValueError(f"{name} must be a regular (non-ragged) array of real numbers: {e}") from None
     if arr.dtype.kind not in "iufO":
         kind = {"b": "bools", "c": "complex numbers", "U": "strings", "S": "bytes"}.get(
-            arr.dtype.kind, f"{arr.dtype} values")
+            arr.dtype.kind, f"{arr.dtype} values"
+        )
         raise ConfigTypeError(f"{name} must hold real numbers, got {kind}: {show(value)}")
     if arr.dtype == object or not isinstance(value, np.ndarray):
         # Python containers: numpy turns [True, 0.5] into floats and [None, 1] into objects
@@ -164,8 +168,9 @@ def real_array(value, name: str, ndim: int | None = None) -> np.ndarray:
         bad = [v for v in entries if is_bool(v) or not isinstance(v, numbers.Real)][:1]
         if bad:
             bad = bad[0]
-            raise ConfigTypeError(f"{name} must hold only real numbers, got an entry "
-                                  f"{show(bad)} ({type(bad).__name__})")
+            raise ConfigTypeError(
+                f"{name} must hold only real numbers, got an entry {show(bad)} ({type(bad).__name__})"
+            )
     try:
         arr = np.array(arr, dtype=np.float64)
     except (OverflowError, TypeError, ValueError):

@@ -17,8 +17,7 @@ def serial_and_parallel(fn):
     caller would get the threaded kernel, or a threaded one the serial code). The parallel
     variant therefore compiles a copy of ``fn`` named ``<name>_parallel``.
     """
-    twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_parallel",
-                              fn.__defaults__, fn.__closure__)
+    twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_parallel", fn.__defaults__, fn.__closure__)
     twin.__qualname__ = fn.__qualname__ + "_parallel"
     twin.__module__, twin.__doc__ = fn.__module__, fn.__doc__
     return njit(cache=True)(fn), njit(cache=True, parallel=True)(twin)

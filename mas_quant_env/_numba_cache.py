@@ -65,8 +65,9 @@ class _PackageStamp:
 
 
 def _locators() -> list:
-    bases = [getattr(caching, name) for name in ("UserProvidedCacheLocator", "InTreeCacheLocator",
-                                                 "UserWideCacheLocator")]
+    bases = [
+        getattr(caching, name) for name in ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")
+    ]
     return [type(f"Package{b.__name__}", (_PackageStamp, b), {}) for b in bases]
 
 

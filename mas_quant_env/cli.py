@@ -25,9 +25,11 @@ from .files import os_error_text
 
 COMMAND_GROUP = "mas_quant_env.commands"
 #: what ``mas-quant-env --help`` says first
-DESCRIPTION = ("mas_quant_env: consensus tracking of heterogeneous second-order agents under quantized "
-               "input. Run `mas-quant-env COMMAND --help` for a command's options; every bad option or "
-               "file is answered with one error line and exit code 2, before any work starts.")
+DESCRIPTION = (
+    "mas_quant_env: consensus tracking of heterogeneous second-order agents under quantized "
+    "input. Run `mas-quant-env COMMAND --help` for a command's options; every bad option or "
+    "file is answered with one error line and exit code 2, before any work starts."
+)
 
 
 class CommandError(ValueError):
@@ -114,7 +116,9 @@ def _cmd_simulate(args) -> int:
     except (TypeError, ValueError) as e:  # unknown or bad gains, a graph it cannot serve (E28)
         raise CommandError(f"controller: {e}") from None
     res = simulate(sc, ctrl, horizon=horizon, dt=args.dt, tol=args.tol, out_dt=out_dt)
-    mode = f"fixed period dt = {args.dt:g} s" if args.dt is not None else f"faithful adaptive period (tol = {args.tol:g})"
+    mode = (
+        f"fixed period dt = {args.dt:g} s" if args.dt is not None else f"faithful adaptive period (tol = {args.tol:g})"
+    )
     print(f"{_source(args)}, {kind} gains, {ctrl!r}")
     print(f"{mode}: {res.status} at t = {res.t_end:.4g} s, {res.total_steps} samples, {res.wall_time:.1f} s wall")
     print(res.metrics_table())
@@ -139,7 +143,9 @@ def _cmd_tasks(args) -> int:
     for name, t in all_tasks().items():
         depth = t.scenario.graph.depth()
         kf = "applicable" if t.kfilter == "applicable" else "ill-posed (E28)"
-        print(f"| {name} | {t.scenario.n_agents} | {'cyclic' if depth < 0 else depth} | {kf} | {t.gym_id} | {t.purpose} |")
+        print(
+            f"| {name} | {t.scenario.n_agents} | {'cyclic' if depth < 0 else depth} | {kf} | {t.gym_id} | {t.purpose} |"
+        )
     if args.write:
         try:
             paths = write_task_files(args.write)
@@ -163,11 +169,19 @@ def _check_extras(needs, what: str) -> None:
 def _add_scenario_option(p) -> None:
     from .tasks import TASK_NAMES
 
-    p.add_argument("--scenario", metavar="FILE", default=None,
-                   help="scenario file (.json as Scenario.to_json writes, or .toml with the same keys; "
-                        "default: Scenario.paper(), Section 4)")
-    p.add_argument("--task", choices=TASK_NAMES, default=None,
-                   help="a task of the v1 suite instead of a file (see `mas-quant-env tasks`)")
+    p.add_argument(
+        "--scenario",
+        metavar="FILE",
+        default=None,
+        help="scenario file (.json as Scenario.to_json writes, or .toml with the same keys; "
+        "default: Scenario.paper(), Section 4)",
+    )
+    p.add_argument(
+        "--task",
+        choices=TASK_NAMES,
+        default=None,
+        help="a task of the v1 suite instead of a file (see `mas-quant-env tasks`)",
+    )
 
 
 def folder_path(text: str) -> str:
@@ -192,25 +206,41 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_option(ol)
     ol.add_argument("--horizon", type=positive, default=None, help="seconds (default: the scenario's)")
     ol.set_defaults(func=_cmd_open_loop)
-    sim = sub.add_parser("simulate", help="closed loop of a scenario under the K-filter backstepping "
-                         "controller (faithful adaptive sampling by default)")
+    sim = sub.add_parser(
+        "simulate",
+        help="closed loop of a scenario under the K-filter backstepping "
+        "controller (faithful adaptive sampling by default)",
+    )
     _add_scenario_option(sim)
-    sim.add_argument("--controller", choices=CONTROLLER_KINDS, default=None,
-                     help="gain set: the paper's Section 4 gains, practical (tuned for a 0.01 s period) or "
-                          "practical_v1 (for 0.05 s, consensus_tracking_v1's decision period); default: the "
-                          "scenario file's [controller] kind, else paper")
+    sim.add_argument(
+        "--controller",
+        choices=CONTROLLER_KINDS,
+        default=None,
+        help="gain set: the paper's Section 4 gains, practical (tuned for a 0.01 s period) or "
+        "practical_v1 (for 0.05 s, consensus_tracking_v1's decision period); default: the "
+        "scenario file's [controller] kind, else paper",
+    )
     sim.add_argument("--practical", action="store_true", help="same as --controller practical")
-    sim.add_argument("--tau", type=positive, default=None, help="tau_i for every agent (default 6; practical: its preset)")
+    sim.add_argument(
+        "--tau", type=positive, default=None, help="tau_i for every agent (default 6; practical: its preset)"
+    )
     sim.add_argument("--horizon", type=positive, default=30.0, help="seconds")
     sim.add_argument("--dt", type=positive, default=None, help="fixed sampling period (s); omit for the faithful mode")
     sim.add_argument("--tol", type=positive, default=0.4, help="adaptive-period tolerance")
     sim.add_argument("--out-dt", type=positive, default=1e-3, help="output grid spacing (s)")
     sim.add_argument("--csv", type=output_path, default=None, help="write t, y_r, y_i, u_i, Q_i to this CSV file")
-    sim.add_argument("--plot", type=output_path, default=None, help="write outputs, errors and quantized inputs to this PNG")
+    sim.add_argument(
+        "--plot", type=output_path, default=None, help="write outputs, errors and quantized inputs to this PNG"
+    )
     sim.set_defaults(func=_cmd_simulate)
     tk = sub.add_parser("tasks", help="list the task suite of consensus_tracking_v1 (and write its scenario files)")
-    tk.add_argument("--write", metavar="DIR", type=folder_path, default=None,
-                    help="write <DIR>/<task>.toml for every task (the files in examples/scenarios/tasks)")
+    tk.add_argument(
+        "--write",
+        metavar="DIR",
+        type=folder_path,
+        default=None,
+        help="write <DIR>/<task>.toml for every task (the files in examples/scenarios/tasks)",
+    )
     tk.set_defaults(func=_cmd_tasks)
     # this package's own (bench) first, then the other packages' in their order
     for ep in sorted(entry_points(group=COMMAND_GROUP), key=lambda ep: ep.module.partition(".")[0] != __package__):

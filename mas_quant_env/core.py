@@ -153,10 +153,19 @@ class Lanes(NamedTuple):
 def make_lanes(p):
     """Zeroed :class:`Lanes` for the :class:`PlantArrays` ``p``."""
     n, s, j = p.x.shape[1], p.theta.shape[2], 2 * p.substeps + 1
-    return Lanes(np.zeros((n, LANES)), np.zeros((n, LANES)), np.zeros((n, LANES)),
-                 np.zeros((n, s, LANES)), np.zeros((n, 2, j, LANES)), np.zeros((2, j)),
-                 np.zeros(LANES, dtype=np.bool_), np.zeros(LANES, dtype=np.int64), np.zeros((LANES, n)),
-                 np.zeros(LANES), np.zeros(LANES, dtype=np.bool_))
+    return Lanes(
+        np.zeros((n, LANES)),
+        np.zeros((n, LANES)),
+        np.zeros((n, LANES)),
+        np.zeros((n, s, LANES)),
+        np.zeros((n, 2, j, LANES)),
+        np.zeros((2, j)),
+        np.zeros(LANES, dtype=np.bool_),
+        np.zeros(LANES, dtype=np.int64),
+        np.zeros((LANES, n)),
+        np.zeros(LANES),
+        np.zeros(LANES, dtype=np.bool_),
+    )
 
 
 @njit(cache=True, inline="always")
@@ -232,8 +241,9 @@ def advance_block(u, p, ln, first, m):
         if bracketed:
             for lane in range(m):
                 b = first + lane
-                qs[lane], exact[lane] = hysteresis_bracketed(u[b, i], q_mem[b, i], q_p0, levels, q_start, q_top,
-                                                             q_raised, q_shift, q_first, q_dead)
+                qs[lane], exact[lane] = hysteresis_bracketed(
+                    u[b, i], q_mem[b, i], q_p0, levels, q_start, q_top, q_raised, q_shift, q_first, q_dead
+                )
                 inexact |= not exact[lane]
         if inexact:
             for lane in range(m):
@@ -319,8 +329,10 @@ MEMORY_LIMIT = 32 * 2**30
 def check_memory(what: str, n_bytes: float) -> None:
     """ValueError naming ``what`` if it would allocate more than :data:`MEMORY_LIMIT`."""
     if n_bytes > MEMORY_LIMIT:
-        raise ValueError(f"{what} would allocate {nbytes(n_bytes)}, more than the limit of "
-                         f"{nbytes(MEMORY_LIMIT)}: use fewer copies, agents or disturbance modes")
+        raise ValueError(
+            f"{what} would allocate {nbytes(n_bytes)}, more than the limit of "
+            f"{nbytes(MEMORY_LIMIT)}: use fewer copies, agents or disturbance modes"
+        )
 
 
 @njit(cache=True, inline="always")
@@ -363,8 +375,10 @@ class BatchedSystem:
 
     def __init__(self, scenario: Scenario, batch_size: int = 1):
         if not isinstance(scenario, Scenario):
-            raise ConfigTypeError(f"BatchedSystem scenario must be a mas_quant_env.Scenario (e.g. Scenario.paper() or "
-                                  f"mas_quant_env.tasks.get_task(name).scenario), got {type(scenario).__name__}")
+            raise ConfigTypeError(
+                f"BatchedSystem scenario must be a mas_quant_env.Scenario (e.g. Scenario.paper() or "
+                f"mas_quant_env.tasks.get_task(name).scenario), got {type(scenario).__name__}"
+            )
         b = integer(batch_size, "batch_size", 1)
         n, s, k = scenario.n_agents, scenario.n_params, scenario.disturbance.n_terms
         check_memory(f"batch_size = {b} copies of {n} agents", 8.0 * b * (n * (5 + s + 10 * k) + 1))
@@ -390,10 +404,27 @@ class BatchedSystem:
         self._brackets = bracket_table(self._q_code, self._q_p0, self._q_p1, self._levels)
         #: the kernels' view of this system (the same arrays, updated in place)
         self.plant_arrays = PlantArrays(
-            self.steps, self.x, self.q, self.switches, self._q_code, self._q_p0, self._q_p1,
-            self._levels, *self._brackets, scenario.dt, scenario.substeps, self.family, self.theta, self.phi,
-            self.w_amp, self.w_freq, self.w_phase, self.w_cos, self.w_sin,
-            self.w_shared)
+            self.steps,
+            self.x,
+            self.q,
+            self.switches,
+            self._q_code,
+            self._q_p0,
+            self._q_p1,
+            self._levels,
+            *self._brackets,
+            scenario.dt,
+            scenario.substeps,
+            self.family,
+            self.theta,
+            self.phi,
+            self.w_amp,
+            self.w_freq,
+            self.w_phase,
+            self.w_cos,
+            self.w_sin,
+            self.w_shared,
+        )
         self.plant_args = tuple(self.plant_arrays)  # what the kernels receive (see PlantArrays)
         #: scratch of the serial kernels (threaded chunks allocate their own)
         self.lanes = tuple(make_lanes(self.plant_arrays))

@@ -57,13 +57,21 @@ class Disturbance:
     def __post_init__(self):
         choice(self.kind, "Disturbance.kind", KINDS)
         bound = real(self.bound, "Disturbance.bound", 0.0, MAX_BOUND)
-        n_modes = integer(self.n_modes, "Disturbance.n_modes", 1, MAX_MODES,
-                          memory=lambda k: f"{nbytes(_table_bytes(k))} per agent and copy")
-        max_frequency = real(self.max_frequency, "Disturbance.max_frequency", 0.0, MAX_FREQUENCY,
-                             low_open=True)
+        n_modes = integer(
+            self.n_modes,
+            "Disturbance.n_modes",
+            1,
+            MAX_MODES,
+            memory=lambda k: f"{nbytes(_table_bytes(k))} per agent and copy",
+        )
+        max_frequency = real(self.max_frequency, "Disturbance.max_frequency", 0.0, MAX_FREQUENCY, low_open=True)
         randomize_phase = boolean(self.randomize_phase, "Disturbance.randomize_phase")
-        for name, v in (("bound", bound), ("n_modes", n_modes), ("max_frequency", max_frequency),
-                        ("randomize_phase", randomize_phase)):
+        for name, v in (
+            ("bound", bound),
+            ("n_modes", n_modes),
+            ("max_frequency", max_frequency),
+            ("randomize_phase", randomize_phase),
+        ):
             object.__setattr__(self, name, v)
 
     @property
@@ -103,11 +111,15 @@ class Disturbance:
         return np.sum(amp * np.sin(freq * t + phase), axis=-1)
 
     def to_dict(self) -> dict:
-        return {"kind": self.kind, "bound": self.bound, "n_modes": self.n_modes,
-                "max_frequency": self.max_frequency, "randomize_phase": self.randomize_phase}
+        return {
+            "kind": self.kind,
+            "bound": self.bound,
+            "n_modes": self.n_modes,
+            "max_frequency": self.max_frequency,
+            "randomize_phase": self.randomize_phase,
+        }
 
     @classmethod
     def from_dict(cls, d: dict) -> Disturbance:
         """Inverse of :meth:`to_dict` (missing keys take their defaults)."""
-        return cls(**mapping(d, "Disturbance",
-                             ("kind", "bound", "n_modes", "max_frequency", "randomize_phase")))
+        return cls(**mapping(d, "Disturbance", ("kind", "bound", "n_modes", "max_frequency", "randomize_phase")))

@@ -84,10 +84,13 @@ class TrackingBatch:
         self.system = BatchedSystem(scenario, batch_size)
         self.batch_size = b = self.system.batch_size
         self.n_agents = n = scenario.n_agents
-        self.layout = ObservationLayout.build(scenario, options.observation, options.history,
-                                              options.u_max, options.history_signal)
-        check_memory(f"{b} copies of {n} observations of {self.layout.dim} entries",
-                     b * n * (4.0 * self.layout.dim + 8.0 * (options.history + 5)))
+        self.layout = ObservationLayout.build(
+            scenario, options.observation, options.history, options.u_max, options.history_signal
+        )
+        check_memory(
+            f"{b} copies of {n} observations of {self.layout.dim} entries",
+            b * n * (4.0 * self.layout.dim + 8.0 * (options.history + 5)),
+        )
         self.rngs = [None] * b
         self.diverged = np.zeros(b, dtype=bool)
         self._all_rows = np.arange(b, dtype=np.int64)
@@ -96,21 +99,40 @@ class TrackingBatch:
         self._custom_reference = ref.kind == "custom"
         #: the kernels' arguments: arrays updated in place, so built once
         self._observed = ObservationArrays(
-            ref=np.zeros((b, 3)), hist=np.zeros((b, options.history, n)), indptr=g.indptr,
-            indices=g.indices, weights=g.weights, pinning=np.ascontiguousarray(g.pinning),
-            state_mode=options.observation == "state", bound=scenario.state_bound,
-            w_track=options.tracking_weight, w_input=options.input_weight,
-            history_z1=options.history_signal == "z1", hist_bound=self.layout.history_bound,
-            consensus_reward=options.reward == "consensus", z1_scale=1.0 / (g.in_degree + g.pinning),
-            obs=np.zeros((b, n, self.layout.dim), dtype=np.float32), err=np.zeros((b, n)),
-            z1=np.zeros((b, n)), reward=np.zeros((b, n)))
+            ref=np.zeros((b, 3)),
+            hist=np.zeros((b, options.history, n)),
+            indptr=g.indptr,
+            indices=g.indices,
+            weights=g.weights,
+            pinning=np.ascontiguousarray(g.pinning),
+            state_mode=options.observation == "state",
+            bound=scenario.state_bound,
+            w_track=options.tracking_weight,
+            w_input=options.input_weight,
+            history_z1=options.history_signal == "z1",
+            hist_bound=self.layout.history_bound,
+            consensus_reward=options.reward == "consensus",
+            z1_scale=1.0 / (g.in_degree + g.pinning),
+            obs=np.zeros((b, n, self.layout.dim), dtype=np.float32),
+            err=np.zeros((b, n)),
+            z1=np.zeros((b, n)),
+            reward=np.zeros((b, n)),
+        )
         self.action_repeat = k = options.action_repeat
         self._episode = EpisodeArrays(
-            u=np.zeros((b, n)), action_bound=options.action_bound, input_scale=options.input_scale,
-            repeat=k, ref_code=ref.code, ref_params=np.asarray(ref.params, dtype=np.float64),
+            u=np.zeros((b, n)),
+            action_bound=options.action_bound,
+            input_scale=options.input_scale,
+            repeat=k,
+            ref_code=ref.code,
+            ref_params=np.asarray(ref.params, dtype=np.float64),
             ref_seq=np.zeros((b, k if self._custom_reference else 0, 3)),
-            max_cycles=options.episode_steps(scenario), diverged=self.diverged,
-            truncated=np.zeros(b, dtype=bool), period_y=np.zeros((0, 0, 0)), period_q=np.zeros((0, 0, 0)))
+            max_cycles=options.episode_steps(scenario),
+            diverged=self.diverged,
+            truncated=np.zeros(b, dtype=bool),
+            period_y=np.zeros((0, 0, 0)),
+            period_q=np.zeros((0, 0, 0)),
+        )
         self._kernel_args = None  # KernelArgs of (episode, plant, observed, lanes), built on first use
         o = self._observed
         self.obs, self.err, self.z1, self.reward, self.ref, self.hist = o.obs, o.err, o.z1, o.reward, o.ref, o.hist
@@ -184,15 +206,13 @@ class TrackingBatch:
                 seq[:, j] = self.ref
         kernel, chunks = sysm.kernel_choice(env_step, env_step_parallel)
         if self._kernel_args is None:
-            self._kernel_args = kernel_args(tuple(self._episode), sysm.plant_args, tuple(self._observed),
-                                            sysm.lanes)
+            self._kernel_args = kernel_args(tuple(self._episode), sysm.plant_args, tuple(self._observed), sysm.lanes)
         bad = kernel(a, self._kernel_args, chunks)
         if bad >= 0:
             if self._custom_reference:
                 self.ref[:] = ref_now  # a rejected step changes nothing
             b, i = divmod(bad, self.n_agents)
-            raise NonFiniteActionError(f"non-finite action {a[b, i]} (copy {b}, agent_{i})",
-                                       b, i, float(a[b, i]))
+            raise NonFiniteActionError(f"non-finite action {a[b, i]} (copy {b}, agent_{i})", b, i, float(a[b, i]))
         if copy:
             return self.diverged.copy(), self._episode.truncated.copy()
         return self.diverged, self._episode.truncated
@@ -206,9 +226,11 @@ class TrackingBatch:
         if bad.any():
             b = int(np.flatnonzero(bad)[0])
             self.ref[:] = previous
-            raise ValueError(f"the custom reference returned (y_r, y_r', y_r'') = {tuple(r[b].tolist())} "
-                             f"at t = {t[b]:g} s (copy {b}); its values must be finite and within "
-                             f"state_bound = {bound:g}")
+            raise ValueError(
+                f"the custom reference returned (y_r, y_r', y_r'') = {tuple(r[b].tolist())} "
+                f"at t = {t[b]:g} s (copy {b}); its values must be finite and within "
+                f"state_bound = {bound:g}"
+            )
         self.ref[:] = r
 
     def _evaluate(self, rows) -> None:
@@ -233,8 +255,7 @@ class TrackingBatch:
         bound = self.scenario.state_bound
         ref = self.ref[:, None, :] * self._pinned[None, :, None]
         y = np.clip(np.nan_to_num(sysm.x[:, :, 0], nan=bound), -bound, bound)
-        return {"t": sysm.t.astype(np.float64), "y": y, "q": np.nan_to_num(sysm.q, nan=0.0),
-                "reference": ref}
+        return {"t": sysm.t.astype(np.float64), "y": y, "q": np.nan_to_num(sysm.q, nan=0.0), "reference": ref}
 
     def state(self) -> np.ndarray:
         """Global state (B, 3N + 4): x_i1, x_i2 of every agent, Q_i^-, y_r, y_r', y_r'', t."""
@@ -258,14 +279,17 @@ class TrackingBatch:
     def frame_data(self, copy: int = 0) -> FrameData:
         """What a frame of copy ``copy`` shows now: time, outputs, reference, decisions."""
         sysm = self.system
-        return FrameData(t=float(sysm.t[copy]), y=sysm.x[copy, :, 0].copy(), y_r=float(self.ref[copy, 0]),
-                         decision=int(sysm.steps[copy]) // self.action_repeat)
+        return FrameData(
+            t=float(sysm.t[copy]),
+            y=sysm.x[copy, :, 0].copy(),
+            y_r=float(self.ref[copy, 0]),
+            decision=int(sysm.steps[copy]) // self.action_repeat,
+        )
 
     def initial_frame_data(self) -> FrameData:
         """The scenario's starting outputs and y_r(0), as a frame shows them before any reset."""
         sc = self.scenario
-        return FrameData(t=0.0, y=np.asarray(sc.y0, dtype=float), y_r=float(sc.reference.evaluate(0.0)[0]),
-                         decision=0)
+        return FrameData(t=0.0, y=np.asarray(sc.y0, dtype=float), y_r=float(sc.reference.evaluate(0.0)[0]), decision=0)
 
     def state_bounds(self):
         """(low, high) float32 of :meth:`state`; t is bounded by the episode length."""

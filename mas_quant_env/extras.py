@@ -34,5 +34,7 @@ def check_extras(needs, what: str) -> None:
     installed, naming ``what`` needs it and the extra to install."""
     for module, extra in needs:
         if not installed(module):
-            raise MissingExtra(f"{what} needs {module.split('.')[0]}, which is not installed; "
-                               f"install the {extra!r} extra: {install_hint(extra)}")
+            raise MissingExtra(
+                f"{what} needs {module.split('.')[0]}, which is not installed; "
+                f"install the {extra!r} extra: {install_hint(extra)}"
+            )

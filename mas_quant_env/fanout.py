@@ -45,8 +45,9 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
-def fan_out(fn, items, jobs: int | None = None, use_ray: bool | None = None, num_cpus: float = 1.0,
-            on_result=None) -> list:
+def fan_out(
+    fn, items, jobs: int | None = None, use_ray: bool | None = None, num_cpus: float = 1.0, on_result=None
+) -> list:
     """``[fn(item) for item in items]``, computed in parallel.
 
     Parameters
@@ -80,8 +81,9 @@ def fan_out(fn, items, jobs: int | None = None, use_ray: bool | None = None, num
     from concurrent.futures import as_completed
 
     out = [None] * len(items)
-    with ProcessPoolExecutor(max_workers=min(jobs, len(items)),
-                             mp_context=multiprocessing.get_context("spawn")) as pool:
+    with ProcessPoolExecutor(
+        max_workers=min(jobs, len(items)), mp_context=multiprocessing.get_context("spawn")
+    ) as pool:
         futures = {pool.submit(fn, item): k for k, item in enumerate(items)}
         try:
             for fut in as_completed(futures):
@@ -89,8 +91,10 @@ def fan_out(fn, items, jobs: int | None = None, use_ray: bool | None = None, num
                 try:
                     out[k] = fut.result()
                 except BrokenProcessPool as exc:
-                    raise JobFailed(f"job {k + 1} of {len(items)} ({_label(fn, items[k])}) failed: a worker "
-                                    f"process died (killed, or out of memory)") from exc
+                    raise JobFailed(
+                        f"job {k + 1} of {len(items)} ({_label(fn, items[k])}) failed: a worker "
+                        f"process died (killed, or out of memory)"
+                    ) from exc
                 done(k, out[k])
         except BaseException:  # a failed job (or Ctrl-C): start no more of them
             pool.shutdown(wait=False, cancel_futures=True)
@@ -102,8 +106,7 @@ def _ray_map(fn, items, num_cpus: float, done) -> list:
     try:
         import ray
     except ImportError:
-        raise ImportError("Ray fan-out (--ray or $RAY_ADDRESS) needs Ray: pip install "
-                          "\"mas_quant_env[rllib]\"") from None
+        raise ImportError('Ray fan-out (--ray or $RAY_ADDRESS) needs Ray: pip install "mas_quant_env[rllib]"') from None
     if not ray.is_initialized():
         import logging
 
@@ -126,10 +129,15 @@ def _ray_map(fn, items, num_cpus: float, done) -> list:
             k = index[ready[0]]
             try:
                 out[k] = ray.get(ready[0])
-            except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
-                    ray.exceptions.ObjectLostError) as exc:
-                raise JobFailed(f"job {k + 1} of {len(items)} ({_label(fn, items[k])}) failed for good: "
-                                f"its worker died {RAY_RETRIES + 1} times ({type(exc).__name__})") from exc
+            except (
+                ray.exceptions.WorkerCrashedError,
+                ray.exceptions.NodeDiedError,
+                ray.exceptions.ObjectLostError,
+            ) as exc:
+                raise JobFailed(
+                    f"job {k + 1} of {len(items)} ({_label(fn, items[k])}) failed for good: "
+                    f"its worker died {RAY_RETRIES + 1} times ({type(exc).__name__})"
+                ) from exc
             done(k, out[k])
     except BaseException:  # a failed job (or Ctrl-C): cancel the others
         for ref in pending:

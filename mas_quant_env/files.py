@@ -28,8 +28,16 @@ from collections.abc import Generator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_dir", "write_text", "write_bytes", "write_json", "copy_file",
-           "temp_files", "os_error_text"]
+__all__ = [
+    "atomic_path",
+    "atomic_dir",
+    "write_text",
+    "write_bytes",
+    "write_json",
+    "copy_file",
+    "temp_files",
+    "os_error_text",
+]
 
 
 def _temp_prefix(target: Path) -> str:
@@ -42,8 +50,7 @@ def temp_files(target) -> list:
     if not target.parent.is_dir():
         return []
     prefix = _temp_prefix(target)
-    return sorted(p for p in target.parent.iterdir()
-                  if p.name.startswith(prefix) and p.name.endswith(target.suffix))
+    return sorted(p for p in target.parent.iterdir() if p.name.startswith(prefix) and p.name.endswith(target.suffix))
 
 
 def _pid_alive(pid: int) -> bool:
@@ -60,7 +67,7 @@ def _remove_stale(target: Path) -> None:
     """Remove the temporary files of ``target`` left by processes that no longer run."""
     prefix = _temp_prefix(target)
     for p in temp_files(target):
-        pid = p.name[len(prefix):].split("-", 1)[0]
+        pid = p.name[len(prefix) :].split("-", 1)[0]
         if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
             try:
                 shutil.rmtree(p) if p.is_dir() else p.unlink()

@@ -75,8 +75,7 @@ class ConsensusTrackingEnv(TrackingView, gym.Env):
         n = self.n_agents
         layout = self._batch.layout
         self.observation_names = tuple(f"agent_{i}/{name}" for i in range(n) for name in layout.names)
-        self.observation_space = spaces.Box(np.tile(layout.low, n), np.tile(layout.high, n),
-                                            dtype=np.float32)
+        self.observation_space = spaces.Box(np.tile(layout.low, n), np.tile(layout.high, n), dtype=np.float32)
         self.action_space = self._agent_action_space(n)
         self._view = EpisodeView(self._batch, self.render_mode, every=self.options.render_every)
         self.metadata = {**type(self).metadata, "render_fps": self._view.fps}  # frames in simulated time
@@ -86,9 +85,13 @@ class ConsensusTrackingEnv(TrackingView, gym.Env):
 
     def _info(self, diverged: bool) -> dict:
         b = self._batch
-        return {"tracking_error": b.err[0].copy(), "consensus_error": b.z1[0].copy(),
-                "quantized_input": b.system.q[0].copy(), "switches": b.system.switches[0].copy(),
-                "diverged": bool(diverged)}
+        return {
+            "tracking_error": b.err[0].copy(),
+            "consensus_error": b.z1[0].copy(),
+            "quantized_input": b.system.q[0].copy(),
+            "switches": b.system.switches[0].copy(),
+            "diverged": bool(diverged),
+        }
 
     def reset(self, *, seed=None, options=None):
         """Start an episode; ``seed`` re-seeds ``np_random``, which drives all random draws."""
@@ -108,8 +111,7 @@ class ConsensusTrackingEnv(TrackingView, gym.Env):
         if self._view.record():
             self.render()
         reward = float(max(b.reward[0].sum(), -1e308))
-        return (b.obs[0].reshape(-1).copy(), reward, bool(term[0]), bool(trunc[0]),
-                self._info(term[0]))
+        return (b.obs[0].reshape(-1).copy(), reward, bool(term[0]), bool(trunc[0]), self._info(term[0]))
 
     def render(self):
         if self.render_mode is None:

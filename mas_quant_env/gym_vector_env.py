@@ -78,8 +78,7 @@ class ConsensusTrackingVectorEnv(TrackingView, VectorEnv):
             self.max_cycles = min(self.max_cycles, limit)
         self.num_envs = b = int(num_envs)
         n, layout = self.n_agents, self._batch.layout
-        self.single_observation_space = spaces.Box(np.tile(layout.low, n), np.tile(layout.high, n),
-                                                   dtype=np.float32)
+        self.single_observation_space = spaces.Box(np.tile(layout.low, n), np.tile(layout.high, n), dtype=np.float32)
         self.single_action_space = self._agent_action_space(n)
         self.observation_space = batch_space(self.single_observation_space, b)
         self.action_space = batch_space(self.single_action_space, b)
@@ -93,9 +92,13 @@ class ConsensusTrackingVectorEnv(TrackingView, VectorEnv):
 
     def _infos(self) -> dict:
         b = self._batch
-        info = {"tracking_error": b.err.copy(), "consensus_error": b.z1.copy(),
-                "quantized_input": b.system.q.copy(), "switches": b.system.switches.copy(),
-                "diverged": b.diverged.copy()}
+        info = {
+            "tracking_error": b.err.copy(),
+            "consensus_error": b.z1.copy(),
+            "quantized_input": b.system.q.copy(),
+            "switches": b.system.switches.copy(),
+            "diverged": b.diverged.copy(),
+        }
         info.update({k: v.copy() for k, v in self._masks.items()})
         return info
 
@@ -110,8 +113,10 @@ class ConsensusTrackingVectorEnv(TrackingView, VectorEnv):
         else:
             seeds = list(seed)
             if len(seeds) != self.num_envs:
-                raise ValueError(f"seed must be None, an int or a list of num_envs = {self.num_envs} "
-                                 f"seeds, got a list of {len(seeds)}")
+                raise ValueError(
+                    f"seed must be None, an int or a list of num_envs = {self.num_envs} "
+                    f"seeds, got a list of {len(seeds)}"
+                )
         for k, s in enumerate(seeds):
             if s is not None:
                 self._batch.rngs[k] = np.random.default_rng(s)

@@ -84,7 +84,7 @@ def _regressors_array(code, y, phi_gain, s):
     phi = np.empty(n)
     for k in range(n):
         phi[k] = regressors_into(code, y[k], phi_gain, rows, k, 0, s, 2 * s, s)
-    return rows[:, :s].copy(), rows[:, s:2 * s].copy(), rows[:, 2 * s:].copy(), phi
+    return rows[:, :s].copy(), rows[:, s : 2 * s].copy(), rows[:, 2 * s :].copy(), phi
 
 
 @dataclass(frozen=True)
@@ -99,9 +99,7 @@ class ModelFamily:
     def regressors(self, y, phi_gain=1.0):
         """Evaluate f1, f2, df1/dy (shape ``y.shape + (s,)``) and phi (shape of ``y``)."""
         y = np.asarray(y, dtype=np.float64)
-        f1, f2, df1, phi = _regressors_array(
-            self.code, y.ravel(), float(phi_gain), self.n_params
-        )
+        f1, f2, df1, phi = _regressors_array(self.code, y.ravel(), float(phi_gain), self.n_params)
         shape = y.shape + (self.n_params,)
         return f1.reshape(shape), f2.reshape(shape), df1.reshape(shape), phi.reshape(y.shape)
 
@@ -150,14 +148,18 @@ class AgentModel:
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"AgentModel.theta must be finite, got {arr.tolist()}")
         if np.any(np.abs(arr) > MAX_THETA):
-            raise ValueError(f"AgentModel.theta entries must be in [-{num(MAX_THETA)}, {num(MAX_THETA)}] "
-                             f"(MAX_THETA), got {arr.tolist()}")
+            raise ValueError(
+                f"AgentModel.theta entries must be in [-{num(MAX_THETA)}, {num(MAX_THETA)}] "
+                f"(MAX_THETA), got {arr.tolist()}"
+            )
         phi = real(self.phi, "AgentModel.phi")
         if phi == 0.0:
             raise ValueError(f"AgentModel.phi must be finite and nonzero (phi(y) != 0, eq. 1), got {phi}")
         if not PHI_RANGE[0] <= abs(phi) <= PHI_RANGE[1]:
-            raise ValueError(f"AgentModel.phi must satisfy {num(PHI_RANGE[0])} <= |phi| <= "
-                             f"{num(PHI_RANGE[1])} (PHI_RANGE), got {phi:g}")
+            raise ValueError(
+                f"AgentModel.phi must satisfy {num(PHI_RANGE[0])} <= |phi| <= "
+                f"{num(PHI_RANGE[1])} (PHI_RANGE), got {phi:g}"
+            )
         object.__setattr__(self, "theta", tuple(float(v) for v in arr))
         object.__setattr__(self, "phi", phi)
 
@@ -168,8 +170,9 @@ class AgentModel:
     @classmethod
     def ship(cls, omega: float, m: float, l: float) -> AgentModel:
         """Ship course model (40): y'' + Omega y' + M y^3 + l y = Q(u)."""
-        return cls("ship", tuple(real(v, f"AgentModel.ship {k}") for k, v in
-                                 (("omega", omega), ("m", m), ("l", l))), 1.0)
+        return cls(
+            "ship", tuple(real(v, f"AgentModel.ship {k}") for k, v in (("omega", omega), ("m", m), ("l", l))), 1.0
+        )
 
     @classmethod
     def manipulator(cls, damping: float, inertia: float, gravity: float) -> AgentModel:

@@ -91,8 +91,7 @@ class ObservationLayout:
         return float(self.high[1]) if self.history_signal == "z1" else float(self.high[0])
 
     @classmethod
-    def build(cls, scenario: Scenario, mode: str, history: int, u_max: float | None,
-              history_signal: str = "y"):
+    def build(cls, scenario: Scenario, mode: str, history: int, u_max: float | None, history_signal: str = "y"):
         g = scenario.graph
         bound = scenario.state_bound
         ref = reference_limits(scenario)
@@ -121,8 +120,14 @@ class ObservationLayout:
             for k, v in enumerate(arr):
                 if v == 0.0 and k != 5:
                     arr[k] = -1.0 if arr is lo else 1.0
-        return cls(tuple(names), np.array(lo, dtype=np.float32), np.array(hi, dtype=np.float32),
-                   mode, int(history), history_signal)
+        return cls(
+            tuple(names),
+            np.array(lo, dtype=np.float32),
+            np.array(hi, dtype=np.float32),
+            mode,
+            int(history),
+            history_signal,
+        )
 
 
 def _check_float32(names, high, scenario: Scenario, u_max) -> None:
@@ -134,10 +139,13 @@ def _check_float32(names, high, scenario: Scenario, u_max) -> None:
     for name, v in zip(names, high):
         if not (name == "q_prev" and u_max is None) and not v <= FLOAT32_MAX:
             cause = {"q_prev": "u_max or the quantizer's rho"}.get(
-                name, "state_bound, the graph's weights and pinning gains, or the reference's amplitude")
-            raise ValueError(f"observation entry {name!r} could reach {v:.3g}, beyond the float32 range "
-                             f"({FLOAT32_MAX:.3g}) of the observations: lower {cause} "
-                             f"(state_bound is {scenario.state_bound:g})")
+                name, "state_bound, the graph's weights and pinning gains, or the reference's amplitude"
+            )
+            raise ValueError(
+                f"observation entry {name!r} could reach {v:.3g}, beyond the float32 range "
+                f"({FLOAT32_MAX:.3g}) of the observations: lower {cause} "
+                f"(state_bound is {scenario.state_bound:g})"
+            )
 
 
 @njit(cache=True, inline="always")
@@ -179,14 +187,55 @@ class ObservationArrays(NamedTuple):
 @njit(cache=True, inline="always")
 def observe_copy(b, x, q, o):
     """Observations, errors and rewards of copy b, in place (see :func:`evaluate`)."""
-    observe_unpacked(b, x, q, o.ref, o.hist, o.indptr, o.indices, o.weights, o.pinning, o.state_mode,
-                     o.bound, o.w_track, o.w_input, o.history_z1, o.hist_bound, o.consensus_reward,
-                     o.z1_scale, o.obs, o.err, o.z1, o.reward)
+    observe_unpacked(
+        b,
+        x,
+        q,
+        o.ref,
+        o.hist,
+        o.indptr,
+        o.indices,
+        o.weights,
+        o.pinning,
+        o.state_mode,
+        o.bound,
+        o.w_track,
+        o.w_input,
+        o.history_z1,
+        o.hist_bound,
+        o.consensus_reward,
+        o.z1_scale,
+        o.obs,
+        o.err,
+        o.z1,
+        o.reward,
+    )
 
 
 @njit(cache=True, inline="always")
-def observe_unpacked(b, x, q, ref, hist, indptr, indices, weights, pinning, state_mode, bound, w_track,
-                     w_input, history_z1, hist_bound, consensus, z1_scale, obs, err, z1, reward):
+def observe_unpacked(
+    b,
+    x,
+    q,
+    ref,
+    hist,
+    indptr,
+    indices,
+    weights,
+    pinning,
+    state_mode,
+    bound,
+    w_track,
+    w_input,
+    history_z1,
+    hist_bound,
+    consensus,
+    z1_scale,
+    obs,
+    err,
+    z1,
+    reward,
+):
     """:func:`observe_copy` with the fields of :class:`ObservationArrays` as arguments, for loops
     over copies that read them once (a field read costs reference counting)."""
     n = x.shape[1]

@@ -92,17 +92,22 @@ class EnvOptions:
         if self.render_mode is not None:
             choice(self.render_mode, "render_mode (or None)", RENDER_MODES)
         if self.render_every is not None:
-            set_(self, "render_every", integer(self.render_every, "render_every (decisions per frame, or None)",
-                                               1, MAX_CYCLES))
+            set_(
+                self,
+                "render_every",
+                integer(self.render_every, "render_every (decisions per frame, or None)", 1, MAX_CYCLES),
+            )
         if self.u_max is not None:
-            set_(self, "u_max", real(self.u_max, "u_max (or None for unscaled actions)", 0.0, MAX_U,
-                                     low_open=True))
+            set_(self, "u_max", real(self.u_max, "u_max (or None for unscaled actions)", 0.0, MAX_U, low_open=True))
         choice(self.observation, "observation", OBSERVATION_MODES)
         set_(self, "history", integer(self.history, "history (past values appended)", 0, MAX_HISTORY))
         choice(self.history_signal, "history_signal", HISTORY_SIGNALS)
         choice(self.reward, "reward", REWARDS)
-        set_(self, "action_repeat", integer(self.action_repeat, "action_repeat (plant periods per decision)",
-                                            1, MAX_ACTION_REPEAT))
+        set_(
+            self,
+            "action_repeat",
+            integer(self.action_repeat, "action_repeat (plant periods per decision)", 1, MAX_ACTION_REPEAT),
+        )
         for name in ("tracking_weight", "input_weight"):
             set_(self, name, real(getattr(self, name), name, 0.0, MAX_WEIGHT))
 
@@ -128,8 +133,7 @@ OPTION_FIELDS = tuple(f.name for f in dataclasses.fields(EnvOptions))
 #: the option defaults of each task version (frozen: a change is a new version)
 TASK_DEFAULTS = {
     "v0": {},
-    "v1": {"action_repeat": 5, "input_weight": 1e-3, "reward": "consensus", "history": 2,
-           "history_signal": "z1"},
+    "v1": {"action_repeat": 5, "input_weight": 1e-3, "reward": "consensus", "history": 2, "history_signal": "z1"},
 }
 
 
@@ -151,11 +155,15 @@ def split_kwargs(kwargs: dict, allowed_extra=()) -> tuple[Scenario, EnvOptions]:
         count = [k for k in unknown if str(k).lower().lstrip("_") in AGENT_COUNT_NAMES]
         hint = did_you_mean([k for k in unknown if k not in count], allowed)
         if count:
-            hint += ("; the number of agents N is not an option: it comes from the graph "
-                     "(graph=Graph.chain(8) gives 8 agents, ship models unless agents= says otherwise) "
-                     "or a task (task='large': 16 agents)")
-        raise TypeError(f"unknown keyword argument(s) {unknown}{hint}; allowed: scenario or task, any "
-                        f"Scenario field {list(SCENARIO_FIELDS)}, and the options {sorted(OPTION_FIELDS)}")
+            hint += (
+                "; the number of agents N is not an option: it comes from the graph "
+                "(graph=Graph.chain(8) gives 8 agents, ship models unless agents= says otherwise) "
+                "or a task (task='large': 16 agents)"
+            )
+        raise TypeError(
+            f"unknown keyword argument(s) {unknown}{hint}; allowed: scenario or task, any "
+            f"Scenario field {list(SCENARIO_FIELDS)}, and the options {sorted(OPTION_FIELDS)}"
+        )
     base = kwargs.get("scenario")
     if base is not None and not isinstance(base, Scenario):
         raise TypeError(f"scenario must be a mas_quant_env.Scenario, got {type(base).__name__}")

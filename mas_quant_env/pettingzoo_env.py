@@ -27,8 +27,10 @@ INFO_KEYS = ("tracking_error", "consensus_error", "quantized_input", "switches",
 def make_infos(agents, err, z1, q, switches, diverged: bool) -> dict:
     """``{agent: info}`` with one dict per agent (keys :data:`INFO_KEYS`) from (N,) arrays."""
     d = bool(diverged)
-    return {a: {"tracking_error": e, "consensus_error": z, "quantized_input": u, "switches": k, "diverged": d}
-            for a, e, z, u, k in zip(agents, err.tolist(), z1.tolist(), q.tolist(), switches.tolist())}
+    return {
+        a: {"tracking_error": e, "consensus_error": z, "quantized_input": u, "switches": k, "diverged": d}
+        for a, e, z, u, k in zip(agents, err.tolist(), z1.tolist(), q.tolist(), switches.tolist())
+    }
 
 
 class TrackingParallelEnv(TrackingView, ParallelEnv):
@@ -59,8 +61,9 @@ class TrackingParallelEnv(TrackingView, ParallelEnv):
         self.agents = []
         layout = self._batch.layout
         self.observation_names = layout.names
-        self._observation_spaces = {a: spaces.Box(layout.low, layout.high, dtype=np.float32)
-                                    for a in self.possible_agents}
+        self._observation_spaces = {
+            a: spaces.Box(layout.low, layout.high, dtype=np.float32) for a in self.possible_agents
+        }
         self._action_spaces = {a: self._agent_action_space() for a in self.possible_agents}
         self.state_space = spaces.Box(*self._batch.state_bounds(), dtype=np.float32)
         self._view = EpisodeView(self._batch, self.render_mode, every=self.options.render_every)
@@ -113,11 +116,16 @@ class TrackingParallelEnv(TrackingView, ParallelEnv):
         try:
             a = as_actions(action, (1,), f"the action of {agent}")
         except ValueError:
-            raise ValueError(f"the action of {agent} must be a single number (shape (1,)), got "
-                             f"shape {np.shape(action)}") from None
+            raise ValueError(
+                f"the action of {agent} must be a single number (shape (1,)), got shape {np.shape(action)}"
+            ) from None
         if not np.isfinite(a[0]):
-            raise NonFiniteActionError(f"action of {agent} is {a[0]}; actions must be finite", 0,
-                                       self.possible_agents.index(agent), float(a[0]))
+            raise NonFiniteActionError(
+                f"action of {agent} is {a[0]}; actions must be finite",
+                0,
+                self.possible_agents.index(agent),
+                float(a[0]),
+            )
 
     def step(self, actions):
         """Apply one action per live agent over one control period (ZOH, eq. 2 quantizer)."""

@@ -55,15 +55,19 @@ def find_view(env):
             if getattr(type(obj), "ACTION_FORMAT", None) in FORMATS and hasattr(obj, "measurements"):
                 return obj
             if isinstance(obj, (SyncVectorEnv, AsyncVectorEnv)):
-                raise TypeError("a Gymnasium vector env of separate copies (vectorization_mode 'sync' or "
-                                "'async') has no single batch to act on: make it with "
-                                "vectorization_mode='vector_entry_point' (one compiled batch), or act on each copy")
+                raise TypeError(
+                    "a Gymnasium vector env of separate copies (vectorization_mode 'sync' or "
+                    "'async') has no single batch to act on: make it with "
+                    "vectorization_mode='vector_entry_point' (one compiled batch), or act on each copy"
+                )
             inner = [o for o in (getattr(obj, name, None) for name in _INNER) if o is not None and id(o) not in seen]
             if not inner:
                 break
             obj = inner[0]
-    raise TypeError(f"expected an environment of mas_quant_env (a ParallelEnv, AEC env, Gymnasium env or "
-                    f"vector env, possibly wrapped) or a measurements dict, got {type(env).__name__}")
+    raise TypeError(
+        f"expected an environment of mas_quant_env (a ParallelEnv, AEC env, Gymnasium env or "
+        f"vector env, possibly wrapped) or a measurements dict, got {type(env).__name__}"
+    )
 
 
 def action_format(env, view) -> str:
@@ -79,9 +83,11 @@ def action_format(env, view) -> str:
         return "agent"
     outer, inner = getattr(env, "action_space", None), getattr(view, "action_space", None)
     if env is not view and not callable(inner) and outer is not None and not callable(outer) and outer != inner:
-        raise TypeError(f"a wrapper of {type(env).__name__} changes the action space ({inner} -> {outer}); "
-                        "a model-based policy acts in the environment's own space: apply it to the "
-                        "unwrapped env, or convert its actions for the wrapper")
+        raise TypeError(
+            f"a wrapper of {type(env).__name__} changes the action space ({inner} -> {outer}); "
+            "a model-based policy acts in the environment's own space: apply it to the "
+            "unwrapped env, or convert its actions for the wrapper"
+        )
     return type(view).ACTION_FORMAT
 
 
@@ -117,7 +123,7 @@ def to_actions(env, view, u: np.ndarray, agents=None, fmt: str | None = None) ->
     a32 = a.astype(np.float32)
     if fmt == "agents":
         names = list(agents) if agents is not None else list(view.possible_agents)
-        out = {names[i]: a32[0, i:i + 1] for i in range(u.shape[1])}
+        out = {names[i]: a32[0, i : i + 1] for i in range(u.shape[1])}
     elif fmt == "agent":
         out = a32[0, view.possible_agents.index(env.agent_selection)][None]
     elif fmt == "joint":
@@ -173,10 +179,14 @@ class EnvActor:
         actions, self.scaling = to_actions(env, view, u, agents, self._fmt)
         if not self._warned and self.scaling.saturated.any():
             self._warned = True
-            warnings.warn(f"{self.who}: an input exceeds the environment's u_max = {view.options.u_max:g} and is "
-                          "saturated there (its action is clipped to +-1; later saturations are recorded in "
-                          "the policy's saturation attribute, not warned); build the environment with "
-                          "u_max=None to apply the raw inputs", UserWarning, stacklevel=self.stacklevel + 1)
+            warnings.warn(
+                f"{self.who}: an input exceeds the environment's u_max = {view.options.u_max:g} and is "
+                "saturated there (its action is clipped to +-1; later saturations are recorded in "
+                "the policy's saturation attribute, not warned); build the environment with "
+                "u_max=None to apply the raw inputs",
+                UserWarning,
+                stacklevel=self.stacklevel + 1,
+            )
         return actions
 
     def forget(self) -> None:

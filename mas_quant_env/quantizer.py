@@ -129,8 +129,10 @@ def quantize_tabled(code, u, prev, p0, p1, levels):
 @intrinsic
 def _float_bits(typingctx, x):
     """The IEEE 754 bits of a float64 as an int64 (a bit cast, no conversion)."""
+
     def codegen(context, builder, signature, args):
         return builder.bitcast(args[0], ir.IntType(64))
+
     return types.int64(types.float64), codegen
 
 
@@ -180,8 +182,9 @@ def bracket_table(code: int, rho: float, eps: float, levels: np.ndarray) -> Brac
         inside = np.searchsorted(levels, edges[1:], side="left") - start  # boundaries in (lo, hi)
         if np.all(inside <= 1):
             with np.errstate(over="ignore"):  # the top levels overflow to inf, as they do in eq. (2)
-                return BracketTable(start.astype(np.int64), levels / lam, (1.0 + delta) * levels, shift, first,
-                                    rho / (1.0 + delta))
+                return BracketTable(
+                    start.astype(np.int64), levels / lam, (1.0 + delta) * levels, shift, first, rho / (1.0 + delta)
+                )
     return empty
 
 
@@ -284,8 +287,11 @@ class QuantizerSpec:
 
     def __post_init__(self):
         choice(self.kind, "quantizer kind", KINDS)
-        for name, (lo, hi), low_open in (("rho", RHO_RANGE, False), ("epsilon", EPSILON_RANGE, True),
-                                         ("step", STEP_RANGE, False)):
+        for name, (lo, hi), low_open in (
+            ("rho", RHO_RANGE, False),
+            ("epsilon", EPSILON_RANGE, True),
+            ("step", STEP_RANGE, False),
+        ):
             v = real(getattr(self, name), f"quantizer {name}", lo, hi, low_open=low_open)
             object.__setattr__(self, name, v)
 
@@ -338,8 +344,7 @@ class Quantizer:
             )
         p0, p1 = self.spec.params
         out = np.empty(u.size)
-        quantize_array(self.spec.code, p0, p1, np.ascontiguousarray(u).ravel(),
-                       self._memory.ravel(), out)
+        quantize_array(self.spec.code, p0, p1, np.ascontiguousarray(u).ravel(), self._memory.ravel(), out)
         self._memory = out.reshape(u.shape)
         return self._memory.copy()
 

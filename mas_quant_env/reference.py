@@ -20,8 +20,7 @@ CONSTANT = 2
 SMOOTH_STEP = 3
 CUSTOM = 4
 
-_KINDS = {"paper": PAPER, "sinusoid": SINUSOID, "constant": CONSTANT, "smooth_step": SMOOTH_STEP,
-          "custom": CUSTOM}
+_KINDS = {"paper": PAPER, "sinusoid": SINUSOID, "constant": CONSTANT, "smooth_step": SMOOTH_STEP, "custom": CUSTOM}
 _PARAMS = {
     "paper": (),
     "sinusoid": ("amplitude", "frequency", "phase", "offset"),
@@ -104,8 +103,10 @@ class Reference:
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"Reference.params must be finite, got {arr.tolist()}")
         if np.any(np.abs(arr) > MAX_REFERENCE):
-            raise ValueError(f"Reference.params must lie in [-{num(MAX_REFERENCE)}, {num(MAX_REFERENCE)}] "
-                             f"(MAX_REFERENCE), got {arr.tolist()}")
+            raise ValueError(
+                f"Reference.params must lie in [-{num(MAX_REFERENCE)}, {num(MAX_REFERENCE)}] "
+                f"(MAX_REFERENCE), got {arr.tolist()}"
+            )
         params = tuple(float(p) for p in arr)
         object.__setattr__(self, "params", params)
         if self.kind == "smooth_step" and not params[3] > 0:
@@ -118,11 +119,14 @@ class Reference:
                 raise ValueError(
                     f"Reference.params {dict(zip(names, params))} give bounds (|y_r|, |y_r'|, |y_r''|) "
                     f"<= ({', '.join(f'{v:.3g}' for v in b)}): each must be <= {num(MAX_REFERENCE)} "
-                    "(MAX_REFERENCE)")
+                    "(MAX_REFERENCE)"
+                )
             return
         if not callable(self.fn):
-            raise ConfigTypeError(f"Reference.fn of a custom reference must be a callable "
-                                  f"fn(t) -> (y_r, y_r', y_r''), got {show(self.fn)}")
+            raise ConfigTypeError(
+                f"Reference.fn of a custom reference must be a callable "
+                f"fn(t) -> (y_r, y_r', y_r''), got {show(self.fn)}"
+            )
         try:
             out = self.evaluate(np.zeros(2))
         except Exception as e:  # the user's function: report any failure as a bad fn
@@ -187,12 +191,16 @@ class Reference:
             out = self.fn(t)
             try:
                 r, rd, rdd = out
-                return (np.broadcast_to(np.asarray(r, float), t.shape).copy(),
-                        np.broadcast_to(np.asarray(rd, float), t.shape).copy(),
-                        np.broadcast_to(np.asarray(rdd, float), t.shape).copy())
+                return (
+                    np.broadcast_to(np.asarray(r, float), t.shape).copy(),
+                    np.broadcast_to(np.asarray(rd, float), t.shape).copy(),
+                    np.broadcast_to(np.asarray(rdd, float), t.shape).copy(),
+                )
             except (TypeError, ValueError) as e:
-                raise ValueError(f"Reference.fn(t) must return three real arrays (y_r, y_r', "
-                                 f"y_r'') broadcastable to t's shape {t.shape}, got {show(out)}") from e
+                raise ValueError(
+                    f"Reference.fn(t) must return three real arrays (y_r, y_r', "
+                    f"y_r'') broadcastable to t's shape {t.shape}, got {show(out)}"
+                ) from e
         r, rd, rdd = _reference_array(self.code, np.asarray(self.params, dtype=np.float64), t.ravel())
         return r.reshape(t.shape), rd.reshape(t.shape), rdd.reshape(t.shape)
 

@@ -37,16 +37,18 @@ def register_envs() -> None:
         # no max_episode_steps: the env ends its episodes itself after max_cycles decisions, so
         # gymnasium.make(id, max_cycles=K) means K (a registered TimeLimit would cut it at the
         # default, and so would any spec that carried one into gymnasium.make(env.spec))
-        gymnasium.register(id=gym_id, entry_point="mas_quant_env.gym_env:ConsensusTrackingEnv",
-                           vector_entry_point="mas_quant_env.gym_vector_env:ConsensusTrackingVectorEnv",
-                           max_episode_steps=None,
-                           kwargs=dict(defaults) if task is None else dict(defaults, task=task))
+        gymnasium.register(
+            id=gym_id,
+            entry_point="mas_quant_env.gym_env:ConsensusTrackingEnv",
+            vector_entry_point="mas_quant_env.gym_vector_env:ConsensusTrackingVectorEnv",
+            max_episode_steps=None,
+            kwargs=dict(defaults) if task is None else dict(defaults, task=task),
+        )
     try:  # pettingzoo >= 1.25 has make/register; older releases have no registry
         from pettingzoo import aec_registry, parallel_registry, register
     except ImportError:
         return
     for version, pz_id in PETTINGZOO_IDS.items():
-        for kind, registry, entry in (("parallel", parallel_registry, "parallel_env"),
-                                      ("aec", aec_registry, "env")):
+        for kind, registry, entry in (("parallel", parallel_registry, "parallel_env"), ("aec", aec_registry, "env")):
             if pz_id not in registry:
                 register(kind, pz_id, entry_point=f"mas_quant_env.consensus_tracking_{version}:{entry}")

@@ -41,8 +41,9 @@ def _import_matplotlib():
         import matplotlib
         from matplotlib.figure import Figure
     except ImportError as e:  # pragma: no cover - depends on the installation
-        raise ImportError("rendering needs matplotlib: pip install 'mas_quant_env[plot]' "
-                          "(or pip install matplotlib)") from e
+        raise ImportError(
+            "rendering needs matplotlib: pip install 'mas_quant_env[plot]' (or pip install matplotlib)"
+        ) from e
     return matplotlib, Figure
 
 
@@ -114,10 +115,12 @@ class Renderer:
         matplotlib, Figure = _import_matplotlib()
         if self.mode == "human":
             import matplotlib.pyplot as plt
+
             fig = plt.figure(figsize=(9, 4))
             self._interactive = matplotlib.get_backend().lower() not in _NON_INTERACTIVE
         else:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
+
             fig = Figure(figsize=(9, 4), dpi=80)
             FigureCanvasAgg(fig)
             self._interactive = False
@@ -125,10 +128,11 @@ class Renderer:
         n = self.graph.n_agents
         shown = min(n, MAX_LINES)
         # animated artists are left out of canvas.draw() and drawn over the cached background
-        self._ref_line, = ax.plot([], [], "k--", lw=1.5, label="$y_r$", animated=True)
-        self._lines = [ax.plot([], [], lw=1.0, label=f"$y_{{{i + 1}}}$", animated=True,
-                               solid_capstyle="butt")[0]
-                       for i in range(shown)]
+        (self._ref_line,) = ax.plot([], [], "k--", lw=1.5, label="$y_r$", animated=True)
+        self._lines = [
+            ax.plot([], [], lw=1.0, label=f"$y_{{{i + 1}}}$", animated=True, solid_capstyle="butt")[0]
+            for i in range(shown)
+        ]
         ax.set_xlabel("t [s]")
         ax.set_ylabel("output")
         ax.set_title("outputs vs reference" + (f" (first {shown} of {n})" if shown < n else ""))
@@ -153,14 +157,20 @@ class Renderer:
         small = n <= 32
         for i in range(n):
             for j in g.in_neighbors[i]:  # j -> i
-                ax.annotate("", xy=pos[i], xytext=pos[j],
-                            arrowprops=dict(arrowstyle="->", lw=0.8, color="0.4",
-                                            shrinkA=8, shrinkB=8))
+                ax.annotate(
+                    "",
+                    xy=pos[i],
+                    xytext=pos[j],
+                    arrowprops=dict(arrowstyle="->", lw=0.8, color="0.4", shrinkA=8, shrinkB=8),
+                )
         leader = np.array([0.0, 0.0])
         for i in np.flatnonzero(g.pinned):
-            ax.annotate("", xy=pos[i], xytext=leader,
-                        arrowprops=dict(arrowstyle="->", lw=1.0, color="tab:red", ls="--",
-                                        shrinkA=8, shrinkB=8))
+            ax.annotate(
+                "",
+                xy=pos[i],
+                xytext=leader,
+                arrowprops=dict(arrowstyle="->", lw=1.0, color="tab:red", ls="--", shrinkA=8, shrinkB=8),
+            )
         ax.scatter(pos[:, 0], pos[:, 1], s=220 if small else 20, c="tab:blue", zorder=3)
         ax.scatter([0], [0], s=220 if small else 40, c="tab:red", zorder=3)
         if small:
@@ -238,7 +248,7 @@ class Renderer:
             self._build()
         ax, (_, canvas) = self._ax, self._figure()
         t, yr = np.asarray(t, dtype=float), np.asarray(yr, dtype=float)
-        y = np.asarray(y, dtype=float)[:, :len(self._lines)]
+        y = np.asarray(y, dtype=float)[:, : len(self._lines)]
         if len(t) == 0 or y.shape[0] != len(t) or yr.shape != t.shape:
             raise ValueError(f"t, y, yr must have T >= 1 rows each, got {t.shape}, {y.shape}, {yr.shape}")
         extends = bool(extends) and self._background is not None and len(t) >= self._drawn > 0
@@ -249,8 +259,9 @@ class Renderer:
         self._yrange = (lo, hi)
         t_hi = max(float(t[-1]), 1.0 if t_max is None else float(t_max))
         xlim = (0.0, t_hi if t_hi > 0 else 1.0)
-        ylim = _grown_limits(lo, hi, self._ylim if extends else None) if ylim is None else (
-            float(ylim[0]), float(ylim[1]))
+        ylim = (
+            _grown_limits(lo, hi, self._ylim if extends else None) if ylim is None else (float(ylim[0]), float(ylim[1]))
+        )
         self._data = (t, y, yr)
         if xlim != self._xlim or ylim != self._ylim or self._background is None:
             self._xlim, self._ylim = xlim, ylim
@@ -288,6 +299,7 @@ class Renderer:
     def close(self):
         if self._fig is not None and self.mode == "human":
             import matplotlib.pyplot as plt
+
             plt.close(self._fig)
         self._fig = None
         self._background = None
@@ -328,11 +340,9 @@ class EpisodeView:
             check_extras((("matplotlib", "plot"),), f"render_mode={mode!r}")
         dt = batch.decision_period  # one env step: a decision
         if every is None:
-            every = (default_every(dt, fps) if fps is not None
-                     else default_every(dt) if mode == "human" else 1)
+            every = default_every(dt, fps) if fps is not None else default_every(dt) if mode == "human" else 1
         if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
-            raise ValueError(f"render_every must be an integer >= 1 (control steps per frame), "
-                             f"got {every!r}")
+            raise ValueError(f"render_every must be an integer >= 1 (control steps per frame), got {every!r}")
         self.batch = batch
         self.mode = mode
         self.every = int(every)
@@ -363,8 +373,7 @@ class EpisodeView:
         """Add the sample ``d`` (a FrameData) to the trace."""
         k = self._n
         if k == len(self._t):  # grow by doubling (max_cycles changed, or beyond 65536 steps)
-            self._t, self._y, self._yr = (np.concatenate([a, np.empty_like(a)])
-                                          for a in (self._t, self._y, self._yr))
+            self._t, self._y, self._yr = (np.concatenate([a, np.empty_like(a)]) for a in (self._t, self._y, self._yr))
         self._t[k] = d.t
         self._y[k] = d.y
         self._yr[k] = d.y_r

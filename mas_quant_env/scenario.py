@@ -116,30 +116,46 @@ class Scenario:
     state_bound: float = 1e6
 
     def __post_init__(self):
-        for name, cls in (("graph", Graph), ("reference", Reference), ("disturbance", Disturbance),
-                          ("quantizer", QuantizerSpec)):
+        for name, cls in (
+            ("graph", Graph),
+            ("reference", Reference),
+            ("disturbance", Disturbance),
+            ("quantizer", QuantizerSpec),
+        ):
             if not isinstance(getattr(self, name), cls):
-                raise ConfigTypeError(f"Scenario.{name} must be a {cls.__name__}, got "
-                                      f"{show(getattr(self, name))} ({type(getattr(self, name)).__name__})")
+                raise ConfigTypeError(
+                    f"Scenario.{name} must be a {cls.__name__}, got "
+                    f"{show(getattr(self, name))} ({type(getattr(self, name)).__name__})"
+                )
         set_ = functools.partial(object.__setattr__, self)  # the dataclass is frozen
         # scalars first: the vectors below are checked against state_bound
         dt = real(self.dt, "Scenario.dt (seconds)", MIN_DT)
         horizon = real(self.horizon, "Scenario.horizon (seconds)", 0.0, low_open=True)
         if horizon < dt:
-            raise ValueError(f"Scenario.horizon must be >= dt = {dt:g} s (at least one control "
-                             f"step), got {horizon:g}")
+            raise ValueError(f"Scenario.horizon must be >= dt = {dt:g} s (at least one control step), got {horizon:g}")
         if horizon / dt > MAX_STEPS:
-            raise ValueError(f"Scenario.horizon / dt must be <= {num(MAX_STEPS)} control steps "
-                             f"(MAX_STEPS), got horizon = {horizon:g}, dt = {dt:g}")
-        substeps = integer(self.substeps, "Scenario.substeps", 1, MAX_SUBSTEPS,
-                           memory=lambda k: f"{nbytes(16 * (2 * k + 1))} of scratch per thread")
+            raise ValueError(
+                f"Scenario.horizon / dt must be <= {num(MAX_STEPS)} control steps "
+                f"(MAX_STEPS), got horizon = {horizon:g}, dt = {dt:g}"
+            )
+        substeps = integer(
+            self.substeps,
+            "Scenario.substeps",
+            1,
+            MAX_SUBSTEPS,
+            memory=lambda k: f"{nbytes(16 * (2 * k + 1))} of scratch per thread",
+        )
         theta_spread = real(self.theta_spread, "Scenario.theta_spread", 0.0, 1.0, high_open=True)
-        state_bound = real(self.state_bound, "Scenario.state_bound", 0.0, MAX_STATE_BOUND,
-                           low_open=True)
+        state_bound = real(self.state_bound, "Scenario.state_bound", 0.0, MAX_STATE_BOUND, low_open=True)
         y0_spread = real(self.y0_spread, "Scenario.y0_spread", 0.0)
-        for name, v in (("dt", dt), ("horizon", horizon), ("substeps", substeps),
-                        ("theta_spread", theta_spread), ("state_bound", state_bound),
-                        ("y0_spread", y0_spread)):
+        for name, v in (
+            ("dt", dt),
+            ("horizon", horizon),
+            ("substeps", substeps),
+            ("theta_spread", theta_spread),
+            ("state_bound", state_bound),
+            ("y0_spread", y0_spread),
+        ):
             set_(name, v)
         n = self.graph.n_agents
         if self.agents is None:
@@ -147,8 +163,10 @@ class Scenario:
         agents = sequence(self.agents, "Scenario.agents (one AgentModel per agent)")
         for i, a in enumerate(agents):
             if not isinstance(a, AgentModel):
-                raise ConfigTypeError(f"Scenario.agents must be a sequence of AgentModel, got "
-                                      f"agents[{i}] = {show(a)} ({type(a).__name__})")
+                raise ConfigTypeError(
+                    f"Scenario.agents must be a sequence of AgentModel, got "
+                    f"agents[{i}] = {show(a)} ({type(a).__name__})"
+                )
         if len(agents) != n:
             raise ValueError(f"Scenario.agents must have one model per agent ({n}), got {len(agents)}")
         set_("agents", agents)
@@ -159,18 +177,23 @@ class Scenario:
         for name in ("y0", "x2_0"):
             v = real_array(getattr(self, name), f"Scenario.{name}")
             if v.shape != (n,):
-                raise ValueError(f"Scenario.{name} must be a 1-D sequence of N = {n} numbers (one "
-                                 f"per agent), got shape {v.shape}")
+                raise ValueError(
+                    f"Scenario.{name} must be a 1-D sequence of N = {n} numbers (one per agent), got shape {v.shape}"
+                )
             if not np.all(np.isfinite(v)):
                 raise ValueError(f"Scenario.{name} must be finite, got {v.tolist()}")
             if np.any(np.abs(v) >= state_bound):
-                raise ValueError(f"Scenario.{name} must lie inside state_bound={state_bound:g} "
-                                 f"(|v| < state_bound), got max |v| = {np.abs(v).max():g}")
+                raise ValueError(
+                    f"Scenario.{name} must lie inside state_bound={state_bound:g} "
+                    f"(|v| < state_bound), got max |v| = {np.abs(v).max():g}"
+                )
             set_(name, tuple(float(x) for x in v))
         reach = max(abs(v) for v in self.y0) + y0_spread
         if reach >= state_bound:
-            raise ValueError(f"Scenario.y0_spread must keep y_i(0) inside state_bound: "
-                             f"max |y0| + y0_spread = {reach:g} must be < state_bound = {state_bound:g}")
+            raise ValueError(
+                f"Scenario.y0_spread must keep y_i(0) inside state_bound: "
+                f"max |y0| + y0_spread = {reach:g} must be < state_bound = {state_bound:g}"
+            )
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -267,15 +290,20 @@ class Scenario:
         refused: build presets with :class:`Graph`), ``agents`` is a list of AgentModel dicts.
         """
         kw = mapping(d, "Scenario", [f.name for f in dataclasses.fields(cls)])
-        for key, part in (("graph", Graph), ("reference", Reference), ("disturbance", Disturbance),
-                          ("quantizer", QuantizerSpec)):
+        for key, part in (
+            ("graph", Graph),
+            ("reference", Reference),
+            ("disturbance", Disturbance),
+            ("quantizer", QuantizerSpec),
+        ):
             if key in kw and not isinstance(kw[key], part):
                 kw[key] = _nested(key, part.from_dict, kw[key])
         if kw.get("agents") is not None:
             agents = sequence(kw["agents"], "Scenario.agents (a list of AgentModel dicts)")
-            kw["agents"] = tuple(a if isinstance(a, AgentModel)
-                                 else _nested(f"agents[{i}]", AgentModel.from_dict, a)
-                                 for i, a in enumerate(agents))
+            kw["agents"] = tuple(
+                a if isinstance(a, AgentModel) else _nested(f"agents[{i}]", AgentModel.from_dict, a)
+                for i, a in enumerate(agents)
+            )
         return cls(**kw)
 
     def to_json(self, **kw) -> str:
@@ -291,8 +319,9 @@ class Scenario:
         except ValueError as e:  # JSONDecodeError, UnicodeDecodeError
             raise ValueError(f"Scenario JSON text is not valid JSON: {e}") from None
         if not isinstance(data, dict):
-            raise ConfigTypeError(f"Scenario JSON must be an object {{...}} of Scenario fields, "
-                                  f"got a JSON {type(data).__name__}")
+            raise ConfigTypeError(
+                f"Scenario JSON must be an object {{...}} of Scenario fields, got a JSON {type(data).__name__}"
+            )
         return cls.from_dict(data)
 
 

@@ -43,15 +43,15 @@ def read_table(path) -> dict:
     try:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
-        raise ValueError(f"scenario file {str(p)!r} cannot be read: "
-                         f"{getattr(e, 'strerror', None) or e}") from None
+        raise ValueError(f"scenario file {str(p)!r} cannot be read: {getattr(e, 'strerror', None) or e}") from None
     try:
         data = json.loads(text) if p.suffix.lower() == ".json" else tomllib.loads(text)
     except ValueError as e:  # JSONDecodeError, TOMLDecodeError
         raise ValueError(f"scenario file {str(p)!r} is not valid {p.suffix[1:].upper()}: {e}") from None
     if not isinstance(data, dict):
-        raise ValueError(f"scenario file {str(p)!r} must hold one table (object) of Scenario keys, "
-                         f"got {type(data).__name__}")
+        raise ValueError(
+            f"scenario file {str(p)!r} must hold one table (object) of Scenario keys, got {type(data).__name__}"
+        )
     return data
 
 
@@ -63,8 +63,14 @@ def scenario_toml(scenario: Scenario) -> str:
     agents = d.pop("agents")
     lines = [f"{k} = {_toml_value(v)}" for k, v in d.items()]
     graph = tables.pop("graph")
-    lines += ["", "[graph]", "adjacency = [", *[f"    {_toml_value(row)}," for row in graph["adjacency"]], "]",
-              f"pinning = {_toml_value(graph['pinning'])}"]
+    lines += [
+        "",
+        "[graph]",
+        "adjacency = [",
+        *[f"    {_toml_value(row)}," for row in graph["adjacency"]],
+        "]",
+        f"pinning = {_toml_value(graph['pinning'])}",
+    ]
     for a in agents:
         lines += ["", "[[agents]]", *[f"{k} = {_toml_value(v)}" for k, v in a.items()]]
     for name, t in tables.items():
@@ -88,8 +94,7 @@ def on_top(base: Scenario, keys: dict) -> Scenario:
     if not keys:
         return base
     d = base.to_dict()
-    d.update({k: {**d[k], **v} if isinstance(v, dict) and isinstance(d.get(k), dict) else v
-              for k, v in keys.items()})
+    d.update({k: {**d[k], **v} if isinstance(v, dict) and isinstance(d.get(k), dict) else v for k, v in keys.items()})
     return Scenario.from_dict(d)
 
 
@@ -103,17 +108,19 @@ def load_scenario(path) -> tuple[Scenario, dict]:
     allowed = [*SCENARIO_FIELDS, "controller", "task"]
     unknown = sorted(map(str, set(data) - set(allowed)))
     if unknown:
-        raise ValueError(f"scenario file {str(path)!r}: unknown key(s) {unknown}{did_you_mean(unknown, allowed)}; "
-                         f"allowed: {sorted(allowed)} (task: a task of the suite to start from; "
-                         "controller: a table with the K-filter's kind and gains)")
+        raise ValueError(
+            f"scenario file {str(path)!r}: unknown key(s) {unknown}{did_you_mean(unknown, allowed)}; "
+            f"allowed: {sorted(allowed)} (task: a task of the suite to start from; "
+            "controller: a table with the K-filter's kind and gains)"
+        )
     controller = data.pop("controller", {})
     if not isinstance(controller, dict):
-        raise ValueError(f"scenario file {str(path)!r}: controller must be a table, "
-                         f"got {type(controller).__name__}")
+        raise ValueError(f"scenario file {str(path)!r}: controller must be a table, got {type(controller).__name__}")
     kind = controller.get("kind", "paper")
     if kind not in CONTROLLER_KINDS:
-        raise ValueError(f"scenario file {str(path)!r}: controller.kind must be one of "
-                         f"{list(CONTROLLER_KINDS)}, got {kind!r}")
+        raise ValueError(
+            f"scenario file {str(path)!r}: controller.kind must be one of {list(CONTROLLER_KINDS)}, got {kind!r}"
+        )
     try:
         if "task" in data:  # a task of the suite, the other keys on top
             scenario = on_top(tasks.get_task(data.pop("task")).scenario, data)
@@ -127,9 +134,11 @@ def load_scenario(path) -> tuple[Scenario, dict]:
 def task_file_text(name: str) -> str:
     """The scenario file (TOML) of a task: its purpose as a comment, then every Scenario key."""
     t = tasks.get_task(name)
-    head = (f"# consensus_tracking_{tasks.SUITE_VERSION} task {name!r}: {t.purpose}.\n"
-            f"# Written by `mas-quant-env tasks --write DIR`; frozen (a change is a new env version).\n"
-            f"# K-filter: {t.kfilter}.\n")
+    head = (
+        f"# consensus_tracking_{tasks.SUITE_VERSION} task {name!r}: {t.purpose}.\n"
+        f"# Written by `mas-quant-env tasks --write DIR`; frozen (a change is a new env version).\n"
+        f"# K-filter: {t.kfilter}.\n"
+    )
     return head + scenario_toml(t.scenario)
 
 

@@ -61,13 +61,25 @@ def step_copies(actions, e, plant, o, lanes, first, stop):
     a copy that diverges stops at that period while the others of its block go on. Copies in
     the chunk share one evaluation of y_r when they are at the same time."""
     # every field read once, outside the loops (a field read inside a loop costs reference counting)
-    u, lim, scale, k, ref_code, ref_params, ref_seq = (e.u, e.action_bound, e.input_scale, e.repeat,
-                                                       e.ref_code, e.ref_params, e.ref_seq)
+    u, lim, scale, k, ref_code, ref_params, ref_seq = (
+        e.u,
+        e.action_bound,
+        e.input_scale,
+        e.repeat,
+        e.ref_code,
+        e.ref_params,
+        e.ref_seq,
+    )
     diverged, truncated, max_steps = e.diverged, e.truncated, e.max_cycles * e.repeat
     hist, ref, z1, reward, bound, hist_z1 = o.hist, o.ref, o.z1, o.reward, o.bound, o.history_z1
     indptr, indices, weights, pinning, state_mode = o.indptr, o.indices, o.weights, o.pinning, o.state_mode
-    w_track, w_input, hist_bound, consensus, z1_scale = (o.w_track, o.w_input, o.hist_bound,
-                                                         o.consensus_reward, o.z1_scale)
+    w_track, w_input, hist_bound, consensus, z1_scale = (
+        o.w_track,
+        o.w_input,
+        o.hist_bound,
+        o.consensus_reward,
+        o.z1_scale,
+    )
     obs, err = o.obs, o.err
     period_y, period_q = e.period_y, e.period_q
     record = period_y.shape[0] > 0
@@ -99,14 +111,38 @@ def step_copies(actions, e, plant, o, lanes, first, stop):
                 done[lane] += 1
                 out = copy_diverged(x, b, bound)
                 if ref_code == CUSTOM:
-                    ref[b, 0], ref[b, 1], ref[b, 2] = ref_seq[b, period, 0], ref_seq[b, period, 1], ref_seq[b, period, 2]
+                    ref[b, 0], ref[b, 1], ref[b, 2] = (
+                        ref_seq[b, period, 0],
+                        ref_seq[b, period, 1],
+                        ref_seq[b, period, 2],
+                    )
                 elif b > first and steps[b] == steps[b - 1]:
                     ref[b, 0], ref[b, 1], ref[b, 2] = ref[b - 1, 0], ref[b - 1, 1], ref[b - 1, 2]
                 else:
                     ref[b, 0], ref[b, 1], ref[b, 2] = reference_eval(ref_code, ref_params, steps[b] * dt)
-                observe_unpacked(b, x, q, ref, hist, indptr, indices, weights, pinning, state_mode, bound,
-                                 w_track, w_input, hist_z1, hist_bound, consensus, z1_scale, obs, err, z1,
-                                 reward)
+                observe_unpacked(
+                    b,
+                    x,
+                    q,
+                    ref,
+                    hist,
+                    indptr,
+                    indices,
+                    weights,
+                    pinning,
+                    state_mode,
+                    bound,
+                    w_track,
+                    w_input,
+                    hist_z1,
+                    hist_bound,
+                    consensus,
+                    z1_scale,
+                    obs,
+                    err,
+                    z1,
+                    reward,
+                )
                 if record:
                     for i in range(n):
                         period_y[b, period, i] = x[b, i, 0]

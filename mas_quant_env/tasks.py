@@ -83,8 +83,10 @@ def _large() -> Scenario:
 
 def _coarse() -> Scenario:
     # one sinusoid per component: |w_ic| reaches w_bar / sqrt(2), so ||w_i|| comes up to w_bar
-    return Scenario(quantizer=QuantizerSpec("hysteresis", rho=0.5, epsilon=0.3),
-                    disturbance=Disturbance("random", bound=1.0, n_modes=1, max_frequency=3.0))
+    return Scenario(
+        quantizer=QuantizerSpec("hysteresis", rho=0.5, epsilon=0.3),
+        disturbance=Disturbance("random", bound=1.0, n_modes=1, max_frequency=3.0),
+    )
 
 
 def _uncertain() -> Scenario:
@@ -96,21 +98,38 @@ def _cyclic() -> Scenario:
     return Scenario(graph=Graph.from_edges(6, ring + [(0, 3), (4, 1)], pinned=[0]))
 
 
-_E28 = ("ill-posed: the graph has directed cycles, so the K-filter control laws form an algebraic "
-        "loop through beta_i (errata E25, E28)")
+_E28 = (
+    "ill-posed: the graph has directed cycles, so the K-filter control laws form an algebraic "
+    "loop through beta_i (errata E25, E28)"
+)
 
 _DEFINITIONS = (
     ("paper", "Section 4 of the paper: 4 ship-course agents, the errata E20 graph", _paper, "applicable"),
-    ("mixed", "heterogeneous families: 3 ships and 3 single-link manipulators on one 6-agent graph", _mixed,
-     "applicable"),
-    ("large", "16 ships on a random acyclic digraph of depth 7 (hop-by-hop transient growth, errata E27)",
-     _large, "applicable"),
-    ("coarse", "coarse quantizer (rho 0.5, epsilon 0.3) and disturbances up to their bound w_bar = 1",
-     _coarse, "applicable"),
-    ("uncertain", "theta +-50 %, y_i(0) +-0.5 and disturbance phases drawn at every reset", _uncertain,
-     "applicable"),
-    ("cyclic", "strongly connected 6-agent digraph (ring + 2 chords, agent 0 pinned): no K-filter design",
-     _cyclic, _E28),
+    (
+        "mixed",
+        "heterogeneous families: 3 ships and 3 single-link manipulators on one 6-agent graph",
+        _mixed,
+        "applicable",
+    ),
+    (
+        "large",
+        "16 ships on a random acyclic digraph of depth 7 (hop-by-hop transient growth, errata E27)",
+        _large,
+        "applicable",
+    ),
+    (
+        "coarse",
+        "coarse quantizer (rho 0.5, epsilon 0.3) and disturbances up to their bound w_bar = 1",
+        _coarse,
+        "applicable",
+    ),
+    ("uncertain", "theta +-50 %, y_i(0) +-0.5 and disturbance phases drawn at every reset", _uncertain, "applicable"),
+    (
+        "cyclic",
+        "strongly connected 6-agent digraph (ring + 2 chords, agent 0 pinned): no K-filter design",
+        _cyclic,
+        _E28,
+    ),
 )
 
 #: task names, in the suite's order

@@ -53,8 +53,10 @@ class Graph:
             raise ValueError(f"Graph adjacency must be a square (N, N) matrix with N >= 1, got shape {a.shape}")
         n = a.shape[0]
         if n > MAX_AGENTS:
-            raise ValueError(f"Graph adjacency must have N <= {MAX_AGENTS} agents, got N = {n} "
-                             f"(it would allocate {nbytes(_graph_bytes(n))})")
+            raise ValueError(
+                f"Graph adjacency must have N <= {MAX_AGENTS} agents, got N = {n} "
+                f"(it would allocate {nbytes(_graph_bytes(n))})"
+            )
         if h.shape != (n,):
             raise ValueError(f"Graph pinning must have shape ({n},) to match adjacency, got {h.shape}")
         for name, arr, sym in (("adjacency", a, "a"), ("pinning", h, "h")):
@@ -67,8 +69,9 @@ class Graph:
             raise ValueError(f"Graph adjacency weights must be >= 0, got a[{i},{j}] = {a[i, j]}")
         if np.any(a > MAX_WEIGHT):
             i, j = np.argwhere(a > MAX_WEIGHT)[0]
-            raise ValueError(f"Graph adjacency weights must be in [0, {num(MAX_WEIGHT)}] (MAX_WEIGHT), "
-                             f"got a[{i},{j}] = {a[i, j]:g}")
+            raise ValueError(
+                f"Graph adjacency weights must be in [0, {num(MAX_WEIGHT)}] (MAX_WEIGHT), got a[{i},{j}] = {a[i, j]:g}"
+            )
         if np.any(np.diag(a) != 0):
             i = int(np.flatnonzero(np.diag(a))[0])
             raise ValueError(f"Graph adjacency must have a zero diagonal (no self-loops), got a[{i},{i}] = {a[i, i]}")
@@ -77,8 +80,9 @@ class Graph:
             raise ValueError(f"Graph pinning gains must be >= 0, got h[{i}] = {h[i]}")
         if np.any(h > MAX_WEIGHT):
             i = int(np.flatnonzero(h > MAX_WEIGHT)[0])
-            raise ValueError(f"Graph pinning gains must be in [0, {num(MAX_WEIGHT)}] (MAX_WEIGHT), "
-                             f"got h[{i}] = {h[i]:g}")
+            raise ValueError(
+                f"Graph pinning gains must be in [0, {num(MAX_WEIGHT)}] (MAX_WEIGHT), got h[{i}] = {h[i]:g}"
+            )
         unreachable = _unreachable_from_pinned(a, h)
         if unreachable:
             raise ValueError(
@@ -169,8 +173,7 @@ class Graph:
         return cls.from_edges(n, [(0, k) for k in range(1, n)], pinned=[0])
 
     @classmethod
-    def random(cls, n: int, rng, mean_in_degree: float = 2.0, acyclic: bool = True,
-               n_pinned: int = 1) -> Graph:
+    def random(cls, n: int, rng, mean_in_degree: float = 2.0, acyclic: bool = True, n_pinned: int = 1) -> Graph:
         """Seeded random digraph that contains a spanning tree rooted at a pinned agent.
 
         A random spanning tree (each agent k > 0 receives from one earlier agent of a random
@@ -185,8 +188,9 @@ class Graph:
         try:
             rng = np.random.default_rng(rng)
         except (TypeError, ValueError):
-            raise ConfigTypeError(f"Graph.random rng must be a numpy Generator or an int seed >= 0, "
-                                  f"got {show(rng)}") from None
+            raise ConfigTypeError(
+                f"Graph.random rng must be a numpy Generator or an int seed >= 0, got {show(rng)}"
+            ) from None
         order = rng.permutation(n)
         edges = {(int(order[rng.integers(0, k)]), int(order[k])) for k in range(1, n)}
         target = int(round(mean_in_degree * n)) - (n - 1)
@@ -202,7 +206,11 @@ class Graph:
             if e not in edges:
                 edges.add(e)
                 target -= 1
-        pinned = [int(order[0])] + [int(v) for v in rng.choice(order[1:], n_pinned - 1, replace=False)] if n > 1 else [int(order[0])]
+        pinned = (
+            [int(order[0])] + [int(v) for v in rng.choice(order[1:], n_pinned - 1, replace=False)]
+            if n > 1
+            else [int(order[0])]
+        )
         return cls.from_edges(n, sorted(edges), pinned=pinned)
 
     @classmethod
@@ -216,8 +224,9 @@ class Graph:
         edges = [_edge(e, n) for e in sequence(edges, "Graph.from_edges edges")]
         w = np.ones(len(edges)) if weights is None else real_array(weights, "Graph.from_edges weights")
         if w.shape != (len(edges),):
-            raise ValueError(f"Graph.from_edges weights must have one entry per edge ({len(edges)}), "
-                             f"got shape {w.shape}")
+            raise ValueError(
+                f"Graph.from_edges weights must have one entry per edge ({len(edges)}), got shape {w.shape}"
+            )
         gain = real(pinning_gain, "Graph.from_edges pinning_gain", 0.0, MAX_WEIGHT, low_open=True)
         a = np.zeros((n, n))
         for (j, i), wij in zip(edges, w):
@@ -241,8 +250,11 @@ class Graph:
         return cls(d["adjacency"], d["pinning"])
 
     def __eq__(self, other):
-        return (isinstance(other, Graph) and np.array_equal(self.adjacency, other.adjacency)
-                and np.array_equal(self.pinning, other.pinning))
+        return (
+            isinstance(other, Graph)
+            and np.array_equal(self.adjacency, other.adjacency)
+            and np.array_equal(self.pinning, other.pinning)
+        )
 
     def __hash__(self):
         return hash((self.adjacency.tobytes(), self.pinning.tobytes()))

@@ -83,15 +83,19 @@ class ConsensusVecEnv(TrackingView, VecEnv):
 
     def __init__(self, batch_size: int = 1, **kwargs):
         if kwargs.get("render_mode") is not None:
-            raise ValueError("ConsensusVecEnv does not render: render_mode must be None "
-                             "(use consensus_tracking_v0.parallel_env(render_mode=...))")
+            raise ValueError(
+                "ConsensusVecEnv does not render: render_mode must be None "
+                "(use consensus_tracking_v0.parallel_env(render_mode=...))"
+            )
         self._build(kwargs, batch_size)  # batch_size is checked by the core
         self.batch_size = self._batch.batch_size
         layout = self._batch.layout
         self.observation_names = layout.names
-        super().__init__(self.batch_size * self.n_agents,
-                         spaces.Box(layout.low, layout.high, dtype=np.float32),
-                         self._agent_action_space())
+        super().__init__(
+            self.batch_size * self.n_agents,
+            spaces.Box(layout.low, layout.high, dtype=np.float32),
+            self._agent_action_space(),
+        )
         self._actions = None
         self._needs_reset = True
         self._filled = []  # slots whose SlotInfo was filled since the last step
@@ -140,8 +144,9 @@ class ConsensusVecEnv(TrackingView, VecEnv):
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
         if np.size(self._actions) != self.num_envs:
-            raise ValueError(f"actions must have shape ({self.num_envs}, 1) or ({self.num_envs},), "
-                             f"got {np.shape(self._actions)}")
+            raise ValueError(
+                f"actions must have shape ({self.num_envs}, 1) or ({self.num_envs},), got {np.shape(self._actions)}"
+            )
         b = self._batch
         term, trunc = self._advance(as_actions(self._actions, (self.batch_size, self.n_agents)))
         n, nd = self.n_agents, self.num_envs
@@ -158,9 +163,11 @@ class ConsensusVecEnv(TrackingView, VecEnv):
             terminal = b.obs[done_copies].copy()
             for c, bc in enumerate(done_copies):
                 for i in range(n):
-                    infos[bc * n + i] = {"terminal_observation": terminal[c, i],
-                                         "TimeLimit.truncated": bool(trunc[bc]),
-                                         "diverged": bool(term[bc])}
+                    infos[bc * n + i] = {
+                        "terminal_observation": terminal[c, i],
+                        "TimeLimit.truncated": bool(trunc[bc]),
+                        "diverged": bool(term[bc]),
+                    }
             b.reset(done_copies)
         return b.obs.reshape(nd, -1).copy(), rewards, dones, infos
 
@@ -184,8 +191,9 @@ class ConsensusVecEnv(TrackingView, VecEnv):
         """Set an attribute shared by all slots; partial ``indices`` are refused."""
         idx = self._indices(indices)
         if sorted(idx) != list(range(self.num_envs)):
-            raise ValueError("ConsensusVecEnv attributes are shared by all slots; "
-                             "set_attr needs indices=None (all slots)")
+            raise ValueError(
+                "ConsensusVecEnv attributes are shared by all slots; set_attr needs indices=None (all slots)"
+            )
         setattr(self, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list:
@@ -217,8 +225,12 @@ class ConsensusVecEnv(TrackingView, VecEnv):
         """(B, N) float64 arrays of the last step: tracking_error, consensus_error (z_i1),
         quantized_input, and the switch counts since reset (per-slot infos stay light)."""
         b = self._batch
-        return {"tracking_error": b.err.copy(), "consensus_error": b.z1.copy(),
-                "quantized_input": b.system.q.copy(), "switches": b.system.switches.copy()}
+        return {
+            "tracking_error": b.err.copy(),
+            "consensus_error": b.z1.copy(),
+            "quantized_input": b.system.q.copy(),
+            "switches": b.system.switches.copy(),
+        }
 
     def record_periods(self, on: bool = True) -> None:
         """Record every plant period of a decision for :meth:`period_metrics` (evaluations of

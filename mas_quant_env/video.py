@@ -54,10 +54,12 @@ def ffmpeg_path() -> str:
     exe = shutil.which("ffmpeg")
     if exe:
         return exe
-    raise RuntimeError("writing an mp4 needs ffmpeg: install the 'video' extra, pip install "
-                       "\"mas_quant_env[video]\" (imageio-ffmpeg bundles an ffmpeg binary), or install "
-                       "ffmpeg on PATH (e.g. apt-get install ffmpeg); or write a .gif instead (needs only "
-                       "Pillow, which matplotlib installs)")
+    raise RuntimeError(
+        "writing an mp4 needs ffmpeg: install the 'video' extra, pip install "
+        '"mas_quant_env[video]" (imageio-ffmpeg bundles an ffmpeg binary), or install '
+        "ffmpeg on PATH (e.g. apt-get install ffmpeg); or write a .gif instead (needs only "
+        "Pillow, which matplotlib installs)"
+    )
 
 
 class _Discarded(Exception):
@@ -132,10 +134,31 @@ class _FFmpegWriter(_AtomicWriter):
                 raise ValueError(f"H.264 needs even frame sizes, got {w}x{h}")
             self._size = (h, w)
             self._proc = subprocess.Popen(
-                [self._exe, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
-                 "-s", f"{w}x{h}", "-r", f"{self.fps:.6g}", "-i", "-", "-an", "-vcodec", "libx264",
-                 "-pix_fmt", "yuv420p", os.fspath(self._tmp)],
-                stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+                [
+                    self._exe,
+                    "-y",
+                    "-loglevel",
+                    "error",
+                    "-f",
+                    "rawvideo",
+                    "-pix_fmt",
+                    "rgb24",
+                    "-s",
+                    f"{w}x{h}",
+                    "-r",
+                    f"{self.fps:.6g}",
+                    "-i",
+                    "-",
+                    "-an",
+                    "-vcodec",
+                    "libx264",
+                    "-pix_fmt",
+                    "yuv420p",
+                    os.fspath(self._tmp),
+                ],
+                stdin=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+            )
         elif (h, w) != self._size:
             raise ValueError(f"frame size changed from {self._size} to {(h, w)} during the video")
         assert self._proc.stdin is not None  # opened with stdin=PIPE
@@ -196,8 +219,14 @@ class _GifWriter(_AtomicWriter):
         if not frames:
             return False
         first, *rest = frames
-        first.save(self._tmp, format="GIF", save_all=True, append_images=rest, loop=0,
-                   duration=max(10, int(round(1000.0 / self.fps))))
+        first.save(
+            self._tmp,
+            format="GIF",
+            save_all=True,
+            append_images=rest,
+            loop=0,
+            duration=max(10, int(round(1000.0 / self.fps))),
+        )
         return True
 
     def _abandon(self) -> None:
@@ -228,8 +257,15 @@ def _parallel_actions(env, actions):
     return dict(zip(env.agents, a))
 
 
-def record_episode(env, policy, path, every: int | None = None, fps: float | None = None,
-                   seed: int | None = None, max_steps: int | None = None) -> dict:
+def record_episode(
+    env,
+    policy,
+    path,
+    every: int | None = None,
+    fps: float | None = None,
+    seed: int | None = None,
+    max_steps: int | None = None,
+) -> dict:
     """Run ``policy`` for one episode of ``env`` and write every ``every``-th frame to ``path``.
 
     Parameters
@@ -264,19 +300,21 @@ def record_episode(env, policy, path, every: int | None = None, fps: float | Non
     """
     base = getattr(env, "unwrapped", env)
     if getattr(env, "render_mode", None) != "rgb_array":
-        raise ValueError("record_episode needs an env made with render_mode='rgb_array', got "
-                         f"render_mode={getattr(env, 'render_mode', None)!r}")
+        raise ValueError(
+            "record_episode needs an env made with render_mode='rgb_array', got "
+            f"render_mode={getattr(env, 'render_mode', None)!r}"
+        )
     period = getattr(base, "decision_period", None)  # simulated time of one env step (a decision)
     if period is None:
-        raise TypeError(f"record_episode needs a mas_quant_env ParallelEnv or Gymnasium env, got "
-                        f"{type(env).__name__}")
+        raise TypeError(f"record_episode needs a mas_quant_env ParallelEnv or Gymnasium env, got {type(env).__name__}")
     if every is None:
         every = base.options.render_every
         every = default_every(period, 25.0) if every is None else every
     if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
         raise ValueError(f"every must be an integer >= 1 (control steps per frame), got {every!r}")
-    if max_steps is not None and (isinstance(max_steps, bool)
-                                  or not isinstance(max_steps, (int, np.integer)) or max_steps < 1):
+    if max_steps is not None and (
+        isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1
+    ):
         raise ValueError(f"max_steps must be None or an integer >= 1, got {max_steps!r}")
     fps = 1.0 / (every * period) if fps is None else float(fps)
     parallel = hasattr(env, "possible_agents")
@@ -302,5 +340,12 @@ def record_episode(env, policy, path, every: int | None = None, fps: float | Non
                 writer.write(env.render())
                 frames += 1
     ret = total.tolist() if isinstance(total, np.ndarray) else total
-    return {"path": os.fspath(path), "frames": frames, "fps": fps, "every": int(every),
-            "steps": steps, "sim_seconds": steps * period, "return": ret}
+    return {
+        "path": os.fspath(path),
+        "frames": frames,
+        "fps": fps,
+        "every": int(every),
+        "steps": steps,
+        "sim_seconds": steps * period,
+        "return": ret,
+    }

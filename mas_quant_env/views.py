@@ -48,11 +48,13 @@ def as_actions(values, shape: tuple, what: str = "actions") -> np.ndarray:
         raise ValueError(f"{what} must have shape {shape}; got entries of different shapes") from None
     if type(values) in (list, tuple) and a.dtype.kind in "fiu" and _holds_bool(values):
         # numpy coerces a bool among numbers to 0.0 / 1.0
-        raise TypeError(f"{what} must be real numbers (a float or integer array of shape {shape}), "
-                        "got a bool among them")
+        raise TypeError(
+            f"{what} must be real numbers (a float or integer array of shape {shape}), got a bool among them"
+        )
     if a.dtype.kind not in "fiu":
-        raise TypeError(f"{what} must be real numbers (a float or integer array of shape {shape}), "
-                        f"got {_describe(values, a)}")
+        raise TypeError(
+            f"{what} must be real numbers (a float or integer array of shape {shape}), got {_describe(values, a)}"
+        )
     if a.shape != shape:
         if a.size != math.prod(shape):
             raise ValueError(f"{what} must have shape {shape}, got {a.shape}")
@@ -120,8 +122,12 @@ class TrackingView:
         try:
             return self._batch.step(actions, copy)
         except NonFiniteActionError as e:
-            raise NonFiniteActionError(f"action of {self._action_name(e.copy, e.agent)} is {e.value}; "
-                                       "actions must be finite", e.copy, e.agent, e.value) from None
+            raise NonFiniteActionError(
+                f"action of {self._action_name(e.copy, e.agent)} is {e.value}; actions must be finite",
+                e.copy,
+                e.agent,
+                e.value,
+            ) from None
 
     def measurements(self) -> dict:
         """What each agent measures locally and broadcasts to its out-neighbours (float64 copies).

@@ -46,9 +46,12 @@ def system_temp_folder(tmp_path_factory):
             os.environ["TMPDIR"] = saved_env
     left = sorted(p.name for pattern in FORBIDDEN_TEMP_ENTRIES for p in folder.glob(pattern))
     if left:
-        pytest.fail(f"tests left {left} in the system temp folder ({folder}): SB3's learn() makes "
-                    "one per model without a logger; give the model one (model.set_logger) or a "
-                    "tensorboard_log under tmp_path", pytrace=False)
+        pytest.fail(
+            f"tests left {left} in the system temp folder ({folder}): SB3's learn() makes "
+            "one per model without a logger; give the model one (model.set_logger) or a "
+            "tensorboard_log under tmp_path",
+            pytrace=False,
+        )
 
 
 @pytest.fixture
@@ -68,8 +71,13 @@ def run_python(tmp_path):
     environment; returns the :class:`subprocess.CompletedProcess` (text stdout and stderr)."""
 
     def run(code: str, *args: str, env: dict | None = None, timeout: float = 300, cwd=None):
-        return subprocess.run([sys.executable, "-c", code, *args], cwd=tmp_path if cwd is None else cwd,
-                              capture_output=True, text=True, timeout=timeout,
-                              env=None if env is None else {**os.environ, **env})
+        return subprocess.run(
+            [sys.executable, "-c", code, *args],
+            cwd=tmp_path if cwd is None else cwd,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            env=None if env is None else {**os.environ, **env},
+        )
 
     return run

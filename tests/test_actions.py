@@ -87,6 +87,7 @@ def test_custom_reference_that_turns_nan_is_refused_at_that_step():
     """A custom reference finite at t = 0 and NaN later raises at the step
     that meets it, naming the time, and the step changes nothing; its observation bounds are
     finite (the env enforces |y_r|, |y_r'|, |y_r''| <= state_bound)."""
+
     def fn(t):
         bad = np.where(t > 0.025, np.nan, 1.0)
         return np.sin(t) * bad, np.cos(t) * bad, -np.sin(t) * bad
@@ -106,12 +107,16 @@ def test_custom_reference_that_turns_nan_is_refused_at_that_step():
         np.testing.assert_array_equal(e.measurements()["reference"], before[1]["reference"])
 
 
-@pytest.mark.parametrize("build, word", [
-    (lambda: consensus_tracking_v0.parallel_env(graph=Graph([[0, 0], [1, 0]], [1e300, 0])), "pinning"),
-    (lambda: consensus_tracking_v0.parallel_env(graph=Graph([[0, 0], [1e40, 0]], [1, 0])), "adjacency"),
-    (lambda: consensus_tracking_v0.parallel_env(reference=Reference.sinusoid(1e308, 1e308)), "amplitude|Reference"),
-    (lambda: consensus_tracking_v0.parallel_env(state_bound=1e300), "state_bound"),
-], ids=["pinning-1e300", "weight-1e40", "sinusoid-1e308", "state_bound-1e300"])
+@pytest.mark.parametrize(
+    "build, word",
+    [
+        (lambda: consensus_tracking_v0.parallel_env(graph=Graph([[0, 0], [1, 0]], [1e300, 0])), "pinning"),
+        (lambda: consensus_tracking_v0.parallel_env(graph=Graph([[0, 0], [1e40, 0]], [1, 0])), "adjacency"),
+        (lambda: consensus_tracking_v0.parallel_env(reference=Reference.sinusoid(1e308, 1e308)), "amplitude|Reference"),
+        (lambda: consensus_tracking_v0.parallel_env(state_bound=1e300), "state_bound"),
+    ],
+    ids=["pinning-1e300", "weight-1e40", "sinusoid-1e308", "state_bound-1e300"],
+)
 def test_issue13_defect1_configurations_are_refused(build, word):
     """The configurations that used to return inf observations are refused at construction."""
     with pytest.raises(ValueError, match=word):

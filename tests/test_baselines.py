@@ -42,22 +42,38 @@ from mas_quant_baselines.scenarios import build_scenario, default_eval_scenarios
 
 TINY_ENV = ["env.max_cycles=50", "n_copies=2", "progress_bar=false"]
 TINY = {
-    "ppo": ["total_timesteps=256", "algo_kwargs.n_steps=32", "algo_kwargs.batch_size=64",
-            "algo_kwargs.n_epochs=1", "algo_kwargs.policy_kwargs={net_arch=[8]}"],
-    "sac": ["total_timesteps=160", "algo_kwargs.learning_starts=64", "algo_kwargs.batch_size=32",
-            "algo_kwargs.policy_kwargs={net_arch=[8]}"],
-    "td3": ["total_timesteps=160", "algo_kwargs.learning_starts=64", "algo_kwargs.batch_size=32",
-            "algo_kwargs.policy_kwargs={net_arch=[8]}"],
-    "recurrent_ppo": ["total_timesteps=256", "algo_kwargs.n_steps=32", "algo_kwargs.batch_size=64",
-                      "algo_kwargs.n_epochs=1",
-                      "algo_kwargs.policy_kwargs={net_arch=[8], lstm_hidden_size=8}"],
+    "ppo": [
+        "total_timesteps=256",
+        "algo_kwargs.n_steps=32",
+        "algo_kwargs.batch_size=64",
+        "algo_kwargs.n_epochs=1",
+        "algo_kwargs.policy_kwargs={net_arch=[8]}",
+    ],
+    "sac": [
+        "total_timesteps=160",
+        "algo_kwargs.learning_starts=64",
+        "algo_kwargs.batch_size=32",
+        "algo_kwargs.policy_kwargs={net_arch=[8]}",
+    ],
+    "td3": [
+        "total_timesteps=160",
+        "algo_kwargs.learning_starts=64",
+        "algo_kwargs.batch_size=32",
+        "algo_kwargs.policy_kwargs={net_arch=[8]}",
+    ],
+    "recurrent_ppo": [
+        "total_timesteps=256",
+        "algo_kwargs.n_steps=32",
+        "algo_kwargs.batch_size=64",
+        "algo_kwargs.n_epochs=1",
+        "algo_kwargs.policy_kwargs={net_arch=[8], lstm_hidden_size=8}",
+    ],
 }
 
 
 # ---------------------------------------------------------------------------- config
 def test_overrides_parse_toml_values_and_nest():
-    d = apply_overrides({"a": 1, "t": {"x": 1}}, ["a=3", "t.y=[1, 2]", "b=true", "s=hello",
-                                                  "f=1e-3", "t.z={k = 2}"])
+    d = apply_overrides({"a": 1, "t": {"x": 1}}, ["a=3", "t.y=[1, 2]", "b=true", "s=hello", "f=1e-3", "t.z={k = 2}"])
     assert d == {"a": 3, "t": {"x": 1, "y": [1, 2], "z": {"k": 2}}, "b": True, "s": "hello", "f": 1e-3}
     with pytest.raises(ConfigError, match="key=value"):
         apply_overrides({}, ["novalue"])
@@ -303,8 +319,11 @@ def test_evaluate_refuses_corrupt_run_folders(trained, tmp_path, capsys):
     """A corrupt config, model or VecNormalize file: one line naming the file, exit 2, nothing written."""
     import shutil
 
-    for f, content in (("model.zip", b"not a zip"), ("vecnormalize.pkl", b"not a pickle"),
-                       ("config.toml", b"algo = [")):
+    for f, content in (
+        ("model.zip", b"not a zip"),
+        ("vecnormalize.pkl", b"not a pickle"),
+        ("config.toml", b"algo = ["),
+    ):
         d = tmp_path / f.replace(".", "_")
         shutil.copytree(trained["ppo"], d)
         (d / f).write_bytes(content)
@@ -317,8 +336,22 @@ def test_evaluate_refuses_corrupt_run_folders(trained, tmp_path, capsys):
 
 def test_evaluate_cli(trained, tmp_path, capsys):
     out = tmp_path / "ev"
-    rc = cli_main(["evaluate", str(trained["sac"]), "--baselines", "pd,zero", "--out", str(out),
-                   "--set", "n_seeds=1", "--set", "horizon=0.5", "--set", "settle=0.2"])
+    rc = cli_main(
+        [
+            "evaluate",
+            str(trained["sac"]),
+            "--baselines",
+            "pd,zero",
+            "--out",
+            str(out),
+            "--set",
+            "n_seeds=1",
+            "--set",
+            "horizon=0.5",
+            "--set",
+            "settle=0.2",
+        ]
+    )
     assert rc == 0
     assert "| sac |" in capsys.readouterr().out
     assert (out / "results.md").is_file()
@@ -328,8 +361,9 @@ def test_kfilter_on_cyclic_graph_is_reported_not_applicable():
     from mas_quant_baselines.policies import KFilterPolicy
     from mas_quant_baselines.report import results_markdown
 
-    res = evaluate([KFilterPolicy(), PDConsensus()], {"ring": build_scenario({"graph": "ring"})},
-                   [0], horizon=0.5, settle=0.2)
+    res = evaluate(
+        [KFilterPolicy(), PDConsensus()], {"ring": build_scenario({"graph": "ring"})}, [0], horizon=0.5, settle=0.2
+    )
     assert "directed cycle" in res.settings["not_applicable"]["K-filter (practical)"]["ring"]
     assert math.isfinite(res.summary["PD consensus"]["ring"]["rms_error"][0])
     md = results_markdown(res)
@@ -378,22 +412,38 @@ def test_results_command_tiny(tmp_path):
     cfg = load_config(ResultsConfig, "results")
     readme = tmp_path / "README.md"
     readme.write_text("# title\n\n<!-- results: begin -->\nold\n<!-- results: end -->\n\nafter\n")
-    over = [f"out_dir={tmp_path / 'res'}", f"docs_dir={tmp_path / 'docs'}", f"readme={readme}",
-            "eval.n_seeds=2", "eval.horizon=0.6", "eval.settle=0.3", "jobs=2"]
+    over = [
+        f"out_dir={tmp_path / 'res'}",
+        f"docs_dir={tmp_path / 'docs'}",
+        f"readme={readme}",
+        "eval.n_seeds=2",
+        "eval.horizon=0.6",
+        "eval.settle=0.3",
+        "jobs=2",
+    ]
     for row, runs in cfg.train_configs().items():
         over += [f"train.{row}.{kv}" for kv in TINY[runs[0].algo] + TINY_ENV + ["seeds=[0, 1]", "curve_points=2"]]
     assert cli_main(["results", "--config", "results", *over]) == 0
     text = (tmp_path / "docs" / "results.md").read_text()
-    for row in [*cfg.train_configs(), "K-filter (practical)", "K-filter (practical_v1) @5", "PD consensus",
-                "PD consensus @5", "zero input"]:
+    for row in [
+        *cfg.train_configs(),
+        "K-filter (practical)",
+        "K-filter (practical_v1) @5",
+        "PD consensus",
+        "PD consensus @5",
+        "zero input",
+    ]:
         assert f"| {row} |" in text, row
     assert "| 0.05 s | 2 |" in text and "| 0.01 s | 1 |" in text  # decision periods, runs per row
     assert "unsaturated except PD consensus (clipped to ±10), PD consensus @5 (clipped to ±10)." in text
     for img in ("learning_curves", "reward_vs_rms", "tracking_error"):
         assert f"(img/{img}.png)" in text and (tmp_path / "docs" / "img" / f"{img}.png").is_file()
     block = readme.read_text()
-    assert block.startswith("# title\n\n<!-- results: begin -->\n<!-- written by") and block.endswith(
-        "<!-- results: end -->\n\nafter\n") and "old" not in block
+    assert (
+        block.startswith("# title\n\n<!-- results: begin -->\n<!-- written by")
+        and block.endswith("<!-- results: end -->\n\nafter\n")
+        and "old" not in block
+    )
     assert "(docs/img/reward_vs_rms.png)" in block and "| PD consensus |" in block and "## Results" not in block
     curve = json.loads(next((tmp_path / "res" / "train").glob("ppo-state/seed1/learning_curve.json")).read_text())
     assert [p["agent_steps"] for p in curve][0] == 0 and len(curve) >= 2
@@ -404,12 +454,16 @@ def test_readme_block_is_replaced_only_between_its_markers(tmp_path):
 
     p = tmp_path / "R.md"
     p.write_text("a\n<!-- results: begin -->\nx\ny\n<!-- results: end -->\nb `<!-- results: end -->`\n")
-    assert readme_block(p, "new\n") == ("a\n<!-- results: begin -->\nnew\n<!-- results: end -->\n"
-                                        "b `<!-- results: end -->`\n")  # a marker inside a line is text
+    assert readme_block(p, "new\n") == (
+        "a\n<!-- results: begin -->\nnew\n<!-- results: end -->\nb `<!-- results: end -->`\n"
+    )  # a marker inside a line is text
     p.write_bytes(b"a\r\n<!-- results: begin -->\r\nx\r\n<!-- results: end -->\r\n")
     assert readme_block(p, "n1\nn2") == "a\r\n<!-- results: begin -->\r\nn1\r\nn2\r\n<!-- results: end -->\r\n"
-    for bad in ("a\n", "<!-- results: end -->\n<!-- results: begin -->\n",
-                "<!-- results: begin -->\n<!-- results: begin -->\n<!-- results: end -->\n"):
+    for bad in (
+        "a\n",
+        "<!-- results: end -->\n<!-- results: begin -->\n",
+        "<!-- results: begin -->\n<!-- results: begin -->\n<!-- results: end -->\n",
+    ):
         p.write_text(bad)
         with pytest.raises(ConfigError, match="results.readme"):
             readme_block(p, "new")
@@ -422,11 +476,17 @@ def test_results_reuses_only_runs_of_the_same_config(tmp_path, algo):
     from mas_quant_baselines.sb3 import train
     from mas_quant_baselines.study import reusable
 
-    kw = ({"n_steps": 8, "batch_size": 16, "n_epochs": 1} if algo == "ppo" else
-          {"learning_starts": 16, "batch_size": 16})
-    cfg = TrainConfig.from_dict({"algo": algo, "total_timesteps": 64, "n_copies": 2, "progress_bar": False,
-                                 "env": {"max_cycles": 20},
-                                 "algo_kwargs": {**kw, "policy_kwargs": {"net_arch": [8]}}})
+    kw = {"n_steps": 8, "batch_size": 16, "n_epochs": 1} if algo == "ppo" else {"learning_starts": 16, "batch_size": 16}
+    cfg = TrainConfig.from_dict(
+        {
+            "algo": algo,
+            "total_timesteps": 64,
+            "n_copies": 2,
+            "progress_bar": False,
+            "env": {"max_cycles": 20},
+            "algo_kwargs": {**kw, "policy_kwargs": {"net_arch": [8]}},
+        }
+    )
     run = train(cfg, run_dir=tmp_path / "run")
     assert cfg.algo_kwargs["policy_kwargs"] == {"net_arch": [8]}
     assert reusable(run, cfg) and reusable(run, TrainConfig.from_dict({**cfg.to_dict(), "progress_bar": True}))

@@ -49,7 +49,7 @@ def import_graph(pkg_dir: Path, pkg: str) -> tuple[dict, list]:
             if isinstance(node, ast.ImportFrom):
                 if node.level:
                     base = name.split(".") if is_pkg else name.split(".")[:-1]
-                    base = base[:len(base) - node.level + 1]
+                    base = base[: len(base) - node.level + 1]
                     mod = ".".join(base + ([node.module] if node.module else []))
                 else:
                     mod = node.module or ""
@@ -86,8 +86,9 @@ def test_installs_under_another_name_from_a_zip(tmp_path, run_python):
         for f in PKG.rglob("*"):
             if f.is_file() and "__pycache__" not in f.parts:
                 z.write(f, "mas_quant_baselines/" + f.relative_to(PKG).as_posix())
-    names = sorted(_module_name(p, PKG, "mas_quant_baselines") for p in PKG.rglob("*.py")
-                   if not p.name == "__main__.py")
+    names = sorted(
+        _module_name(p, PKG, "mas_quant_baselines") for p in PKG.rglob("*.py") if not p.name == "__main__.py"
+    )
     code = f"""
 import importlib, sys
 sys.path.insert(0, {str(archive)!r})
@@ -104,9 +105,26 @@ print(builtin_configs())
 """
     r = run_python(code, timeout=240)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == str(["ablation_v1", "leaderboard", "ppo", "ppo_v1", "ppo_v1_output", "recurrent_ppo", "recurrent_ppo_v1",
-                                    "residual_kfilter_v1", "residual_pd_v1", "results", "rllib_ppo",
-                                    "rllib_ppo_v1", "sac", "sac_v1", "td3", "td3_v1"])
+    assert r.stdout.strip() == str(
+        [
+            "ablation_v1",
+            "leaderboard",
+            "ppo",
+            "ppo_v1",
+            "ppo_v1_output",
+            "recurrent_ppo",
+            "recurrent_ppo_v1",
+            "residual_kfilter_v1",
+            "residual_pd_v1",
+            "results",
+            "rllib_ppo",
+            "rllib_ppo_v1",
+            "sac",
+            "sac_v1",
+            "td3",
+            "td3_v1",
+        ]
+    )
 
 
 def test_python_310_reads_toml_with_tomli(run_python):
@@ -135,11 +153,14 @@ def test_missing_extra_names_the_extra(tmp_path, run_python):
     assert issubclass(MissingExtra, ImportError)
     # the commands: one line naming the extra, exit code 2, nothing written
     for mods, argv, extra in (
-            (["stable_baselines3"], ["train", f"--run-dir={tmp_path / 'r'}", "progress_bar=false"], "train"),
-            (["ray"], ["train", "--backend", "rllib", f"--run-dir={tmp_path / 'r'}"], "rllib"),
-            (["matplotlib"], ["evaluate", "--baselines", "zero", f"--out={tmp_path / 'e'}"], "plot")):
-        code = (f"import sys\nfor m in {mods!r}: sys.modules[m] = None\nsys.path.insert(0, {str(ROOT)!r})\n"
-                f"from mas_quant_baselines.__main__ import main\nsys.exit(main({argv!r}))")
+        (["stable_baselines3"], ["train", f"--run-dir={tmp_path / 'r'}", "progress_bar=false"], "train"),
+        (["ray"], ["train", "--backend", "rllib", f"--run-dir={tmp_path / 'r'}"], "rllib"),
+        (["matplotlib"], ["evaluate", "--baselines", "zero", f"--out={tmp_path / 'e'}"], "plot"),
+    ):
+        code = (
+            f"import sys\nfor m in {mods!r}: sys.modules[m] = None\nsys.path.insert(0, {str(ROOT)!r})\n"
+            f"from mas_quant_baselines.__main__ import main\nsys.exit(main({argv!r}))"
+        )
         r = run_python(code, timeout=240)
         assert r.returncode == 2, (argv, r.stderr)
         lines = r.stderr.strip().splitlines()
@@ -152,12 +173,18 @@ def test_missing_extra_names_the_extra(tmp_path, run_python):
 def test_versions_record_commit_without_touching_the_index(tmp_path):
     from mas_quant_baselines.runs import git_commit, git_dirty
 
-    env = {**os.environ, "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t",
-           "GIT_COMMITTER_EMAIL": "t@t"}
+    env = {
+        **os.environ,
+        "GIT_AUTHOR_NAME": "t",
+        "GIT_AUTHOR_EMAIL": "t@t",
+        "GIT_COMMITTER_NAME": "t",
+        "GIT_COMMITTER_EMAIL": "t@t",
+    }
 
     def git(*a):
-        return subprocess.run(["git", "-C", str(tmp_path), *a], check=True, capture_output=True,
-                              text=True, env=env).stdout.strip()
+        return subprocess.run(
+            ["git", "-C", str(tmp_path), *a], check=True, capture_output=True, text=True, env=env
+        ).stdout.strip()
 
     git("init", "-q")
     (tmp_path / "a.txt").write_text("1\n")
@@ -220,8 +247,19 @@ def test_second_evaluation_keeps_the_first(tmp_path, monkeypatch, capsys):
     from mas_quant_baselines.__main__ import main
 
     monkeypatch.chdir(tmp_path)
-    ev = ["evaluate", "--baselines", "zero", "--set", "n_seeds=1", "--set", "horizon=0.2",
-          "--set", "settle=0.1", "--set", "scenarios={nominal={}}"]
+    ev = [
+        "evaluate",
+        "--baselines",
+        "zero",
+        "--set",
+        "n_seeds=1",
+        "--set",
+        "horizon=0.2",
+        "--set",
+        "settle=0.1",
+        "--set",
+        "scenarios={nominal={}}",
+    ]
     assert main(ev) == 0
     first = (tmp_path / "runs" / "eval" / "results.json").read_bytes()
     assert main(ev + ["--set", "first_seed=5"]) == 0
@@ -277,7 +315,7 @@ def _cases(tmp: Path):
         (["evaluate", "--baselines", "pd", "--set", "pd={kp=-1}"], ["kp", ">= 0"]),
         (["results", "train.PPO (state).n_copies=0"], ["train.n_copies", "in [1, 1000000]"]),
         (["results", "train.PPO (state).seeds=[0, -1]"], ["seeds[]", ">= 0"]),
-        (["results", "train.PPO (state).residual={base=\"lqr\"}"], ["train.residual", "lqr"]),
+        (["results", 'train.PPO (state).residual={base="lqr"}'], ["train.residual", "lqr"]),
         (["results", "train.X.seed=1"], ["results.train.X needs config"]),
         (["results", f"readme={json.dumps(str(afile))}"], ["results.readme", "needs one line"]),
         (["results", "readme=1"], ["results.readme", "path string"]),
@@ -289,12 +327,18 @@ def test_bad_commands_exit_2_with_one_line_before_any_work(tmp_path, run_python)
     and nothing written (the run and output folders are checked before any work starts)."""
     cases = _cases(tmp_path)
     before = sorted(p.name for p in tmp_path.iterdir())
-    code = (f"import sys, json\nsys.path.insert(0, {str(ROOT)!r})\nfrom baselines.__main__ import main\n"
-            "for argv in json.loads(sys.argv[1]):\n"
-            "    try:\n        rc = main(argv)\n    except SystemExit as e:\n        rc = e.code\n"
-            "    print(json.dumps(rc), flush=True)\n    print('@@', file=sys.stderr, flush=True)\n")
-    r = run_python(code, json.dumps([c[0] for c in cases]), timeout=600,
-                   env={"NUMBA_CACHE_DIR": os.environ.get("NUMBA_CACHE_DIR", str(tmp_path / "nb"))})
+    code = (
+        f"import sys, json\nsys.path.insert(0, {str(ROOT)!r})\nfrom baselines.__main__ import main\n"
+        "for argv in json.loads(sys.argv[1]):\n"
+        "    try:\n        rc = main(argv)\n    except SystemExit as e:\n        rc = e.code\n"
+        "    print(json.dumps(rc), flush=True)\n    print('@@', file=sys.stderr, flush=True)\n"
+    )
+    r = run_python(
+        code,
+        json.dumps([c[0] for c in cases]),
+        timeout=600,
+        env={"NUMBA_CACHE_DIR": os.environ.get("NUMBA_CACHE_DIR", str(tmp_path / "nb"))},
+    )
     rcs = [json.loads(x) for x in r.stdout.split()]
     errs = r.stderr.split("@@\n")
     assert len(rcs) == len(cases), r.stderr[-3000:]
@@ -320,15 +364,36 @@ def test_scenario_files_in_specs_and_commands(tmp_path, capsys):
     example = ROOT / "examples" / "scenarios" / "paper_section4.toml"
     assert build_scenario({"file": str(example)}) == Scenario.paper()
     assert build_scenario({"file": str(example), "theta_spread": 0.2}).theta_spread == 0.2
-    for bad, word in [({"file": str(example), "graph": "ring"}, "cannot be combined"),
-                      ({"file": 3}, "scenario.file"), ({"file": str(tmp_path / "none.toml")}, "cannot be read")]:
+    for bad, word in [
+        ({"file": str(example), "graph": "ring"}, "cannot be combined"),
+        ({"file": 3}, "scenario.file"),
+        ({"file": str(tmp_path / "none.toml")}, "cannot be read"),
+    ]:
         with pytest.raises(ConfigError, match=word):
             build_scenario(bad)
     if not HAS_SB3:
         pytest.skip("evaluate needs the train extra")
     out = tmp_path / "ev"
-    assert main(["evaluate", "--baselines", "zero", "--scenario", str(example), "--set", "n_seeds=1",
-                 "--set", "horizon=0.2", "--set", "settle=0.1", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--baselines",
+                "zero",
+                "--scenario",
+                str(example),
+                "--set",
+                "n_seeds=1",
+                "--set",
+                "horizon=0.2",
+                "--set",
+                "settle=0.1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert json.loads((out / "results.json").read_text())["scenarios"] == ["paper_section4"]
 
 
@@ -340,8 +405,19 @@ def test_evaluate_records_a_video(tmp_path):
     from mas_quant_baselines.__main__ import main
     from PIL import Image
 
-    common = ["evaluate", "--baselines", "pd", "--set", "n_seeds=1", "--set", "horizon=0.5",
-              "--set", "settle=0.1", "--set", "scenarios={nominal={}}"]
+    common = [
+        "evaluate",
+        "--baselines",
+        "pd",
+        "--set",
+        "n_seeds=1",
+        "--set",
+        "horizon=0.5",
+        "--set",
+        "settle=0.1",
+        "--set",
+        "scenarios={nominal={}}",
+    ]
     gif = tmp_path / "pd.gif"
     assert main(common + ["--out", str(tmp_path / "e"), "--video", str(gif), "--video-every", "10"]) == 0
     with Image.open(gif) as im:

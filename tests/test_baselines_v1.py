@@ -87,8 +87,13 @@ def test_pd_derivative_uses_the_decision_period_and_restarts_per_copy():
 def test_evaluation_measures_every_plant_period_for_any_decision_period():
     """The same PD controller deciding every period or holding for 5: both trajectories have
     one sample per plant period; rows carry their decision periods."""
-    res = evaluate([analytic_policy("pd"), analytic_policy("pd", action_repeat=5)], {"train": SCENARIO},
-                   [0, 1], horizon=1.0, settle=0.5)
+    res = evaluate(
+        [analytic_policy("pd"), analytic_policy("pd", action_repeat=5)],
+        {"train": SCENARIO},
+        [0, 1],
+        horizon=1.0,
+        settle=0.5,
+    )
     for p in res.policies:
         tr = res.trajectories[p]["train"][0]
         assert len(tr.t) == 100 and np.allclose(np.diff(tr.t), 0.01)
@@ -105,9 +110,17 @@ def test_trained_v1_run_is_evaluated_in_its_own_task(tmp_path):
     from mas_quant_baselines.policies import env_kwargs
     from mas_quant_baselines.sb3 import SB3Policy, make_vec_env, train
 
-    cfg = TrainConfig.from_dict({"algo": "ppo", "version": "v1", "total_timesteps": 64, "n_copies": 2,
-                                 "progress_bar": False, "env": {"max_cycles": 20},
-                                 "algo_kwargs": {"n_steps": 8, "batch_size": 16, "n_epochs": 1}})
+    cfg = TrainConfig.from_dict(
+        {
+            "algo": "ppo",
+            "version": "v1",
+            "total_timesteps": 64,
+            "n_copies": 2,
+            "progress_bar": False,
+            "env": {"max_cycles": 20},
+            "algo_kwargs": {"n_steps": 8, "batch_size": 16, "n_epochs": 1},
+        }
+    )
     run = train(cfg, run_dir=tmp_path / "run")
     policy = SB3Policy(run)
     opts = policy_options(policy)
@@ -261,8 +274,13 @@ def test_residual_base_failure_ends_the_episode_as_divergence():
 
 
 def test_residual_options_are_checked_by_name():
-    for kw, words in (({"history_signal": "z"}, "history_signal"), ({"u_max": -5.0}, "u_max"),
-                      ({"u_max": None}, "u_max"), ({"history": -1}, "history"), ({"action_repeat": 0}, "action_repeat")):
+    for kw, words in (
+        ({"history_signal": "z"}, "history_signal"),
+        ({"u_max": -5.0}, "u_max"),
+        ({"u_max": None}, "u_max"),
+        ({"history": -1}, "history"),
+        ({"action_repeat": 0}, "action_repeat"),
+    ):
         with pytest.raises(ValueError, match=words):
             ResidualVecEnv(1, analytic_policy("pd"), scenario=SCENARIO, **kw)
 

@@ -33,31 +33,49 @@ def _bench_extra():
 
 def test_sections_at_tiny_sizes():
     pytest.importorskip("stable_baselines3")  # the VecEnv
-    rows = (bench.bench_parallel(1, sizes=(4, 16), steps=20)
-            + bench.bench_vec(1, batches=(1, 4), agent_steps=64)
-            + bench.bench_core(1, batches=(1, 4), agent_steps=64, substeps=(1, 2))
-            + bench.bench_breakdown(1, b=4, agent_steps=64)
-            + bench.bench_limit(1, b=4, agent_steps=64)
-            + bench.bench_parts(1, b=4, steps=20))
+    rows = (
+        bench.bench_parallel(1, sizes=(4, 16), steps=20)
+        + bench.bench_vec(1, batches=(1, 4), agent_steps=64)
+        + bench.bench_core(1, batches=(1, 4), agent_steps=64, substeps=(1, 2))
+        + bench.bench_breakdown(1, b=4, agent_steps=64)
+        + bench.bench_limit(1, b=4, agent_steps=64)
+        + bench.bench_parts(1, b=4, steps=20)
+    )
     _rates_positive(rows)
     parts = [r for r in rows if r["bench"] == "parts"]
     assert [sorted(r) for r in parts] == [
         sorted(["bench", "path", "step_us", "kernel_call_us", "five_dicts_us", "actions_us"]),
-        sorted(["bench", "path", "step_us", "kernel_call_us"]), sorted(["bench", "path", "evaluation_us"])]
+        sorted(["bench", "path", "step_us", "kernel_call_us"]),
+        sorted(["bench", "path", "evaluation_us"]),
+    ]
     assert all(v > 0 for r in parts for k, v in r.items() if k.endswith("_us"))
     limit = next(r for r in rows if r["bench"] == "limit")
     assert limit["bench"] == "limit" and limit["cores"] >= 1
     for name, per_core in bench.LIMIT_MODEL.items():  # the fraction is the rate over the model's
         assert limit[f"fraction of {name}"] == pytest.approx(
-            limit["agent_steps_per_s"]["median"] / (per_core * limit["cores"]))
+            limit["agent_steps_per_s"]["median"] / (per_core * limit["cores"])
+        )
     assert {r["variant"] for r in rows if r["bench"] == "breakdown"} == {
-        "default", "no disturbance", "no quantizer", "neither", "1 RK4 substep"}
-    ratios = bench.ratios({"parallel": rows[:2], "vec": rows[2:4],
-                           "compare": [{"bench": "compare", "env": "mpe2 simple_spread_v4",
-                                        "env_steps_per_s":
-                                        {"median": 10.0, "min": 10.0, "max": 10.0}}]})
-    assert ratios["parallel_N4_over_mpe2"] == pytest.approx(
-        rows[0]["env_steps_per_s"]["median"] / 10.0)
+        "default",
+        "no disturbance",
+        "no quantizer",
+        "neither",
+        "1 RK4 substep",
+    }
+    ratios = bench.ratios(
+        {
+            "parallel": rows[:2],
+            "vec": rows[2:4],
+            "compare": [
+                {
+                    "bench": "compare",
+                    "env": "mpe2 simple_spread_v4",
+                    "env_steps_per_s": {"median": 10.0, "min": 10.0, "max": 10.0},
+                }
+            ],
+        }
+    )
+    assert ratios["parallel_N4_over_mpe2"] == pytest.approx(rows[0]["env_steps_per_s"]["median"] / 10.0)
 
 
 def test_coldstart_section_times_new_processes():
@@ -77,13 +95,31 @@ def test_train_section_mirrors_ppo_v1_and_accounts_for_the_loop():
     from mas_quant_env.bench.sections import PPO_V1, bench_train
 
     cfg = load_config(TrainConfig, "ppo_v1")
-    assert PPO_V1 == {"n_copies": cfg.n_copies, "threads": cfg.threads, "env": cfg.env, "scenario": cfg.scenario,
-                      "algo_kwargs": cfg.algo_kwargs} and cfg.version == "v1" and cfg.normalize and cfg.norm_reward
-    tiny = {**PPO_V1, "n_copies": 2, "algo_kwargs": {**PPO_V1["algo_kwargs"], "n_steps": 8, "batch_size": 16,
-                                                      "n_epochs": 1}}
+    assert (
+        PPO_V1
+        == {
+            "n_copies": cfg.n_copies,
+            "threads": cfg.threads,
+            "env": cfg.env,
+            "scenario": cfg.scenario,
+            "algo_kwargs": cfg.algo_kwargs,
+        }
+        and cfg.version == "v1"
+        and cfg.normalize
+        and cfg.norm_reward
+    )
+    tiny = {
+        **PPO_V1,
+        "n_copies": 2,
+        "algo_kwargs": {**PPO_V1["algo_kwargs"], "n_steps": 8, "batch_size": 16, "n_epochs": 1},
+    }
     rows = bench_train(1, config=tiny, rollouts=1)
-    assert [r["what"] for r in rows] == ["environment only", "environment + policy inference",
-                                         "PPO loop (rollouts + updates)", "learner compute floor"]
+    assert [r["what"] for r in rows] == [
+        "environment only",
+        "environment + policy inference",
+        "PPO loop (rollouts + updates)",
+        "learner compute floor",
+    ]
     assert all(r["agent_steps_per_s"]["median"] > 0 for r in rows[:3])
     from mas_quant_env.options import TASK_DEFAULTS
     from mas_quant_env.vec_env import ConsensusVecEnv
@@ -151,7 +187,9 @@ def test_compare_without_the_packages(monkeypatch):
         monkeypatch.setitem(sys.modules, mod, None)  # import raises ImportError
     assert bench.simple_spread_module() == (None, None)
     assert bench.bench_compare(1, batches=(1,), steps=2) == [
-        {"bench": "compare", "mpe2": "not installed"}, {"bench": "compare", "vmas": "not installed"}]
+        {"bench": "compare", "mpe2": "not installed"},
+        {"bench": "compare", "vmas": "not installed"},
+    ]
 
 
 def test_nothing_in_mas_quant_env_imports_the_bench():
@@ -160,7 +198,11 @@ def test_nothing_in_mas_quant_env_imports_the_bench():
     from test_import_graph import _edges, _modules
 
     graph = _edges(_modules())
-    importers = sorted(m for m, deps in graph.items() if not m.startswith("mas_quant_env.bench")
-                       and any(d == "mas_quant_env.bench" or d.startswith("mas_quant_env.bench.") for d in deps))
+    importers = sorted(
+        m
+        for m, deps in graph.items()
+        if not m.startswith("mas_quant_env.bench")
+        and any(d == "mas_quant_env.bench" or d.startswith("mas_quant_env.bench.") for d in deps)
+    )
     assert importers == [], importers
     assert {"mas_quant_env.bench.cli", "mas_quant_env.bench.sections"} <= set(graph)

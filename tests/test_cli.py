@@ -22,22 +22,48 @@ FILES = {
     "scenario.txt": "dt = 0.01",
 }
 
-BAD = [
-    ["simulate", "--tau", "0"], ["simulate", "--tau", "-1"], ["simulate", "--tau", "nan"],
-    ["simulate", "--tau", "inf"], ["simulate", "--tau", "abc"],
-    ["simulate", "--horizon", "0"], ["simulate", "--horizon", "-5"], ["simulate", "--horizon", "nan"],
-    ["simulate", "--dt", "0"], ["simulate", "--tol", "0"], ["simulate", "--out-dt", "0"],
-    ["simulate", "--dt", "1e9"], ["simulate", "--horizon", "1e-9"],
-    ["simulate", "--controller", "fast"], ["simulate", "--bogus"],
-    ["simulate", "--csv", "no/dir/x.csv"], ["simulate", "--plot", "no/dir/x.png"],
-    ["simulate", "--csv", "."],
-    ["open-loop", "--horizon", "-1"], ["open-loop", "--horizon", "nan"], ["open-loop", "--horizon", "0"],
-    ["open-loop", "--horizon", "1e-9"],
-    ["open-loop", "--scenario", "missing.toml"], ["simulate", "--scenario", "missing.json"],
-    ["nonsense"], [],
-] + [["open-loop", "--scenario", name] for name in ("bad_syntax.toml", "bad_key.toml", "bad_value.toml",
-                                                     "list.json", "bad_controller.toml", "scenario.txt")] \
-  + [["simulate", "--scenario", name] for name in ("cyclic.toml", "unknown_gain.toml", "bad_gain.toml")]
+BAD = (
+    [
+        ["simulate", "--tau", "0"],
+        ["simulate", "--tau", "-1"],
+        ["simulate", "--tau", "nan"],
+        ["simulate", "--tau", "inf"],
+        ["simulate", "--tau", "abc"],
+        ["simulate", "--horizon", "0"],
+        ["simulate", "--horizon", "-5"],
+        ["simulate", "--horizon", "nan"],
+        ["simulate", "--dt", "0"],
+        ["simulate", "--tol", "0"],
+        ["simulate", "--out-dt", "0"],
+        ["simulate", "--dt", "1e9"],
+        ["simulate", "--horizon", "1e-9"],
+        ["simulate", "--controller", "fast"],
+        ["simulate", "--bogus"],
+        ["simulate", "--csv", "no/dir/x.csv"],
+        ["simulate", "--plot", "no/dir/x.png"],
+        ["simulate", "--csv", "."],
+        ["open-loop", "--horizon", "-1"],
+        ["open-loop", "--horizon", "nan"],
+        ["open-loop", "--horizon", "0"],
+        ["open-loop", "--horizon", "1e-9"],
+        ["open-loop", "--scenario", "missing.toml"],
+        ["simulate", "--scenario", "missing.json"],
+        ["nonsense"],
+        [],
+    ]
+    + [
+        ["open-loop", "--scenario", name]
+        for name in (
+            "bad_syntax.toml",
+            "bad_key.toml",
+            "bad_value.toml",
+            "list.json",
+            "bad_controller.toml",
+            "scenario.txt",
+        )
+    ]
+    + [["simulate", "--scenario", name] for name in ("cyclic.toml", "unknown_gain.toml", "bad_gain.toml")]
+)
 
 
 @pytest.fixture
@@ -59,9 +85,12 @@ def test_bad_input_is_one_line_and_exit_2(argv, files, capsys):
 
 
 def test_bad_input_names_the_option(files, capsys):
-    for argv, word in [(["simulate", "--tau", "0"], "--tau"), (["simulate", "--csv", "no/dir/x.csv"], "--csv"),
-                       (["open-loop", "--scenario", "bad_value.toml"], "dt"),
-                       (["simulate", "--scenario", "cyclic.toml"], "E28")]:
+    for argv, word in [
+        (["simulate", "--tau", "0"], "--tau"),
+        (["simulate", "--csv", "no/dir/x.csv"], "--csv"),
+        (["open-loop", "--scenario", "bad_value.toml"], "dt"),
+        (["simulate", "--scenario", "cyclic.toml"], "E28"),
+    ]:
         with pytest.raises(SystemExit):
             main(argv)
         assert word in capsys.readouterr().err

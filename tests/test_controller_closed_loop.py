@@ -89,8 +89,7 @@ def test_fixed_mode_grid_and_zoh_semantics():
 def test_csv_and_metrics(tmp_path, paper_run):
     path = paper_run.to_csv(tmp_path / "out.csv")
     head = open(path).readline().strip().split(",")
-    assert head == ["t", "y_r", "y_1", "y_2", "y_3", "y_4", "u_1", "u_2", "u_3", "u_4",
-                    "Q_1", "Q_2", "Q_3", "Q_4"]
+    assert head == ["t", "y_r", "y_1", "y_2", "y_3", "y_4", "u_1", "u_2", "u_3", "u_4", "Q_1", "Q_2", "Q_3", "Q_4"]
     data = np.loadtxt(path, delimiter=",", skiprows=1)
     assert data.shape == (paper_run.t.size, 14)
     np.testing.assert_allclose(data[:, 2:6], paper_run.y, rtol=1e-9, atol=1e-12)

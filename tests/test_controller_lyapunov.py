@@ -36,8 +36,12 @@ def _topo(graph):
 
 
 def _case(graph, seed):
-    agents = (AgentModel.ship(0.21, 0.08, 0.28), AgentModel.manipulator(0.5, 2.0, 3.0),
-              AgentModel.ship(0.23, 0.12, 0.35), AgentModel.ship(0.21, 0.15, 0.25))
+    agents = (
+        AgentModel.ship(0.21, 0.08, 0.28),
+        AgentModel.manipulator(0.5, 2.0, 3.0),
+        AgentModel.ship(0.23, 0.12, 0.35),
+        AgentModel.ship(0.21, 0.15, 0.25),
+    )
     sc = Scenario(graph=graph, agents=agents, disturbance=Disturbance("none"))
     rng = np.random.default_rng(seed)
     s, e = sc.n_params, graph.n_edges
@@ -45,9 +49,16 @@ def _case(graph, seed):
     gam = np.einsum("nij,nkj->nik", A, A) + 0.5 * np.eye(s)
     Ae = rng.normal(size=(e, s, s))
     game = np.einsum("nij,nkj->nik", Ae, Ae) + 0.5 * np.eye(s)
-    ctrl = KFilterBackstepping(sc, tau=rng.uniform(1, 8, 4), k1=rng.uniform(0.5, 3, 4),
-                               k2=rng.uniform(0.5, 3, 4), sigma1=rng.uniform(0.05, 1, 4),
-                               sigma2=rng.uniform(0.05, 1, 4), Gamma=gam, Gamma_ij=game)
+    ctrl = KFilterBackstepping(
+        sc,
+        tau=rng.uniform(1, 8, 4),
+        k1=rng.uniform(0.5, 3, 4),
+        k2=rng.uniform(0.5, 3, 4),
+        sigma1=rng.uniform(0.05, 1, 4),
+        sigma2=rng.uniform(0.05, 1, 4),
+        Gamma=gam,
+        Gamma_ij=game,
+    )
     return sc, ctrl, rng
 
 
@@ -59,15 +70,16 @@ def _V(ctrl, x, C, t, theta, sc):
     pack_all(x[:, 0].copy(), np.zeros(n), C, ctrl.prm, ctrl.family, ctrl.phi, s, n, msg)
     v = 0.0
     for i in range(n):
-        a1, z1, c, K, _ = alpha1_core(i, C, msg, ref[i, 0], ref[i, 1], ctrl.prm, ctrl.indptr,
-                                      ctrl.indices, ctrl.weights, s, n, np.empty(s))
+        a1, z1, c, K, _ = alpha1_core(
+            i, C, msg, ref[i, 0], ref[i, 1], ctrl.prm, ctrl.indptr, ctrl.indices, ctrl.weights, s, n, np.empty(s)
+        )
         z2 = C[ETA(n, s) + 2 * i + 1] - a1
         tau = ctrl.params["tau"][i]
-        tt = C[TH(n, s) + i * s:TH(n, s) + (i + 1) * s] - theta[i]
-        v += 0.5 * z1 ** 2 + 0.5 * z2 ** 2 + tt @ np.linalg.solve(ctrl.Gamma[i], tt) / (2 * tau)
+        tt = C[TH(n, s) + i * s : TH(n, s) + (i + 1) * s] - theta[i]
+        v += 0.5 * z1**2 + 0.5 * z2**2 + tt @ np.linalg.solve(ctrl.Gamma[i], tt) / (2 * tau)
         for ed in range(ctrl.indptr[i], ctrl.indptr[i + 1]):
             j = ctrl.indices[ed]
-            te = C[THE(n, s) + ed * s:THE(n, s) + (ed + 1) * s] - theta[j]
+            te = C[THE(n, s) + ed * s : THE(n, s) + (ed + 1) * s] - theta[j]
             v += ctrl.weights[ed] * te @ np.linalg.solve(ctrl.Gamma_ij[ed], te) / (2 * tau)
     return v
 
@@ -75,9 +87,17 @@ def _V(ctrl, x, C, t, theta, sc):
 @pytest.mark.parametrize("kind", ["binary", "weighted"])
 @pytest.mark.parametrize("seed", [0, 1])
 def test_lyapunov_derivative_matches_derivation(kind, seed):
-    graph = Graph.paper() if kind == "binary" else Graph.from_edges(
-        4, [(0, 1), (0, 2), (1, 3), (2, 3), (1, 2)], pinned=[0, 1],
-        weights=[0.6, 1.7, 2.2, 0.45, 1.3], pinning_gain=0.8)
+    graph = (
+        Graph.paper()
+        if kind == "binary"
+        else Graph.from_edges(
+            4,
+            [(0, 1), (0, 2), (1, 3), (2, 3), (1, 2)],
+            pinned=[0, 1],
+            weights=[0.6, 1.7, 2.2, 0.45, 1.3],
+            pinning_gain=0.8,
+        )
+    )
     sc, ctrl, rng = _case(graph, seed)
     n, s = ctrl.n_agents, ctrl.n_params
     theta = sc.nominal_theta()
@@ -86,8 +106,8 @@ def test_lyapunov_derivative_matches_derivation(kind, seed):
     # zero estimation error (eqs. 4-6): x_i = zeta_i + Xi_i theta_i + eta_i
     x = np.zeros((n, 2))
     for i in range(n):
-        xi = C[XI(n) + 2 * i * s:XI(n) + 2 * (i + 1) * s].reshape(2, s)
-        x[i] = C[ZETA(n) + 2 * i:ZETA(n) + 2 * i + 2] + xi @ theta[i] + C[ETA(n, s) + 2 * i:ETA(n, s) + 2 * i + 2]
+        xi = C[XI(n) + 2 * i * s : XI(n) + 2 * (i + 1) * s].reshape(2, s)
+        x[i] = C[ZETA(n) + 2 * i : ZETA(n) + 2 * i + 2] + xi @ theta[i] + C[ETA(n, s) + 2 * i : ETA(n, s) + 2 * i + 2]
     y = x[:, 0].copy()
     ref = np.zeros((n, 3))
     reference_rows(sc.reference.code, np.asarray(sc.reference.params, float), t, ctrl.prm, n, ref)
@@ -97,8 +117,23 @@ def test_lyapunov_derivative_matches_derivation(kind, seed):
     pack_all(y, q, C, ctrl.prm, ctrl.family, ctrl.phi, s, n, msg)
     scratch = np.zeros(ctrl.n_state)
     for i in _topo(graph):
-        out = agent_terms(i, C, msg, ref, ctrl.prm, ctrl.Gamma, ctrl.Gamma_ij, ctrl.indptr,
-                          ctrl.indices, ctrl.weights, s, n, scratch, np.empty(s), np.empty(s))
+        out = agent_terms(
+            i,
+            C,
+            msg,
+            ref,
+            ctrl.prm,
+            ctrl.Gamma,
+            ctrl.Gamma_ij,
+            ctrl.indptr,
+            ctrl.indices,
+            ctrl.weights,
+            s,
+            n,
+            scratch,
+            np.empty(s),
+            np.empty(s),
+        )
         q[i] = -out[3] / ctrl.phi[i]
         pack_message(i, y[i], q[i], C, ctrl.prm, ctrl.family, ctrl.phi, s, n, msg)
     dC = np.zeros(ctrl.n_state)
@@ -110,26 +145,28 @@ def test_lyapunov_derivative_matches_derivation(kind, seed):
     plant_rhs(t, x, q, sc.family_codes, theta, ctrl.phi, z, z, z, dx)
     # numerical d/dt V along the closed-loop vector field
     h = 1e-6
-    vdot = (_V(ctrl, x + h * dx, C + h * dC, t + h, theta, sc)
-            - _V(ctrl, x - h * dx, C - h * dC, t - h, theta, sc)) / (2 * h)
+    vdot = (_V(ctrl, x + h * dx, C + h * dC, t + h, theta, sc) - _V(ctrl, x - h * dx, C - h * dC, t - h, theta, sc)) / (
+        2 * h
+    )
     # the derivation's value
     pa_msg = np.zeros((n, msg_width(s)))
     pack_all(y, q, C, ctrl.prm, ctrl.family, ctrl.phi, s, n, pa_msg)
     expected = 0.0
     for i in range(n):
         tau, k2 = ctrl.params["tau"][i], ctrl.params["k2"][i]
-        a1, z1, c, K, _ = alpha1_core(i, C, pa_msg, ref[i, 0], ref[i, 1], ctrl.prm, ctrl.indptr,
-                                      ctrl.indices, ctrl.weights, s, n, np.empty(s))
+        a1, z1, c, K, _ = alpha1_core(
+            i, C, pa_msg, ref[i, 0], ref[i, 1], ctrl.prm, ctrl.indptr, ctrl.indices, ctrl.weights, s, n, np.empty(s)
+        )
         z2 = C[ETA(n, s) + 2 * i + 1] - a1
         parts = alpha1_partials(i, C, pa_msg, ref, ctrl.prm, ctrl.indptr, ctrl.indices, ctrl.weights, s, n)
         D = (tau + 1) / 4 * parts[1] ** 2
-        th = C[TH(n, s) + i * s:TH(n, s) + (i + 1) * s]
+        th = C[TH(n, s) + i * s : TH(n, s) + (i + 1) * s]
         leak = ctrl.params["sigma1"][i] * (th - theta[i]) @ th
         for m, ed in enumerate(range(ctrl.indptr[i], ctrl.indptr[i + 1])):
             j, a = ctrl.indices[ed], ctrl.weights[ed]
             D += a * (ctrl.params["tau"][j] + 1) / 4 * (parts[2][m] / a) ** 2
-            te = C[THE(n, s) + ed * s:THE(n, s) + (ed + 1) * s]
+            te = C[THE(n, s) + ed * s : THE(n, s) + (ed + 1) * s]
             leak += ctrl.params["sigma2"][i] * a * (te - theta[j]) @ te
-        expected += -c * K * z1 ** 2 - (tau * k2 + ctrl.phi[i] ** 2 + D) * z2 ** 2 - leak
+        expected += -c * K * z1**2 - (tau * k2 + ctrl.phi[i] ** 2 + D) * z2**2 - leak
     assert vdot == pytest.approx(expected, rel=1e-6, abs=1e-6 * (1 + abs(expected)))
     assert ctrl.prm[:, P_H].sum() > 0

@@ -10,18 +10,29 @@ from mas_quant_env.controller.layout import ETA, TH, THE, XI, ZETA, msg_width
 
 def _graphs():
     binary = Graph.paper()
-    weighted = Graph.from_edges(4, [(0, 1), (0, 2), (1, 3), (2, 3), (0, 3)], pinned=[0, 2],
-                                weights=[0.7, 1.8, 0.4, 2.5, 0.3], pinning_gain=1.6)
+    weighted = Graph.from_edges(
+        4, [(0, 1), (0, 2), (1, 3), (2, 3), (0, 3)], pinned=[0, 2], weights=[0.7, 1.8, 0.4, 2.5, 0.3], pinning_gain=1.6
+    )
     return {"binary": binary, "weighted": weighted}
 
 
 def _setup(graph, seed):
-    agents = (AgentModel.ship(0.21, 0.08, 0.28), AgentModel.manipulator(0.5, 2.0, 3.0),
-              AgentModel.ship(0.23, 0.12, 0.35), AgentModel.manipulator(0.3, 1.5, 2.0))
+    agents = (
+        AgentModel.ship(0.21, 0.08, 0.28),
+        AgentModel.manipulator(0.5, 2.0, 3.0),
+        AgentModel.ship(0.23, 0.12, 0.35),
+        AgentModel.manipulator(0.3, 1.5, 2.0),
+    )
     sc = Scenario(graph=graph, agents=agents, disturbance=Disturbance("none"))
     rng = np.random.default_rng(seed)
-    ctrl = KFilterBackstepping(sc, tau=rng.uniform(1, 8, 4), k1=rng.uniform(0.5, 3, 4),
-                               k2=rng.uniform(0.5, 3, 4), g1=rng.uniform(1, 5, 4), g2=rng.uniform(1, 5, 4))
+    ctrl = KFilterBackstepping(
+        sc,
+        tau=rng.uniform(1, 8, 4),
+        k1=rng.uniform(0.5, 3, 4),
+        k2=rng.uniform(0.5, 3, 4),
+        g1=rng.uniform(1, 5, 4),
+        g2=rng.uniform(1, 5, 4),
+    )
     C = rng.normal(size=ctrl.n_state)
     y = rng.normal(size=4)
     q = rng.normal(size=4)
@@ -33,8 +44,9 @@ def _alpha1(ctrl, i, C, y, q, ref):
     n, s = ctrl.n_agents, ctrl.n_params
     msg = np.zeros((n, msg_width(s)))
     pack_all(y, q, C, ctrl.prm, ctrl.family, ctrl.phi, s, n, msg)
-    return alpha1_core(i, C, msg, ref[i, 0], ref[i, 1], ctrl.prm, ctrl.indptr, ctrl.indices,
-                       ctrl.weights, s, n, np.empty(s))[0]
+    return alpha1_core(
+        i, C, msg, ref[i, 0], ref[i, 1], ctrl.prm, ctrl.indptr, ctrl.indices, ctrl.weights, s, n, np.empty(s)
+    )[0]
 
 
 def _fd(f, x, idx, h=1e-6):
@@ -53,8 +65,9 @@ def test_alpha1_partials_match_finite_differences(kind, seed):
     pack_all(y, q, C, ctrl.prm, ctrl.family, ctrl.phi, s, n, msg)
     checked = 0
     for i in range(n):
-        (a1, d_yi, d_yj, d_thi, d_thij, d_zi2, d_Xi2, d_ei2, d_zj2, d_Xj2, d_ej2, d_yr, d_yrd) = \
-            alpha1_partials(i, C, msg, ref, ctrl.prm, ctrl.indptr, ctrl.indices, ctrl.weights, s, n)
+        (a1, d_yi, d_yj, d_thi, d_thij, d_zi2, d_Xi2, d_ei2, d_zj2, d_Xj2, d_ej2, d_yr, d_yrd) = alpha1_partials(
+            i, C, msg, ref, ctrl.prm, ctrl.indptr, ctrl.indices, ctrl.weights, s, n
+        )
         assert a1 == pytest.approx(_alpha1(ctrl, i, C, y, q, ref))
         fC = lambda c: _alpha1(ctrl, i, c, y, q, ref)  # noqa: E731
         fy = lambda yy: _alpha1(ctrl, i, C, yy, q, ref)  # noqa: E731

@@ -90,8 +90,23 @@ def test_only_in_neighbour_messages_are_read():
 
     def terms(m):
         d = np.zeros(ctrl.n_state)
-        out = agent_terms(1, C, m, ref, ctrl.prm, ctrl.Gamma, ctrl.Gamma_ij, ctrl.indptr,
-                          ctrl.indices, ctrl.weights, s, n, d, np.empty(s), np.empty(s))
+        out = agent_terms(
+            1,
+            C,
+            m,
+            ref,
+            ctrl.prm,
+            ctrl.Gamma,
+            ctrl.Gamma_ij,
+            ctrl.indptr,
+            ctrl.indices,
+            ctrl.weights,
+            s,
+            n,
+            d,
+            np.empty(s),
+            np.empty(s),
+        )
         return np.array(out), d
 
     base, d0 = terms(msg)
@@ -109,8 +124,7 @@ def test_only_in_neighbour_messages_are_read():
 def _meas(t, y, n=4):
     b = np.shape(y)[0] if np.ndim(y) == 2 else None
     shape = (n,) if b is None else (b, n)
-    return {"t": t, "y": np.asarray(y, dtype=float), "q": np.zeros(shape),
-            "reference": np.zeros(shape + (3,))}
+    return {"t": t, "y": np.asarray(y, dtype=float), "q": np.zeros(shape), "reference": np.zeros(shape + (3,))}
 
 
 def test_unbatched_divergence_raises_and_never_returns_nonfinite_u():

@@ -26,14 +26,20 @@ def test_rk4_fourth_order_against_fine_solution():
 
 def test_batch_equals_single_bit_for_bit():
     agents = (AgentModel.ship(0.2, 0.1, 0.3), AgentModel.manipulator(0.5, 2.0, 4.0)) * 3
-    sc = Scenario(graph=Graph.random(6, 0), agents=agents, theta_spread=0.3, y0_spread=0.2,
-                  disturbance=Disturbance("random", 0.4), substeps=2)
+    sc = Scenario(
+        graph=Graph.random(6, 0),
+        agents=agents,
+        theta_spread=0.3,
+        y0_spread=0.2,
+        disturbance=Disturbance("random", 0.4),
+        substeps=2,
+    )
     rng = np.random.default_rng(1)
     b = 5
     u_seq = [rng.uniform(-2, 2, (b, 6)) for _ in range(200)]
     batch = run(sc, u_seq, [np.random.default_rng(100 + k) for k in range(b)], batch=b)
     for k in range(b):
-        single = run(sc, [u[k:k + 1] for u in u_seq], [np.random.default_rng(100 + k)])
+        single = run(sc, [u[k : k + 1] for u in u_seq], [np.random.default_rng(100 + k)])
         np.testing.assert_array_equal(batch.x[k], single.x[0])
         np.testing.assert_array_equal(batch.q[k], single.q[0])
         np.testing.assert_array_equal(batch.switches[k], single.switches[0])

@@ -103,9 +103,11 @@ def test_every_page_has_been_collected():
 
 
 def test_markers_are_parsed():
-    text = ("<!-- docs-test: requires: no_such_module_xyz -->\n```python\nraise SystemExit\n```\n"
-            "<!-- docs-test: replace: 10 => 2 -->\n<!-- docs-test: replace: a => b -->\n```python\na = 10\n```\n"
-            "```bash\necho\n```\n")
+    text = (
+        "<!-- docs-test: requires: no_such_module_xyz -->\n```python\nraise SystemExit\n```\n"
+        "<!-- docs-test: replace: 10 => 2 -->\n<!-- docs-test: replace: a => b -->\n```python\na = 10\n```\n"
+        "```bash\necho\n```\n"
+    )
     first, second, third = code_blocks(text)
     assert prepared(first) == (None, "needs no_such_module_xyz")
     assert prepared(second) == ("b = 2\n", "")

@@ -49,7 +49,7 @@ def page_entries(lines: list[str]) -> list[tuple[int, int, str]]:
         if not m:
             continue
         end = heads[n + 1] if n + 1 < len(heads) else len(lines)
-        body = [ln for ln in lines[k + 1:end] if not ANY_TARGET_RE.match(ln)]
+        body = [ln for ln in lines[k + 1 : end] if not ANY_TARGET_RE.match(ln)]
         out.append((int(m.group(1)), k, "\n".join(body)))
     return out
 
@@ -84,7 +84,7 @@ def _cited_in_context(line: str, m: re.Match, prev: str) -> bool:
     ends with "errata". Only tags of at most two digits: pycodestyle's codes have three."""
     if any(len(g) > 2 for g in m.groups() if g):
         return False
-    before, after = line[:m.start()], line[m.end():]
+    before, after = line[: m.start()], line[m.end() :]
     if before.count("(") > before.count(")") or after.startswith(")"):
         return True
     if re.search(r"[,/]\s*$", before) or re.search(r"#\s*$", before):
@@ -108,9 +108,17 @@ def citations(text: str) -> list[tuple[int, int]]:
     return out
 
 
-SOURCE_GLOBS = ("README.md", "CHANGELOG.md", "docs/**/*.md", "mas_quant_env/**/*.py",
-                "baselines/**/*.py", "baselines/**/*.toml", "examples/**/*.py", "examples/**/*.toml",
-                "tests/**/*.py")
+SOURCE_GLOBS = (
+    "README.md",
+    "CHANGELOG.md",
+    "docs/**/*.md",
+    "mas_quant_env/**/*.py",
+    "baselines/**/*.py",
+    "baselines/**/*.toml",
+    "examples/**/*.py",
+    "examples/**/*.toml",
+    "tests/**/*.py",
+)
 SKIP_DIRS = {".git", ".venv", "venv", "__pycache__", "_build", "node_modules", "build", "dist"}
 
 
@@ -132,8 +140,12 @@ def source_files() -> list[Path]:
 def undocumented(texts: dict[str, str], documented: set[int]) -> list[str]:
     """``path:line: E<n>`` for every citation in ``texts`` (path -> text) of a tag that has no
     entry among ``documented``."""
-    return [f"{path}:{no}: E{tag}" for path, text in sorted(texts.items())
-            for no, tag in citations(text) if tag not in documented]
+    return [
+        f"{path}:{no}: E{tag}"
+        for path, text in sorted(texts.items())
+        for no, tag in citations(text)
+        if tag not in documented
+    ]
 
 
 def repo_texts() -> dict[str, str]:
@@ -209,7 +221,7 @@ def test_where_parts_name_existing_files_functions_and_tests():
     for p in (ROOT / "tests").glob("**/*.py"):
         test_names |= set(re.findall(r"^def (test_\w+)", p.read_text(encoding="utf-8"), re.M))
     for tag, _, body in page_entries(page_lines()):
-        where = body[body.find("**Where**"):]
+        where = body[body.find("**Where**") :]
         for span in re.findall(r"`([^`]+)`", where, re.S):
             span = " ".join(span.split())
             m = re.fullmatch(r"([\w./-]+\.(?:py|md|toml))(?:: (.+))?", span)
@@ -234,24 +246,27 @@ def test_every_tag_cited_in_the_sources_has_an_entry():
     assert undocumented(texts, documented_tags()) == []
 
 
-@pytest.mark.parametrize("text, tags", [
-    ("    # follows errata E" + "11 and the E" + "7 form", [11, 7]),
-    ("q = 0.0  # Q^- = 0 before t = 0 (E" + "1)", [1]),
-    ("Q^{k-1} = qm (E" + "25), then quantized once with memory (eq. 2, E" + "1)", [25, 1]),
-    ("defaults are the Section 4 values (errata E" + "16-E" + "18).", [16, 17, 18]),
-    ("resolutions (E" + "1\u2013E" + "3, kept ...)", [1, 2, 3]),
-    ("    # E" + "27: |u_4| reaches about 1e5", [27]),
-    ("# T_ij2 = T_ij1 - ... (20), (29), E" + "11", [11]),
-    ("x = A + E3/E" + "5 (errata)", [3, 5]),
-    ("with pytest.raises(ValueError, match=\"E" + "28\"):", [28]),
-    ("    assert \"E" + "28\" in get_task(\"cyclic\").kfilter", [28]),
-    ("    \"\"\"Directed ring (cyclic: see E" + "28).\"\"\"", [28]),
-    ("import torch  # noqa: E" + "402,F401  (registers the id)", []),
-    ("f = lambda x: x  # noqa: E" + "731", []),
-    ("ignore = [\"E" + "731\"]", []),
-    ("# eta' = A eta + E" + "2 phi Q  (eq. 3)", []),  # the matrix E_2 of eq. (3), not a tag
-    ("x = 1E" + "10; y = E" + "2E; z = errata-e" + "11", []),
-])
+@pytest.mark.parametrize(
+    "text, tags",
+    [
+        ("    # follows errata E" + "11 and the E" + "7 form", [11, 7]),
+        ("q = 0.0  # Q^- = 0 before t = 0 (E" + "1)", [1]),
+        ("Q^{k-1} = qm (E" + "25), then quantized once with memory (eq. 2, E" + "1)", [25, 1]),
+        ("defaults are the Section 4 values (errata E" + "16-E" + "18).", [16, 17, 18]),
+        ("resolutions (E" + "1\u2013E" + "3, kept ...)", [1, 2, 3]),
+        ("    # E" + "27: |u_4| reaches about 1e5", [27]),
+        ("# T_ij2 = T_ij1 - ... (20), (29), E" + "11", [11]),
+        ("x = A + E3/E" + "5 (errata)", [3, 5]),
+        ('with pytest.raises(ValueError, match="E' + '28"):', [28]),
+        ('    assert "E' + '28" in get_task("cyclic").kfilter', [28]),
+        ('    """Directed ring (cyclic: see E' + '28)."""', [28]),
+        ("import torch  # noqa: E" + "402,F401  (registers the id)", []),
+        ("f = lambda x: x  # noqa: E" + "731", []),
+        ('ignore = ["E' + '731"]', []),
+        ("# eta' = A eta + E" + "2 phi Q  (eq. 3)", []),  # the matrix E_2 of eq. (3), not a tag
+        ("x = 1E" + "10; y = E" + "2E; z = errata-e" + "11", []),
+    ],
+)
 def test_scanner_on_synthetic_lines(text, tags):
     assert [tag for _, tag in citations(text)] == tags
 
@@ -270,6 +285,9 @@ def test_a_new_citation_of_an_unknown_tag_fails():
     texts["docs/new_page.md"] = "The loop (E" + "29) and (errata E" + "0).\n"
     # the expected messages are built from numbers so that this file cites no unknown tag itself
     assert undocumented(texts, documented) == [
-        f"docs/new_page.md:1: E{29}", f"docs/new_page.md:1: E{0}", f"mas_quant_env/new_module.py:2: E{31}"]
+        f"docs/new_page.md:1: E{29}",
+        f"docs/new_page.md:1: E{0}",
+        f"mas_quant_env/new_module.py:2: E{31}",
+    ]
     range_text = "# errata E" + "27-E" + "30"
     assert undocumented({"a.py": range_text}, documented) == [f"a.py:1: E{n}" for n in (29, 30)]

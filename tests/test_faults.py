@@ -35,14 +35,31 @@ from mas_quant_baselines import checkpoint  # noqa: E402
 
 ENV = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1"}
 #: a tiny ppo_v1 run: 24 rollouts of 16 steps x 8 slots, a checkpoint every 2 rollouts
-TRAIN = ["train", "--config", "ppo_v1", "total_timesteps=3072", "n_copies=2", "algo_kwargs.n_steps=16",
-         "algo_kwargs.batch_size=64", "algo_kwargs.n_epochs=2", "algo_kwargs.policy_kwargs={net_arch=[16]}",
-         "checkpoint_every=256", "progress_bar=false", "threads=1"]
+TRAIN = [
+    "train",
+    "--config",
+    "ppo_v1",
+    "total_timesteps=3072",
+    "n_copies=2",
+    "algo_kwargs.n_steps=16",
+    "algo_kwargs.batch_size=64",
+    "algo_kwargs.n_epochs=2",
+    "algo_kwargs.policy_kwargs={net_arch=[16]}",
+    "checkpoint_every=256",
+    "progress_bar=false",
+    "threads=1",
+]
 
 
 def _cli(argv, **kw) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "mas_quant_env", *argv], env=ENV, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "mas_quant_env", *argv],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
 
 
 def _final(run: Path) -> dict:
@@ -110,8 +127,14 @@ def _phase(run: Path) -> str:
 
 
 # which phase to wait for before the random delay: a checkpoint step (agent-steps), or a file
-KILL_POINTS = [("start", None), ("file", "config.toml"), ("checkpoint", 256), ("checkpoint", 1280),
-               ("checkpoint", 2560), ("file", "model.zip")]
+KILL_POINTS = [
+    ("start", None),
+    ("file", "config.toml"),
+    ("checkpoint", 256),
+    ("checkpoint", 1280),
+    ("checkpoint", 2560),
+    ("file", "model.zip"),
+]
 
 
 def test_kill_9_during_training_then_resume_gives_the_uninterrupted_model(reference, tmp_path, capsys):
@@ -124,7 +147,9 @@ def test_kill_9_during_training_then_resume_gives_the_uninterrupted_model(refere
         if what == "start":
             time.sleep(rng.uniform(0.2, 3.0))
         elif what == "checkpoint":
-            _wait_for(lambda: any(c.name == f"step-{arg}" or int(c.name[5:]) > arg for c in checkpoint.checkpoints(run)), p)
+            _wait_for(
+                lambda: any(c.name == f"step-{arg}" or int(c.name[5:]) > arg for c in checkpoint.checkpoints(run)), p
+            )
         else:
             _wait_for(lambda: (run / arg).is_file(), p)
         time.sleep(rng.uniform(0.0, 0.03))  # a rollout and its update take about 0.04 s here
@@ -175,20 +200,41 @@ def test_resume_refuses_a_config_and_a_folder_that_is_not_a_run(tmp_path, capsys
     assert "not a run folder (no config.toml)" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("algo,kw", [
-    ("recurrent_ppo", ["algo_kwargs.n_steps=16", "algo_kwargs.batch_size=32", "algo_kwargs.n_epochs=1",
-                       "policy_kwargs={lstm_hidden_size=8}"]),
-    ("sac", ["algo_kwargs.learning_starts=64", "algo_kwargs.buffer_size=2000", "algo_kwargs.batch_size=32",
-             "algo_kwargs.train_freq=4", "algo_kwargs.policy_kwargs={net_arch=[16]}"]),
-])
+@pytest.mark.parametrize(
+    "algo,kw",
+    [
+        (
+            "recurrent_ppo",
+            [
+                "algo_kwargs.n_steps=16",
+                "algo_kwargs.batch_size=32",
+                "algo_kwargs.n_epochs=1",
+                "policy_kwargs={lstm_hidden_size=8}",
+            ],
+        ),
+        (
+            "sac",
+            [
+                "algo_kwargs.learning_starts=64",
+                "algo_kwargs.buffer_size=2000",
+                "algo_kwargs.batch_size=32",
+                "algo_kwargs.train_freq=4",
+                "algo_kwargs.policy_kwargs={net_arch=[16]}",
+            ],
+        ),
+    ],
+)
 def test_resume_is_exact_for_recurrent_and_off_policy_algorithms(tmp_path, algo, kw, monkeypatch):
     """In process: the run stops right after its second checkpoint (as a kill there would)."""
     from mas_quant_baselines import sb3
     from mas_quant_baselines.config import TrainConfig, load_config
 
     kw = [k if not k.startswith("policy_kwargs") else "algo_kwargs." + k for k in kw]
-    cfg = load_config(TrainConfig, "recurrent_ppo_v1" if algo == "recurrent_ppo" else "sac_v1",
-                      ["total_timesteps=640", "n_copies=2", "checkpoint_every=128", "progress_bar=false", *kw])
+    cfg = load_config(
+        TrainConfig,
+        "recurrent_ppo_v1" if algo == "recurrent_ppo" else "sac_v1",
+        ["total_timesteps=640", "n_copies=2", "checkpoint_every=128", "progress_bar=false", *kw],
+    )
     ref = sb3.train(cfg, run_dir=tmp_path / "ref", verbose=False)
     real, saved = checkpoint.save, []
 
@@ -207,8 +253,7 @@ def test_resume_is_exact_for_recurrent_and_off_policy_algorithms(tmp_path, algo,
     assert _final(tmp_path / "cut") == _final(ref)
 
 
-def test_killed_between_the_model_and_train_info_the_run_is_unfinished_and_resumes(reference, tmp_path,
-                                                                                   monkeypatch):
+def test_killed_between_the_model_and_train_info_the_run_is_unfinished_and_resumes(reference, tmp_path, monkeypatch):
     """The window a kill rarely hits (the model is saved, ``train_info.json`` not yet): the
     folder is not a finished run, and resuming redoes the rollouts after the last checkpoint."""
     from mas_quant_baselines import runs, sb3
@@ -233,11 +278,21 @@ def test_killed_between_the_model_and_train_info_the_run_is_unfinished_and_resum
 
 
 # ---------------------------------------------------------------- a study killed and run again
-TINY_STUDY = ['tasks=["paper"]', "learned.seeds=[0,1]", "learned.total_timesteps=2048", "learned.slots=8",
-              'learned.overrides={algo_kwargs={n_steps=16, batch_size=64, n_epochs=1}, progress_bar=false, '
-              'checkpoint_every=256}',
-              "pd_search.kp=[20.0]", "pd_search.kd=[5.0]", "pd_search.n_seeds=1",
-              "eval.n_seeds=2", "eval.horizon=1.0", "eval.settle=0.5", 'readme=""', "jobs=1"]
+TINY_STUDY = [
+    'tasks=["paper"]',
+    "learned.seeds=[0,1]",
+    "learned.total_timesteps=2048",
+    "learned.slots=8",
+    "learned.overrides={algo_kwargs={n_steps=16, batch_size=64, n_epochs=1}, progress_bar=false, checkpoint_every=256}",
+    "pd_search.kp=[20.0]",
+    "pd_search.kd=[5.0]",
+    "pd_search.n_seeds=1",
+    "eval.n_seeds=2",
+    "eval.horizon=1.0",
+    "eval.settle=0.5",
+    'readme=""',
+    "jobs=1",
+]
 
 
 def test_a_killed_leaderboard_run_again_keeps_finished_runs_and_resumes_the_interrupted_one(tmp_path, capsys):
@@ -352,8 +407,16 @@ def test_documents_survive_a_failed_rewrite(tmp_path, monkeypatch, capsys):
     docs.mkdir()
     (docs / "leaderboard.md").write_text("previous page\n")
     _disk_full(monkeypatch, "leaderboard.md")
-    rc = cli_main(["leaderboard", "--from-json", str(root / "docs" / "leaderboard.json"),
-                   f"out_dir={tmp_path / 'out'}", f"docs={docs / 'leaderboard.md'}", 'readme=""'])
+    rc = cli_main(
+        [
+            "leaderboard",
+            "--from-json",
+            str(root / "docs" / "leaderboard.json"),
+            f"out_dir={tmp_path / 'out'}",
+            f"docs={docs / 'leaderboard.md'}",
+            'readme=""',
+        ]
+    )
     assert rc == 1
     assert "No space left on device" in capsys.readouterr().err
     assert (docs / "leaderboard.md").read_text() == "previous page\n"
@@ -416,13 +479,18 @@ def _writes(tree):
         f = node.func
         name = f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else ""
         if name == "open" and isinstance(f, ast.Name):
-            mode = node.args[1] if len(node.args) > 1 else next((k.value for k in node.keywords if k.arg == "mode"), None)
+            mode = (
+                node.args[1] if len(node.args) > 1 else next((k.value for k in node.keywords if k.arg == "mode"), None)
+            )
             if isinstance(mode, ast.Constant) and any(c in str(mode.value) for c in "wax"):
                 yield ast.unparse(node), ast.unparse(node.args[0])
         elif name in ("write_text", "write_bytes") and isinstance(f, ast.Attribute):
             yield ast.unparse(node), ast.unparse(f.value)
-        elif name in ("savefig", "save", "savetxt", "save_replay_buffer") and node.args and \
-                ast.unparse(f) != "checkpoint.save":  # writes through atomic_dir
+        elif (
+            name in ("savefig", "save", "savetxt", "save_replay_buffer")
+            and node.args
+            and ast.unparse(f) != "checkpoint.save"
+        ):  # writes through atomic_dir
             yield ast.unparse(node), ast.unparse(node.args[0])
 
 
@@ -505,10 +573,30 @@ def test_runs_of_one_config_on_several_seeds_are_told_apart_by_their_folder(tmp_
         assert cli_main([*TRAIN, "total_timesteps=128", f"seed={seed}", "--run-dir", str(run)]) == 0
         runs.append(str(run))
     out = tmp_path / "ev"
-    assert cli_main(["evaluate", *runs, "--baselines", "zero", "--out", str(out), "--set", "n_seeds=1",
-                     "--set", "horizon=0.5", "--set", "settle=0.25"]) == 0
+    assert (
+        cli_main(
+            [
+                "evaluate",
+                *runs,
+                "--baselines",
+                "zero",
+                "--out",
+                str(out),
+                "--set",
+                "n_seeds=1",
+                "--set",
+                "horizon=0.5",
+                "--set",
+                "settle=0.25",
+            ]
+        )
+        == 0
+    )
     assert json.loads((out / "results.json").read_text())["policies"] == [
-        "ppo_v1 (seed0)", "ppo_v1 (seed1)", "zero input"]
+        "ppo_v1 (seed0)",
+        "ppo_v1 (seed1)",
+        "zero input",
+    ]
 
 
 def test_a_job_that_failed_for_good_ends_a_study_with_one_line(capsys):
@@ -520,10 +608,14 @@ def test_a_job_that_failed_for_good_ends_a_study_with_one_line(capsys):
 
     @cli_errors
     def study(args):
-        raise JobFailed("job 3 of 8 (train_job({'task': 'paper', ...})) failed for good: its worker died 4 times "
-                        "(WorkerCrashedError)")
+        raise JobFailed(
+            "job 3 of 8 (train_job({'task': 'paper', ...})) failed for good: its worker died 4 times "
+            "(WorkerCrashedError)"
+        )
 
     assert study(argparse.Namespace(prog="mas-quant-env leaderboard")) == 1
     err = capsys.readouterr().err.splitlines()
-    assert err == ["mas-quant-env leaderboard: error: job 3 of 8 (train_job({'task': 'paper', ...})) failed for "
-                   "good: its worker died 4 times (WorkerCrashedError)"]
+    assert err == [
+        "mas-quant-env leaderboard: error: job 3 of 8 (train_job({'task': 'paper', ...})) failed for "
+        "good: its worker died 4 times (WorkerCrashedError)"
+    ]

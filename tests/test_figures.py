@@ -43,10 +43,28 @@ def _run(q, q_absmax=None, dt=0.001, n=None):
     y = y_r[:, None] + 0.1 * (np.arange(N) + 1) * np.exp(-5 * t)[:, None]
     z = np.zeros((T, N))
     return SimulationResult(
-        t=t, y_r=y_r, y=y, u=q.copy(), q=q, u_absmax=np.abs(q), q_absmax=np.abs(q) if q_absmax is None else q_absmax,
-        mu_hat=z, theta_hat=np.zeros((T, N, 1)), theta_hat_ij=np.zeros((T, 1, 1)), z1=z, z2=z,
-        h_min=np.full(T, dt), n_steps=np.ones(T, dtype=int), switches=np.zeros(N, dtype=int),
-        status="ok", t_end=float(t[-1]), total_steps=T, wall_time=0.0, mode="adaptive", tol=0.4)
+        t=t,
+        y_r=y_r,
+        y=y,
+        u=q.copy(),
+        q=q,
+        u_absmax=np.abs(q),
+        q_absmax=np.abs(q) if q_absmax is None else q_absmax,
+        mu_hat=z,
+        theta_hat=np.zeros((T, N, 1)),
+        theta_hat_ij=np.zeros((T, 1, 1)),
+        z1=z,
+        z2=z,
+        h_min=np.full(T, dt),
+        n_steps=np.ones(T, dtype=int),
+        switches=np.zeros(N, dtype=int),
+        status="ok",
+        t_end=float(t[-1]),
+        total_steps=T,
+        wall_time=0.0,
+        mode="adaptive",
+        tol=0.4,
+    )
 
 
 def _spiky(T=3001, N=3, peak=8.8e4, agent=2):
@@ -68,8 +86,7 @@ def _texts(fig):
 
 
 def _line_max(ax):
-    return max(np.nanmax(np.asarray(ln.get_ydata(), dtype=float)) for ln in ax.get_lines()
-               if len(ln.get_ydata()) > 1)
+    return max(np.nanmax(np.asarray(ln.get_ydata(), dtype=float)) for ln in ax.get_lines() if len(ln.get_ydata()) > 1)
 
 
 # ---------------------------------------------------------------------------- Section 4 figures
@@ -171,13 +188,26 @@ def _eval_result(rewards, diverged=0.0, own=None):
     for k, p in enumerate(pols):
         summary[p] = {}
         for j, s in enumerate(scs):
-            v = {"rms_error": base[p] * (1 + 0.1 * j), "max_error": 3 * base[p], "mean_reward": rewards[p],
-                 "train_reward": own[p], "energy": (0.0 if p == "C" else 40.0 + 30 * k),
-                 "switch_rate": 10.0 * (k + 1), "diverged": diverged if p == "C" else 0.0}
+            v = {
+                "rms_error": base[p] * (1 + 0.1 * j),
+                "max_error": 3 * base[p],
+                "mean_reward": rewards[p],
+                "train_reward": own[p],
+                "energy": (0.0 if p == "C" else 40.0 + 30 * k),
+                "switch_rate": 10.0 * (k + 1),
+                "diverged": diverged if p == "C" else 0.0,
+            }
             summary[p][s] = {m: (v[m], 0.1 * abs(v[m])) for m in METRICS}
     settings = {"horizon": 2.0, "settle": 1.0, "dt": 0.01, "not_applicable": {}}
-    return EvalResult(pols, scs, {p: {s: [] for s in scs} for p in pols}, summary,
-                      {p: {s: [] for s in scs} for p in pols}, [0, 1], settings)
+    return EvalResult(
+        pols,
+        scs,
+        {p: {s: [] for s in scs} for p in pols},
+        summary,
+        {p: {s: [] for s in scs} for p in pols},
+        [0, 1],
+        settings,
+    )
 
 
 def _ticks_in_view(ax):

@@ -34,8 +34,10 @@ def _one_line(r):
 
 
 def test_simulate_plot_without_matplotlib_names_the_extra_before_simulating(tmp_path, run_python):
-    code = ("from mas_quant_env.cli import main; "
-            "raise SystemExit(main(['simulate', '--horizon', '5', '--csv', 'out.csv', '--plot', 'out.png']))")
+    code = (
+        "from mas_quant_env.cli import main; "
+        "raise SystemExit(main(['simulate', '--horizon', '5', '--csv', 'out.csv', '--plot', 'out.png']))"
+    )
     r = run_python(_without({"matplotlib"}) + code)
     assert r.returncode == 2, r.stderr
     line = _one_line(r)
@@ -45,28 +47,46 @@ def test_simulate_plot_without_matplotlib_names_the_extra_before_simulating(tmp_
 
 
 def test_render_mode_without_matplotlib_is_refused_at_construction(run_python):
-    code = ("from mas_quant_env import consensus_tracking_v1\n"
-            "try:\n    consensus_tracking_v1.parallel_env(render_mode='rgb_array')\n"
-            "except ImportError as e:\n    print('refused:', e)\n")
+    code = (
+        "from mas_quant_env import consensus_tracking_v1\n"
+        "try:\n    consensus_tracking_v1.parallel_env(render_mode='rgb_array')\n"
+        "except ImportError as e:\n    print('refused:', e)\n"
+    )
     r = run_python(_without({"matplotlib"}) + code)
     assert r.returncode == 0 and "refused: render_mode='rgb_array' needs matplotlib" in r.stdout, r.stdout + r.stderr
 
 
 def test_bench_checks_extras_and_its_output_path_before_timing(tmp_path, run_python):
-    code = ("from mas_quant_env.bench import main; "
-            "raise SystemExit(main(['--only', 'compare', '--repeats', '1']))")
+    code = "from mas_quant_env.bench import main; raise SystemExit(main(['--only', 'compare', '--repeats', '1']))"
     r = run_python(_without({"vmas", "mpe2"}) + code)
     assert r.returncode == 2 and "bench section 'compare' needs mpe2" in _one_line(r)
     assert r.stdout == ""
-    r = subprocess.run([sys.executable, "-m", "mas_quant_env.bench", "--only", "core", "--repeats", "1",
-                        "--json", "no/such/dir/b.json"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mas_quant_env.bench",
+            "--only",
+            "core",
+            "--repeats",
+            "1",
+            "--json",
+            "no/such/dir/b.json",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 2 and "--json 'no/such/dir/b.json'" in _one_line(r) and r.stdout == ""
 
 
 def test_evaluate_without_matplotlib_names_the_extra_before_evaluating(tmp_path, run_python):
     pytest.importorskip("stable_baselines3")
-    code = ("from mas_quant_env.cli import main; "
-            "raise SystemExit(main(['evaluate', 'pd', '--out', 'ev', '--set', 'n_seeds=1']))")
+    code = (
+        "from mas_quant_env.cli import main; "
+        "raise SystemExit(main(['evaluate', 'pd', '--out', 'ev', '--set', 'n_seeds=1']))"
+    )
     r = run_python(_without({"matplotlib"}) + code)
     assert r.returncode == 2 and "needs matplotlib" in _one_line(r) and "[plot]" in r.stderr
     assert not (tmp_path / "ev").exists()
@@ -101,8 +121,12 @@ def test_scenario_file_errors_list_every_accepted_key(tmp_path, capsys):
 
 def test_simulate_offers_every_tuning(capsys):
     for kind in ("paper", "practical", "practical_v1"):
-        assert cli_main(["simulate", "--controller", kind, "--dt", "1e-5" if kind == "paper" else "0.01",
-                         "--horizon", "0.01"]) == 0
+        assert (
+            cli_main(
+                ["simulate", "--controller", kind, "--dt", "1e-5" if kind == "paper" else "0.01", "--horizon", "0.01"]
+            )
+            == 0
+        )
         assert f"{kind} gains" in capsys.readouterr().out
 
 
@@ -158,8 +182,14 @@ def test_version_and_help(capsys):
 def test_errors_have_one_prefix_style(tmp_path, capsys):
     """Every command answers ``mas-quant-env <command>: error: ...``."""
     pytest.importorskip("stable_baselines3")
-    for argv in (["simulate", "--tau", "0"], ["train", "--config", "nope"], ["evaluate", str(tmp_path / "none")],
-                 ["results", "--config", "nope"], ["leaderboard", "--config", "nope"], ["tasks", "--write", __file__]):
+    for argv in (
+        ["simulate", "--tau", "0"],
+        ["train", "--config", "nope"],
+        ["evaluate", str(tmp_path / "none")],
+        ["results", "--config", "nope"],
+        ["leaderboard", "--config", "nope"],
+        ["tasks", "--write", __file__],
+    ):
         try:
             rc = cli_main(argv)
         except SystemExit as e:
@@ -169,14 +199,23 @@ def test_errors_have_one_prefix_style(tmp_path, capsys):
         assert len(err.strip().splitlines()) == 1, err
 
 
-@pytest.mark.parametrize("argv", [["--help"], ["tasks"], ["open-loop", "--horizon", "0.05"],
-                                  ["simulate", "--practical", "--dt", "0.01", "--horizon", "0.05"]],
-                         ids=["help", "tasks", "open-loop", "simulate"])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--help"],
+        ["tasks"],
+        ["open-loop", "--horizon", "0.05"],
+        ["simulate", "--practical", "--dt", "0.01", "--horizon", "0.05"],
+    ],
+    ids=["help", "tasks", "open-loop", "simulate"],
+)
 def test_commands_that_do_not_train_never_import_torch(argv, run_python):
-    code = ("import sys\nfrom mas_quant_env.cli import main\n"
-            f"try:\n    rc = main({argv!r})\nexcept SystemExit as e:\n    rc = e.code\n"
-            "heavy = sorted(m for m in ('torch', 'stable_baselines3', 'matplotlib', 'ray') if m in sys.modules)\n"
-            "print(rc, heavy)\n")
+    code = (
+        "import sys\nfrom mas_quant_env.cli import main\n"
+        f"try:\n    rc = main({argv!r})\nexcept SystemExit as e:\n    rc = e.code\n"
+        "heavy = sorted(m for m in ('torch', 'stable_baselines3', 'matplotlib', 'ray') if m in sys.modules)\n"
+        "print(rc, heavy)\n"
+    )
     r = run_python(code)
     assert r.stdout.strip().splitlines()[-1] in ("0 []", "None []"), r.stdout[-500:] + r.stderr[-2000:]
 
@@ -189,8 +228,14 @@ def test_output_cut_short_by_its_reader_is_no_traceback(tmp_path):
     read, write = os.pipe()
     os.close(read)
     try:
-        r = subprocess.run([sys.executable, "-m", "mas_quant_env", "tasks"], cwd=tmp_path, stdout=write,
-                           stderr=subprocess.PIPE, text=True, timeout=120)
+        r = subprocess.run(
+            [sys.executable, "-m", "mas_quant_env", "tasks"],
+            cwd=tmp_path,
+            stdout=write,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+        )
     finally:
         os.close(write)
     assert r.returncode == 141 and "Traceback" not in r.stderr and "BrokenPipe" not in r.stderr, r.stderr

@@ -38,26 +38,59 @@ def configurations(draw, max_agents=12):
     n = draw(st.integers(1, max_agents))
     agents = tuple(
         AgentModel.ship(draw(st.floats(0.05, 1.0)), draw(st.floats(0.0, 0.5)), draw(st.floats(0.0, 1.0)))
-        if draw(st.booleans()) else
-        AgentModel.manipulator(draw(st.floats(0.0, 2.0)), draw(st.floats(0.2, 5.0)), draw(st.floats(0.0, 5.0)))
-        for _ in range(n))
-    graph = Graph.random(n, draw(st.integers(0, 2**31)), mean_in_degree=draw(st.floats(1.0, max(n - 1, 1))),
-                         n_pinned=draw(st.integers(1, n)))
+        if draw(st.booleans())
+        else AgentModel.manipulator(draw(st.floats(0.0, 2.0)), draw(st.floats(0.2, 5.0)), draw(st.floats(0.0, 5.0)))
+        for _ in range(n)
+    )
+    graph = Graph.random(
+        n,
+        draw(st.integers(0, 2**31)),
+        mean_in_degree=draw(st.floats(1.0, max(n - 1, 1))),
+        n_pinned=draw(st.integers(1, n)),
+    )
     kind = draw(st.sampled_from(["hysteresis", "logarithmic", "uniform", "none"]))
-    quantizer = QuantizerSpec(kind, rho=draw(st.sampled_from([1e-3, 0.2, 5.0])),
-                              epsilon=draw(st.sampled_from([0.01, 0.6, 0.99])),
-                              step=draw(st.sampled_from([1e-3, 0.1, 2.0])))
-    disturbance = draw(st.sampled_from([Disturbance("none"), Disturbance("random", bound=2.0, n_modes=2),
-                                        Disturbance("random", bound=0.01, n_modes=1, randomize_phase=True)]))
-    reference = draw(st.sampled_from([Reference.paper(), Reference.sinusoid(2.0, 3.0), Reference.constant(-1.0),
-                                      Reference.smooth_step(0.0, 2.0, 0.1, 0.2)]))
-    scenario = Scenario(graph=graph, agents=agents, quantizer=quantizer, disturbance=disturbance,
-                        reference=reference, y0=tuple(draw(st.floats(-1, 1)) for _ in range(n)),
-                        theta_spread=draw(st.sampled_from([0.0, 0.5])), y0_spread=draw(st.sampled_from([0.0, 0.3])),
-                        state_bound=draw(st.sampled_from([10.0, 1e6, 1e12])))
-    options = dict(u_max=draw(st.sampled_from([None, 0.5, 10.0, 1e3])),
-                   observation=draw(st.sampled_from(["output", "state"])), history=draw(st.integers(0, 3)),
-                   max_cycles=draw(st.integers(1, 60)))
+    quantizer = QuantizerSpec(
+        kind,
+        rho=draw(st.sampled_from([1e-3, 0.2, 5.0])),
+        epsilon=draw(st.sampled_from([0.01, 0.6, 0.99])),
+        step=draw(st.sampled_from([1e-3, 0.1, 2.0])),
+    )
+    disturbance = draw(
+        st.sampled_from(
+            [
+                Disturbance("none"),
+                Disturbance("random", bound=2.0, n_modes=2),
+                Disturbance("random", bound=0.01, n_modes=1, randomize_phase=True),
+            ]
+        )
+    )
+    reference = draw(
+        st.sampled_from(
+            [
+                Reference.paper(),
+                Reference.sinusoid(2.0, 3.0),
+                Reference.constant(-1.0),
+                Reference.smooth_step(0.0, 2.0, 0.1, 0.2),
+            ]
+        )
+    )
+    scenario = Scenario(
+        graph=graph,
+        agents=agents,
+        quantizer=quantizer,
+        disturbance=disturbance,
+        reference=reference,
+        y0=tuple(draw(st.floats(-1, 1)) for _ in range(n)),
+        theta_spread=draw(st.sampled_from([0.0, 0.5])),
+        y0_spread=draw(st.sampled_from([0.0, 0.3])),
+        state_bound=draw(st.sampled_from([10.0, 1e6, 1e12])),
+    )
+    options = dict(
+        u_max=draw(st.sampled_from([None, 0.5, 10.0, 1e3])),
+        observation=draw(st.sampled_from(["output", "state"])),
+        history=draw(st.integers(0, 3)),
+        max_cycles=draw(st.integers(1, 60)),
+    )
     return scenario, options
 
 
@@ -106,8 +139,13 @@ def run_parallel(scenario, options, steps, rng):
             np.testing.assert_array_equal(env.state(), before[0])
             np.testing.assert_array_equal(env.measurements()["y"], before[1]["y"])
         obs, rew, term, trunc, info = env.step({ag: np.array([v]) for ag, v in zip(env.agents, a)})
-        _check_step(space, np.stack(list(obs.values())), np.array(list(rew.values())),
-                    np.array(list(term.values())), np.array([i["diverged"] for i in info.values()]))
+        _check_step(
+            space,
+            np.stack(list(obs.values())),
+            np.array(list(rew.values())),
+            np.array(list(term.values())),
+            np.array([i["diverged"] for i in info.values()]),
+        )
         assert np.isfinite(env.state()).all() and env.state_space.contains(env.state())
         COUNT["agent_steps"] += env.n_agents
 
@@ -135,8 +173,11 @@ def run_aec(scenario, options, steps, rng):
 
 
 def run_gym(scenario, options, steps, rng, vector=False):
-    env = (ConsensusTrackingVectorEnv(3, scenario=scenario, **options) if vector
-           else ConsensusTrackingEnv(scenario=scenario, **options))
+    env = (
+        ConsensusTrackingVectorEnv(3, scenario=scenario, **options)
+        if vector
+        else ConsensusTrackingEnv(scenario=scenario, **options)
+    )
     obs, _ = env.reset(seed=int(rng.integers(2**31)))
     space = env.observation_space
     done = False
@@ -184,13 +225,22 @@ def run_vec(scenario, options, steps, rng):
         COUNT["agent_steps"] += env.num_envs
 
 
-VIEWS = {"parallel": run_parallel, "aec": run_aec, "gym": run_gym,
-         "gym_vector": lambda *a: run_gym(*a, vector=True), "sb3_vec": run_vec}
+VIEWS = {
+    "parallel": run_parallel,
+    "aec": run_aec,
+    "gym": run_gym,
+    "gym_vector": lambda *a: run_gym(*a, vector=True),
+    "sb3_vec": run_vec,
+}
 
 
 def _fuzz(view, size):
-    @settings(max_examples=size["max_examples"], deadline=None, derandomize=True,
-              suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+    @settings(
+        max_examples=size["max_examples"],
+        deadline=None,
+        derandomize=True,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    )
     @given(configurations(max_agents=64 if size is SLOW else 12), st.integers(0, 2**31))
     def check(config, seed):
         scenario, options = config

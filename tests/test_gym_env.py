@@ -62,7 +62,7 @@ def test_spaces_and_equality_with_parallel_env():
     for _ in range(50):
         a = rng.uniform(-1.5, 1.5, 4).astype(np.float32)
         o, r, term, trunc, info = g.step(a)
-        po, pr, *_ = p.step({ag: a[i:i + 1] for i, ag in enumerate(p.possible_agents)})
+        po, pr, *_ = p.step({ag: a[i : i + 1] for i, ag in enumerate(p.possible_agents)})
         np.testing.assert_array_equal(o, np.concatenate(list(po.values())))
         assert r == pytest.approx(sum(pr.values()), rel=1e-12)
         assert info["tracking_error"].shape == (4,) and info["diverged"] is False
@@ -102,8 +102,10 @@ def test_pickle_and_deepcopy():
 
 
 def test_package_import_stays_light(run_python):
-    code = ("import sys, mas_quant_env, mas_quant_env.consensus_tracking_v0, mas_quant_env.gym_env; "
-            "heavy = [m for m in ('stable_baselines3', 'torch', 'matplotlib') if m in sys.modules]; "
-            "assert not heavy, heavy")
+    code = (
+        "import sys, mas_quant_env, mas_quant_env.consensus_tracking_v0, mas_quant_env.gym_env; "
+        "heavy = [m for m in ('stable_baselines3', 'torch', 'matplotlib') if m in sys.modules]; "
+        "assert not heavy, heavy"
+    )
     r = run_python(code)
     assert r.returncode == 0, r.stderr

@@ -12,8 +12,7 @@ RANDOM = dict(theta_spread=0.2, y0_spread=0.1, max_cycles=7)
 
 
 def _pair(num_envs, **kw):
-    native = gymnasium.make_vec(mas_quant_env.GYM_ID, num_envs=num_envs,
-                                vectorization_mode="vector_entry_point", **kw)
+    native = gymnasium.make_vec(mas_quant_env.GYM_ID, num_envs=num_envs, vectorization_mode="vector_entry_point", **kw)
     sync = gymnasium.make_vec(mas_quant_env.GYM_ID, num_envs=num_envs, vectorization_mode="sync", **kw)
     return native, sync
 

@@ -46,7 +46,7 @@ def _edges(mods: dict) -> dict:
             elif isinstance(node, ast.ImportFrom):
                 if node.level:
                     base = package.split(".")
-                    base = base[:len(base) - node.level + 1]
+                    base = base[: len(base) - node.level + 1]
                     src = ".".join(base + ([node.module] if node.module else []))
                 else:
                     src = _folder_name(node.module or "")
@@ -65,7 +65,7 @@ def _find_cycle(graph: dict):
         stack.append(node)
         for nxt in sorted(graph[node]):
             if state.get(nxt) == 1:
-                return stack[stack.index(nxt):] + [nxt]
+                return stack[stack.index(nxt) :] + [nxt]
             if nxt not in state:
                 found = visit(nxt, stack)
                 if found:
@@ -91,16 +91,20 @@ def test_import_graph_has_no_cycle():
 
 def test_core_does_not_import_baselines():
     graph = _edges(_modules())
-    offenders = sorted(m for m, deps in graph.items()
-                       if m.startswith("mas_quant_env") and any(d.startswith("baselines") for d in deps))
+    offenders = sorted(
+        m for m, deps in graph.items() if m.startswith("mas_quant_env") and any(d.startswith("baselines") for d in deps)
+    )
     assert not offenders, f"mas_quant_env modules importing baselines: {offenders}"
 
 
-@pytest.mark.parametrize("graph, cycle", [
-    ({"a": ["b"], "b": ["c"], "c": ["a"]}, ["a", "b", "c", "a"]),
-    ({"a": ["b"], "b": [], "c": ["c2"], "c2": ["c"]}, ["c", "c2", "c"]),
-    ({"a": ["b", "c"], "b": ["c"], "c": []}, None),
-])
+@pytest.mark.parametrize(
+    "graph, cycle",
+    [
+        ({"a": ["b"], "b": ["c"], "c": ["a"]}, ["a", "b", "c", "a"]),
+        ({"a": ["b"], "b": [], "c": ["c2"], "c2": ["c"]}, ["c", "c2", "c"]),
+        ({"a": ["b", "c"], "b": ["c"], "c": []}, None),
+    ],
+)
 def test_cycle_finder(graph, cycle):
     assert _find_cycle(graph) == cycle
 

@@ -41,8 +41,9 @@ def test_scripts_use_v1_and_state_their_run_time():
 
 def test_cleanrl_ppo():
     pytest.importorskip("torch")
-    out = _script("cleanrl_ppo").main(["--steps", "64", "--num-steps", "32", "--max-cycles", "20",
-                                       "--epochs", "1", "--minibatches", "2"])
+    out = _script("cleanrl_ppo").main(
+        ["--steps", "64", "--num-steps", "32", "--max-cycles", "20", "--epochs", "1", "--minibatches", "2"]
+    )
     assert out["updates"] == 2 and out["env_steps"] == 64 and out["obs_dim"] == 9
     assert len(out["episode_returns"]) == 3  # episodes of 20 steps ended within 64 steps
     assert all(math.isfinite(r) and r < 0 for r in out["episode_returns"])
@@ -50,8 +51,7 @@ def test_cleanrl_ppo():
 
 def test_sb3_counts_each_agent_slot_as_an_episode(sb3_log_in_tmp_path):
     pytest.importorskip("stable_baselines3")
-    out = _script("sb3_vecenv_episodes").main(["--steps", "128", "--copies", "2",
-                                               "--max-cycles", "8"])
+    out = _script("sb3_vecenv_episodes").main(["--steps", "128", "--copies", "2", "--max-cycles", "8"])
     assert out["slots"] == 8 and out["episodes"] == 8  # 2 copies x 4 agents
     assert out["team_return"] == pytest.approx(4 * out["ep_rew_mean"], rel=1e-5)
     assert out["timesteps"] >= 128

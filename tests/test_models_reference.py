@@ -39,20 +39,27 @@ def test_manipulator_form_matches_physics():
     assert x2dot == pytest.approx(qdd + B / M * qd)
 
 
-@pytest.mark.parametrize("kw, msg", [
-    (dict(family="rocket", theta=(1,)), "family"),
-    (dict(family="ship", theta=(1, 2)), "3 entries"),
-    (dict(family="ship", theta=(1, 2, 3), phi=0.0), "nonzero"),
-    (dict(family="ship", theta=(1, np.inf, 3)), "finite"),
-])
+@pytest.mark.parametrize(
+    "kw, msg",
+    [
+        (dict(family="rocket", theta=(1,)), "family"),
+        (dict(family="ship", theta=(1, 2)), "3 entries"),
+        (dict(family="ship", theta=(1, 2, 3), phi=0.0), "nonzero"),
+        (dict(family="ship", theta=(1, np.inf, 3)), "finite"),
+    ],
+)
 def test_agent_model_validation(kw, msg):
     with pytest.raises(ValueError, match=msg):
         AgentModel(**kw)
 
 
-REFERENCES = [Reference.paper(), Reference.sinusoid(1.5, 2.0, 0.3, -0.2), Reference.constant(0.7),
-              Reference.smooth_step(-1.0, 2.0, 1.0, 2.0),
-              Reference.custom(lambda t: (np.cos(t), -np.sin(t), -np.cos(t)))]
+REFERENCES = [
+    Reference.paper(),
+    Reference.sinusoid(1.5, 2.0, 0.3, -0.2),
+    Reference.constant(0.7),
+    Reference.smooth_step(-1.0, 2.0, 1.0, 2.0),
+    Reference.custom(lambda t: (np.cos(t), -np.sin(t), -np.cos(t))),
+]
 
 
 @pytest.mark.parametrize("ref", REFERENCES, ids=lambda r: r.kind)
@@ -101,9 +108,11 @@ def test_drift_agrees_with_regressors(family):
         assert d2 == pytest.approx(f2[k] @ theta, rel=1e-14, abs=1e-14)
 
 
-@pytest.mark.parametrize("ref", REFERENCES + [Reference.sinusoid(-3.0, 40.0, 1.0, 2.0),
-                                              Reference.smooth_step(2.0, -5.0, 0.5, 0.3)],
-                         ids=lambda r: f"{r.kind}{r.params}")
+@pytest.mark.parametrize(
+    "ref",
+    REFERENCES + [Reference.sinusoid(-3.0, 40.0, 1.0, 2.0), Reference.smooth_step(2.0, -5.0, 0.5, 0.3)],
+    ids=lambda r: f"{r.kind}{r.params}",
+)
 def test_reference_bounds_hold_and_are_nearly_reached(ref):
     """Reference.bounds() bounds (|y_r|, |y_r'|, |y_r''|) over all t; within 1 % for the
     sinusoid and smooth step (their maxima are attained), inf for a custom reference."""

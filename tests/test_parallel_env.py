@@ -26,7 +26,7 @@ def rollout(env, actions):
     """Step with pre-drawn actions (T, N); return every returned item per step."""
     out = []
     for a in actions:
-        res = env.step({ag: a[i:i + 1].astype(np.float32) for i, ag in enumerate(env.possible_agents)})
+        res = env.step({ag: a[i : i + 1].astype(np.float32) for i, ag in enumerate(env.possible_agents)})
         out.append(res)
         if not env.agents:
             break
@@ -102,7 +102,7 @@ def test_spaces_built_once_and_identical():
         assert e.action_space(a) is e.action_space(a)
         assert e.observation_space(a) == e.observation_space("agent_0")
     assert e.observation_space("agent_0").shape == (9,)
-    assert e.action_space("agent_0") .shape == (1,)
+    assert e.action_space("agent_0").shape == (1,)
     assert parallel_env(observation="state").observation_space("agent_0").shape == (9,)
     assert e.metadata["render_modes"] == ["human", "rgb_array"]
     assert e.possible_agents == ["agent_0", "agent_1", "agent_2", "agent_3"]
@@ -188,17 +188,18 @@ def test_custom_reference_matches_the_builtin_it_reproduces():
     as the built-in sinusoid it writes out."""
     from mas_quant_env import Reference
 
-    custom = Reference.custom(lambda t: (0.5 + 2.0 * np.sin(1.5 * t + 0.3),
-                                         3.0 * np.cos(1.5 * t + 0.3),
-                                         -4.5 * np.sin(1.5 * t + 0.3)))
-    envs = [parallel_env(reference=r, observation="state", history=1)
-            for r in (custom, Reference.sinusoid(2.0, 1.5, 0.3, 0.5))]
+    custom = Reference.custom(
+        lambda t: (0.5 + 2.0 * np.sin(1.5 * t + 0.3), 3.0 * np.cos(1.5 * t + 0.3), -4.5 * np.sin(1.5 * t + 0.3))
+    )
+    envs = [
+        parallel_env(reference=r, observation="state", history=1)
+        for r in (custom, Reference.sinusoid(2.0, 1.5, 0.3, 0.5))
+    ]
     actions = np.random.default_rng(3).uniform(-1, 1, (60, 4))
     out = []
     for e in envs:
         e.reset(seed=0)
-        out.append([e.step({a: actions[k, i:i + 1] for i, a in enumerate(e.agents)})[:2]
-                    for k in range(60)])
+        out.append([e.step({a: actions[k, i : i + 1] for i, a in enumerate(e.agents)})[:2] for k in range(60)])
     for (o1, r1), (o2, r2) in zip(*out):
         for a in o1:
             np.testing.assert_allclose(o1[a], o2[a], rtol=1e-6, atol=1e-6)
@@ -226,11 +227,17 @@ def test_bad_actions_raise_naming_the_agent():
 def test_constructor_validation():
     with pytest.raises(TypeError, match="bogus"):
         parallel_env(bogus=1)
-    for kw, word in [({"u_max": -1}, "u_max"), ({"u_max": np.inf}, "u_max"),
-                     ({"max_cycles": 0}, "max_cycles"), ({"observation": "full"}, "observation"),
-                     ({"history": -1}, "history"), ({"input_weight": -1.0}, "input_weight"),
-                     ({"render_mode": "ansi"}, "render_mode"), ({"dt": 0.0}, "dt"),
-                     ({"substeps": 0}, "substeps")]:
+    for kw, word in [
+        ({"u_max": -1}, "u_max"),
+        ({"u_max": np.inf}, "u_max"),
+        ({"max_cycles": 0}, "max_cycles"),
+        ({"observation": "full"}, "observation"),
+        ({"history": -1}, "history"),
+        ({"input_weight": -1.0}, "input_weight"),
+        ({"render_mode": "ansi"}, "render_mode"),
+        ({"dt": 0.0}, "dt"),
+        ({"substeps": 0}, "substeps"),
+    ]:
         with pytest.raises(ValueError, match=word):
             parallel_env(**kw)
     with pytest.raises(TypeError, match="Scenario"):
@@ -259,7 +266,7 @@ def test_observation_entries_match_their_definitions():
     m = e.measurements()
     st = e.state()
     n = g.n_agents
-    x = st[:2 * n].reshape(n, 2).astype(float)
+    x = st[: 2 * n].reshape(n, 2).astype(float)
     yr, yrd, yrdd = e.scenario.reference.evaluate(m["t"])
     O = np.stack([obs[a] for a in e.possible_agents])
     z = (g.laplacian + np.diag(g.pinning)) @ m["y"] - g.pinning * yr  # eq. (11)

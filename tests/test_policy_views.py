@@ -76,8 +76,13 @@ def _outputs_sb3(policy, wrap=False, **kw):
     return np.array(ys)
 
 
-VIEWS = {"aec": _outputs_aec, "gymnasium.make": _outputs_gym, "gymnasium vector": _outputs_gym_vector,
-         "sb3": _outputs_sb3, "sb3 VecNormalize": lambda p, **kw: _outputs_sb3(p, wrap=True, **kw)}
+VIEWS = {
+    "aec": _outputs_aec,
+    "gymnasium.make": _outputs_gym,
+    "gymnasium vector": _outputs_gym_vector,
+    "sb3": _outputs_sb3,
+    "sb3 VecNormalize": lambda p, **kw: _outputs_sb3(p, wrap=True, **kw),
+}
 
 
 def _kfilter():
@@ -87,6 +92,7 @@ def _kfilter():
         if "ctrl" not in holder:
             holder["ctrl"] = KFilterBackstepping.for_env(env)
         return holder["ctrl"].act(env)
+
     return policy
 
 
@@ -138,8 +144,9 @@ def test_finite_u_max_saturates_visibly_and_acts_within_the_action_space():
             u = twin.act(raw)
             clipped = {k: np.clip(v, -10.0, 10.0) for k, v in u.items()}
             saturated += int(ctrl.saturation.saturated.sum())
-            np.testing.assert_array_equal(ctrl.saturation.saturated[0],
-                                          [abs(u[k][0]) > 10.0 for k in raw.possible_agents])
+            np.testing.assert_array_equal(
+                ctrl.saturation.saturated[0], [abs(u[k][0]) > 10.0 for k in raw.possible_agents]
+            )
             env.step(a), raw.step(clipped)
             np.testing.assert_allclose(env.measurements()["y"], raw.measurements()["y"], rtol=1e-6, atol=1e-9)
     assert saturated > 0 and ctrl.saturation.u_max == 10.0

@@ -36,23 +36,23 @@ def q_once(u, prev, rho=RHO, eps=EPS):
 
 # (u, Q^-, expected): every branch of eq. (2)
 CASES = [
-    (0.0, 0.0, 0.0),          # dead zone, u = 0
-    (0.1, 0.0, 0.0),          # 0 <= u <= q1/(1+delta)
-    (0.16, Q1, 0.0),          # u = q1/(1+delta): still 0 whatever the memory
-    (0.18, 0.0, 0.0),         # q1/(1+delta) < u < q1 with Q^- = 0
-    (0.18, Q1, Q1),           # same u, Q^- >= q1: falling branch keeps q1
-    (0.18, -Q1, 0.0),         # negative memory treated as 0 (E1)
-    (0.2, 0.0, Q1),           # u = q1 on the rising branch
-    (0.25, 0.0, Q1),          # q1 <= u < q1/(1-delta), Q^- <= q1
-    (0.25, Q1BAR, Q1BAR),     # q1 < u <= q1/(1-delta), Q^- >= (1+delta) q1
-    (0.27, 0.0, Q1BAR),       # q1/(1-delta) <= u < q2, Q^- <= (1+delta) q1
-    (0.27, Q2, Q2),           # q2/(1+delta) < u <= q2, Q^- >= q2
+    (0.0, 0.0, 0.0),  # dead zone, u = 0
+    (0.1, 0.0, 0.0),  # 0 <= u <= q1/(1+delta)
+    (0.16, Q1, 0.0),  # u = q1/(1+delta): still 0 whatever the memory
+    (0.18, 0.0, 0.0),  # q1/(1+delta) < u < q1 with Q^- = 0
+    (0.18, Q1, Q1),  # same u, Q^- >= q1: falling branch keeps q1
+    (0.18, -Q1, 0.0),  # negative memory treated as 0 (E1)
+    (0.2, 0.0, Q1),  # u = q1 on the rising branch
+    (0.25, 0.0, Q1),  # q1 <= u < q1/(1-delta), Q^- <= q1
+    (0.25, Q1BAR, Q1BAR),  # q1 < u <= q1/(1-delta), Q^- >= (1+delta) q1
+    (0.27, 0.0, Q1BAR),  # q1/(1-delta) <= u < q2, Q^- <= (1+delta) q1
+    (0.27, Q2, Q2),  # q2/(1+delta) < u <= q2, Q^- >= q2
     (0.3, Q1BAR, Q1BAR),
-    (0.35, 0.0, Q2),          # next level, rising
-    (0.35, Q2BAR, Q2BAR),     # next level, falling
-    (0.5, 0.0, Q2BAR),        # q2/(1-delta) <= u < q3
-    (0.35, 10.0, Q2BAR),      # far higher memory falls to the branch's top value
-    (-0.25, 0.0, -Q1),        # u < 0 mirrors u ...
+    (0.35, 0.0, Q2),  # next level, rising
+    (0.35, Q2BAR, Q2BAR),  # next level, falling
+    (0.5, 0.0, Q2BAR),  # q2/(1-delta) <= u < q3
+    (0.35, 10.0, Q2BAR),  # far higher memory falls to the branch's top value
+    (-0.25, 0.0, -Q1),  # u < 0 mirrors u ...
     (-0.25, -Q1BAR, -Q1BAR),  # ... and the memory
     (-0.18, -Q1, -Q1),
     (-0.1, -Q1, 0.0),
@@ -93,8 +93,10 @@ def test_array_interface_memory_and_reset():
     np.testing.assert_array_equal(q(u), first)
 
 
-@pytest.mark.parametrize("kw, msg", [({"rho": 0.0}, "rho"), ({"rho": -1.0}, "rho"),
-                                     ({"epsilon": 0.0}, "epsilon"), ({"epsilon": 1.0}, "epsilon")])
+@pytest.mark.parametrize(
+    "kw, msg",
+    [({"rho": 0.0}, "rho"), ({"rho": -1.0}, "rho"), ({"epsilon": 0.0}, "epsilon"), ({"epsilon": 1.0}, "epsilon")],
+)
 def test_bad_parameters(kw, msg):
     with pytest.raises(ValueError, match=msg):
         HysteresisQuantizer(**{"rho": 0.2, "epsilon": 0.6, **kw})
@@ -108,15 +110,16 @@ def test_spec_validation():
 
 
 def test_static_quantizers():
-    np.testing.assert_array_equal(UniformQuantizer(0.5)(np.array([0.2, 0.25, -0.74, 1.3])),
-                                  [0.0, 0.5, -0.5, 1.5])
+    np.testing.assert_array_equal(UniformQuantizer(0.5)(np.array([0.2, 0.25, -0.74, 1.3])), [0.0, 0.5, -0.5, 1.5])
     np.testing.assert_array_equal(IdentityQuantizer()(np.array([0.123, -4.5])), [0.123, -4.5])
     log = LogarithmicQuantizer(RHO, EPS)
     # q_l/(1+delta) < |u| <= q_l/(1-delta) -> q_l; no memory
-    np.testing.assert_allclose(log(np.array([0.1, 0.17, 0.26, 0.27, -0.3, 0.45])),
-                               [0, Q1, Q1, Q2, -Q2, 5 / 9], rtol=1e-12)
-    np.testing.assert_allclose(log(np.array([0.1, 0.17, 0.26, 0.27, -0.3, 0.45])),
-                               [0, Q1, Q1, Q2, -Q2, 5 / 9], rtol=1e-12)
+    np.testing.assert_allclose(
+        log(np.array([0.1, 0.17, 0.26, 0.27, -0.3, 0.45])), [0, Q1, Q1, Q2, -Q2, 5 / 9], rtol=1e-12
+    )
+    np.testing.assert_allclose(
+        log(np.array([0.1, 0.17, 0.26, 0.27, -0.3, 0.45])), [0, Q1, Q1, Q2, -Q2, 5 / 9], rtol=1e-12
+    )
 
 
 # ---------------------------------------------------------------- properties
@@ -201,8 +204,7 @@ def reference_hysteresis(u, prev, rho, eps):
 @given(params.flatmap(lambda p: st.tuples(st.just(p), st.floats(-1e3, 1e3), level(*p))))
 def test_matches_independent_transcription_of_e1(args):
     (rho, eps), u, prev = args
-    assert q_once(u, prev, rho, eps) == pytest.approx(reference_hysteresis(u, prev, rho, eps),
-                                                      rel=1e-12, abs=0)
+    assert q_once(u, prev, rho, eps) == pytest.approx(reference_hysteresis(u, prev, rho, eps), rel=1e-12, abs=0)
 
 
 @pytest.mark.parametrize("u", [1.7e308, -1.7976931348623157e308, 1e300])
@@ -213,8 +215,15 @@ def test_largest_finite_inputs(u):
         assert 1 - DELTA - 1e-12 <= out / u <= 1 / (1 - DELTA) + 1e-12
 
 
-@pytest.mark.parametrize("rho, eps, u", [(0.2, 1e-17, 1.0), (1e-300, 0.5, 1e300), (1e-12, 1e-6, 1e308),
-                                         (0.2, 1e-6, np.nextafter(0.2 * (1 + 1e-6) / 2e-6, np.inf))])
+@pytest.mark.parametrize(
+    "rho, eps, u",
+    [
+        (0.2, 1e-17, 1.0),
+        (1e-300, 0.5, 1e300),
+        (1e-12, 1e-6, 1e308),
+        (0.2, 1e-6, np.nextafter(0.2 * (1 + 1e-6) / 2e-6, np.inf)),
+    ],
+)
 def test_extreme_parameters_keep_remark3(rho, eps, u):
     for q in (HysteresisQuantizer(rho, eps), LogarithmicQuantizer(rho, eps)):
         out = float(q(np.array(u)))
@@ -230,9 +239,13 @@ def _tabled_once(u, prev, rho, eps, levels):
 
 
 @settings(max_examples=500, deadline=None)
-@given(st.floats(1e-6, 1e3), st.floats(1e-3, 1.0 - 1e-9, exclude_max=True),
-       st.floats(-1.7e308, 1.7e308, allow_nan=False), st.floats(-1.7e308, 1.7e308, allow_nan=False),
-       st.booleans())
+@given(
+    st.floats(1e-6, 1e3),
+    st.floats(1e-3, 1.0 - 1e-9, exclude_max=True),
+    st.floats(-1.7e308, 1.7e308, allow_nan=False),
+    st.floats(-1.7e308, 1.7e308, allow_nan=False),
+    st.booleans(),
+)
 def test_level_table_gives_the_formula_bit_for_bit(rho, eps, u, prev, near_levels):
     """The core's tabled quantizer equals eq. (2)'s formula, also beyond a truncated table
     (eps near 1 has more levels than MAX_TABLE_LEVELS) and on the level values themselves."""
@@ -241,23 +254,32 @@ def test_level_table_gives_the_formula_bit_for_bit(rho, eps, u, prev, near_level
     if near_levels:  # land on a level, a (1+delta) level or a branch boundary
         k = int(abs(u)) % levels.size
         delta = (1 - eps) / (1 + eps)
-        u = np.copysign([levels[k], (1 + delta) * levels[k], levels[k] / (1 + delta),
-                         levels[k] * (1 + eps) / (2 * eps)][int(abs(prev)) % 4], u)
+        u = np.copysign(
+            [levels[k], (1 + delta) * levels[k], levels[k] / (1 + delta), levels[k] * (1 + eps) / (2 * eps)][
+                int(abs(prev)) % 4
+            ],
+            u,
+        )
         prev = np.copysign(levels[int(abs(prev)) % levels.size], prev)
     assert _tabled_once(u, prev, rho, eps, levels) == quantize(HYSTERESIS, u, prev, rho, eps)
 
 
 @njit
 def _bracketed_once(u, prev, rho, eps, levels, table):
-    q, exact = hysteresis_bracketed(u, prev, rho, levels, table.start, table.top, table.raised, table.shift,
-                                    table.first, table.dead)
+    q, exact = hysteresis_bracketed(
+        u, prev, rho, levels, table.start, table.top, table.raised, table.shift, table.first, table.dead
+    )
     return q if exact else quantize_tabled(HYSTERESIS, u, prev, rho, eps, levels)
 
 
 @settings(max_examples=500, deadline=None)
-@given(st.floats(1e-6, 1e3), st.floats(1e-3, 1.0 - 1e-9, exclude_max=True),
-       st.floats(-1.7e308, 1.7e308, allow_nan=False), st.floats(-1.7e308, 1.7e308, allow_nan=False),
-       st.integers(0, 3))
+@given(
+    st.floats(1e-6, 1e3),
+    st.floats(1e-3, 1.0 - 1e-9, exclude_max=True),
+    st.floats(-1.7e308, 1.7e308, allow_nan=False),
+    st.floats(-1.7e308, 1.7e308, allow_nan=False),
+    st.integers(0, 3),
+)
 def test_bracket_table_gives_the_formula_bit_for_bit(rho, eps, u, prev, where):
     """The simulation core's branch-free quantizer (level bracket from the float bits of |u|,
     eq. (2) as selects) equals eq. (2)'s formula, on levels, branch boundaries and their
@@ -270,7 +292,8 @@ def test_bracket_table_gives_the_formula_bit_for_bit(rho, eps, u, prev, where):
         k = int(abs(u)) % levels.size
         delta = (1 - eps) / (1 + eps)
         v = [levels[k], (1 + delta) * levels[k], levels[k] / (1 + delta), levels[k] * (1 + eps) / (2 * eps)][
-            int(abs(prev)) % 4]
+            int(abs(prev)) % 4
+        ]
         u = np.copysign([np.nextafter(v, 0.0), v, np.nextafter(v, np.inf)][where - 1], u)
         prev = np.copysign(levels[int(abs(prev)) % levels.size], prev)
     assert _bracketed_once(u, prev, rho, eps, levels, table) == quantize(HYSTERESIS, u, prev, rho, eps)

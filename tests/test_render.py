@@ -73,8 +73,9 @@ def test_incremental_frame_matches_a_full_redraw():
     draws = v._renderer.n_full_draws
     n = v._n
     r = v._renderer
-    full = r.draw(v._t[:n], v._y[:n], v._yr[:n], t_max=v._t_max(v._t[n - 1]), extends=False,
-                  ylim=r.ylim)  # same axis ranges, all lines redrawn at once
+    full = r.draw(
+        v._t[:n], v._y[:n], v._yr[:n], t_max=v._t_max(v._t[n - 1]), extends=False, ylim=r.ylim
+    )  # same axis ranges, all lines redrawn at once
     assert r.n_full_draws == draws  # nothing but the lines was redrawn
     differ = (np.abs(inc.astype(int) - full.astype(int)).max(axis=2) > 60).mean()
     assert differ < 0.01, differ  # only antialiasing at the joints of the pieces
@@ -199,8 +200,9 @@ def test_record_parallel_episode_to_gif(tmp_path):
 
 def test_record_gymnasium_episode_with_dict_free_policy(tmp_path):
     g = gymnasium.make("mas_quant_env/ConsensusTracking-v0", render_mode="rgb_array", max_cycles=10)
-    info = video.record_episode(g, lambda obs: np.zeros(4, np.float32), tmp_path / "g.gif",
-                                 every=3, fps=5.0, max_steps=7)
+    info = video.record_episode(
+        g, lambda obs: np.zeros(4, np.float32), tmp_path / "g.gif", every=3, fps=5.0, max_steps=7
+    )
     assert info["steps"] == 7 and info["frames"] == 1 + 2 + 1 and info["fps"] == 5.0
     assert isinstance(info["return"], float)
     assert _gif_frames(tmp_path / "g.gif")[:2] == (4, 200)
@@ -263,8 +265,7 @@ def test_record_episode_rejects_bad_arguments(tmp_path):
     with pytest.raises(ValueError, match="fps"):
         video.record_episode(_env(), pol, tmp_path / "a.gif", fps=-1.0)
     with pytest.raises(TypeError, match="mas_quant_env ParallelEnv or Gymnasium env"):
-        video.record_episode(gymnasium.make("CartPole-v1", render_mode="rgb_array"), pol,
-                              tmp_path / "a.gif")
+        video.record_episode(gymnasium.make("CartPole-v1", render_mode="rgb_array"), pol, tmp_path / "a.gif")
 
 
 def test_copies_of_a_rendering_env_render_on_their_own():

@@ -43,12 +43,20 @@ def _has_rllib() -> bool:
         return False
 
 
-requires_rllib = pytest.mark.skipif(not _has_rllib(),
-                                    reason="needs the rllib and train extras: pip install '.[train,rllib]'")
+requires_rllib = pytest.mark.skipif(
+    not _has_rllib(), reason="needs the rllib and train extras: pip install '.[train,rllib]'"
+)
 
 # small enough for 2 shared cores: 200 env steps (= 800 agent steps) per iteration
-SMALL = dict(iterations=1, train_batch_size=200, minibatch_size=200, num_epochs=1, hiddens=[16, 16],
-             env={"max_cycles": 50}, eval={"first_seed": 7, "n_seeds": 2, "horizon": 0.5, "settle": 0.25})
+SMALL = dict(
+    iterations=1,
+    train_batch_size=200,
+    minibatch_size=200,
+    num_epochs=1,
+    hiddens=[16, 16],
+    env={"max_cycles": 50},
+    eval={"first_seed": 7, "n_seeds": 2, "horizon": 0.5, "settle": 0.25},
+)
 
 
 # ---------------------------------------------------------------------------- no Ray needed
@@ -69,12 +77,24 @@ def test_cpu_check_counts_driver_and_runners():
         check_env_runner_cpus(1, 1.0, 1.0)
 
 
-@pytest.mark.parametrize("field,value", [
-    ("num_env_runners", -1), ("num_env_runners", 1.5), ("num_cpus_per_env_runner", 0),
-    ("train_batch_size", 0), ("minibatch_size", True), ("iterations", 0), ("gamma", 1.5),
-    ("lr", float("nan")), ("hiddens", []), ("hiddens", [16, 0]), ("activation", "gelu"),
-    ("env", 3), ("name", "a/b"),
-])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("num_env_runners", -1),
+        ("num_env_runners", 1.5),
+        ("num_cpus_per_env_runner", 0),
+        ("train_batch_size", 0),
+        ("minibatch_size", True),
+        ("iterations", 0),
+        ("gamma", 1.5),
+        ("lr", float("nan")),
+        ("hiddens", []),
+        ("hiddens", [16, 0]),
+        ("activation", "gelu"),
+        ("env", 3),
+        ("name", "a/b"),
+    ],
+)
 def test_config_rejects_bad_values_naming_the_field(field, value):
     with pytest.raises(ConfigError, match=f"rllib.{field}"):
         RLlibTrainConfig(**{field: value})
@@ -93,9 +113,23 @@ def test_config_rejects_unknown_keys_and_scenario_in_env():
 
 def test_cli_flags_and_overrides():
     p = add_rllib_train_args(argparse.ArgumentParser())
-    args = p.parse_args(["--num-env-runners", "2", "--iterations", "3", "--name", "x y",
-                         "env.max_cycles=20", "scenario.graph=\"ring\"", "num_cpus_per_env_runner=0.5",
-                         "--address", "auto", "--ray-tmp-dir", "/tmp/r"])
+    args = p.parse_args(
+        [
+            "--num-env-runners",
+            "2",
+            "--iterations",
+            "3",
+            "--name",
+            "x y",
+            "env.max_cycles=20",
+            'scenario.graph="ring"',
+            "num_cpus_per_env_runner=0.5",
+            "--address",
+            "auto",
+            "--ray-tmp-dir",
+            "/tmp/r",
+        ]
+    )
     cfg = config_from_args(args)
     assert (cfg.num_env_runners, cfg.iterations, cfg.name) == (2, 3, "x y")
     assert cfg.env == {"max_cycles": 20} and cfg.scenario == {"graph": "ring"}
@@ -121,10 +155,22 @@ def test_train_command_backend_switch(monkeypatch, capsys):
     parser = _cli_parser()
     seen = {}
     monkeypatch.setattr(cli, "RLLIB_NEEDS", ())  # runs without Ray: train itself is replaced
-    monkeypatch.setattr(rcli, "train", lambda cfg, **kw: seen.update(cfg=cfg, **kw) or (_ for _ in ()).throw(
-        ConfigError("stop here")))
-    args = parser.parse_args(["train", "--backend", "rllib", "--num-env-runners", "2", "--address", "auto",
-                              "iterations=3", "env.max_cycles=20"])
+    monkeypatch.setattr(
+        rcli, "train", lambda cfg, **kw: seen.update(cfg=cfg, **kw) or (_ for _ in ()).throw(ConfigError("stop here"))
+    )
+    args = parser.parse_args(
+        [
+            "train",
+            "--backend",
+            "rllib",
+            "--num-env-runners",
+            "2",
+            "--address",
+            "auto",
+            "iterations=3",
+            "env.max_cycles=20",
+        ]
+    )
     assert args.func(args) == 2 and "stop here" in capsys.readouterr().err
     assert (seen["cfg"].num_env_runners, seen["cfg"].iterations, seen["cfg"].env) == (2, 3, {"max_cycles": 20})
     assert seen["address"] == "auto" and seen["run_dir"] is None
@@ -132,8 +178,9 @@ def test_train_command_backend_switch(monkeypatch, capsys):
     args = parser.parse_args(["train", "--num-env-runners", "2"])
     assert args.func(args) == 2 and "--num-env-runners only apply to --backend rllib" in capsys.readouterr().err
     # --backend sb3 (default) trains the SB3 config named by --config, ppo by default
-    monkeypatch.setattr(cli, "train_sb3", lambda cfg, **kw: seen.update(sb3=cfg) or (_ for _ in ()).throw(
-        ConfigError("stop sb3")))
+    monkeypatch.setattr(
+        cli, "train_sb3", lambda cfg, **kw: seen.update(sb3=cfg) or (_ for _ in ()).throw(ConfigError("stop sb3"))
+    )
     for argv, algo in ((["train", "seed=1"], "ppo"), (["train", "--config", "sac"], "sac")):
         a = parser.parse_args(argv)
         assert a.func(a) == 2 and "stop sb3" in capsys.readouterr().err
@@ -146,11 +193,16 @@ def test_rllib_command_refuses_bad_values_before_ray(tmp_path):
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, "-m", "mas_quant_baselines.rllib", "iterations=0", "--out-dir", str(tmp_path)],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "mas_quant_baselines.rllib", "iterations=0", "--out-dir", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 2, r.stderr
-    assert r.stderr.strip() == ("python -m mas_quant_baselines.rllib: error: rllib.iterations must be an "
-                                "integer >= 1, got 0"), r.stderr
+    assert r.stderr.strip() == (
+        "python -m mas_quant_baselines.rllib: error: rllib.iterations must be an integer >= 1, got 0"
+    ), r.stderr
     assert list(tmp_path.iterdir()) == []
 
 
@@ -172,10 +224,16 @@ def test_progress_row_and_empty_iteration_warning():
     from mas_quant_baselines.rllib.train import empty_iteration_warning, progress_row
 
     cfg = RLlibTrainConfig(sample_timeout_s=60)
-    ok = {"training_iteration": 2, "num_env_steps_sampled_lifetime": 400,
-          "env_runners": {"num_env_steps_sampled": 200, "episode_return_mean": -8.0,
-                          "num_agent_steps_sampled_lifetime": {f"agent_{i}": 400 for i in range(4)}},
-          "learners": {POLICY_ID: {"policy_loss": 0.1, "num_module_steps_trained": 800}}}
+    ok = {
+        "training_iteration": 2,
+        "num_env_steps_sampled_lifetime": 400,
+        "env_runners": {
+            "num_env_steps_sampled": 200,
+            "episode_return_mean": -8.0,
+            "num_agent_steps_sampled_lifetime": {f"agent_{i}": 400 for i in range(4)},
+        },
+        "learners": {POLICY_ID: {"policy_loss": 0.1, "num_module_steps_trained": 800}},
+    }
     row = progress_row(ok, n_agents=4)
     assert (row["env_steps"], row["env_steps_this_iter"], row["agent_steps"]) == (400, 200, 1600)
     assert row["episode_return_per_agent_mean"] == -2.0 and row["module_steps_trained"] == 800
@@ -211,8 +269,24 @@ def ray_tmp(monkeypatch):
 def _evaluate_command(run, out):
     """``mas-quant-env evaluate RUN --baselines zero ...`` through the evaluate command itself."""
     parser = _cli_parser()
-    args = parser.parse_args(["evaluate", str(run), "--baselines", "zero", "--out", str(out),
-                              "--set", "first_seed=7", "--set", "n_seeds=2", "--set", "horizon=0.5", "--set", "settle=0.25"])
+    args = parser.parse_args(
+        [
+            "evaluate",
+            str(run),
+            "--baselines",
+            "zero",
+            "--out",
+            str(out),
+            "--set",
+            "first_seed=7",
+            "--set",
+            "n_seeds=2",
+            "--set",
+            "horizon=0.5",
+            "--set",
+            "settle=0.25",
+        ]
+    )
     assert args.func(args) == 0
     return json.loads((out / "results.json").read_text())
 
@@ -261,8 +335,9 @@ def test_one_iteration_no_env_runners_then_evaluate(tmp_path, ray_tmp):
     from mas_quant_env.scenario import Scenario
 
     # two iterations here, to also check an intermediate checkpoint (checkpoint_every=1)
-    cfg = RLlibTrainConfig(name="rl0", num_env_runners=0, out_dir=str(tmp_path),
-                           **{**SMALL, "iterations": 2, "checkpoint_every": 1})
+    cfg = RLlibTrainConfig(
+        name="rl0", num_env_runners=0, out_dir=str(tmp_path), **{**SMALL, "iterations": 2, "checkpoint_every": 1}
+    )
     ray_results = os.path.expanduser("~/ray_results")
     before = set(os.listdir(ray_results)) if os.path.isdir(ray_results) else set()
     t0 = time.perf_counter()
@@ -274,8 +349,10 @@ def test_one_iteration_no_env_runners_then_evaluate(tmp_path, ray_tmp):
     assert (set(os.listdir(ray_results)) if os.path.isdir(ray_results) else set()) == before
     assert not (run / "ray_logdir").exists()
     info = _check_run(run, cfg, 0)
-    print(f"\n0 env runners: train() {wall:.1f} s, setup {info['setup_seconds']} s, "
-          f"iterations {info['iteration_seconds']} s")
+    print(
+        f"\n0 env runners: train() {wall:.1f} s, setup {info['setup_seconds']} s, "
+        f"iterations {info['iteration_seconds']} s"
+    )
 
     res = _evaluate_command(run, tmp_path / "eval")
     _check_scored(res, "rl0")
@@ -324,14 +401,15 @@ def test_one_iteration_two_env_runners_then_evaluate(tmp_path, ray_tmp):
     from mas_quant_baselines.rllib import train
 
     # 2 runners x 0.5 CPU + 1 CPU for the driver = 2 CPUs: fits on 2 cores
-    cfg = RLlibTrainConfig(name="rl2", num_env_runners=2, num_cpus_per_env_runner=0.5,
-                           out_dir=str(tmp_path), **SMALL)
+    cfg = RLlibTrainConfig(name="rl2", num_env_runners=2, num_cpus_per_env_runner=0.5, out_dir=str(tmp_path), **SMALL)
     t0 = time.perf_counter()
     run = train(cfg, ray_tmp_dir=ray_tmp, num_cpus=2)
     wall = time.perf_counter() - t0
     info = _check_run(run, cfg, 2)
-    print(f"\n2 env runners: train() {wall:.1f} s, setup {info['setup_seconds']} s, "
-          f"iteration {info['iteration_seconds'][0]} s")
+    print(
+        f"\n2 env runners: train() {wall:.1f} s, setup {info['setup_seconds']} s, "
+        f"iteration {info['iteration_seconds'][0]} s"
+    )
     _check_scored(_evaluate_command(run, tmp_path / "eval"), "rl2")
 
 
@@ -356,8 +434,9 @@ def test_interrupted_run_resumes_from_its_last_checkpoint(tmp_path, ray_tmp, mon
     import importlib
 
     rllib_train = importlib.import_module("mas_quant_baselines.rllib.train")  # the module, not the function
-    cfg = RLlibTrainConfig(name="rl", num_env_runners=0, out_dir=str(tmp_path),
-                           **{**SMALL, "iterations": 3, "checkpoint_every": 1})
+    cfg = RLlibTrainConfig(
+        name="rl", num_env_runners=0, out_dir=str(tmp_path), **{**SMALL, "iterations": 3, "checkpoint_every": 1}
+    )
     real = rllib_train._save
 
     def save_then_die(algo, path):

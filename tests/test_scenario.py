@@ -9,8 +9,9 @@ from mas_quant_env import AgentModel, Disturbance, Graph, QuantizerSpec, Referen
 def test_paper_scenario_section4():
     sc = Scenario.paper()
     assert sc.n_agents == 4 and sc.n_params == 3
-    np.testing.assert_allclose(sc.nominal_theta(), [[0.21, 0.08, 0.28], [0.2, 0.1, 0.3],
-                                                    [0.23, 0.12, 0.35], [0.21, 0.15, 0.25]])
+    np.testing.assert_allclose(
+        sc.nominal_theta(), [[0.21, 0.08, 0.28], [0.2, 0.1, 0.3], [0.23, 0.12, 0.35], [0.21, 0.15, 0.25]]
+    )
     assert sc.y0 == (0.1, 0.2, 0.3, 0.4) and sc.x2_0 == (0, 0, 0, 0)  # errata E21
     assert sc.quantizer.rho == 0.2 and sc.quantizer.epsilon == 0.6
     assert sc.horizon == 30.0 and sc.max_steps == 3000  # errata E22
@@ -26,8 +27,7 @@ def test_ydot_zero_option():
 
 
 def test_mixed_families_pad_theta():
-    agents = (AgentModel.ship(0.2, 0.1, 0.3), AgentModel.manipulator(0.5, 2.0, 4.0),
-              AgentModel.ship(0.2, 0.1, 0.3))
+    agents = (AgentModel.ship(0.2, 0.1, 0.3), AgentModel.manipulator(0.5, 2.0, 4.0), AgentModel.ship(0.2, 0.1, 0.3))
     sc = Scenario(graph=Graph.chain(3), agents=agents)
     th = sc.nominal_theta()
     assert th.shape == (3, 3)
@@ -40,17 +40,25 @@ def test_defaults_follow_graph_size():
     assert len(sc.agents) == 6 and sc.y0[-1] == pytest.approx(0.6)
 
 
-@pytest.mark.parametrize("kw, msg", [
-    (dict(dt=0.0), "dt"), (dict(dt=-1.0), "dt"), (dict(dt=np.nan), "dt"),
-    (dict(substeps=0), "substeps"), (dict(substeps=1.5), "substeps"),
-    (dict(horizon=0.0), "horizon"),
-    (dict(y0=(0.1, 0.2)), "y0"), (dict(y0=(0.1, np.nan, 0.2, 0.3)), "y0"),
-    (dict(x2_0=(0, 0, np.inf, 0)), "x2_0"),
-    (dict(theta_spread=1.0), "theta_spread"), (dict(y0_spread=-0.1), "y0_spread"),
-    (dict(state_bound=0.0), "state_bound"),
-    (dict(agents=(AgentModel.ship(1, 1, 1),)), "agents"),
-    (dict(graph=np.eye(4)), "graph"),
-])
+@pytest.mark.parametrize(
+    "kw, msg",
+    [
+        (dict(dt=0.0), "dt"),
+        (dict(dt=-1.0), "dt"),
+        (dict(dt=np.nan), "dt"),
+        (dict(substeps=0), "substeps"),
+        (dict(substeps=1.5), "substeps"),
+        (dict(horizon=0.0), "horizon"),
+        (dict(y0=(0.1, 0.2)), "y0"),
+        (dict(y0=(0.1, np.nan, 0.2, 0.3)), "y0"),
+        (dict(x2_0=(0, 0, np.inf, 0)), "x2_0"),
+        (dict(theta_spread=1.0), "theta_spread"),
+        (dict(y0_spread=-0.1), "y0_spread"),
+        (dict(state_bound=0.0), "state_bound"),
+        (dict(agents=(AgentModel.ship(1, 1, 1),)), "agents"),
+        (dict(graph=np.eye(4)), "graph"),
+    ],
+)
 def test_field_validation(kw, msg):
     with pytest.raises(ValueError, match=msg):
         Scenario(**kw)
@@ -68,10 +76,17 @@ def test_nested_validation_messages():
 
 
 def test_json_round_trip():
-    sc = Scenario(graph=Graph.random(5, 1), agents=(AgentModel.manipulator(0.5, 2.0, 4.0),) * 5,
-                  reference=Reference.sinusoid(2.0, 0.5), disturbance=Disturbance("random", 0.3),
-                  quantizer=QuantizerSpec("uniform", step=0.05), dt=0.02, substeps=3,
-                  theta_spread=0.2, y0_spread=0.1)
+    sc = Scenario(
+        graph=Graph.random(5, 1),
+        agents=(AgentModel.manipulator(0.5, 2.0, 4.0),) * 5,
+        reference=Reference.sinusoid(2.0, 0.5),
+        disturbance=Disturbance("random", 0.3),
+        quantizer=QuantizerSpec("uniform", step=0.05),
+        dt=0.02,
+        substeps=3,
+        theta_spread=0.2,
+        y0_spread=0.1,
+    )
     text = sc.to_json()
     json.loads(text)
     assert Scenario.from_json(text) == sc
@@ -90,8 +105,7 @@ def test_unknown_keys_rejected():
 
 
 def test_randomization_uses_only_the_given_generator():
-    sc = Scenario.paper(theta_spread=0.5, y0_spread=0.2,
-                        disturbance=Disturbance("paper", randomize_phase=True))
+    sc = Scenario.paper(theta_spread=0.5, y0_spread=0.2, disturbance=Disturbance("paper", randomize_phase=True))
     with pytest.raises(ValueError, match="Generator"):
         sc.sample()
     a = sc.sample(np.random.default_rng(7))

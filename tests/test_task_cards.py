@@ -44,8 +44,9 @@ def generated(docgen, tmp_path_factory):
 
 
 def _cards():
-    return [(name, consensus_tracking_v1.parallel_env(task=name)) for name in TASK_NAMES] + \
-        [("v0", consensus_tracking_v0.parallel_env())]
+    return [(name, consensus_tracking_v1.parallel_env(task=name)) for name in TASK_NAMES] + [
+        ("v0", consensus_tracking_v0.parallel_env())
+    ]
 
 
 def _section(text: str, title: str) -> str:
@@ -101,8 +102,11 @@ def test_cyclic_task_refuses_the_kfilter_and_acyclic_ones_apply(generated):
     for name in (*TASK_NAMES, "v0"):
         text = (src / "tasks" / f"{name}.md").read_text(encoding="utf-8")
         controller = _section(text, "Reference controller")
-        acyclic = (consensus_tracking_v1.parallel_env(task=name).graph.is_acyclic() if name != "v0"
-                   else consensus_tracking_v0.parallel_env().graph.is_acyclic())
+        acyclic = (
+            consensus_tracking_v1.parallel_env(task=name).graph.is_acyclic()
+            if name != "v0"
+            else consensus_tracking_v0.parallel_env().graph.is_acyclic()
+        )
         if acyclic:
             assert controller.lstrip().startswith("**Applies.**") and "practical_v1" in controller
         else:
@@ -159,4 +163,5 @@ def test_committed_cards_are_what_the_code_generates(docgen, tmp_path):
         committed = docs / p.relative_to(tmp_path)
         assert committed.is_file(), f"{committed} is not committed: run python docs/_ext/mqe_docgen.py --out docs"
         assert committed.read_text(encoding="utf-8") == p.read_text(encoding="utf-8"), (
-            f"{committed} is stale: run python docs/_ext/mqe_docgen.py --out docs")
+            f"{committed} is stale: run python docs/_ext/mqe_docgen.py --out docs"
+        )

@@ -124,7 +124,8 @@ def test_task_file_is_frozen_and_round_trips(name):
     path = TASK_FILES / f"{name}.toml"
     assert path.read_text(encoding="utf-8") == task_file_text(name), (
         f"{path} differs from the definition of task {name!r}: tasks are frozen per env version "
-        "(a change needs a new version; regenerate with `mas-quant-env tasks --write` only then)")
+        "(a change needs a new version; regenerate with `mas-quant-env tasks --write` only then)"
+    )
     scenario, controller = load_scenario(path)
     assert scenario == get_task(name).scenario and controller == {"kind": "paper"}
     assert Scenario.from_json(scenario.to_json()) == scenario
@@ -153,8 +154,10 @@ def test_cli_tasks_and_task_option(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         cli_main(["simulate", "--task", "cyclic", "--practical", "--dt", "0.01", "--horizon", "0.1"])
     assert e.value.code == 2 and "errata E28" in capsys.readouterr().err
-    for argv in (["open-loop", "--task", "nope"],
-                 ["open-loop", "--task", "paper", "--scenario", str(TASK_FILES / "paper.toml")]):
+    for argv in (
+        ["open-loop", "--task", "nope"],
+        ["open-loop", "--task", "paper", "--scenario", str(TASK_FILES / "paper.toml")],
+    ):
         with pytest.raises(SystemExit) as e:
             cli_main(argv)
         err = capsys.readouterr().err
@@ -195,10 +198,20 @@ def test_theorem1_sweep_is_the_same_in_processes():
 
 
 # ---------------------------------------------------------------- the leaderboard, end to end
-TINY = ['tasks=["paper","cyclic"]', "learned.seeds=[0,1]", "learned.total_timesteps=1024", "learned.slots=16",
-        'learned.overrides={algo_kwargs={n_steps=16, batch_size=128, n_epochs=1}, progress_bar=false}',
-        "pd_search.kp=[20.0,100.0]", "pd_search.kd=[5.0]", "pd_search.n_seeds=2",
-        "eval.n_seeds=2", "eval.horizon=1.0", "eval.settle=0.5", 'readme=""']
+TINY = [
+    'tasks=["paper","cyclic"]',
+    "learned.seeds=[0,1]",
+    "learned.total_timesteps=1024",
+    "learned.slots=16",
+    "learned.overrides={algo_kwargs={n_steps=16, batch_size=128, n_epochs=1}, progress_bar=false}",
+    "pd_search.kp=[20.0,100.0]",
+    "pd_search.kd=[5.0]",
+    "pd_search.n_seeds=2",
+    "eval.n_seeds=2",
+    "eval.horizon=1.0",
+    "eval.settle=0.5",
+    'readme=""',
+]
 
 
 def same(a, b) -> bool:
@@ -209,8 +222,13 @@ def same(a, b) -> bool:
 def _leaderboard(tmp_path, name, jobs):
     pytest.importorskip("stable_baselines3")
     out = tmp_path / name
-    argv = ["leaderboard", f"out_dir={out}", f"docs={tmp_path / name / 'docs' / 'leaderboard.md'}",
-            f"jobs={jobs}", *TINY]
+    argv = [
+        "leaderboard",
+        f"out_dir={out}",
+        f"docs={tmp_path / name / 'docs' / 'leaderboard.md'}",
+        f"jobs={jobs}",
+        *TINY,
+    ]
     assert cli_main(argv) == 0
     return out, json.loads((out / "leaderboard.json").read_text())
 
@@ -219,8 +237,17 @@ def test_leaderboard_command_end_to_end(tmp_path):
     out, lb = _leaderboard(tmp_path, "serial", 1)
     md = (out / "docs" / "leaderboard.md").read_text()
     assert md == (out / "leaderboard.md").read_text()
-    for part in ("## `paper`", "## `cyclic`", "## Generalization", "PD consensus (kp ", "K-filter (practical)",
-                 "ill-posed", "errata E28", "PPO (state)", "| `cyclic` |"):
+    for part in (
+        "## `paper`",
+        "## `cyclic`",
+        "## Generalization",
+        "PD consensus (kp ",
+        "K-filter (practical)",
+        "ill-posed",
+        "errata E28",
+        "PPO (state)",
+        "| `cyclic` |",
+    ):
         assert part in md, part
     assert set(lb["generalization"]) == {"paper", "cyclic"}
     assert all(set(row) == {"paper", "cyclic"} for row in lb["generalization"].values())
@@ -245,8 +272,14 @@ def test_leaderboard_writes_its_readme_block_and_rerenders_from_json(tmp_path, c
     readme = tmp_path / "README.md"
     readme.write_text("# x\n\n<!-- leaderboard: begin -->\nold\n<!-- leaderboard: end -->\n\nafter\n")
     docs = tmp_path / "docs2" / "leaderboard.md"
-    argv = ["leaderboard", "--from-json", str(out / "leaderboard.json"), f"out_dir={tmp_path / 'again'}",
-            f"docs={docs}", f"readme={readme}"]
+    argv = [
+        "leaderboard",
+        "--from-json",
+        str(out / "leaderboard.json"),
+        f"out_dir={tmp_path / 'again'}",
+        f"docs={docs}",
+        f"readme={readme}",
+    ]
     assert cli_main(argv) == 0
     assert docs.read_text() == (out / "leaderboard.md").read_text()
     assert same(json.loads(docs.with_suffix(".json").read_text()), lb)
@@ -264,9 +297,11 @@ def test_leaderboard_writes_its_readme_block_and_rerenders_from_json(tmp_path, c
     bare.write_text("# no markers\n")
     bad_json = tmp_path / "bad.json"
     bad_json.write_text('{"command": 1}')
-    for args, what in (([str(out / "leaderboard.json"), f"readme={bare}"], "leaderboard.readme"),
-                       ([str(bad_json), 'readme=""'], "is not a leaderboard.json"),
-                       ([str(tmp_path / "missing.json"), 'readme=""'], "is not a leaderboard.json")):
+    for args, what in (
+        ([str(out / "leaderboard.json"), f"readme={bare}"], "leaderboard.readme"),
+        ([str(bad_json), 'readme=""'], "is not a leaderboard.json"),
+        ([str(tmp_path / "missing.json"), 'readme=""'], "is not a leaderboard.json"),
+    ):
         assert cli_main(["leaderboard", "--from-json", args[0], f"out_dir={tmp_path / 'x'}", 'docs=""', *args[1:]]) == 2
         err = capsys.readouterr().err
         assert what in err and len(err.strip().splitlines()) == 1, err
@@ -281,8 +316,14 @@ def test_documented_leaderboard_rerenders_identically(tmp_path):
     readme = tmp_path / "README.md"
     readme.write_text((root / "README.md").read_text(encoding="utf-8"), encoding="utf-8")
     docs = tmp_path / "leaderboard.md"
-    argv = ["leaderboard", "--from-json", str(root / "docs" / "leaderboard.json"), f"out_dir={tmp_path / 'out'}",
-            f"docs={docs}", f"readme={readme}"]
+    argv = [
+        "leaderboard",
+        "--from-json",
+        str(root / "docs" / "leaderboard.json"),
+        f"out_dir={tmp_path / 'out'}",
+        f"docs={docs}",
+        f"readme={readme}",
+    ]
     assert cli_main(argv) == 0
     assert docs.read_text(encoding="utf-8") == (root / "docs" / "leaderboard.md").read_text(encoding="utf-8")
     assert readme.read_text(encoding="utf-8") == (root / "README.md").read_text(encoding="utf-8")
@@ -291,17 +332,21 @@ def test_documented_leaderboard_rerenders_identically(tmp_path):
 def test_leaderboard_bad_options_are_one_line(tmp_path, capsys):
     pytest.importorskip("stable_baselines3")
     (tmp_path / "folder.md").mkdir()
-    for bad, what in (('tasks=["nope"]', "leaderboard.tasks"), ("learned.slots=0", "leaderboard.learned.slots"),
-                      ("pd_search.kp=[-1.0]", "leaderboard.pd_search.kp[]"), ("jobs=0", "leaderboard.jobs"),
-                      ("learned.extra=1", "leaderboard.learned: unknown key"),
-                      ('kfilter.tuning="nope"', "leaderboard.kfilter.tuning"),
-                      ("learned.config=123", "leaderboard.learned.config"),
-                      (f"docs={json.dumps(str(tmp_path / 'folder.md'))}", "leaderboard.docs"),
-                      ("eval.extra=1", "leaderboard.eval: unknown key"),
-                      ("eval.settle=100.0", "leaderboard.eval.settle"),
-                      ('learned.config="ppo"', 'needs version = "v1"'),
-                      ("learned.overrides={n_copies=8}", "leaderboard.learned.overrides cannot set ['n_copies']"),
-                      ("learned.overrides={threads=0}", "leaderboard.learned (config + overrides): train.threads")):
+    for bad, what in (
+        ('tasks=["nope"]', "leaderboard.tasks"),
+        ("learned.slots=0", "leaderboard.learned.slots"),
+        ("pd_search.kp=[-1.0]", "leaderboard.pd_search.kp[]"),
+        ("jobs=0", "leaderboard.jobs"),
+        ("learned.extra=1", "leaderboard.learned: unknown key"),
+        ('kfilter.tuning="nope"', "leaderboard.kfilter.tuning"),
+        ("learned.config=123", "leaderboard.learned.config"),
+        (f"docs={json.dumps(str(tmp_path / 'folder.md'))}", "leaderboard.docs"),
+        ("eval.extra=1", "leaderboard.eval: unknown key"),
+        ("eval.settle=100.0", "leaderboard.eval.settle"),
+        ('learned.config="ppo"', 'needs version = "v1"'),
+        ("learned.overrides={n_copies=8}", "leaderboard.learned.overrides cannot set ['n_copies']"),
+        ("learned.overrides={threads=0}", "leaderboard.learned (config + overrides): train.threads"),
+    ):
         # on top of the tiny budget: a check that missed would cost seconds, not a full run
         assert cli_main(["leaderboard", f"out_dir={tmp_path / 'lb'}", *TINY, bad]) == 2
         err = capsys.readouterr().err
@@ -337,9 +382,11 @@ def test_spec_with_a_task_merges_like_a_scenario_file():
     assert sc.horizon == 5.0 and sc.quantizer == get_task("coarse").scenario.quantizer
     assert sc.disturbance.kind == "random" and sc.disturbance.n_modes == 1 and sc.disturbance.bound == 0.5
     assert build_scenario({"task": "large"}) == get_task("large").scenario
-    for bad, word in (({"task": "nope"}, "scenario.task must be one of"),
-                      ({"task": "paper", "graph": "ring"}, "cannot be combined with scenario.task"),
-                      ({"task": "paper", "file": "x.toml"}, "either file or task")):
+    for bad, word in (
+        ({"task": "nope"}, "scenario.task must be one of"),
+        ({"task": "paper", "graph": "ring"}, "cannot be combined with scenario.task"),
+        ({"task": "paper", "file": "x.toml"}, "either file or task"),
+    ):
         with pytest.raises(ConfigError, match=word):
             build_scenario(bad)
     assert default_eval_scenarios({"task": "cyclic"}) == {"train": {"task": "cyclic"}}
@@ -349,15 +396,45 @@ def test_spec_with_a_task_merges_like_a_scenario_file():
 def test_train_and_evaluate_take_a_task(tmp_path, capsys, monkeypatch):
     pytest.importorskip("stable_baselines3")
     run = tmp_path / "run"
-    argv = ["train", "--task", "cyclic", "--run-dir", str(run), "scenario.horizon=5.0", "total_timesteps=256",
-            "n_copies=2", "algo_kwargs.n_steps=16", "algo_kwargs.batch_size=64", "algo_kwargs.n_epochs=1",
-            "progress_bar=false"]
+    argv = [
+        "train",
+        "--task",
+        "cyclic",
+        "--run-dir",
+        str(run),
+        "scenario.horizon=5.0",
+        "total_timesteps=256",
+        "n_copies=2",
+        "algo_kwargs.n_steps=16",
+        "algo_kwargs.batch_size=64",
+        "algo_kwargs.n_epochs=1",
+        "progress_bar=false",
+    ]
     assert cli_main(argv) == 0
     cfg = (run / "config.toml").read_text()
     assert 'version = "v1"' in cfg and 'task = "cyclic"' in cfg and "horizon = 5.0" in cfg  # ppo_v1, override kept
     out = tmp_path / "eval"
-    assert cli_main(["evaluate", str(run), "--baselines", "pd,kfilter", "--task", "cyclic", "--out", str(out),
-                     "--set", "n_seeds=1", "--set", "horizon=1.0", "--set", "settle=0.5"]) == 0
+    assert (
+        cli_main(
+            [
+                "evaluate",
+                str(run),
+                "--baselines",
+                "pd,kfilter",
+                "--task",
+                "cyclic",
+                "--out",
+                str(out),
+                "--set",
+                "n_seeds=1",
+                "--set",
+                "horizon=1.0",
+                "--set",
+                "settle=0.5",
+            ]
+        )
+        == 0
+    )
     res = json.loads((out / "results.json").read_text())
     assert res["scenarios"] == ["cyclic"] and "E28" in json.dumps(res["settings"]["not_applicable"])
     # the RLlib backend gets the task too (its training is stubbed: Ray is not needed here)
@@ -372,6 +449,18 @@ def test_train_and_evaluate_take_a_task(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(bcli, "require_all", lambda *a, **k: None)
     monkeypatch.setattr(bcli, "train_from_args", fake_train)
     with pytest.raises(SystemExit):
-        cli_main(["train", "--backend", "rllib", "--task", "large", "--run-dir", str(tmp_path / "rl"),
-                  "scenario.horizon=4.0"])
-    assert seen["cfg"].scenario == {"task": "large", "horizon": 4.0} and seen["cfg"].env["action_repeat"] == 5  # rllib_ppo_v1
+        cli_main(
+            [
+                "train",
+                "--backend",
+                "rllib",
+                "--task",
+                "large",
+                "--run-dir",
+                str(tmp_path / "rl"),
+                "scenario.horizon=4.0",
+            ]
+        )
+    assert (
+        seen["cfg"].scenario == {"task": "large", "horizon": 4.0} and seen["cfg"].env["action_repeat"] == 5
+    )  # rllib_ppo_v1

@@ -22,8 +22,9 @@ def test_csr_matches_dense():
     np.testing.assert_array_equal(dense, g.adjacency)
 
 
-@pytest.mark.parametrize("make, acyclic", [(lambda: Graph.chain(5), True), (lambda: Graph.star(5), True),
-                                           (lambda: Graph.ring(5), False)])
+@pytest.mark.parametrize(
+    "make, acyclic", [(lambda: Graph.chain(5), True), (lambda: Graph.star(5), True), (lambda: Graph.ring(5), False)]
+)
 def test_presets(make, acyclic):
     g = make()
     assert g.n_agents == 5 and g.is_acyclic() == acyclic
@@ -51,14 +52,17 @@ def test_unreachable_agent_named():
         Graph(a, [0, 0, 0])
 
 
-@pytest.mark.parametrize("adj, pin, msg", [
-    (np.zeros((2, 3)), [1, 0], "square"),
-    (np.zeros((2, 2)), [1, 0, 0], "pinning must have shape"),
-    ([[0, -1], [1, 0]], [1, 1], ">= 0"),
-    ([[1, 0], [1, 0]], [1, 0], "self-loop"),
-    ([[0, 0], [1, 0]], [-1, 0], "pinning gains"),
-    ([[0, 0], [np.nan, 0]], [1, 0], "finite"),
-])
+@pytest.mark.parametrize(
+    "adj, pin, msg",
+    [
+        (np.zeros((2, 3)), [1, 0], "square"),
+        (np.zeros((2, 2)), [1, 0, 0], "pinning must have shape"),
+        ([[0, -1], [1, 0]], [1, 1], ">= 0"),
+        ([[1, 0], [1, 0]], [1, 0], "self-loop"),
+        ([[0, 0], [1, 0]], [-1, 0], "pinning gains"),
+        ([[0, 0], [np.nan, 0]], [1, 0], "finite"),
+    ],
+)
 def test_validation_errors(adj, pin, msg):
     with pytest.raises(ValueError, match=msg):
         Graph(adj, pin)

@@ -28,8 +28,14 @@ from mas_quant_env.cli import main as cli_main
 
 #: ppo_v1 at a tiny size: 2 copies x 4 agents = 8 slots, rollouts of 128 x 8 = 1,024 agent-steps
 TINY_PPO_V1 = ["n_copies=2", "algo_kwargs.n_steps=128", "algo_kwargs.batch_size=256", "algo_kwargs.n_epochs=1"]
-TINY_SAC_V1 = ["n_copies=2", "algo_kwargs.learning_starts=64", "algo_kwargs.batch_size=32",
-               "algo_kwargs.buffer_size=1000", "algo_kwargs.policy_kwargs={net_arch=[8]}", "progress_bar=false"]
+TINY_SAC_V1 = [
+    "n_copies=2",
+    "algo_kwargs.learning_starts=64",
+    "algo_kwargs.batch_size=32",
+    "algo_kwargs.buffer_size=1000",
+    "algo_kwargs.policy_kwargs={net_arch=[8]}",
+    "progress_bar=false",
+]
 
 
 def _run_cli(argv):
@@ -55,8 +61,18 @@ def ppo_v1_run(tmp_path_factory):
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(sb3, "progress_callback", recording)
-        rc, out, err = _run_cli(["train", "--config", "ppo_v1", "--run-dir", str(run), "total_timesteps=1000",
-                                 *TINY_PPO_V1, "progress_bar=true"])
+        rc, out, err = _run_cli(
+            [
+                "train",
+                "--config",
+                "ppo_v1",
+                "--run-dir",
+                str(run),
+                "total_timesteps=1000",
+                *TINY_PPO_V1,
+                "progress_bar=true",
+            ]
+        )
     assert rc == 0, err[-3000:]
     info = json.loads((run / "train_info.json").read_text())
     return {"run": run, "out": out, "err": err, "info": info, "callbacks": made}
@@ -74,8 +90,18 @@ def test_rounded_budget_is_announced_and_recorded(ppo_v1_run):
 
 def test_no_budget_line_when_the_budget_is_whole_rollouts(tmp_path):
     run = tmp_path / "whole"
-    rc, out, err = _run_cli(["train", "--config", "ppo_v1", "--run-dir", str(run), "total_timesteps=1024",
-                             *TINY_PPO_V1, "progress_bar=false"])
+    rc, out, err = _run_cli(
+        [
+            "train",
+            "--config",
+            "ppo_v1",
+            "--run-dir",
+            str(run),
+            "total_timesteps=1024",
+            *TINY_PPO_V1,
+            "progress_bar=false",
+        ]
+    )
     assert rc == 0, err[-3000:]
     assert "rounded up" not in out
     info = json.loads((run / "train_info.json").read_text())
@@ -99,18 +125,19 @@ def test_trained_budget_of_each_algorithm():
         assert sb3.trained_budget(m, 100) == (104, "13 environment steps x 8 slots")
         assert sb3.budget_message(96, *sb3.trained_budget(m, 96)) is None  # 12 whole steps: no line
         assert sb3.budget_message(100, *sb3.trained_budget(m, 100)) == (
-            "[train] total_timesteps=100 is rounded up to 13 environment steps x 8 slots = 104 agent-steps")
+            "[train] total_timesteps=100 is rounded up to 13 environment steps x 8 slots = 104 agent-steps"
+        )
     _, m = _model("sac_v1", TINY_SAC_V1 + ["algo_kwargs.train_freq=4"])
     assert sb3.trained_budget(m, 100) == (128, "4 collections of 4 steps (train_freq) x 8 slots")
 
 
 def test_off_policy_rounding_through_the_cli(tmp_path):
     run = tmp_path / "sac"
-    rc, out, err = _run_cli(["train", "--config", "sac_v1", "--run-dir", str(run), "total_timesteps=100",
-                             *TINY_SAC_V1])
+    rc, out, err = _run_cli(["train", "--config", "sac_v1", "--run-dir", str(run), "total_timesteps=100", *TINY_SAC_V1])
     assert rc == 0, err[-3000:]
-    assert out.splitlines()[0] == ("[train] total_timesteps=100 is rounded up to 13 environment steps x 8 slots "
-                                   "= 104 agent-steps")
+    assert out.splitlines()[0] == (
+        "[train] total_timesteps=100 is rounded up to 13 environment steps x 8 slots = 104 agent-steps"
+    )
     info = json.loads((run / "train_info.json").read_text())
     assert (info["requested_agent_steps"], info["agent_steps"]) == (100, 104)
 
@@ -139,7 +166,9 @@ def test_simulated_seconds_count_decision_periods_on_v1(ppo_v1_run):
     assert info["simulated_seconds_per_copy"] == pytest.approx(128 * 0.05)
 
 
-@pytest.mark.parametrize("name", [n for n in builtin_configs() if "algo" in read_toml(n) and "train" not in read_toml(n)])
+@pytest.mark.parametrize(
+    "name", [n for n in builtin_configs() if "algo" in read_toml(n) and "train" not in read_toml(n)]
+)
 def test_decision_period_of_every_builtin_training_env(name):
     """dt x the config's action_repeat, residual envs included (their inner env steps every
     plant period)."""
@@ -177,12 +206,12 @@ def test_train_help_lists_every_version_v1_first(capsys):
     assert "default: ppo_v1" in out and "ppo_v1 (default)" in out
     train_names = [n for n in builtin_configs() if "algo" in read_toml(n) or "iterations" in read_toml(n)]
     assert {"ppo", "ppo_v1", "sac_v1", "td3", "rllib_ppo", "rllib_ppo_v1"} <= set(train_names)
-    epilog = out[out.index("built-in configs"):]
+    epilog = out[out.index("built-in configs") :]
     for name in train_names:
         assert re.search(rf"\b{name}\b", epilog), name
     for name in ("results", "leaderboard", "ablation_v1"):  # not training configs
         assert not re.search(rf"\b{name}\b", epilog), name
-    sb3_part = epilog[:epilog.index("RLlib")]
+    sb3_part = epilog[: epilog.index("RLlib")]
     assert sb3_part.index("v1 (consensus_tracking_v1, recommended)") < sb3_part.index("v0 (")
     assert sb3_part.index("ppo_v1") < sb3_part.index(" ppo,")
     groups = bcli.builtin_train_configs()
@@ -208,15 +237,25 @@ def test_train_defaults_to_ppo_v1_and_ppo_still_works(monkeypatch, capsys):
 # ---------------------------------------------------------------------------- 7. evaluate progress
 def test_evaluate_prints_progress_lines(tmp_path, capsys):
     out_dir = tmp_path / "ev"
-    common = ["--set", "n_seeds=1", "--set", "horizon=0.2", "--set", "settle=0.1",
-              "--set", "scenarios={nominal={}, spread={theta_spread=0.2}}"]
+    common = [
+        "--set",
+        "n_seeds=1",
+        "--set",
+        "horizon=0.2",
+        "--set",
+        "settle=0.1",
+        "--set",
+        "scenarios={nominal={}, spread={theta_spread=0.2}}",
+    ]
     assert cli_main(["evaluate", "--baselines", "pd,zero", "--out", str(out_dir), *common]) == 0
     out = capsys.readouterr().out
     lines = [s for s in out.splitlines() if s.startswith("[evaluate]")]
     assert lines[0] == "[evaluate] 2 policies x 2 scenarios, 1 seed of 0.2 s each"
     assert len(lines) == 5 and out.index(lines[-1]) < out.index("# Evaluation")
-    for k, (p, s) in enumerate([("PD consensus", "nominal"), ("PD consensus", "spread"),
-                                ("zero input", "nominal"), ("zero input", "spread")], 1):
+    for k, (p, s) in enumerate(
+        [("PD consensus", "nominal"), ("PD consensus", "spread"), ("zero input", "nominal"), ("zero input", "spread")],
+        1,
+    ):
         assert re.fullmatch(rf"\[evaluate\] {k}/4 {p} on {s}: \d+\.\d s  \[\d+\.\d s elapsed\]", lines[k]), lines[k]
     # the same numbers without the progress lines
     from mas_quant_baselines.config import EvalConfig

@@ -137,15 +137,16 @@ def test_period_record_is_nan_after_a_diverging_period():
     v.step(np.full((4, 1), 1e6))
     y = v.period_metrics()["y"][0]
     ended = np.flatnonzero(np.isnan(y[:, 0]))
-    assert 0 < ended[0] < 50 and np.isnan(y[ended[0]:]).all() and np.isfinite(y[:ended[0]]).all()
+    assert 0 < ended[0] < 50 and np.isnan(y[ended[0] :]).all() and np.isfinite(y[: ended[0]]).all()
 
 
 # ---------------------------------------------------------------- reward modes by hand
 @pytest.mark.parametrize("mode", ["tracking", "consensus"])
 def test_reward_modes_against_a_hand_computation(mode):
     graph = Graph([[0, 0, 0], [2.0, 0, 0], [0.5, 1.5, 0]], [0.7, 0, 0])
-    env = consensus_tracking_v0.parallel_env(graph=graph, y0=(0.1, -0.3, 0.5), reward=mode,
-                                             tracking_weight=2.0, input_weight=0.3)
+    env = consensus_tracking_v0.parallel_env(
+        graph=graph, y0=(0.1, -0.3, 0.5), reward=mode, tracking_weight=2.0, input_weight=0.3
+    )
     env.reset(seed=0)
     _, rewards, *_ = env.step({a: np.array([0.4]) for a in env.agents})
     m = env.measurements()
@@ -154,7 +155,7 @@ def test_reward_modes_against_a_hand_computation(mode):
     a, h = graph.adjacency, graph.pinning
     z = (a * (y[:, None] - y[None, :])).sum(axis=1) + h * (y - yr)  # eq. (11)
     err = z / (a.sum(axis=1) + h) if mode == "consensus" else y - yr
-    expected = -(2.0 * err ** 2 + 0.3 * q ** 2)
+    expected = -(2.0 * err**2 + 0.3 * q**2)
     np.testing.assert_allclose([rewards[f"agent_{i}"] for i in range(3)], expected, rtol=1e-12, atol=1e-15)
 
 
@@ -174,15 +175,20 @@ def test_z1_history_holds_the_previous_decisions_z1():
 
 
 def test_new_options_validated():
-    for kw, word in [({"action_repeat": 0}, "action_repeat"), ({"action_repeat": 2.0}, "action_repeat"),
-                     ({"action_repeat": 10**6}, "action_repeat"), ({"reward": "sparse"}, "reward"),
-                     ({"history_signal": "x2"}, "history_signal")]:
+    for kw, word in [
+        ({"action_repeat": 0}, "action_repeat"),
+        ({"action_repeat": 2.0}, "action_repeat"),
+        ({"action_repeat": 10**6}, "action_repeat"),
+        ({"reward": "sparse"}, "reward"),
+        ({"history_signal": "x2"}, "history_signal"),
+    ]:
         with pytest.raises(ValueError, match=word):
             consensus_tracking_v1.parallel_env(**kw)
 
 
 def test_max_cycles_given_to_gymnasium_make_is_the_episode_length():
     """No registered TimeLimit cuts a longer episode short, in every make route."""
+
     def episode_length(env):
         env.reset(seed=0)
         steps, done = 0, False
@@ -199,8 +205,9 @@ def test_max_cycles_given_to_gymnasium_make_is_the_episode_length():
         assert episode_length(gymnasium.make(env.spec)) == 700
         assert episode_length(gymnasium.make(env.spec, max_cycles=710)) == 710
         assert episode_length(gymnasium.make(gym_id, max_cycles=5, max_episode_steps=3)) == 3  # outer limit
-    native = gymnasium.make_vec(mas_quant_env.GYM_IDS["v1"], num_envs=2, vectorization_mode="vector_entry_point",
-                                max_cycles=700)
+    native = gymnasium.make_vec(
+        mas_quant_env.GYM_IDS["v1"], num_envs=2, vectorization_mode="vector_entry_point", max_cycles=700
+    )
     assert native.max_cycles == 700
     sync = gymnasium.make_vec(mas_quant_env.GYM_IDS["v1"], num_envs=2, vectorization_mode="sync", max_cycles=700)
     assert all(e.unwrapped.max_cycles == 700 for e in sync.envs)

@@ -25,13 +25,12 @@ def par_rollout(seed, actions, **kw):
     obs, _ = e.reset(seed=seed)
     out = []
     for a in actions:
-        o, r, te, tr, _ = e.step({ag: a[i:i + 1] for i, ag in enumerate(e.possible_agents)})
+        o, r, te, tr, _ = e.step({ag: a[i : i + 1] for i, ag in enumerate(e.possible_agents)})
         done = not e.agents
         term_obs = np.stack(list(o.values()))
         if done:
             o, _ = e.reset()
-        out.append((np.stack(list(o.values())), np.array(list(r.values())), done, term_obs,
-                    any(tr.values())))
+        out.append((np.stack(list(o.values())), np.array(list(r.values())), done, term_obs, any(tr.values())))
     return out
 
 
@@ -98,9 +97,16 @@ def test_multithreaded_step_matches_single_threaded():
         np.testing.assert_array_equal(d[:12], ds)
 
 
-@pytest.mark.parametrize("fill", [lambda d: d.__setitem__("note", "mine"), lambda d: d.update(note="mine"),
-                                  lambda d: d.setdefault("note", "mine"), lambda d: d.__ior__({"note": "mine"})],
-                         ids=["setitem", "update", "setdefault", "ior"])
+@pytest.mark.parametrize(
+    "fill",
+    [
+        lambda d: d.__setitem__("note", "mine"),
+        lambda d: d.update(note="mine"),
+        lambda d: d.setdefault("note", "mine"),
+        lambda d: d.__ior__({"note": "mine"}),
+    ],
+    ids=["setitem", "update", "setdefault", "ior"],
+)
 def test_filled_info_dicts_are_not_handed_out_again(fill):
     v = ConsensusVecEnv(batch_size=2)
     v.reset()
@@ -208,8 +214,16 @@ def test_pickle_and_deepcopy():
 def _train(seed):
     torch.set_num_threads(1)
     env = ConsensusVecEnv(batch_size=2, max_cycles=200)
-    model = PPO("MlpPolicy", env, n_steps=256, batch_size=256, n_epochs=2, seed=seed,
-                policy_kwargs=dict(net_arch=[16, 16]), device="cpu")
+    model = PPO(
+        "MlpPolicy",
+        env,
+        n_steps=256,
+        batch_size=256,
+        n_epochs=2,
+        seed=seed,
+        policy_kwargs=dict(net_arch=[16, 16]),
+        device="cpu",
+    )
     # a logger that writes nothing: without one, learn() makes an empty SB3-<date> folder in
     # the system temp folder
     model.set_logger(Logger(folder=None, output_formats=[]))

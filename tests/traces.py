@@ -21,21 +21,34 @@ PATH = Path(__file__).parent / "data" / "traces_v0.json"
 #: name -> (view, constructor keywords, batch size, steps, action scale)
 CASES = {
     "parallel_default": ("parallel", {}, 1, 300, 1.2),
-    "parallel_state_history_random": ("parallel", dict(observation="state", history=3, theta_spread=0.3,
-                                                       y0_spread=0.2, max_cycles=40), 1, 90, 1.5),
+    "parallel_state_history_random": (
+        "parallel",
+        dict(observation="state", history=3, theta_spread=0.3, y0_spread=0.2, max_cycles=40),
+        1,
+        90,
+        1.5,
+    ),
     "parallel_raw_diverging": ("parallel", dict(u_max=None, max_cycles=50), 1, 50, 1e4),
-    "vec_random": ("vec", dict(observation="state", history=2, theta_spread=0.2, y0_spread=0.1,
-                               max_cycles=15), 3, 40, 1.5),
+    "vec_random": (
+        "vec",
+        dict(observation="state", history=2, theta_spread=0.2, y0_spread=0.1, max_cycles=15),
+        3,
+        40,
+        1.5,
+    ),
     "vec_threaded": ("vec", dict(max_cycles=12, theta_spread=0.2), 256, 30, 1.5),
     # added before the speed work of 0.5.0: v1 tasks (both model families, random
     # disturbances, a cyclic graph, 16 agents), the other quantizers, action_repeat > 1 with
     # recorded periods, and the VecEnv's episode-end flags
-    **{f"vec_v1_{task}": ("vec_v1", dict(task=task, max_cycles=9), 256, 20, 2.0)
-       for task in ("paper", "mixed", "large", "coarse", "uncertain", "cyclic")},
-    "vec_v1_diverging": ("vec_v1", dict(state_bound=3.0, max_cycles=30, theta_spread=0.2, y0_spread=1.0),
-                         256, 25, 1.5),
-    **{f"vec_quantizer_{kind}": ("vec", dict(quantizer=QuantizerSpec(kind), max_cycles=8, y0_spread=0.3),
-                                 300, 18, 1.5) for kind in ("none", "uniform", "logarithmic")},
+    **{
+        f"vec_v1_{task}": ("vec_v1", dict(task=task, max_cycles=9), 256, 20, 2.0)
+        for task in ("paper", "mixed", "large", "coarse", "uncertain", "cyclic")
+    },
+    "vec_v1_diverging": ("vec_v1", dict(state_bound=3.0, max_cycles=30, theta_spread=0.2, y0_spread=1.0), 256, 25, 1.5),
+    **{
+        f"vec_quantizer_{kind}": ("vec", dict(quantizer=QuantizerSpec(kind), max_cycles=8, y0_spread=0.3), 300, 18, 1.5)
+        for kind in ("none", "uniform", "logarithmic")
+    },
     "vec_serial_small": ("vec_v1", dict(task="uncertain", max_cycles=7, history=3), 5, 20, 1.5),
     "parallel_v1_mixed": ("parallel_v1", dict(task="mixed", max_cycles=30), 1, 70, 1.5),
 }
@@ -61,9 +74,18 @@ def rollout(view: str, kwargs: dict, batch: int, steps: int, scale: float) -> di
             out["obs"].append(np.stack(list(obs.values())))
             out["reward"].append(np.array(list(rew.values())))
             out["done"].append(np.array([[term[a], trunc[a]] for a in obs]))
-            out["info"].append(np.array([[info[a][k] for k in ("tracking_error", "consensus_error",
-                                                                "quantized_input", "switches",
-                                                                "diverged")] for a in obs], dtype=float))
+            out["info"].append(
+                np.array(
+                    [
+                        [
+                            info[a][k]
+                            for k in ("tracking_error", "consensus_error", "quantized_input", "switches", "diverged")
+                        ]
+                        for a in obs
+                    ],
+                    dtype=float,
+                )
+            )
             out["state"] = out.get("state", []) + [env.state()]
     else:
         from mas_quant_env import consensus_tracking_v1
@@ -88,7 +110,9 @@ def rollout(view: str, kwargs: dict, batch: int, steps: int, scale: float) -> di
                 flags = [(k, i["TimeLimit.truncated"], i["diverged"]) for k, i in enumerate(infos) if i]
                 out["flags"] = out.get("flags", []) + [np.array(flags, dtype=np.int64).reshape(-1, 3)]
                 metrics = env.step_metrics()
-                out["metrics"] = out.get("metrics", []) + [np.stack([metrics[k].astype(float) for k in sorted(metrics)])]
+                out["metrics"] = out.get("metrics", []) + [
+                    np.stack([metrics[k].astype(float) for k in sorted(metrics)])
+                ]
                 periods = env.period_metrics()
                 out["periods"].append(np.stack([periods["y"], periods["q"]]))
         out["state"] = [env.state()]

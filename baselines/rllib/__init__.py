@@ -79,6 +79,19 @@ from .env import ENV_NAME, POLICY_ID, env_creator, make_parallel_env, register, 
 from .policy import RLlibPolicy, find_checkpoint, is_rllib_run
 from .train import PROGRESS_COLUMNS, train
 
-__all__ = ["ACTIVATIONS", "ENV_NAME", "POLICY_ID", "PROGRESS_COLUMNS", "RLlibPolicy", "RLlibTrainConfig",
-           "env_creator", "find_checkpoint", "is_rllib_run", "load_rllib_config", "make_parallel_env",
-           "register", "shared_policy_mapping", "train"]
+__all__ = [
+    "ACTIVATIONS",
+    "ENV_NAME",
+    "POLICY_ID",
+    "PROGRESS_COLUMNS",
+    "RLlibPolicy",
+    "RLlibTrainConfig",
+    "env_creator",
+    "find_checkpoint",
+    "is_rllib_run",
+    "load_rllib_config",
+    "make_parallel_env",
+    "register",
+    "shared_policy_mapping",
+    "train",
+]

@@ -16,9 +16,13 @@ from pathlib import Path
 from ..errors import ConfigError, require
 
 
-def check_env_runner_cpus(num_env_runners: int, num_cpus_per_env_runner: float,
-                          available_cpus: float, num_cpus_for_main_process: float = 1.0,
-                          cluster: bool = False) -> float:
+def check_env_runner_cpus(
+    num_env_runners: int,
+    num_cpus_per_env_runner: float,
+    available_cpus: float,
+    num_cpus_for_main_process: float = 1.0,
+    cluster: bool = False,
+) -> float:
     """Refuse a config whose EnvRunners cannot all be placed (Ray would hang without an error).
 
     The EnvRunner actors ask Ray for ``num_env_runners * num_cpus_per_env_runner`` CPUs; the
@@ -62,9 +66,12 @@ def check_env_runner_cpus(num_env_runners: int, num_cpus_per_env_runner: float,
             f"wait for the missing CPUs forever without an error. Use num_env_runners in "
             f"[0, {fit}] (with one CPU per runner: num_env_runners < available CPUs), lower "
             f"num_cpus_per_env_runner (e.g. 0.5), or "
-            + ("add nodes to the cluster (ray start --address=<head>:6379 on each)."
-               if cluster else "start the local Ray with more logical CPUs (--num-cpus), which "
-               "oversubscribes the cores."))
+            + (
+                "add nodes to the cluster (ray start --address=<head>:6379 on each)."
+                if cluster
+                else "start the local Ray with more logical CPUs (--num-cpus), which oversubscribes the cores."
+            )
+        )
     return need
 
 
@@ -74,15 +81,22 @@ def init_ray(address, ray_tmp_dir, num_cpus, quiet):
     if ray.is_initialized():
         return False
     address = address or os.environ.get("RAY_ADDRESS") or None
-    kw = {"include_dashboard": False, "logging_level": logging.WARNING if quiet else logging.INFO,
-          "log_to_driver": not quiet}
+    kw = {
+        "include_dashboard": False,
+        "logging_level": logging.WARNING if quiet else logging.INFO,
+        "log_to_driver": not quiet,
+    }
     if address:
         if num_cpus is not None:
-            raise ConfigError("--num-cpus only applies to a local Ray instance; the CPUs of an "
-                              "existing cluster are set by `ray start --num-cpus` on its nodes")
+            raise ConfigError(
+                "--num-cpus only applies to a local Ray instance; the CPUs of an "
+                "existing cluster are set by `ray start --num-cpus` on its nodes"
+            )
         if ray_tmp_dir is not None:
-            raise ConfigError("--ray-tmp-dir only applies to a local Ray instance; a cluster's "
-                              "temp folder is set by `ray start --temp-dir` on its nodes")
+            raise ConfigError(
+                "--ray-tmp-dir only applies to a local Ray instance; a cluster's "
+                "temp folder is set by `ray start --temp-dir` on its nodes"
+            )
         kw.pop("include_dashboard")
         ray.init(address=address, **kw)
     else:

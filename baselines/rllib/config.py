@@ -116,8 +116,10 @@ class RLlibTrainConfig:
         check_int(W, "train_batch_size", self.train_batch_size, 1)
         check_int(W, "minibatch_size", self.minibatch_size, 1)
         if self.minibatch_size > self.train_batch_size:  # RLlib's PPO refuses it too
-            raise ConfigError(f"rllib.minibatch_size must be in [1, train_batch_size = "
-                              f"{self.train_batch_size}], got {self.minibatch_size}")
+            raise ConfigError(
+                f"rllib.minibatch_size must be in [1, train_batch_size = "
+                f"{self.train_batch_size}], got {self.minibatch_size}"
+            )
         check_int(W, "num_epochs", self.num_epochs, 1)
         check_num(W, "lr", self.lr, 0, strict=True)
         check_num(W, "gamma", self.gamma, 0, hi=1)
@@ -127,8 +129,11 @@ class RLlibTrainConfig:
         check_num(W, "vf_loss_coeff", self.vf_loss_coeff, 0)
         check_num(W, "entropy_coeff", self.entropy_coeff, 0)
         check_num(W, "grad_clip", self.grad_clip, 0)
-        if (not isinstance(self.hiddens, list) or not self.hiddens
-                or not all(isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in self.hiddens)):
+        if (
+            not isinstance(self.hiddens, list)
+            or not self.hiddens
+            or not all(isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in self.hiddens)
+        ):
             raise ConfigError(f"rllib.hiddens must be a non-empty list of integers >= 1, got {self.hiddens!r}")
         if self.activation not in ACTIVATIONS:
             raise ConfigError(f"rllib.activation must be one of {list(ACTIVATIONS)}, got {self.activation!r}")
@@ -137,8 +142,9 @@ class RLlibTrainConfig:
         for t in ("env", "scenario", "eval"):
             check_table(W, t, getattr(self, t))
         if "scenario" in self.env or "scenario_spec" in self.env:
-            raise ConfigError("rllib.env must not contain 'scenario'/'scenario_spec': put the "
-                              "scenario spec in the [scenario] table")
+            raise ConfigError(
+                "rllib.env must not contain 'scenario'/'scenario_spec': put the scenario spec in the [scenario] table"
+            )
         EvalConfig.from_dict(self.eval)  # validate early
 
     @classmethod
@@ -162,4 +168,3 @@ def load_rllib_config(path=None, overrides=()) -> RLlibTrainConfig:
     """An :class:`RLlibTrainConfig` from an optional TOML file plus ``key=value`` overrides."""
     data = read_toml(path) if path is not None else {}
     return RLlibTrainConfig.from_dict(apply_overrides(data, overrides))
-

@@ -25,8 +25,10 @@ def find_checkpoint(path) -> Path:
     for cand in (p, p / "checkpoint"):
         if (cand / "rllib_checkpoint.json").is_file():
             return cand
-    raise FileNotFoundError(f"{str(path)!r} is neither an RLlib checkpoint folder (with "
-                            f"rllib_checkpoint.json) nor a run folder with checkpoint/")
+    raise FileNotFoundError(
+        f"{str(path)!r} is neither an RLlib checkpoint folder (with "
+        f"rllib_checkpoint.json) nor a run folder with checkpoint/"
+    )
 
 
 class RLlibPolicy(LearnedPolicy):
@@ -66,8 +68,7 @@ class RLlibPolicy(LearnedPolicy):
 
     algo = "rllib_ppo"
 
-    def __init__(self, path, deterministic: bool = True, name: str | None = None,
-                 module_id: str = POLICY_ID):
+    def __init__(self, path, deterministic: bool = True, name: str | None = None, module_id: str = POLICY_ID):
         self.checkpoint = find_checkpoint(path)
         what = f"loading the RLlib checkpoint {str(self.checkpoint)!r}"
         torch = require("torch", "rllib", what)
@@ -78,8 +79,9 @@ class RLlibPolicy(LearnedPolicy):
         mdir = self.checkpoint / COMPONENT_LEARNER_GROUP / COMPONENT_LEARNER / COMPONENT_RL_MODULE / module_id
         if not mdir.is_dir():
             found = sorted(d.name for d in mdir.parent.iterdir() if d.is_dir()) if mdir.parent.is_dir() else []
-            raise FileNotFoundError(f"checkpoint {str(self.checkpoint)!r} has no module {module_id!r}; "
-                                    f"modules: {found}")
+            raise FileNotFoundError(
+                f"checkpoint {str(self.checkpoint)!r} has no module {module_id!r}; modules: {found}"
+            )
         self.module = RLModule.from_checkpoint(mdir.resolve())  # Ray reads a relative path as a bad URI
         self.module.eval()
         self.module_id = module_id
@@ -88,11 +90,13 @@ class RLlibPolicy(LearnedPolicy):
         self._dist_cls = self.module.get_inference_action_dist_cls()
         self._torch = torch
         # <run>/checkpoint or <run>/checkpoints/iter_<k>
-        runs = [d for d in (self.checkpoint.parent, self.checkpoint.parent.parent)
-                if (d / "config.toml").is_file()]
+        runs = [d for d in (self.checkpoint.parent, self.checkpoint.parent.parent) if (d / "config.toml").is_file()]
         self.run_dir = runs[0] if runs else None
-        self.config = (load_rllib_config(self.run_dir / "config.toml") if self.run_dir is not None
-                       else RLlibTrainConfig(name="rllib"))
+        self.config = (
+            load_rllib_config(self.run_dir / "config.toml")
+            if self.run_dir is not None
+            else RLlibTrainConfig(name="rllib")
+        )
         self.name = name or self.config.name
         self.deterministic = deterministic
         self.env_options = self.pick_env_options(dict(self.config.env))
@@ -133,9 +137,11 @@ class RLlibPolicy(LearnedPolicy):
         if single:
             obs = obs[None]
         if obs.ndim != len(shape) + 1 or obs.shape[1:] != shape:
-            raise ValueError(f"observation must have shape {shape} or (B, {', '.join(map(str, shape))}) "
-                             f"for this policy, got {np.shape(observation)}; were the env options "
-                             f"(observation, history) the same as in training ({self.env_options})?")
+            raise ValueError(
+                f"observation must have shape {shape} or (B, {', '.join(map(str, shape))}) "
+                f"for this policy, got {np.shape(observation)}; were the env options "
+                f"(observation, history) the same as in training ({self.env_options})?"
+            )
         with torch.no_grad():
             out = self.module.forward_inference({Columns.OBS: torch.from_numpy(obs)})
             dist = self._dist_cls.from_logits(out[Columns.ACTION_DIST_INPUTS])

@@ -30,9 +30,21 @@ from .env import POLICY_ID, make_parallel_env, register, shared_policy_mapping
 
 #: Columns of ``progress.csv``.
 PROGRESS_COLUMNS = (
-    "iteration", "env_steps", "env_steps_this_iter", "agent_steps", "episodes", "episode_return_mean",
-    "episode_return_per_agent_mean", "episode_len_mean", "policy_loss", "vf_loss", "entropy",
-    "mean_kl", "module_steps_trained", "time_this_iter_s", "time_total_s",
+    "iteration",
+    "env_steps",
+    "env_steps_this_iter",
+    "agent_steps",
+    "episodes",
+    "episode_return_mean",
+    "episode_return_per_agent_mean",
+    "episode_len_mean",
+    "policy_loss",
+    "vf_loss",
+    "entropy",
+    "mean_kl",
+    "module_steps_trained",
+    "time_this_iter_s",
+    "time_total_s",
 )
 
 
@@ -44,28 +56,37 @@ def build_algo_config(cfg: RLlibTrainConfig):
     from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 
-    model = DefaultModelConfig(fcnet_hiddens=list(cfg.hiddens), fcnet_activation=cfg.activation,
-                               head_fcnet_hiddens=[], vf_share_layers=False)
+    model = DefaultModelConfig(
+        fcnet_hiddens=list(cfg.hiddens), fcnet_activation=cfg.activation, head_fcnet_hiddens=[], vf_share_layers=False
+    )
     return (
         PPOConfig()
         .api_stack(enable_rl_module_and_learner=True, enable_env_runner_and_connector_v2=True)
-        .environment(register(), env_config=cfg.env_config(),
-                     normalize_actions=False, clip_actions=False)
+        .environment(register(), env_config=cfg.env_config(), normalize_actions=False, clip_actions=False)
         .framework("torch")
-        .env_runners(num_env_runners=cfg.num_env_runners,
-                     num_envs_per_env_runner=cfg.num_envs_per_env_runner,
-                     num_cpus_per_env_runner=cfg.num_cpus_per_env_runner,
-                     sample_timeout_s=cfg.sample_timeout_s, rollout_fragment_length="auto")
+        .env_runners(
+            num_env_runners=cfg.num_env_runners,
+            num_envs_per_env_runner=cfg.num_envs_per_env_runner,
+            num_cpus_per_env_runner=cfg.num_cpus_per_env_runner,
+            sample_timeout_s=cfg.sample_timeout_s,
+            rollout_fragment_length="auto",
+        )
         .learners(num_learners=0, num_gpus_per_learner=0)
-        .multi_agent(policies={POLICY_ID}, policy_mapping_fn=shared_policy_mapping,
-                     count_steps_by="env_steps")
-        .rl_module(rl_module_spec=MultiRLModuleSpec(
-            rl_module_specs={POLICY_ID: RLModuleSpec(model_config=model)}))
-        .training(train_batch_size_per_learner=cfg.train_batch_size,
-                  minibatch_size=cfg.minibatch_size, num_epochs=cfg.num_epochs, lr=cfg.lr,
-                  gamma=cfg.gamma, lambda_=cfg.lambda_, clip_param=cfg.clip_param,
-                  vf_clip_param=cfg.vf_clip_param, vf_loss_coeff=cfg.vf_loss_coeff,
-                  entropy_coeff=cfg.entropy_coeff, grad_clip=cfg.grad_clip or None)
+        .multi_agent(policies={POLICY_ID}, policy_mapping_fn=shared_policy_mapping, count_steps_by="env_steps")
+        .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={POLICY_ID: RLModuleSpec(model_config=model)}))
+        .training(
+            train_batch_size_per_learner=cfg.train_batch_size,
+            minibatch_size=cfg.minibatch_size,
+            num_epochs=cfg.num_epochs,
+            lr=cfg.lr,
+            gamma=cfg.gamma,
+            lambda_=cfg.lambda_,
+            clip_param=cfg.clip_param,
+            vf_clip_param=cfg.vf_clip_param,
+            vf_loss_coeff=cfg.vf_loss_coeff,
+            entropy_coeff=cfg.entropy_coeff,
+            grad_clip=cfg.grad_clip or None,
+        )
         .debugging(seed=cfg.seed, log_level="WARN")
     )
 
@@ -119,14 +140,24 @@ def empty_iteration_warning(row: dict, cfg: RLlibTrainConfig) -> str | None:
     """The warning for an iteration that sampled nothing (RLlib only logs it), else None."""
     if row.get("env_steps_this_iter"):
         return None
-    return (f"warning: iteration {row.get('iteration')} sampled no env steps: the EnvRunners did "
-            f"not return within sample_timeout_s={cfg.sample_timeout_s:g} s and RLlib discarded "
-            f"their samples (CPU-starved or slow runners); raise sample_timeout_s or lower "
-            f"train_batch_size / num_env_runners")
+    return (
+        f"warning: iteration {row.get('iteration')} sampled no env steps: the EnvRunners did "
+        f"not return within sample_timeout_s={cfg.sample_timeout_s:g} s and RLlib discarded "
+        f"their samples (CPU-starved or slow runners); raise sample_timeout_s or lower "
+        f"train_batch_size / num_env_runners"
+    )
 
 
-def train(cfg: RLlibTrainConfig, *, address: str | None = None, ray_tmp_dir: str | None = None,
-          num_cpus: int | None = None, run_dir=None, quiet: bool = True, progress: bool = False) -> Path:
+def train(
+    cfg: RLlibTrainConfig,
+    *,
+    address: str | None = None,
+    ray_tmp_dir: str | None = None,
+    num_cpus: int | None = None,
+    run_dir=None,
+    quiet: bool = True,
+    progress: bool = False,
+) -> Path:
     """Train RLlib PPO (shared policy) into a run folder; return the folder.
 
     Parameters
@@ -164,8 +195,15 @@ def train(cfg: RLlibTrainConfig, *, address: str | None = None, ray_tmp_dir: str
     return _run(cfg, run_dir, None, address, ray_tmp_dir, num_cpus, quiet, progress)
 
 
-def resume(run_dir, *, address: str | None = None, ray_tmp_dir: str | None = None, num_cpus: int | None = None,
-           quiet: bool = True, progress: bool = False) -> Path:
+def resume(
+    run_dir,
+    *,
+    address: str | None = None,
+    ray_tmp_dir: str | None = None,
+    num_cpus: int | None = None,
+    quiet: bool = True,
+    progress: bool = False,
+) -> Path:
     """Continue an interrupted run in its folder from its newest ``checkpoints/iter_<k>`` (from
     the start when it has none), with the configuration it was started with.
 
@@ -227,19 +265,26 @@ def _run(cfg, run_dir, ckpt, address, ray_tmp_dir, num_cpus, quiet, progress) ->
         # refuse what Ray could never place before anything is written or started
         available = float(ray.available_resources().get("CPU", 0.0))
         where = address or os.environ.get("RAY_ADDRESS") or "local"
-        need = check_env_runner_cpus(cfg.num_env_runners, cfg.num_cpus_per_env_runner, available,
-                                     cfg.num_cpus_for_main_process, cluster=where != "local")
+        need = check_env_runner_cpus(
+            cfg.num_env_runners,
+            cfg.num_cpus_per_env_runner,
+            available,
+            cfg.num_cpus_for_main_process,
+            cluster=where != "local",
+        )
         if resuming:
             run = RunFolder(run_dir)
             run.write_config("rllib", cfg.to_dict(), cfg.seed)
         else:
-            run = RunFolder.create("rllib", cfg.to_dict(), cfg.seed, out_dir=cfg.out_dir, name=cfg.name,
-                                   path=run_dir)
+            run = RunFolder.create("rllib", cfg.to_dict(), cfg.seed, out_dir=cfg.out_dir, name=cfg.name, path=run_dir)
         run_dir = run.path
-        ray_info = {"address": where,
-                    "cluster_cpus": float(ray.cluster_resources().get("CPU", 0.0)),
-                    "available_cpus": available, "cpus_needed": need,
-                    "nodes": len([n for n in ray.nodes() if n.get("Alive")])}
+        ray_info = {
+            "address": where,
+            "cluster_cpus": float(ray.cluster_resources().get("CPU", 0.0)),
+            "available_cpus": available,
+            "cpus_needed": need,
+            "nodes": len([n for n in ray.nodes() if n.get("Alive")]),
+        }
         run.write_versions(run_versions(ray_info))
 
         with _results_dir_in(run_dir):
@@ -275,8 +320,11 @@ def _run(cfg, run_dir, ckpt, address, ray_tmp_dir, num_cpus, quiet, progress) ->
                 if warn:
                     print(warn, file=sys.stderr, flush=True)
                 if progress:
-                    print(f"iter {it:4d}  env steps {row['env_steps']:.0f}  return/agent "
-                          f"{row['episode_return_per_agent_mean']:.4g}  {iter_s[-1]:.2f} s", flush=True)
+                    print(
+                        f"iter {it:4d}  env steps {row['env_steps']:.0f}  return/agent "
+                        f"{row['episode_return_per_agent_mean']:.4g}  {iter_s[-1]:.2f} s",
+                        flush=True,
+                    )
                 if it % every == 0 and it < cfg.iterations:
                     _save(algo, run_dir / "checkpoints" / f"iter_{it}")
         wall = time.perf_counter() - t0
@@ -284,11 +332,16 @@ def _run(cfg, run_dir, ckpt, address, ray_tmp_dir, num_cpus, quiet, progress) ->
         write_json(run_dir / "result.json", jsonable({k: v for k, v in result.items() if k != "config"}))
         last = progress_row(result, n_agents)
         info = {
-            "algo": "rllib_ppo", "seed": cfg.seed, "iterations": cfg.iterations,
-            "env_steps": last["env_steps"], "agent_steps": last["agent_steps"],
-            "n_agents": n_agents, "num_env_runners": cfg.num_env_runners,
+            "algo": "rllib_ppo",
+            "seed": cfg.seed,
+            "iterations": cfg.iterations,
+            "env_steps": last["env_steps"],
+            "agent_steps": last["agent_steps"],
+            "n_agents": n_agents,
+            "num_env_runners": cfg.num_env_runners,
             "healthy_env_runners": _g(result, "fault_tolerance", "num_healthy_workers", default=None),
-            "setup_seconds": round(setup_s, 2), "wall_seconds": round(wall, 2),
+            "setup_seconds": round(setup_s, 2),
+            "wall_seconds": round(wall, 2),
             "iteration_seconds": iter_s,
             "env_steps_per_second": round(last["env_steps"] / wall, 1) if wall > 0 else None,
             "ray_address": ray_info["address"],
@@ -313,8 +366,9 @@ def _progress_rows(path: Path, last_iteration: int) -> list:
     if not path.is_file():
         return []
     with open(path, newline="") as fh:
-        return [r for r in csv.DictReader(fh) if r.get("iteration", "").isdigit()
-                and int(r["iteration"]) <= last_iteration]
+        return [
+            r for r in csv.DictReader(fh) if r.get("iteration", "").isdigit() and int(r["iteration"]) <= last_iteration
+        ]
 
 
 def _remove_empty_tree(p: Path) -> None:

@@ -187,8 +187,7 @@ def _targets(srcdir: Path) -> set:
     found = set()
     for root, dirs, files in os.walk(srcdir):
         rel = Path(root).relative_to(srcdir)
-        dirs[:] = sorted(d for d in dirs if not d.startswith(("_", "."))
-                         and not (rel == Path(".") and d == TASKS_DIR))
+        dirs[:] = sorted(d for d in dirs if not d.startswith(("_", ".")) and not (rel == Path(".") and d == TASKS_DIR))
         for fname in sorted(files):
             if not fname.endswith((".md", ".rst")):
                 continue
@@ -204,6 +203,7 @@ def _targets(srcdir: Path) -> set:
 def _link_errata(text: str, targets: set) -> str:
     """Every plain "errata E<n>" of ``text`` (outside code spans, not the start of a range such as
     E16-E18) as a ``{ref}`` to ``errata-e<n>`` where that target exists."""
+
     def link(m):
         label = f"errata-e{m.group(2)}"
         return f"{{ref}}`errata {m.group(1)} <{label}>`" if label in targets else m.group(0)
@@ -252,10 +252,13 @@ class _Context:
         self.task_names = tuple(tasks_mod.TASK_NAMES)
         self.tasks = {n: tasks_mod.get_task(n) for n in self.task_names}
         self.obs_meaning = self._observation_meanings()
-        self.hard = {_md(r[0]).strip("` "): _md(r[2]) for r in _docstring_table(tasks_mod.__doc__, "Task")
-                     if len(r) >= 3}
-        self.history = {"v0": _bullets(_docstring_section(v0.__doc__, "Version history")).get("v0", ""),
-                        "v1": _bullets(_docstring_section(v1.__doc__, "Version history")).get("v1", "")}
+        self.hard = {
+            _md(r[0]).strip("` "): _md(r[2]) for r in _docstring_table(tasks_mod.__doc__, "Task") if len(r) >= 3
+        }
+        self.history = {
+            "v0": _bullets(_docstring_section(v0.__doc__, "Version history")).get("v0", ""),
+            "v1": _bullets(_docstring_section(v1.__doc__, "Version history")).get("v1", ""),
+        }
         self.leaderboard = self._leaderboard()
         self.targets = _targets(srcdir)
         self.leaderboard_page = (srcdir / "leaderboard.md").is_file()
@@ -292,12 +295,34 @@ class _Context:
         for name in self.task_names:
             task = self.tasks[name]
             env = self.v1.parallel_env(task=name)
-            out.append(_Card(name, "v1", "consensus_tracking_v1", f'consensus_tracking_v1.parallel_env(task="{name}")',
-                             env, {**v1_defaults, "task": name}, task.purpose, self.hard.get(name, task.purpose), task))
+            out.append(
+                _Card(
+                    name,
+                    "v1",
+                    "consensus_tracking_v1",
+                    f'consensus_tracking_v1.parallel_env(task="{name}")',
+                    env,
+                    {**v1_defaults, "task": name},
+                    task.purpose,
+                    self.hard.get(name, task.purpose),
+                    task,
+                )
+            )
         env = self.v0.parallel_env()
         desc = " ".join(l.strip() for l in _first_paragraph(_docstring_section(self.v0.__doc__, "Description")))
-        out.append(_Card(V0_CARD, "v0", "consensus_tracking_v0", "consensus_tracking_v0.parallel_env()", env, {},
-                         _md(desc), "", None))
+        out.append(
+            _Card(
+                V0_CARD,
+                "v0",
+                "consensus_tracking_v0",
+                "consensus_tracking_v0.parallel_env()",
+                env,
+                {},
+                _md(desc),
+                "",
+                None,
+            )
+        )
         return out
 
 
@@ -392,8 +417,10 @@ def _properties(ctx: _Context, card: _Card) -> list:
     if opts.u_max is None:
         action = "`Box(-inf, inf, (1,), float32)`: the raw plant input u_i (u_max = None)"
     else:
-        action = (f"`Box({_f32(act.low[0])}, {_f32(act.high[0])}, {act.shape}, {act.dtype})`, clipped and "
-                  f"scaled to the plant input u_i = u_max a_i with u_max = {_g(opts.u_max)}")
+        action = (
+            f"`Box({_f32(act.low[0])}, {_f32(act.high[0])}, {act.shape}, {act.dtype})`, clipped and "
+            f"scaled to the plant input u_i = u_max a_i with u_max = {_g(opts.u_max)}"
+        )
     rand = _randomized(sc)
     rows = [
         ("Import", f"`from mas_quant_env import {card.module}`, then `env = {card.call}`"),
@@ -404,12 +431,14 @@ def _properties(ctx: _Context, card: _Card) -> list:
         ("Observation shape", f"{obs.shape}, float32 (entries below)"),
         ("State shape", f"{state.shape}: {_state_layout(ctx)}; t in [0, {_f32(state.high[-1])}]"),
         ("Decision period", f"{_g(period)} s (dt = {_g(sc.dt)} s × action_repeat = {opts.action_repeat})"),
-        ("Plant period", f"dt = {_g(sc.dt)} s: zero-order hold and quantizer every period, "
-                         f"{sc.substeps} RK4 substeps"),
+        ("Plant period", f"dt = {_g(sc.dt)} s: zero-order hold and quantizer every period, {sc.substeps} RK4 substeps"),
         ("Episode length", f"max_cycles = {env.max_cycles} decisions = {_g(seconds)} s"),
         ("Reward", _reward_text(opts)),
-        ("Episode end", f"truncation after {env.max_cycles} decisions; termination when a state leaves "
-                        f"[-{_g(sc.state_bound)}, {_g(sc.state_bound)}] (state_bound) or turns non-finite"),
+        (
+            "Episode end",
+            f"truncation after {env.max_cycles} decisions; termination when a state leaves "
+            f"[-{_g(sc.state_bound)}, {_g(sc.state_bound)}] (state_bound) or turns non-finite",
+        ),
         ("Reference", _reference_text(sc.reference)),
         ("Randomized at reset", "; ".join(rand) if rand else "nothing: every episode starts alike"),
     ]
@@ -429,15 +458,18 @@ def _observation_section(ctx: _Context, card: _Card) -> list:
         meaning = ctx.obs_meaning.get(name)
         m = re.fullmatch(r"(y|z1)_prev_(\d+)", name)
         if m:
-            sig = ("own output y_i" if m.group(1) == "y" else "own local consensus error z_i1 (eq. 11)")
+            sig = "own output y_i" if m.group(1) == "y" else "own local consensus error z_i1 (eq. 11)"
             start = "y_i(0)" if m.group(1) == "y" else "z_i1(0)"
-            meaning = (f"{sig} {m.group(2)} decision(s) earlier (t - {m.group(2)} × {period} s); "
-                       f"{start} before t = 0")
+            meaning = f"{sig} {m.group(2)} decision(s) earlier (t - {m.group(2)} × {period} s); {start} before t = 0"
         rows.append((k, f"`{name}`", meaning or "", _f32(box.low[k]), _f32(box.high[k])))
-    out = ["## Observation", "",
-           f"Agent i observes a float32 vector of shape {box.shape} (the same layout for every agent, so "
-           f"one policy can serve all); `env.observation_names` lists the names in order. Low and high are "
-           f"the bounds of `env.observation_space(agent)`.", ""]
+    out = [
+        "## Observation",
+        "",
+        f"Agent i observes a float32 vector of shape {box.shape} (the same layout for every agent, so "
+        f"one policy can serve all); `env.observation_names` lists the names in order. Low and high are "
+        f"the bounds of `env.observation_space(agent)`.",
+        "",
+    ]
     out += _table(("Index", "Name", "Meaning", "Low", "High"), rows)
     return out
 
@@ -450,14 +482,22 @@ def _graph_section(ctx: _Context, card: _Card) -> list:
     w = g.weights
     unit = bool(np.all(w == 1.0)) and bool(np.all(g.pinning[g.pinned] == 1.0))
     pinned = [f"`{agents[i]}` (h_i = {_g(g.pinning[i])})" for i in np.flatnonzero(g.pinned)]
-    shape = (f"acyclic, depth {depth} (longest chain of in-neighbour hops)" if depth >= 0 else
-             "cyclic: it has directed cycles (depth undefined)")
-    out = ["## Communication graph", "",
-           f"![communication graph of {card.name}]({card.name}_graph.png)", "",
-           f"{g.n_agents} agents and {g.n_edges} directed edges; an arrow j → i means a_ij > 0: agent i "
-           f"receives agent j's output. "
-           + ("All weights a_ij and pinning gains h_i are 1. " if unit else "Weights are written on the edges. ")
-           + f"Pinned (they see the reference y_r): {', '.join(pinned)}. The graph is {shape}.", ""]
+    shape = (
+        f"acyclic, depth {depth} (longest chain of in-neighbour hops)"
+        if depth >= 0
+        else "cyclic: it has directed cycles (depth undefined)"
+    )
+    out = [
+        "## Communication graph",
+        "",
+        f"![communication graph of {card.name}]({card.name}_graph.png)",
+        "",
+        f"{g.n_agents} agents and {g.n_edges} directed edges; an arrow j → i means a_ij > 0: agent i "
+        f"receives agent j's output. "
+        + ("All weights a_ij and pinning gains h_i are 1. " if unit else "Weights are written on the edges. ")
+        + f"Pinned (they see the reference y_r): {', '.join(pinned)}. The graph is {shape}.",
+        "",
+    ]
     rows = []
     for i in range(g.n_agents):
         nb = g.in_neighbors[i]
@@ -490,14 +530,19 @@ def _agents_section(ctx: _Context, card: _Card) -> list:
     notes = []
     if sc.theta_spread > 0:
         s = sc.theta_spread
-        notes.append(f"theta_spread = {_g(s)}: at every reset each theta entry is multiplied by U({_g(1 - s)}, "
-                     f"{_g(1 + s)}); the table gives the nominal values.")
+        notes.append(
+            f"theta_spread = {_g(s)}: at every reset each theta entry is multiplied by U({_g(1 - s)}, "
+            f"{_g(1 + s)}); the table gives the nominal values."
+        )
     if spread_y:
-        notes.append(f"y0_spread = {_g(sc.y0_spread)}: at every reset y_i(0) is shifted by "
-                     f"U(-{_g(sc.y0_spread)}, {_g(sc.y0_spread)}).")
+        notes.append(
+            f"y0_spread = {_g(sc.y0_spread)}: at every reset y_i(0) is shifted by "
+            f"U(-{_g(sc.y0_spread)}, {_g(sc.y0_spread)})."
+        )
     if not notes:
-        notes.append("The parameters and initial outputs are the same in every episode "
-                     "(theta_spread = 0, y0_spread = 0).")
+        notes.append(
+            "The parameters and initial outputs are the same in every episode (theta_spread = 0, y0_spread = 0)."
+        )
     out.append(" ".join(notes))
     return out
 
@@ -510,20 +555,27 @@ def _quantizer_section(ctx: _Context, card: _Card) -> list:
     if q.kind in ("hysteresis", "logarithmic"):
         delta = (1 - q.epsilon) / (1 + q.epsilon)
         levels = ", ".join(_g(float(f"{q.rho * q.epsilon ** (1 - l):.3g}")) for l in range(1, 5))
-        what = ("hysteresis quantizer of eq. (2)" if q.kind == "hysteresis" else
-                "static logarithmic quantizer on the levels of eq. (2)")
-        out.append(f"Every input passes the {what}: `{q.kind}`, rho = {_g(q.rho)}, epsilon = {_g(q.epsilon)}, "
-                   f"delta = (1 - epsilon)/(1 + epsilon) = {_fmt_value(delta)}; levels q_l = rho epsilon^(1-l) "
-                   f"= {levels}, … and (1 + delta) q_l; dead zone abs(u) <= rho/(1 + delta) = "
-                   f"{_fmt_value(q.rho / (1 + delta))}.")
+        what = (
+            "hysteresis quantizer of eq. (2)"
+            if q.kind == "hysteresis"
+            else "static logarithmic quantizer on the levels of eq. (2)"
+        )
+        out.append(
+            f"Every input passes the {what}: `{q.kind}`, rho = {_g(q.rho)}, epsilon = {_g(q.epsilon)}, "
+            f"delta = (1 - epsilon)/(1 + epsilon) = {_fmt_value(delta)}; levels q_l = rho epsilon^(1-l) "
+            f"= {levels}, … and (1 + delta) q_l; dead zone abs(u) <= rho/(1 + delta) = "
+            f"{_fmt_value(q.rho / (1 + delta))}."
+        )
     elif q.kind == "uniform":
         out.append(f"Every input passes a static uniform quantizer with step {_g(q.step)}.")
     else:
         out.append("The inputs are not quantized (`none`).")
     if opts.u_max is not None and "q_prev" in card.env.observation_names:
         k = card.env.observation_names.index("q_prev")
-        out[-1] += (f" With abs(u) <= u_max = {_g(opts.u_max)} the applied abs(Q) is at most {_f32(box.high[k])} "
-                    f"(the bound of `q_prev`).")
+        out[-1] += (
+            f" With abs(u) <= u_max = {_g(opts.u_max)} the applied abs(Q) is at most {_f32(box.high[k])} "
+            f"(the bound of `q_prev`)."
+        )
     ref = _paper_quantizer()
     if (q.kind, q.rho, q.epsilon) == ("hysteresis", ref.rho, ref.epsilon):
         out += ["", f"![hysteresis characteristic](../{QUANTIZER_FIGURE.as_posix()})"]
@@ -534,19 +586,24 @@ def _quantizer_section(ctx: _Context, card: _Card) -> list:
 
         amp, freq, _ = d.tables(n, np.random.default_rng(0) if d.is_random else None)
         wbar = float(np.max(np.sqrt(np.sum(np.sum(np.abs(amp), axis=2) ** 2, axis=1))))
-        terms = ", ".join(f"{_g(amp[i, 1, 0])} sin({'' if freq[i, 1, 0] == 1 else _g(freq[i, 1, 0]) + ' '}t"
-                          f"{' + phi_i' if d.randomize_phase else ''})"
-                          for i in range(min(n, 4)))
+        terms = ", ".join(
+            f"{_g(amp[i, 1, 0])} sin({'' if freq[i, 1, 0] == 1 else _g(freq[i, 1, 0]) + ' '}t"
+            f"{' + phi_i' if d.randomize_phase else ''})"
+            for i in range(min(n, 4))
+        )
         more = ", …" if n > 4 else ""
-        out.append(f"Disturbance `paper` (Section 4): w_i = [0, w_i2(t)] with, for agent_0, agent_1, …, "
-                   f"w_i2 = {terms}{more}; "
-                   + ("the phases phi_i are drawn from U(0, 2 pi) at every reset. " if d.randomize_phase
-                      else "phi_i = 0. ")
-                   + f"Bound of Assumption 3: w_bar = {_g(round(wbar, 12))} (the largest amplitude).")
+        out.append(
+            f"Disturbance `paper` (Section 4): w_i = [0, w_i2(t)] with, for agent_0, agent_1, …, "
+            f"w_i2 = {terms}{more}; "
+            + ("the phases phi_i are drawn from U(0, 2 pi) at every reset. " if d.randomize_phase else "phi_i = 0. ")
+            + f"Bound of Assumption 3: w_bar = {_g(round(wbar, 12))} (the largest amplitude)."
+        )
     elif d.kind == "random":
-        out.append(f"Disturbance `random`: {d.n_modes} sinusoid(s) per component with frequencies in "
-                   f"(0, {_g(d.max_frequency)}] rad/s, random phases and weights drawn at every reset, scaled so "
-                   f"that the norm of w_i(t) stays within w_bar = {_g(d.bound)} (Assumption 3).")
+        out.append(
+            f"Disturbance `random`: {d.n_modes} sinusoid(s) per component with frequencies in "
+            f"(0, {_g(d.max_frequency)}] rad/s, random phases and weights drawn at every reset, scaled so "
+            f"that the norm of w_i(t) stays within w_bar = {_g(d.bound)} (Assumption 3)."
+        )
     else:
         out.append("No disturbance (`none`): w_i = 0.")
     return out
@@ -568,15 +625,19 @@ def _controller_section(ctx: _Context, card: _Card) -> list:
             reason = reason.replace("errata E28", ctx.errata_link(), 1)
         else:
             reason += f" ({ctx.errata_link()})"
-        out.append(f"**Refused.** The paper's K-filter adaptive backstepping design does not apply: {reason}. "
-                   f"`KFilterBackstepping(scenario)` raises `ValueError` on this "
-                   f"graph (`allow_cyclic=True` runs it anyway, with a warning). The analytic baselines left "
-                   f"are zero input and the PD consensus law.")
+        out.append(
+            f"**Refused.** The paper's K-filter adaptive backstepping design does not apply: {reason}. "
+            f"`KFilterBackstepping(scenario)` raises `ValueError` on this "
+            f"graph (`allow_cyclic=True` runs it anyway, with a warning). The analytic baselines left "
+            f"are zero input and the PD consensus law."
+        )
         return out
     depth = sc.graph.depth()
-    out.append(f"**Applies.** The graph is acyclic (depth {depth}), so the paper's K-filter adaptive backstepping "
-               f"design (Section 3) is well posed. The project ships these tunings "
-               f"(`from mas_quant_env import KFilterBackstepping`):")
+    out.append(
+        f"**Applies.** The graph is acyclic (depth {depth}), so the paper's K-filter adaptive backstepping "
+        f"design (Section 3) is well posed. The project ships these tunings "
+        f"(`from mas_quant_env import KFilterBackstepping`):"
+    )
     out.append("")
     presets = [("practical_v1", "PRACTICAL_V1"), ("practical", "PRACTICAL"), ("paper", None)]
     for meth, gains in presets:
@@ -589,18 +650,27 @@ def _controller_section(ctx: _Context, card: _Card) -> list:
         out.append(f"* `KFilterBackstepping.{meth}(env.scenario)`: {doc}{gtxt}")
     period = card.env.decision_period
     which = K.tuning_for_period(period)  # what KFilterBackstepping.for_env(env) picks
-    out += ["", f"At this card's decision period ({_g(period)} s) `KFilterBackstepping.for_env(env)` picks "
-                f"`{which}`; the baselines name it "
-                + (f"`kfilter:practical_v1@{card.env.options.action_repeat}`." if which == "practical_v1"
-                   else "`kfilter` (the practical tuning).")]
+    out += [
+        "",
+        f"At this card's decision period ({_g(period)} s) `KFilterBackstepping.for_env(env)` picks "
+        f"`{which}`; the baselines name it "
+        + (
+            f"`kfilter:practical_v1@{card.env.options.action_repeat}`."
+            if which == "practical_v1"
+            else "`kfilter` (the practical tuning)."
+        ),
+    ]
     rows = ((ctx.leaderboard or {}).get("tasks", {}).get(card.name) or {}).get("rows", []) if card.task else []
     for row in rows:
         rate = row.get("summary", {}).get("diverged", {}).get("mean", 0.0)
         if row.get("row", "").startswith("K-filter") and not row.get("not_applicable") and rate > 0:
-            out += ["", f"**The shipped tuning diverges on this task**: on the leaderboard, {row['row']} "
-                        f"diverges on {rate:.0%} of the episodes (the initial transient grows hop by hop along "
-                        f"the graph's {depth} levels, {ctx.errata_link('errata E27')}); no shipped tuning is known to "
-                        "work here, and `act` reports the divergence (`ControllerDivergedError`)."]
+            out += [
+                "",
+                f"**The shipped tuning diverges on this task**: on the leaderboard, {row['row']} "
+                f"diverges on {rate:.0%} of the episodes (the initial transient grows hop by hop along "
+                f"the graph's {depth} levels, {ctx.errata_link('errata E27')}); no shipped tuning is known to "
+                "work here, and `act` reports the divergence (`ControllerDivergedError`).",
+            ]
     return out
 
 
@@ -612,8 +682,10 @@ def _scores_section(ctx: _Context, card: _Card) -> list:
     rows = (lb or {}).get("tasks", {}).get(card.name) if card.task is not None else None
     where = "the [leaderboard](../leaderboard.md)" if ctx.leaderboard_page else "the leaderboard"
     if card.task is None:
-        out.append(f"`{card.module}` is not on the leaderboard yet: {where} ranks the {ctx.tasks_mod.SUITE_VERSION} "
-                   f"suite; the same Scenario at the v1 options is the [`paper`](paper.md) task.")
+        out.append(
+            f"`{card.module}` is not on the leaderboard yet: {where} ranks the {ctx.tasks_mod.SUITE_VERSION} "
+            f"suite; the same Scenario at the v1 options is the [`paper`](paper.md) task."
+        )
         return out
     if not rows:
         out.append("This task is not on the leaderboard yet.")
@@ -634,8 +706,12 @@ def _scores_section(ctx: _Context, card: _Card) -> list:
         if row.get("not_applicable"):
             cells = ["refused"] * 4
         else:
-            cells = [_fmt_stat(s["rms_error"]), _fmt_stat(s["max_error"]), _fmt_stat(s["mean_reward"]),
-                     _fmt_stat(s["diverged"], pct=True)]
+            cells = [
+                _fmt_stat(s["rms_error"]),
+                _fmt_stat(s["max_error"]),
+                _fmt_stat(s["mean_reward"]),
+                _fmt_stat(s["diverged"], pct=True),
+            ]
         table.append((name, f"{_g(row['period'])} s", *cells))
         if row["row"] == label:
             learned = row
@@ -651,29 +727,43 @@ def _scores_section(ctx: _Context, card: _Card) -> list:
         return f"{_fmt_value(r['summary'][metric]['mean'])} ({shown[r['row']]})"
 
     cmd = lb.get("command", "mas-quant-env leaderboard --config leaderboard")
-    proto = (f"evaluation seeds {ev['first_seed']}–{ev['first_seed'] + ev['n_seeds'] - 1}, "
-             f"{_g(ev['horizon'])} s episodes, errors over t >= {_g(ev['settle'])} s, "
-             if {"first_seed", "n_seeds", "horizon", "settle"} <= set(ev) else "")
-    out.append(f"The numbers of {where} (`docs/leaderboard.json`), written by `{cmd}`. Protocol: {proto}RMS "
-               f"and max tracking error abs(y_i - y_r), reward under the v0 weights "
-               f"`-({_g(v0w.tracking_weight)} (y_i - y_r)^2 + {_g(v0w.input_weight)} Q_i^2)` per plant period, "
-               f"divergence rate.")
+    proto = (
+        f"evaluation seeds {ev['first_seed']}–{ev['first_seed'] + ev['n_seeds'] - 1}, "
+        f"{_g(ev['horizon'])} s episodes, errors over t >= {_g(ev['settle'])} s, "
+        if {"first_seed", "n_seeds", "horizon", "settle"} <= set(ev)
+        else ""
+    )
+    out.append(
+        f"The numbers of {where} (`docs/leaderboard.json`), written by `{cmd}`. Protocol: {proto}RMS "
+        f"and max tracking error abs(y_i - y_r), reward under the v0 weights "
+        f"`-({_g(v0w.tracking_weight)} (y_i - y_r)^2 + {_g(v0w.input_weight)} Q_i^2)` per plant period, "
+        f"divergence rate."
+    )
     out.append("")
-    out.append(f"* Best analytic row by RMS error (rows that diverge on some episode excluded): "
-               f"{best('rms_error', min)}; by reward: {best('mean_reward', max)}.")
+    out.append(
+        f"* Best analytic row by RMS error (rows that diverge on some episode excluded): "
+        f"{best('rms_error', min)}; by reward: {best('mean_reward', max)}."
+    )
     if learned is not None:
         s = learned["summary"]
         lc = cfg.get("learned", {})
-        budget = (f"`{lc['config']}`, {lc['total_timesteps']:,} agent-steps per run, training seeds {lc['seeds']}"
-                  if {"config", "total_timesteps", "seeds"} <= set(lc) else "")
-        out.append(f"* {label} trained on this task ({budget}): RMS {_fmt_stat(s['rms_error'])}, reward "
-                   f"{_fmt_stat(s['mean_reward'])} (mean over training seeds [95 % bootstrap interval]).")
+        budget = (
+            f"`{lc['config']}`, {lc['total_timesteps']:,} agent-steps per run, training seeds {lc['seeds']}"
+            if {"config", "total_timesteps", "seeds"} <= set(lc)
+            else ""
+        )
+        out.append(
+            f"* {label} trained on this task ({budget}): RMS {_fmt_stat(s['rms_error'])}, reward "
+            f"{_fmt_stat(s['mean_reward'])} (mean over training seeds [95 % bootstrap interval])."
+        )
     for row in analytic:
         if row.get("not_applicable"):
             out.append(f"* {row['row']} is refused on this task (ill-posed, {ctx.errata_link()}).")
         elif row["summary"]["diverged"]["mean"] > 0:
-            out.append(f"* {row['row']} diverges on {row['summary']['diverged']['mean']:.0%} of the episodes "
-                       f"(its other cells average the episodes that did not).")
+            out.append(
+                f"* {row['row']} diverges on {row['summary']['diverged']['mean']:.0%} of the episodes "
+                f"(its other cells average the episodes that did not)."
+            )
     out.append("")
     out += _table(("Policy", "Decision period", "RMS error", "Max error", "Reward (v0 weights)", "Diverged"), table)
     return out
@@ -694,19 +784,37 @@ def _card_page(ctx: _Context, card: _Card) -> str:
         head = [f"# Task `{card.name}`", "", purpose[:1].upper() + purpose[1:] + ".", ""]
         if card.hard and card.hard.rstrip(".") != card.purpose.rstrip("."):
             head += [f"What makes it hard: {card.hard.rstrip('.')}.", ""]
-        head += [f"A named, frozen Scenario of the `{ctx.tasks_mod.SUITE_VERSION}` task suite "
-                 f"(`mas_quant_env.tasks.get_task(\"{card.name}\")`) at the `{card.module}` options.", ""]
+        head += [
+            f"A named, frozen Scenario of the `{ctx.tasks_mod.SUITE_VERSION}` task suite "
+            f'(`mas_quant_env.tasks.get_task("{card.name}")`) at the `{card.module}` options.',
+            "",
+        ]
     else:
-        head = [f"# Environment `{card.module}`", "",
-                "The paper's task (`Scenario.paper()`, Section 4) at the plant rate: one decision per plant "
-                "period, tracking reward, no history. **Frozen**: its defaults, reward and observation never "
-                "change; recorded traces guard it "
-                + ("(`tests/test_traces.py` replays recorded rollouts bit for bit)."
-                   if (REPO_ROOT / "tests" / "test_traces.py").is_file() else "(replayed bit for bit by the tests)."),
-                "", card.purpose, ""]
+        head = [
+            f"# Environment `{card.module}`",
+            "",
+            "The paper's task (`Scenario.paper()`, Section 4) at the plant rate: one decision per plant "
+            "period, tracking reward, no history. **Frozen**: its defaults, reward and observation never "
+            "change; recorded traces guard it "
+            + (
+                "(`tests/test_traces.py` replays recorded rollouts bit for bit)."
+                if (REPO_ROOT / "tests" / "test_traces.py").is_file()
+                else "(replayed bit for bit by the tests)."
+            ),
+            "",
+            card.purpose,
+            "",
+        ]
     body = head + _properties(ctx, card)
-    for section in (_observation_section, _graph_section, _agents_section, _quantizer_section,
-                    _controller_section, _scores_section, _history_section):
+    for section in (
+        _observation_section,
+        _graph_section,
+        _agents_section,
+        _quantizer_section,
+        _controller_section,
+        _scores_section,
+        _history_section,
+    ):
         body += [""] + section(ctx, card)
     return _finish(body, ctx.targets)
 
@@ -725,14 +833,21 @@ def _index_page(ctx: _Context, cards) -> str:
             continue
         sc = card.env.scenario
         acyclic = sc.graph.is_acyclic()
-        kf = "applicable" if acyclic and card.task.kfilter == "applicable" else \
-            f"refused: directed cycles ({ctx.errata_link()})"
+        kf = (
+            "applicable"
+            if acyclic and card.task.kfilter == "applicable"
+            else f"refused: directed cycles ({ctx.errata_link()})"
+        )
         rows.append((f"[`{card.name}`]({card.name}.md)", sc.n_agents, card.hard or card.purpose, kf))
     v0 = next((c for c in cards if c.task is None), None)
-    lines = ["# Tasks", "",
-             f"The `{ctx.tasks_mod.SUITE_VERSION}` task suite of `mas_quant_env.tasks`: named, frozen Scenarios of "
-             f"graded difficulty, each available as `consensus_tracking_v1.parallel_env(task=\"<name>\")` and as a "
-             f"Gymnasium id. Every card below is generated from the code at build time.", ""]
+    lines = [
+        "# Tasks",
+        "",
+        f"The `{ctx.tasks_mod.SUITE_VERSION}` task suite of `mas_quant_env.tasks`: named, frozen Scenarios of "
+        f'graded difficulty, each available as `consensus_tracking_v1.parallel_env(task="<name>")` and as a '
+        f"Gymnasium id. Every card below is generated from the code at build time.",
+        "",
+    ]
     lines += _table(("Task", "N", "What makes it hard", "K-filter design"), rows)
     if v0 is not None:
         lines += ["", f"[`{v0.module}`](v0.md) is the `paper` task at the plant rate, frozen."]
@@ -794,9 +909,11 @@ def _graph_layout(g, np):
         for lv in range(int(level.max()) + 1):
             members = [int(i) for i in np.flatnonzero(level == lv)]
             if lv > 0:  # barycentre of the in-neighbours (placed already): fewer crossings
+
                 def key(i):
                     nb = g.in_neighbors[i]
                     return (float(np.mean(pos[nb, 0])) if len(nb) else 0.0, i)
+
                 members.sort(key=key)
             order[lv] = members
             m = len(members)
@@ -849,7 +966,7 @@ def _graph_png(g, title: str, families=None) -> bytes:
         p0, p2 = disp[j], disp[i]
         c = (p0 + p2) / 2.0 + rad * np.array([(p2 - p0)[1], -(p2 - p0)[0]])
         t = np.linspace(0.1, 0.9, 17)[:, None]
-        curve = (1 - t) ** 2 * p0 + 2 * t * (1 - t) * c + t ** 2 * p2
+        curve = (1 - t) ** 2 * p0 + 2 * t * (1 - t) * c + t**2 * p2
         others = np.delete(disp, [i, j], axis=0)
         if not len(others):
             return np.inf
@@ -860,40 +977,97 @@ def _graph_png(g, title: str, families=None) -> bytes:
             if g.adjacency[j, i] > 0:
                 rad = 0.18  # both directions: the two arcs bend apart
             else:  # straight unless that passes close to another node; then the clearest bend
-                rad = max((0.0, 0.25, -0.25, 0.45, -0.45),
-                          key=lambda r: (min(clearance(j, i, r), 2.2 * radius), -abs(r)))
-            ax.annotate("", xy=pos[i], xytext=pos[j], zorder=1,
-                        arrowprops=dict(arrowstyle="-|>", lw=1.1, color="0.35", mutation_scale=12,
-                                        shrinkA=radius + 1, shrinkB=radius + 2,
-                                        connectionstyle=f"arc3,rad={rad}"))
+                rad = max(
+                    (0.0, 0.25, -0.25, 0.45, -0.45), key=lambda r: (min(clearance(j, i, r), 2.2 * radius), -abs(r))
+                )
+            ax.annotate(
+                "",
+                xy=pos[i],
+                xytext=pos[j],
+                zorder=1,
+                arrowprops=dict(
+                    arrowstyle="-|>",
+                    lw=1.1,
+                    color="0.35",
+                    mutation_scale=12,
+                    shrinkA=radius + 1,
+                    shrinkB=radius + 2,
+                    connectionstyle=f"arc3,rad={rad}",
+                ),
+            )
             if not unit_w:
                 mid = ax.transData.inverted().transform(arc_mid(j, i, rad))
-                ax.text(mid[0], mid[1], _g(g.adjacency[i, j]), fontsize=7, ha="center", va="center",
-                        zorder=2, bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none"))
+                ax.text(
+                    mid[0],
+                    mid[1],
+                    _g(g.adjacency[i, j]),
+                    fontsize=7,
+                    ha="center",
+                    va="center",
+                    zorder=2,
+                    bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none"),
+                )
     for i in np.flatnonzero(g.pinned):
-        ax.annotate("", xy=pos[i], xytext=leader, zorder=1,
-                    arrowprops=dict(arrowstyle="-|>", lw=1.2, color="tab:red", ls="--", mutation_scale=12,
-                                    shrinkA=12, shrinkB=radius + 2))
+        ax.annotate(
+            "",
+            xy=pos[i],
+            xytext=leader,
+            zorder=1,
+            arrowprops=dict(
+                arrowstyle="-|>", lw=1.2, color="tab:red", ls="--", mutation_scale=12, shrinkA=12, shrinkB=radius + 2
+            ),
+        )
         if not unit_h:
             mid = (pos[i] + leader) / 2.0
-            ax.text(mid[0], mid[1], f"h={_g(g.pinning[i])}", fontsize=7, ha="center", va="center",
-                    color="tab:red", zorder=2, bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none"))
+            ax.text(
+                mid[0],
+                mid[1],
+                f"h={_g(g.pinning[i])}",
+                fontsize=7,
+                ha="center",
+                va="center",
+                color="tab:red",
+                zorder=2,
+                bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none"),
+            )
     kinds = list(dict.fromkeys(families))
     for fam in kinds:
         idx = [i for i in range(n) if families[i] == fam]
-        ax.scatter(pos[idx, 0], pos[idx, 1], s=node_size, c=FAMILY_COLORS.get(fam, "tab:gray"), edgecolors="0.15",
-                   linewidths=0.8, zorder=3, label=fam)
+        ax.scatter(
+            pos[idx, 0],
+            pos[idx, 1],
+            s=node_size,
+            c=FAMILY_COLORS.get(fam, "tab:gray"),
+            edgecolors="0.15",
+            linewidths=0.8,
+            zorder=3,
+            label=fam,
+        )
     if len(kinds) > 1:
         ax.legend(loc="upper right", fontsize=7, markerscale=0.4, frameon=False)
     for i in range(n):
-        ax.text(pos[i, 0], pos[i, 1], f"agent_{i}", ha="center", va="center", color="white", fontsize=6.5,
-                zorder=4)
-    ax.text(leader[0], leader[1], "leader / reference", ha="center", va="center", fontsize=8, color="white",
-            zorder=4, bbox=dict(boxstyle="round,pad=0.4", fc="tab:red", ec="darkred"))
+        ax.text(pos[i, 0], pos[i, 1], f"agent_{i}", ha="center", va="center", color="white", fontsize=6.5, zorder=4)
+    ax.text(
+        leader[0],
+        leader[1],
+        "leader / reference",
+        ha="center",
+        va="center",
+        fontsize=8,
+        color="white",
+        zorder=4,
+        bbox=dict(boxstyle="round,pad=0.4", fc="tab:red", ec="darkred"),
+    )
     ax.axis("off")
     fig.suptitle(title, fontsize=10)
-    fig.text(0.5, 0.02, "arrow j → i: agent i receives from agent j (a_ij > 0); dashed: pinned (h_i > 0)",
-             ha="center", fontsize=7, color="0.3")
+    fig.text(
+        0.5,
+        0.02,
+        "arrow j → i: agent i receives from agent j (a_ij > 0); dashed: pinned (h_i > 0)",
+        ha="center",
+        fontsize=7,
+        color="0.3",
+    )
     return _png(fig)
 
 
@@ -912,20 +1086,35 @@ def _quantizer_png() -> bytes:
     ax.plot([-umax, umax], [-umax, umax], color="0.75", lw=0.8, ls=":", label="Q = u")
     c_up, c_down = "tab:blue", "tab:orange"
     for side, sgn in ((0, 1.0), (1, -1.0)):
-        ax.plot(sgn * down, fall[:, side], color=c_down, lw=3.2, alpha=0.75, solid_capstyle="butt",
-                label="falling branch: abs(u) decreasing" if side == 0 else None)
-        ax.plot(sgn * up, rise[:, side], color=c_up, lw=1.4,
-                label="rising branch: abs(u) increasing" if side == 0 else None)
+        ax.plot(
+            sgn * down,
+            fall[:, side],
+            color=c_down,
+            lw=3.2,
+            alpha=0.75,
+            solid_capstyle="butt",
+            label="falling branch: abs(u) decreasing" if side == 0 else None,
+        )
+        ax.plot(
+            sgn * up, rise[:, side], color=c_up, lw=1.4, label="rising branch: abs(u) increasing" if side == 0 else None
+        )
     # arrows on the jumps of each branch (up while abs(u) grows, down while it shrinks, mirrored for u < 0)
     for u_path, qv, color in ((up, rise[:, 0], c_up), (down, fall[:, 0], c_down)):
-        jumps = [(u_path[k], qv[k - 1], qv[k]) for k in range(1, len(u_path))
-                 if abs(qv[k] - qv[k - 1]) > 0.1 and u_path[k] > 0.4]
+        jumps = [
+            (u_path[k], qv[k - 1], qv[k])
+            for k in range(1, len(u_path))
+            if abs(qv[k] - qv[k - 1]) > 0.1 and u_path[k] > 0.4
+        ]
         for u, q_from, q_to in jumps[-3:] if color == c_up else jumps[:3]:
             lo, hi = q_from + 0.2 * (q_to - q_from), q_from + 0.8 * (q_to - q_from)
             for sgn in (1.0, -1.0):
-                ax.annotate("", xy=(sgn * u, sgn * hi), xytext=(sgn * u, sgn * lo), zorder=5,
-                            arrowprops=dict(arrowstyle="-|>", color=color, lw=1.4, mutation_scale=12,
-                                            shrinkA=0, shrinkB=0))
+                ax.annotate(
+                    "",
+                    xy=(sgn * u, sgn * hi),
+                    xytext=(sgn * u, sgn * lo),
+                    zorder=5,
+                    arrowprops=dict(arrowstyle="-|>", color=color, lw=1.4, mutation_scale=12, shrinkA=0, shrinkB=0),
+                )
     ax.axhline(0.0, color="0.6", lw=0.6)
     ax.axvline(0.0, color="0.6", lw=0.6)
     ax.set_xlim(-umax - 0.05, umax + 0.05)
@@ -951,7 +1140,8 @@ def _generate(srcdir: Path) -> tuple[list, list]:
         files[tasks / f"{card.name}_graph.png"] = _graph_png(
             card.env.scenario.graph,
             f"{card.module}: communication graph" if card.task is None else f"task {card.name}: communication graph",
-            [a.family for a in card.env.scenario.agents])
+            [a.family for a in card.env.scenario.agents],
+        )
     files[tasks / "index.md"] = _index_page(ctx, cards).encode("utf-8")
     files[srcdir / QUANTIZER_FIGURE] = _quantizer_png()
     for path, data in files.items():
@@ -1004,8 +1194,12 @@ class _Parser(argparse.ArgumentParser):
 
 def main(argv=None) -> int:
     parser = _Parser(prog="mqe_docgen.py", description="Generate the task cards and model figures of the docs.")
-    parser.add_argument("--out", type=Path, required=True,
-                        help="the Sphinx source directory (docs); files go to OUT/tasks and OUT/img/generated")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        help="the Sphinx source directory (docs); files go to OUT/tasks and OUT/img/generated",
+    )
     args = parser.parse_args(argv)
     if not args.out.is_dir():
         parser.error(f"--out {args.out}: not a directory")

@@ -38,18 +38,34 @@ def main(argv=None) -> dict:
     env = consensus_tracking_v1.parallel_env(max_cycles=args.max_cycles)
     env.reset(seed=args.seed)
     agent_ids = env.possible_agents
-    agent = IPPO(observation_spaces=[env.observation_space(a) for a in agent_ids],
-                 action_spaces=[env.action_space(a) for a in agent_ids], agent_ids=agent_ids,
-                 net_config={"encoder_config": {"hidden_size": [64, 64]}},
-                 batch_size=64, lr=3e-4, learn_step=args.learn_step, device="cpu")
+    agent = IPPO(
+        observation_spaces=[env.observation_space(a) for a in agent_ids],
+        action_spaces=[env.action_space(a) for a in agent_ids],
+        agent_ids=agent_ids,
+        net_config={"encoder_config": {"hidden_size": [64, 64]}},
+        batch_size=64,
+        lr=3e-4,
+        learn_step=args.learn_step,
+        device="cpu",
+    )
     pop, fitnesses = train_multi_agent_on_policy(
-        env, "consensus_tracking_v1", "IPPO", [agent], sum_scores=True,
-        max_steps=args.steps, evo_steps=args.learn_step * 2, eval_steps=args.max_cycles, eval_loop=1,
-        verbose=False)
+        env,
+        "consensus_tracking_v1",
+        "IPPO",
+        [agent],
+        sum_scores=True,
+        max_steps=args.steps,
+        evo_steps=args.learn_step * 2,
+        eval_steps=args.max_cycles,
+        eval_loop=1,
+        verbose=False,
+    )
     trained = pop[0]
     steps = trained.steps[-1] if isinstance(trained.steps, list) else trained.steps
-    print(f"IPPO trained {steps} env steps; groups {sorted(trained.shared_agent_ids)}; "
-          f"evaluation return (sum over agents) {fitnesses}")
+    print(
+        f"IPPO trained {steps} env steps; groups {sorted(trained.shared_agent_ids)}; "
+        f"evaluation return (sum over agents) {fitnesses}"
+    )
     env.close()
     return {"steps": int(steps), "fitness": fitnesses}
 

@@ -36,10 +36,12 @@ def layer(n_in, n_out, std=2**0.5):
 class Agent(nn.Module):
     def __init__(self, obs_dim, act_dim, hidden=64):
         super().__init__()
-        self.critic = nn.Sequential(layer(obs_dim, hidden), nn.Tanh(), layer(hidden, hidden), nn.Tanh(),
-                                    layer(hidden, 1, 1.0))
-        self.actor_mean = nn.Sequential(layer(obs_dim, hidden), nn.Tanh(), layer(hidden, hidden), nn.Tanh(),
-                                        layer(hidden, act_dim, 0.01))
+        self.critic = nn.Sequential(
+            layer(obs_dim, hidden), nn.Tanh(), layer(hidden, hidden), nn.Tanh(), layer(hidden, 1, 1.0)
+        )
+        self.actor_mean = nn.Sequential(
+            layer(obs_dim, hidden), nn.Tanh(), layer(hidden, hidden), nn.Tanh(), layer(hidden, act_dim, 0.01)
+        )
         self.actor_logstd = nn.Parameter(torch.full((1, act_dim), -0.5))
 
     def value(self, x):
@@ -57,8 +59,9 @@ def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--steps", type=int, default=20_480, help="total env steps = decisions (x N agent transitions)")
     p.add_argument("--num-steps", type=int, default=256, help="env steps per rollout")
-    p.add_argument("--max-cycles", type=int, default=None,
-                   help="episode length in decisions (default: the task's 600 = 30 s)")
+    p.add_argument(
+        "--max-cycles", type=int, default=None, help="episode length in decisions (default: the task's 600 = 30 s)"
+    )
     p.add_argument("--epochs", type=int, default=4)
     p.add_argument("--minibatches", type=int, default=4)
     p.add_argument("--lr", type=float, default=3e-4)
@@ -82,8 +85,8 @@ def main(argv=None) -> dict:
     obs_b = torch.zeros(T, n, obs_dim)
     act_b = torch.zeros(T, n, act_space.shape[0])
     logp_b, rew_b, val_b = torch.zeros(T, n), torch.zeros(T, n), torch.zeros(T, n)
-    ended_b = torch.zeros(T)          # 1 if the episode ended after step t
-    boot_b = torch.zeros(T, n)        # V(final observation) if it ended by the time limit, else 0
+    ended_b = torch.zeros(T)  # 1 if the episode ended after step t
+    boot_b = torch.zeros(T, n)  # V(final observation) if it ended by the time limit, else 0
 
     obs, _ = env.reset(seed=args.seed)
     next_obs = torch.as_tensor(np.stack([obs[a] for a in agents]))
@@ -132,7 +135,7 @@ def main(argv=None) -> dict:
         for _ in range(args.epochs):
             perm = torch.randperm(size)
             for start in range(0, size, mb):
-                idx = perm[start:start + mb]
+                idx = perm[start : start + mb]
                 _, logp, entropy, value = model.act(b_obs[idx], b_act[idx])
                 ratio = (logp - b_logp[idx]).exp()
                 a = b_adv[idx]
@@ -146,9 +149,11 @@ def main(argv=None) -> dict:
                 optim.step()
         updates += 1
         recent = np.mean(episode_returns[-5:]) if episode_returns else float("nan")
-        print(f"update {updates}  env steps {global_step}  agent transitions {global_step * n}  "
-              f"episodes {len(episode_returns)}  mean return/agent (last 5) {recent:.1f}  "
-              f"sps {global_step / (time.perf_counter() - t0):.0f}")
+        print(
+            f"update {updates}  env steps {global_step}  agent transitions {global_step * n}  "
+            f"episodes {len(episode_returns)}  mean return/agent (last 5) {recent:.1f}  "
+            f"sps {global_step / (time.perf_counter() - t0):.0f}"
+        )
     env.close()
     return {"updates": updates, "env_steps": global_step, "episode_returns": episode_returns, "obs_dim": obs_dim}
 

@@ -32,8 +32,7 @@ class Progress(BaseCallback):
     def _on_rollout_end(self) -> None:
         eps = self.model.ep_info_buffer
         mean = np.mean([e["r"] for e in eps]) if eps else float("nan")
-        print(f"  timesteps {self.num_timesteps}  Monitor episodes {len(eps)}  ep_rew_mean {mean:.3f}",
-              flush=True)
+        print(f"  timesteps {self.num_timesteps}  Monitor episodes {len(eps)}  ep_rew_mean {mean:.3f}", flush=True)
 
 
 def main(argv=None) -> dict:
@@ -54,17 +53,36 @@ def main(argv=None) -> dict:
         team_returns += rewards.reshape(args.copies, n_agents).sum(axis=1)
     episodes = [i["episode"] for i in infos if "episode" in i]
     per_slot = np.array([e["r"] for e in episodes])
-    print(f"{args.copies} copies x {n_agents} agents = {slots} slots: one episode of each copy "
-          f"gave {len(episodes)} Monitor episodes (length {episodes[0]['l']} = max_cycles)")
-    print(f"ep_rew_mean = mean per-agent return {per_slot.mean():.3f}; team return (sum over the "
-          f"agents of a copy) = {team_returns.mean():.3f} = {n_agents} x ep_rew_mean")
-    model = PPO("MlpPolicy", venv, n_steps=max(8, args.steps // slots // 2), batch_size=64,
-                n_epochs=2, seed=0, device="cpu", verbose=0)
+    print(
+        f"{args.copies} copies x {n_agents} agents = {slots} slots: one episode of each copy "
+        f"gave {len(episodes)} Monitor episodes (length {episodes[0]['l']} = max_cycles)"
+    )
+    print(
+        f"ep_rew_mean = mean per-agent return {per_slot.mean():.3f}; team return (sum over the "
+        f"agents of a copy) = {team_returns.mean():.3f} = {n_agents} x ep_rew_mean"
+    )
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=max(8, args.steps // slots // 2),
+        batch_size=64,
+        n_epochs=2,
+        seed=0,
+        device="cpu",
+        verbose=0,
+    )
     model.learn(total_timesteps=args.steps, callback=Progress())
-    print(f"PPO: {model.num_timesteps} timesteps = agent transitions = "
-          f"{model.num_timesteps // n_agents} decisions of the copies")
-    return {"slots": slots, "episodes": len(episodes), "ep_rew_mean": float(per_slot.mean()),
-            "team_return": float(team_returns.mean()), "timesteps": int(model.num_timesteps)}
+    print(
+        f"PPO: {model.num_timesteps} timesteps = agent transitions = "
+        f"{model.num_timesteps // n_agents} decisions of the copies"
+    )
+    return {
+        "slots": slots,
+        "episodes": len(episodes),
+        "ep_rew_mean": float(per_slot.mean()),
+        "team_return": float(team_returns.mean()),
+        "timesteps": int(model.num_timesteps),
+    }
 
 
 if __name__ == "__main__":

@@ -79,7 +79,8 @@ def bounded_obs(env, limits=LIMITS):
     then ``normalize_obs_v0`` to [-1, 1]: every entry keeps a usable spread."""
     bound = np.array([limits.get(n, np.inf) for n in env.observation_names], dtype=np.float32)
     env = ss.observation_lambda_v0(
-        env, lambda obs, space: np.clip(obs, np.maximum(space.low, -bound), np.minimum(space.high, bound)))
+        env, lambda obs, space: np.clip(obs, np.maximum(space.low, -bound), np.minimum(space.high, bound))
+    )
     return ss.normalize_obs_v0(env, env_min=-1.0, env_max=1.0)
 
 
@@ -125,14 +126,17 @@ def main(argv=None) -> dict:
 
     wrappers = check_wrappers(args.max_cycles)
     print("wrappers passing parallel_api_test:", ", ".join(wrappers), flush=True)
-    parallel_api_test(bounded_obs(consensus_tracking_v1.parallel_env(max_cycles=args.max_cycles)),
-                      num_cycles=2 * args.max_cycles)
+    parallel_api_test(
+        bounded_obs(consensus_tracking_v1.parallel_env(max_cycles=args.max_cycles)), num_cycles=2 * args.max_cycles
+    )
     names = consensus_tracking_v1.parallel_env().observation_names
     # one whole episode (600 decisions) each
     squashed = normalized_spread(ss.normalize_obs_v0(consensus_tracking_v1.parallel_env()))
     bounded = normalized_spread(bounded_obs(consensus_tracking_v1.parallel_env()))
-    print("std of each entry over a 600-decision episode of random actions, normalize_obs_v0 with the "
-          "Box bounds / with explicit bounds (bounded_obs):")
+    print(
+        "std of each entry over a 600-decision episode of random actions, normalize_obs_v0 with the "
+        "Box bounds / with explicit bounds (bounded_obs):"
+    )
     for name, a, b in zip(names, squashed, bounded):
         print(f"  {name:10s} {a:9.2e}  {b:6.3f}")
 
@@ -148,8 +152,11 @@ def main(argv=None) -> dict:
     for _ in range(args.max_cycles):
         _, _, dones, infos = raw.step(zero)
     unfixed_truncated = any("TimeLimit.truncated" in i for i in infos)
-    print(f"SuperSuit's adapter: seed() -> {seed_error!r}; dones at the time limit {dones.all()}, "
-          f"TimeLimit.truncated set: {unfixed_truncated}", flush=True)
+    print(
+        f"SuperSuit's adapter: seed() -> {seed_error!r}; dones at the time limit {dones.all()}, "
+        f"TimeLimit.truncated set: {unfixed_truncated}",
+        flush=True,
+    )
 
     venv = sb3_vec_env(args.copies, args.max_cycles, fixed=True)
     venv.seed(3)
@@ -161,14 +168,31 @@ def main(argv=None) -> dict:
     for _ in range(args.max_cycles):
         _, _, dones, infos = venv.step(zero)
     fixed_truncated = all(i.get("TimeLimit.truncated") for i in infos)
-    model = PPO("MlpPolicy", venv, n_steps=max(8, args.steps // venv.num_envs // 2), batch_size=64,
-                n_epochs=2, seed=0, device="cpu", verbose=0)
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=max(8, args.steps // venv.num_envs // 2),
+        batch_size=64,
+        n_epochs=2,
+        seed=0,
+        device="cpu",
+        verbose=0,
+    )
     model.learn(total_timesteps=args.steps)
-    print(f"fixed adapter: seeded resets repeat (and differ between seeds), TimeLimit.truncated set: {fixed_truncated}; "
-          f"PPO(seed=0) trained {model.num_timesteps} timesteps on {venv.num_envs} slots")
-    return {"wrappers": wrappers, "seed_error": seed_error, "unfixed_truncated": unfixed_truncated,
-            "fixed_truncated": fixed_truncated, "timesteps": int(model.num_timesteps),
-            "names": list(names), "squashed_std": squashed.tolist(), "bounded_std": bounded.tolist()}
+    print(
+        f"fixed adapter: seeded resets repeat (and differ between seeds), TimeLimit.truncated set: {fixed_truncated}; "
+        f"PPO(seed=0) trained {model.num_timesteps} timesteps on {venv.num_envs} slots"
+    )
+    return {
+        "wrappers": wrappers,
+        "seed_error": seed_error,
+        "unfixed_truncated": unfixed_truncated,
+        "fixed_truncated": fixed_truncated,
+        "timesteps": int(model.num_timesteps),
+        "names": list(names),
+        "squashed_std": squashed.tolist(),
+        "bounded_std": bounded.tolist(),
+    }
 
 
 if __name__ == "__main__":

@@ -55,9 +55,11 @@ def main(argv=None) -> dict:
         returns += [np.asarray(r) for r in stats.returns]  # rewards are per agent: (N,) returns
         print(f"  turns {steps}  episodes {episodes}", flush=True)
     returns = np.asarray(returns)
-    print(f"turns {steps}  episodes {episodes}  "
-          f"episode length (turns) {np.mean(lens) if lens else float('nan'):.0f}  "
-          f"mean return per agent {returns.mean(axis=0) if returns.size else 'n/a'}")
+    print(
+        f"turns {steps}  episodes {episodes}  "
+        f"episode length (turns) {np.mean(lens) if lens else float('nan'):.0f}  "
+        f"mean return per agent {returns.mean(axis=0) if returns.size else 'n/a'}"
+    )
     envs.close()
     return {"steps": int(steps), "episodes": int(episodes), "lens": lens}
 

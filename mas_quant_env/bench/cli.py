@@ -59,8 +59,14 @@ def _fmt(v):
 
 def main(argv=None, prog="python -m mas_quant_env.bench") -> int:
     p = OneLineParser(prog=prog, description=plain(__doc__.split("\n\n")[0]))
-    p.add_argument("--only", nargs="+", choices=list(SECTIONS), default=list(SECTIONS),
-                   metavar="SECTION", help=f"sections to run (default all): {', '.join(SECTIONS)}")
+    p.add_argument(
+        "--only",
+        nargs="+",
+        choices=list(SECTIONS),
+        default=list(SECTIONS),
+        metavar="SECTION",
+        help=f"sections to run (default all): {', '.join(SECTIONS)}",
+    )
     p.add_argument("--repeats", type=int, default=5, help="timing windows per figure (>= 1)")
     p.add_argument("--json", help="write the results to this JSON file")
     args = p.parse_args(argv)
@@ -69,8 +75,14 @@ def main(argv=None, prog="python -m mas_quant_env.bench") -> int:
     if args.json is not None:  # the output path is checked before hours of timing
         target = Path(args.json)
         if target.is_dir() or not target.absolute().parent.is_dir():
-            p.error(f"--json {args.json!r}: " + ("is a folder; give a file name" if target.is_dir()
-                                                 else f"folder {str(target.absolute().parent)!r} does not exist"))
+            p.error(
+                f"--json {args.json!r}: "
+                + (
+                    "is a folder; give a file name"
+                    if target.is_dir()
+                    else f"folder {str(target.absolute().parent)!r} does not exist"
+                )
+            )
     for name in args.only:
         try:
             check_extras(SECTION_NEEDS.get(name, ()), f"bench section {name!r}")
@@ -99,8 +111,12 @@ def main(argv=None, prog="python -m mas_quant_env.bench") -> int:
 def add_command(sub) -> None:
     """Add ``mas-quant-env bench`` to the subparsers ``sub`` (entry point of the group
     ``mas_quant_env.commands``); its options are those of :func:`main`."""
-    bench = sub.add_parser("bench", help="benchmarks (same as python -m mas_quant_env.bench; "
-                           "its options follow)", add_help=False, prefix_chars="\0")
+    bench = sub.add_parser(
+        "bench",
+        help="benchmarks (same as python -m mas_quant_env.bench; its options follow)",
+        add_help=False,
+        prefix_chars="\0",
+    )
     bench.add_argument("bench_args", nargs=argparse.REMAINDER)
     bench.set_defaults(func=_cmd_bench)
 

@@ -36,8 +36,10 @@ def simple_spread_module():
         except ModuleNotFoundError as e:
             if e.name != f"mpe2.{name}":
                 raise  # the module exists but one of its own imports failed
-    raise ImportError(f"mpe2 {package_version('mpe2')} has none of {list(SIMPLE_SPREAD_MODULES)}; "
-                      "add its simple_spread module name to mas_quant_env.bench.compare.SIMPLE_SPREAD_MODULES")
+    raise ImportError(
+        f"mpe2 {package_version('mpe2')} has none of {list(SIMPLE_SPREAD_MODULES)}; "
+        "add its simple_spread module name to mas_quant_env.bench.compare.SIMPLE_SPREAD_MODULES"
+    )
 
 
 def bench_compare(repeats, batches=BATCHES, steps=2000, agent_steps=2e4):
@@ -57,9 +59,14 @@ def bench_compare(repeats, batches=BATCHES, steps=2000, agent_steps=2e4):
             for d in dicts:
                 env.step(d)
 
-        rows.append({"bench": "compare", "env": f"mpe2 {spread_name} N=3",
-                     "mpe2_version": package_version("mpe2"),
-                     "env_steps_per_s": rate(run, steps, repeats)})
+        rows.append(
+            {
+                "bench": "compare",
+                "env": f"mpe2 {spread_name} N=3",
+                "mpe2_version": package_version("mpe2"),
+                "env_steps_per_s": rate(run, steps, repeats),
+            }
+        )
     try:
         import torch
         import vmas
@@ -68,8 +75,7 @@ def bench_compare(repeats, batches=BATCHES, steps=2000, agent_steps=2e4):
     else:
         torch.set_num_threads(os.cpu_count() or 1)
         for b in batches:
-            env = vmas.make_env("simple_spread", num_envs=b, device="cpu", continuous_actions=True,
-                                seed=0)
+            env = vmas.make_env("simple_spread", num_envs=b, device="cpu", continuous_actions=True, seed=0)
             env.reset()
             acts = [torch.rand(b, 2) * 2 - 1 for _ in env.agents]
             n_steps = steps_for(agent_steps, b, len(env.agents), minimum=10)
@@ -78,18 +84,25 @@ def bench_compare(repeats, batches=BATCHES, steps=2000, agent_steps=2e4):
                 for _ in range(n_steps):
                     env.step(acts)
 
-            rows.append({"bench": "compare", "env": "vmas simple_spread (cpu)", "B": b,
-                         "N": len(env.agents), "vmas_version": package_version("vmas"),
-                         "agent_steps_per_s":
-                         rate(run, n_steps * b * len(env.agents), repeats)})
+            rows.append(
+                {
+                    "bench": "compare",
+                    "env": "vmas simple_spread (cpu)",
+                    "B": b,
+                    "N": len(env.agents),
+                    "vmas_version": package_version("vmas"),
+                    "agent_steps_per_s": rate(run, n_steps * b * len(env.agents), repeats),
+                }
+            )
     return rows
 
 
 def ratios(sections: dict) -> dict:
     """Our figures over the comparison figures measured in the same run."""
     out = {}
-    get = {(r["bench"], r.get("N"), r.get("B")): r for rows in sections.values() for r in rows
-           if r.get("substeps", 2) == 2}
+    get = {
+        (r["bench"], r.get("N"), r.get("B")): r for rows in sections.values() for r in rows if r.get("substeps", 2) == 2
+    }
     mpe = next((r for r in sections.get("compare", []) if "mpe2" in str(r.get("env"))), None)
     par = get.get(("parallel", 4, None))
     if mpe and par:

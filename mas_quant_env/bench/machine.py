@@ -9,8 +9,7 @@ import platform
 import numpy as np
 
 #: distributions whose versions the output records (None: not installed)
-RECORDED_PACKAGES = ("numpy", "numba", "gymnasium", "pettingzoo", "torch", "stable-baselines3",
-                     "mpe2", "vmas")
+RECORDED_PACKAGES = ("numpy", "numba", "gymnasium", "pettingzoo", "torch", "stable-baselines3", "mpe2", "vmas")
 
 
 def package_version(dist: str):
@@ -30,8 +29,13 @@ def machine_info() -> dict:
             cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
     except (OSError, StopIteration):
         pass
-    return {"python": platform.python_version(), "cpu": cpu, "cpus": os.cpu_count(),
-            "numba_threads": get_num_threads(),
-            "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "unset"), "numpy": np.__version__,
-            "load_avg_at_start": os.getloadavg()[0],
-            "packages": {d: package_version(d) for d in RECORDED_PACKAGES}}
+    return {
+        "python": platform.python_version(),
+        "cpu": cpu,
+        "cpus": os.cpu_count(),
+        "numba_threads": get_num_threads(),
+        "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "unset"),
+        "numpy": np.__version__,
+        "load_avg_at_start": os.getloadavg()[0],
+        "packages": {d: package_version(d) for d in RECORDED_PACKAGES},
+    }

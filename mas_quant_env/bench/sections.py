@@ -32,16 +32,14 @@ def bench_parallel(repeats, sizes=(4, 16, 64, 256), steps=2000):
                 env.step(d)
 
         r = rate(run, steps, repeats)
-        rows.append({"bench": "parallel", "N": n, "env_steps_per_s": r,
-                     "us_per_step": 1e6 / r["median"]})
+        rows.append({"bench": "parallel", "N": n, "env_steps_per_s": r, "us_per_step": 1e6 / r["median"]})
     return rows
 
 
-
-
 def bench_vec(repeats, batches=BATCHES, agent_steps=4e5):
-    return [{"bench": "vec", "B": b, "N": 4,
-             "agent_steps_per_s": vec_rate(vec(b), agent_steps, repeats)} for b in batches]
+    return [
+        {"bench": "vec", "B": b, "N": 4, "agent_steps_per_s": vec_rate(vec(b), agent_steps, repeats)} for b in batches
+    ]
 
 
 def bench_core(repeats, batches=BATCHES, agent_steps=4e5, substeps=(1, 2)):
@@ -61,8 +59,16 @@ def bench_core(repeats, batches=BATCHES, agent_steps=4e5, substeps=(1, 2)):
                     sysm.step(u[k % 16])
 
             r = rate(run, steps * b * 4, repeats)
-            rows.append({"bench": "core", "B": b, "N": 4, "substeps": sub, "agent_steps_per_s": r,
-                         "us_per_step": 1e6 * b * 4 / r["median"]})
+            rows.append(
+                {
+                    "bench": "core",
+                    "B": b,
+                    "N": 4,
+                    "substeps": sub,
+                    "agent_steps_per_s": r,
+                    "us_per_step": 1e6 * b * 4 / r["median"],
+                }
+            )
     return rows
 
 
@@ -74,10 +80,13 @@ def bench_breakdown(repeats, b=4096, agent_steps=4e5):
     from ..disturbance import Disturbance
     from ..quantizer import QuantizerSpec
 
-    variants = {"default": {}, "no disturbance": {"disturbance": Disturbance("none")},
-                "no quantizer": {"quantizer": QuantizerSpec("none")},
-                "neither": {"disturbance": Disturbance("none"), "quantizer": QuantizerSpec("none")},
-                "1 RK4 substep": {"substeps": 1}}
+    variants = {
+        "default": {},
+        "no disturbance": {"disturbance": Disturbance("none")},
+        "no quantizer": {"quantizer": QuantizerSpec("none")},
+        "neither": {"disturbance": Disturbance("none"), "quantizer": QuantizerSpec("none")},
+        "1 RK4 substep": {"substeps": 1},
+    }
     rows, threads = [], get_num_threads()
     for n_threads in sorted({1, threads}):
         set_num_threads(n_threads)
@@ -85,9 +94,16 @@ def bench_breakdown(repeats, b=4096, agent_steps=4e5):
             for name, kw in variants.items():
                 env = vec(b, **kw)
                 r = vec_rate(env, agent_steps, repeats)
-                rows.append({"bench": "breakdown", "B": b, "threads": n_threads, "variant": name,
-                             "us_per_step": 1e6 * env.num_envs / r["median"],
-                             "agent_steps_per_s": r})
+                rows.append(
+                    {
+                        "bench": "breakdown",
+                        "B": b,
+                        "threads": n_threads,
+                        "variant": name,
+                        "us_per_step": 1e6 * env.num_envs / r["median"],
+                        "agent_steps_per_s": r,
+                    }
+                )
         finally:
             set_num_threads(threads)
     return rows
@@ -116,8 +132,15 @@ def bench_controller(repeats, batches=(1, 1024), agent_steps=2e5):
     rows = []
     for b in batches:
         run, units = _controller_loop(b, steps=steps_for(agent_steps, b, 4))
-        rows.append({"bench": "controller", "mode": "policy on VecEnv (practical tuning)", "B": b,
-                     "N": 4, "agent_steps_per_s": rate(run, units, repeats)})
+        rows.append(
+            {
+                "bench": "controller",
+                "mode": "policy on VecEnv (practical tuning)",
+                "B": b,
+                "N": 4,
+                "agent_steps_per_s": rate(run, units, repeats),
+            }
+        )
     sc = Scenario.paper()
     simulate(sc, KFilterBackstepping.paper(sc, tau=6.0), horizon=0.01)  # compile
     walls = []
@@ -126,8 +149,9 @@ def bench_controller(repeats, batches=(1, 1024), agent_steps=2e5):
         for tau in (6.0, 10.0):
             simulate(sc, KFilterBackstepping.paper(sc, tau=tau), horizon=30.0)
         walls.append(time.perf_counter() - t0)
-    rows.append({"bench": "controller", "mode": "Section 4 faithful, tau=6 and tau=10, 30 s each",
-                 "wall_s": stats(walls)})
+    rows.append(
+        {"bench": "controller", "mode": "Section 4 faithful, tau=6 and tau=10, 30 s each", "wall_s": stats(walls)}
+    )
     return rows
 
 
@@ -137,8 +161,7 @@ def _ppo_fps(env, total, threads=1):
     from stable_baselines3.common.logger import Logger
 
     torch.set_num_threads(threads)
-    model = PPO("MlpPolicy", env, n_steps=256, batch_size=256, n_epochs=4, seed=0, device="cpu",
-                verbose=0)
+    model = PPO("MlpPolicy", env, n_steps=256, batch_size=256, n_epochs=4, seed=0, device="cpu", verbose=0)
     # a logger that writes nothing, as verbose=0's default does, but without the empty
     # SB3-<date> folder that learn() otherwise makes in the system temp folder
     model.set_logger(Logger(folder=None, output_formats=[]))
@@ -163,13 +186,17 @@ def bench_limit(repeats, b=4096, agent_steps=2e6):
 
     cores = min(get_num_threads(), os.cpu_count() or 1)
     r = vec_rate(vec(b), agent_steps, repeats)
-    row = {"bench": "limit", "B": b, "N": 4, "cores": cores, "agent_steps_per_s": r,
-           "ns_per_agent_step_per_core": 1e9 * cores / r["median"]}
+    row = {
+        "bench": "limit",
+        "B": b,
+        "N": 4,
+        "cores": cores,
+        "agent_steps_per_s": r,
+        "ns_per_agent_step_per_core": 1e9 * cores / r["median"],
+    }
     for name, per_core in LIMIT_MODEL.items():
         row[f"fraction of {name}"] = r["median"] / (per_core * cores)
     return [row]
-
-
 
 
 def bench_parts(repeats, b=4096, steps=2000):
@@ -202,16 +229,28 @@ def bench_parts(repeats, b=4096, steps=2000):
 
     def build_dicts():
         for _ in range(steps):
-            (dict(zip(agents, obs.copy())), dict(zip(agents, reward.tolist())), dict.fromkeys(agents, False),
-             dict.fromkeys(agents, False), make_infos(agents, err, z1, q, switches, False))
+            (
+                dict(zip(agents, obs.copy())),
+                dict(zip(agents, reward.tolist())),
+                dict.fromkeys(agents, False),
+                dict.fromkeys(agents, False),
+                make_infos(agents, err, z1, q, switches, False),
+            )
 
     def actions():
         for d in dicts:
             as_actions(list(map(d.__getitem__, agents)), (1, 4), "actions")
 
-    rows = [{"bench": "parts", "path": "ParallelEnv N=4", "step_us": us_per_call(step, steps, repeats),
-             "kernel_call_us": us_per_call(kernel, steps, repeats), "five_dicts_us": us_per_call(build_dicts, steps, repeats),
-             "actions_us": us_per_call(actions, steps, repeats)}]
+    rows = [
+        {
+            "bench": "parts",
+            "path": "ParallelEnv N=4",
+            "step_us": us_per_call(step, steps, repeats),
+            "kernel_call_us": us_per_call(kernel, steps, repeats),
+            "five_dicts_us": us_per_call(build_dicts, steps, repeats),
+            "actions_us": us_per_call(actions, steps, repeats),
+        }
+    ]
     venv = vec(b)
     vacts = np.random.default_rng(0).uniform(-1, 1, (16, venv.num_envs, 1)).astype(np.float32)
     v64 = [as_actions(x, (b, 4)) for x in vacts]
@@ -225,8 +264,14 @@ def bench_parts(repeats, b=4096, steps=2000):
         for k in range(n_vec):
             venv._batch.step(v64[k % 16], False)
 
-    rows.append({"bench": "parts", "path": f"VecEnv B={b} N=4", "step_us": us_per_call(vstep, n_vec, repeats),
-                 "kernel_call_us": us_per_call(vkernel, n_vec, repeats)})
+    rows.append(
+        {
+            "bench": "parts",
+            "path": f"VecEnv B={b} N=4",
+            "step_us": us_per_call(vstep, n_vec, repeats),
+            "kernel_call_us": us_per_call(vkernel, n_vec, repeats),
+        }
+    )
     sc = env.scenario
     ctrl = KFilterBackstepping.paper(sc, tau=10.0)
     y, qs, ref = np.array([0.1, 0.2, -0.1, 0.3]), np.array([0.5, -0.3, 0.2, 0.1]), np.zeros((4, 3))
@@ -242,9 +287,13 @@ def bench_parts(repeats, b=4096, steps=2000):
             controller_rhs(y, q, C, ref, ca, cs, dC, info)
 
     rhs_loop(1, y, qs, C, ref, ctrl.arrays, dC, info)  # compile
-    rows.append({"bench": "parts", "path": "controller right-hand side (Section 4, N=4, tau=10)",
-                 "evaluation_us": us_per_call(lambda: rhs_loop(n_rhs, y, qs, C, ref, ctrl.arrays, dC, info), n_rhs,
-                                      repeats)})
+    rows.append(
+        {
+            "bench": "parts",
+            "path": "controller right-hand side (Section 4, N=4, tau=10)",
+            "evaluation_us": us_per_call(lambda: rhs_loop(n_rhs, y, qs, C, ref, ctrl.arrays, dC, info), n_rhs, repeats),
+        }
+    )
     return rows
 
 
@@ -257,9 +306,11 @@ def bench_sb3(repeats, total=32_768):
         ours.append(_ppo_fps(vec(2), total))  # 2 copies x 4 agents = 8 slots
         pend.append(_ppo_fps(make_vec_env(lambda: gym.make("Pendulum-v1"), n_envs=8, seed=0), total))
     o, p = stats(ours), stats(pend)
-    return [{"bench": "sb3", "env": "ConsensusVecEnv(B=2, N=4) = 8 slots", "ppo_fps": o},
-            {"bench": "sb3", "env": "Pendulum-v1 DummyVecEnv(8)", "ppo_fps": p},
-            {"bench": "sb3", "ratio_ours_over_pendulum": o["median"] / p["median"]}]
+    return [
+        {"bench": "sb3", "env": "ConsensusVecEnv(B=2, N=4) = 8 slots", "ppo_fps": o},
+        {"bench": "sb3", "env": "Pendulum-v1 DummyVecEnv(8)", "ppo_fps": p},
+        {"bench": "sb3", "ratio_ours_over_pendulum": o["median"] / p["median"]},
+    ]
 
 
 def bench_scaling(repeats, sizes=(4, 16, 64, 256, 1024), b=16, steps=50):
@@ -293,9 +344,16 @@ def bench_scaling(repeats, sizes=(4, 16, 64, 256, 1024), b=16, steps=50):
                 ctrl.act(meas)
 
         r_ctrl = rate(run_ctrl, steps, repeats)
-        rows.append({"bench": "scaling", "N": n, "E": g.n_edges, "B": b,
-                     "env_us_per_step": 1e6 / r_env["median"],
-                     "controller_us_per_step": 1e6 / r_ctrl["median"]})
+        rows.append(
+            {
+                "bench": "scaling",
+                "N": n,
+                "E": g.n_edges,
+                "B": b,
+                "env_us_per_step": 1e6 / r_env["median"],
+                "controller_us_per_step": 1e6 / r_ctrl["median"],
+            }
+        )
     size = np.log([float(r["N"]) + float(r["E"]) for r in rows])
     fit = {"bench": "scaling"}
     for key in ("env_us_per_step", "controller_us_per_step"):
@@ -317,17 +375,29 @@ def bench_memory(repeats, b=4096, steps=200):
     base = "import resource, numpy, gymnasium, stable_baselines3; print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
     peak = int(subprocess.check_output([sys.executable, "-c", code]).split()[-1]) / 1024
     imports = int(subprocess.check_output([sys.executable, "-c", base]).split()[-1]) / 1024
-    return [{"bench": "memory", "B": b, "N": 4, "peak_rss_mib": peak,
-             "imports_only_rss_mib": imports}]
+    return [{"bench": "memory", "B": b, "N": 4, "peak_rss_mib": peak, "imports_only_rss_mib": imports}]
 
 
 #: what each section needs beyond ``import mas_quant_env`` (the ``bench`` extra), checked first
 #: the training run of ``baselines/configs/ppo_v1.toml`` (tests/test_bench.py checks that they agree)
-PPO_V1 = {"n_copies": 128, "threads": 1, "env": {"max_cycles": 200, "u_max": 10.0, "observation": "state"},
-          "scenario": {"theta_spread": 0.2, "y0_spread": 0.1},
-          "algo_kwargs": {"learning_rate": 3e-4, "n_steps": 128, "batch_size": 8192, "n_epochs": 10, "gamma": 0.99,
-                          "gae_lambda": 0.98, "clip_range": 0.2, "ent_coef": 0.0, "use_sde": False,
-                          "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.5}}}
+PPO_V1 = {
+    "n_copies": 128,
+    "threads": 1,
+    "env": {"max_cycles": 200, "u_max": 10.0, "observation": "state"},
+    "scenario": {"theta_spread": 0.2, "y0_spread": 0.1},
+    "algo_kwargs": {
+        "learning_rate": 3e-4,
+        "n_steps": 128,
+        "batch_size": 8192,
+        "n_epochs": 10,
+        "gamma": 0.99,
+        "gae_lambda": 0.98,
+        "clip_range": 0.2,
+        "ent_coef": 0.0,
+        "use_sde": False,
+        "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.5},
+    },
+}
 
 
 def _matmul_flops(threads: int, rows: int = 8192, width: int = 64, repeats: int = 50) -> float:
@@ -364,7 +434,9 @@ def bench_train(repeats, config=None, rollouts=2):
     cfg = PPO_V1 if config is None else config
     kw = cfg["algo_kwargs"]
     torch.set_num_threads(cfg["threads"])
-    venv = ConsensusVecEnv(cfg["n_copies"], scenario=Scenario(**cfg["scenario"]), **{**TASK_DEFAULTS["v1"], **cfg["env"]})
+    venv = ConsensusVecEnv(
+        cfg["n_copies"], scenario=Scenario(**cfg["scenario"]), **{**TASK_DEFAULTS["v1"], **cfg["env"]}
+    )
     venv.seed(0)
     slots, n_steps = venv.num_envs, kw["n_steps"]
     steps = n_steps * rollouts
@@ -401,28 +473,35 @@ def bench_train(repeats, config=None, rollouts=2):
     per_step = forward * (1 + 3 * kw["n_epochs"])
     flops = _matmul_flops(cfg["threads"])
     floor = flops / per_step
-    return [{"bench": "train", "what": "environment only", "agent_steps_per_s": env_rate},
-            {"bench": "train", "what": "environment + policy inference", "agent_steps_per_s": infer_rate},
-            {"bench": "train", "what": "PPO loop (rollouts + updates)", "agent_steps_per_s": loop_rate},
-            {"bench": "train", "what": "learner compute floor", "flop_per_agent_step": per_step,
-             "matmul_gflop_per_s": flops / 1e9, "agent_steps_per_s_at_floor": floor,
-             "ppo_loop_fraction_of_floor": loop_rate["median"] / floor}]
+    return [
+        {"bench": "train", "what": "environment only", "agent_steps_per_s": env_rate},
+        {"bench": "train", "what": "environment + policy inference", "agent_steps_per_s": infer_rate},
+        {"bench": "train", "what": "PPO loop (rollouts + updates)", "agent_steps_per_s": loop_rate},
+        {
+            "bench": "train",
+            "what": "learner compute floor",
+            "flop_per_agent_step": per_step,
+            "matmul_gflop_per_s": flops / 1e9,
+            "agent_steps_per_s_at_floor": floor,
+            "ppo_loop_fraction_of_floor": loop_rate["median"] / floor,
+        },
+    ]
 
 
 #: what a new user does first, each timed in a process of its own from before ``import
 #: mas_quant_env`` to the first result (the code after the setup line is what is timed)
 COLD_PATHS = {
     "ParallelEnv v1: reset + step": "from mas_quant_env import consensus_tracking_v1 as m\n"
-                                    "env = m.parallel_env(); env.reset(seed=0)\n"
-                                    "env.step({a: env.action_space(a).sample() * 0 for a in env.agents})",
+    "env = m.parallel_env(); env.reset(seed=0)\n"
+    "env.step({a: env.action_space(a).sample() * 0 for a in env.agents})",
     "Gymnasium v1: make + reset + step": "import gymnasium as gym, mas_quant_env\n"
-                                          "env = gym.make('mas_quant_env/ConsensusTracking-v1'); env.reset(seed=0)\n"
-                                          "env.step(env.action_space.sample() * 0)",
+    "env = gym.make('mas_quant_env/ConsensusTracking-v1'); env.reset(seed=0)\n"
+    "env.step(env.action_space.sample() * 0)",
     "VecEnv B=4096: reset + step": "import numpy as np\nfrom mas_quant_env.vec_env import ConsensusVecEnv\n"
-                                   "env = ConsensusVecEnv(4096); env.reset()\n"
-                                   "env.step(np.zeros((env.num_envs, 1), np.float32))",
+    "env = ConsensusVecEnv(4096); env.reset()\n"
+    "env.step(np.zeros((env.num_envs, 1), np.float32))",
     "simulate (K-filter, 0.1 s)": "from mas_quant_env import KFilterBackstepping, Scenario, simulate\n"
-                                  "sc = Scenario.paper(); simulate(sc, KFilterBackstepping.practical(sc), horizon=0.1)",
+    "sc = Scenario.paper(); simulate(sc, KFilterBackstepping.practical(sc), horizon=0.1)",
 }
 
 
@@ -450,20 +529,47 @@ def bench_coldstart(repeats, paths=None):
             empty = _timed_process(code, env)
             warm = stats([_timed_process(code, env) for _ in range(repeats)])
         rows.append({"bench": "coldstart", "path": name, "empty_cache_s": empty, "warm_cache_s": warm})
-    cli = stats([_timed_process("from mas_quant_env.cli import main; import sys; sys.argv = ['mas-quant-env', "
-                                "'--help']\ntry: main()\nexcept SystemExit: pass", base) for _ in range(repeats)])
-    rows.append({"bench": "coldstart", "path": "mas-quant-env --help", "warm_cache_s": cli,
-                 "beyond_python_start_s": cli["median"] - python["median"]})
+    cli = stats(
+        [
+            _timed_process(
+                "from mas_quant_env.cli import main; import sys; sys.argv = ['mas-quant-env', "
+                "'--help']\ntry: main()\nexcept SystemExit: pass",
+                base,
+            )
+            for _ in range(repeats)
+        ]
+    )
+    rows.append(
+        {
+            "bench": "coldstart",
+            "path": "mas-quant-env --help",
+            "warm_cache_s": cli,
+            "beyond_python_start_s": cli["median"] - python["median"],
+        }
+    )
     return rows
 
 
 _SB3 = ("stable_baselines3", "bench")  # the VecEnv's base class
-SECTION_NEEDS = {**dict.fromkeys(("vec", "breakdown", "controller", "limit", "parts", "scaling", "memory",
-                                  "coldstart"), (_SB3,)),
-                 "sb3": (("torch", "bench"), _SB3), "train": (("torch", "bench"), _SB3),
-                 "compare": (("mpe2", "bench"), ("vmas", "bench"), ("torch", "bench"))}
+SECTION_NEEDS = {
+    **dict.fromkeys(("vec", "breakdown", "controller", "limit", "parts", "scaling", "memory", "coldstart"), (_SB3,)),
+    "sb3": (("torch", "bench"), _SB3),
+    "train": (("torch", "bench"), _SB3),
+    "compare": (("mpe2", "bench"), ("vmas", "bench"), ("torch", "bench")),
+}
 
-SECTIONS = {"parallel": bench_parallel, "vec": bench_vec, "core": bench_core,
-            "breakdown": bench_breakdown, "controller": bench_controller, "sb3": bench_sb3, "scaling": bench_scaling,
-            "memory": bench_memory, "limit": bench_limit, "parts": bench_parts, "compare": bench_compare,
-            "coldstart": bench_coldstart, "train": bench_train}
+SECTIONS = {
+    "parallel": bench_parallel,
+    "vec": bench_vec,
+    "core": bench_core,
+    "breakdown": bench_breakdown,
+    "controller": bench_controller,
+    "sb3": bench_sb3,
+    "scaling": bench_scaling,
+    "memory": bench_memory,
+    "limit": bench_limit,
+    "parts": bench_parts,
+    "compare": bench_compare,
+    "coldstart": bench_coldstart,
+    "train": bench_train,
+}

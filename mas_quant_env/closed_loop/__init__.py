@@ -13,5 +13,12 @@ from .result import DEFAULT_WINDOWS, SimulationResult, SimulationResults
 from .rollout import rollout_policy
 from .sweep import random_scenario, theorem1_sweep
 
-__all__ = ["DEFAULT_WINDOWS", "SimulationResult", "SimulationResults", "random_scenario",
-           "rollout_policy", "simulate", "theorem1_sweep"]
+__all__ = [
+    "DEFAULT_WINDOWS",
+    "SimulationResult",
+    "SimulationResults",
+    "random_scenario",
+    "rollout_policy",
+    "simulate",
+    "theorem1_sweep",
+]

@@ -28,11 +28,23 @@ from .result import SimulationResult, SimulationResults
 _STATUS = {OK: "ok", DIVERGED: "diverged", STEP_LIMIT: "step limit"}
 
 
-def simulate(scenario: Scenario, controller: KFilterBackstepping | None = None,
-             horizon: float = 30.0, *, dt: float | None = None, tol: float = 0.4,
-             h_max: float = 1e-3, h_init: float = 1e-8, h_min: float = 1e-12,
-             growth: float = 1.2, out_dt: float = 1e-3, batch_size: int | None = None, rng=None,
-             ctrl_bound: float = 1e12, max_steps: int = 500_000_000):
+def simulate(
+    scenario: Scenario,
+    controller: KFilterBackstepping | None = None,
+    horizon: float = 30.0,
+    *,
+    dt: float | None = None,
+    tol: float = 0.4,
+    h_max: float = 1e-3,
+    h_init: float = 1e-8,
+    h_min: float = 1e-12,
+    growth: float = 1.2,
+    out_dt: float = 1e-3,
+    batch_size: int | None = None,
+    rng=None,
+    ctrl_bound: float = 1e12,
+    max_steps: int = 500_000_000,
+):
     """Simulate the closed loop of ``scenario`` under ``controller`` (K-filter backstepping).
 
     Parameters
@@ -73,8 +85,10 @@ def simulate(scenario: Scenario, controller: KFilterBackstepping | None = None,
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
     if scenario.reference.kind == "custom":
-        raise ValueError("simulate() needs a built-in reference kind (paper, sinusoid, constant, "
-                         "smooth_step); a custom Python reference cannot run in the compiled loop")
+        raise ValueError(
+            "simulate() needs a built-in reference kind (paper, sinusoid, constant, "
+            "smooth_step); a custom Python reference cannot run in the compiled loop"
+        )
     ctrl = controller if controller is not None else KFilterBackstepping(scenario)
     if not isinstance(ctrl, KFilterBackstepping):
         raise ValueError("controller must be a KFilterBackstepping")
@@ -84,8 +98,7 @@ def simulate(scenario: Scenario, controller: KFilterBackstepping | None = None,
         raise ValueError(f"horizon must be > 0 (seconds), got {horizon}")
     if dt is not None and not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be > 0 (seconds) or None for the adaptive period, got {dt}")
-    for name, val in (("tol", tol), ("h_max", h_max), ("h_init", h_init), ("h_min", h_min),
-                      ("out_dt", out_dt)):
+    for name, val in (("tol", tol), ("h_max", h_max), ("h_init", h_init), ("h_min", h_min), ("out_dt", out_dt)):
         if not (np.isfinite(val) and val > 0):
             raise ValueError(f"{name} must be > 0, got {val}")
     if not growth > 1.0:
@@ -103,36 +116,72 @@ def simulate(scenario: Scenario, controller: KFilterBackstepping | None = None,
     N, S, E = scenario.n_agents, scenario.n_params, scenario.graph.n_edges
     plant = _draw_plant(scenario, generators(scenario, rng, B))
     C = np.tile(ctrl.initial_state(), (B, 1))
+
     def nan(*shape):
         return np.full(shape, np.nan)
 
-    trace = Trace(y=nan(B, n_out, N), u=nan(B, n_out, N), q=nan(B, n_out, N),
-                  u_absmax=nan(B, n_out, N), q_absmax=nan(B, n_out, N), mu_hat=nan(B, n_out, N),
-                  theta_hat=nan(B, n_out, N, S), theta_hat_ij=nan(B, n_out, E, S),
-                  z1=nan(B, n_out, N), z2=nan(B, n_out, N), h_min=nan(B, n_out),
-                  n_steps=np.zeros((B, n_out), dtype=np.int64))
-    out = Outcome(switches=np.zeros((B, N), dtype=np.int64), status=np.zeros(B, dtype=np.int64),
-                  t_end=np.zeros(B), total_steps=np.zeros(B, dtype=np.int64))
+    trace = Trace(
+        y=nan(B, n_out, N),
+        u=nan(B, n_out, N),
+        q=nan(B, n_out, N),
+        u_absmax=nan(B, n_out, N),
+        q_absmax=nan(B, n_out, N),
+        mu_hat=nan(B, n_out, N),
+        theta_hat=nan(B, n_out, N, S),
+        theta_hat_ij=nan(B, n_out, E, S),
+        z1=nan(B, n_out, N),
+        z2=nan(B, n_out, N),
+        h_min=nan(B, n_out),
+        n_steps=np.zeros((B, n_out), dtype=np.int64),
+    )
+    out = Outcome(
+        switches=np.zeros((B, N), dtype=np.int64),
+        status=np.zeros(B, dtype=np.int64),
+        t_end=np.zeros(B),
+        total_steps=np.zeros(B, dtype=np.int64),
+    )
     q = scenario.quantizer
     p0, p1 = q.params
     cfg = LoopSettings(
         ref_kind=int(scenario.reference.code),
         ref_params=np.asarray(scenario.reference.params, dtype=np.float64),
-        q_code=int(q.code), q_p0=float(p0), q_p1=float(p1), psi_max=_input_gain_bound(q.code, p0, p1),
-        horizon=float(horizon), fixed_dt=float(dt) if dt is not None else 0.0, tol=float(tol),
-        h_init=float(h_init), h_min=float(h_min), h_max=float(h_max), growth=float(growth),
-        out_dt=float(out_dt), state_bound=float(scenario.state_bound),
-        ctrl_bound=float(ctrl_bound), max_steps=int(max_steps))
+        q_code=int(q.code),
+        q_p0=float(p0),
+        q_p1=float(p1),
+        psi_max=_input_gain_bound(q.code, p0, p1),
+        horizon=float(horizon),
+        fixed_dt=float(dt) if dt is not None else 0.0,
+        tol=float(tol),
+        h_init=float(h_init),
+        h_min=float(h_min),
+        h_max=float(h_max),
+        growth=float(growth),
+        out_dt=float(out_dt),
+        state_bound=float(scenario.state_bound),
+        ctrl_bound=float(ctrl_bound),
+        max_steps=int(max_steps),
+    )
     t0 = time.perf_counter()
     closed_loop_kernel(plant, C, ctrl.arrays, cfg, trace, out)
     wall = time.perf_counter() - t0
     y_r = scenario.reference.evaluate(t_grid)[0]
-    res = SimulationResults(SimulationResult(
-        t=t_grid, y_r=y_r, **{f: a[b] for f, a in zip(Trace._fields, trace)},
-        switches=out.switches[b], status=_STATUS[int(out.status[b])], t_end=float(out.t_end[b]),
-        total_steps=int(out.total_steps[b]), wall_time=wall,
-        mode="adaptive" if dt is None else "fixed", dt=dt, tol=None if dt is not None else tol,
-        tau=tuple(ctrl.params["tau"].tolist())) for b in range(B))
+    res = SimulationResults(
+        SimulationResult(
+            t=t_grid,
+            y_r=y_r,
+            **{f: a[b] for f, a in zip(Trace._fields, trace)},
+            switches=out.switches[b],
+            status=_STATUS[int(out.status[b])],
+            t_end=float(out.t_end[b]),
+            total_steps=int(out.total_steps[b]),
+            wall_time=wall,
+            mode="adaptive" if dt is None else "fixed",
+            dt=dt,
+            tol=None if dt is not None else tol,
+            tau=tuple(ctrl.params["tau"].tolist()),
+        )
+        for b in range(B)
+    )
     return res[0] if batch_size is None else res
 
 
@@ -150,9 +199,15 @@ def _draw_plant(scenario, gens) -> LoopPlant:
     def stack(name):
         return np.ascontiguousarray(np.stack([getattr(d, name) for d in draws]))
 
-    return LoopPlant(x=stack("x0"), family=scenario.family_codes, theta=stack("theta"),
-                     phi=stack("phi"), w_amp=stack("w_amp"), w_freq=stack("w_freq"),
-                     w_phase=stack("w_phase"))
+    return LoopPlant(
+        x=stack("x0"),
+        family=scenario.family_codes,
+        theta=stack("theta"),
+        phi=stack("phi"),
+        w_amp=stack("w_amp"),
+        w_freq=stack("w_freq"),
+        w_phase=stack("w_phase"),
+    )
 
 
 def check_batch_size(batch_size) -> int:

@@ -98,8 +98,9 @@ class Outcome(NamedTuple):
 @njit(cache=True, inline="always")
 def copy_plant(plant, b):
     """Copy b's :class:`LoopPlant` (views)."""
-    return LoopPlant(plant.x[b], plant.family, plant.theta[b], plant.phi[b], plant.w_amp[b],
-                     plant.w_freq[b], plant.w_phase[b])
+    return LoopPlant(
+        plant.x[b], plant.family, plant.theta[b], plant.phi[b], plant.w_amp[b], plant.w_freq[b], plant.w_phase[b]
+    )
 
 
 @njit(cache=True)
@@ -129,8 +130,37 @@ def time_rows(t, seen, ref_kind, ref_params, prm, ref, w_amp, w_freq, w_phase, w
 
 
 @njit(cache=True, inline="always")
-def loop_rhs(t, x, C, q, ref_kind, ref_params, y, ref, info_s, dx, dC, family, theta, phi, w_amp, w_freq,
-             w_phase, w, seen, prm, gains, gam, gamE, indptr, indices, weights, msg, w1, v):
+def loop_rhs(
+    t,
+    x,
+    C,
+    q,
+    ref_kind,
+    ref_params,
+    y,
+    ref,
+    info_s,
+    dx,
+    dC,
+    family,
+    theta,
+    phi,
+    w_amp,
+    w_freq,
+    w_phase,
+    w,
+    seen,
+    prm,
+    gains,
+    gam,
+    gamE,
+    indptr,
+    indices,
+    weights,
+    msg,
+    w1,
+    v,
+):
     """d/dt of one copy's plant (eq. 1) and controller state at (t, x, C), Q = q held.
 
     After ``dC`` come the fields of the copy's :func:`copy_plant` (family ... w_phase), the
@@ -147,8 +177,38 @@ def loop_rhs(t, x, C, q, ref_kind, ref_params, y, ref, info_s, dx, dC, family, t
 
 
 @njit(cache=True, inline="always")
-def sample_instant(t, x, C, cfg, ref_params, y, ref, u, info, dC0, qm, umax, qmax, switches, prm, family,
-                   gains, gam, gamE, indptr, indices, weights, msg, w1, v, w_amp, w_freq, w_phase, w, seen):
+def sample_instant(
+    t,
+    x,
+    C,
+    cfg,
+    ref_params,
+    y,
+    ref,
+    u,
+    info,
+    dC0,
+    qm,
+    umax,
+    qmax,
+    switches,
+    prm,
+    family,
+    gains,
+    gam,
+    gamE,
+    indptr,
+    indices,
+    weights,
+    msg,
+    w1,
+    v,
+    w_amp,
+    w_freq,
+    w_phase,
+    w,
+    seen,
+):
     """Sampling instant t_k of one copy: control law (32) into u with the neighbours'
     Q^{k-1} = qm (E25), then quantized once with memory (eq. 2, E1) into qm; ``switches`` (N,)
     and the |u|, |Q| maxima updated. Returns False if an input is non-finite. The arguments
@@ -158,8 +218,7 @@ def sample_instant(t, x, C, cfg, ref_params, y, ref, u, info, dC0, qm, umax, qma
     for i in range(N):
         y[i] = x[i, 0]
     time_rows(t, seen, cfg.ref_kind, ref_params, prm, ref, w_amp, w_freq, w_phase, w)
-    inputs_unpacked(y, qm, C, ref, prm, family, gains, gam, gamE, indptr, indices, weights, msg, w1, v, dC0,
-                    info, u)
+    inputs_unpacked(y, qm, C, ref, prm, family, gains, gam, gamE, indptr, indices, weights, msg, w1, v, dC0, info, u)
     finite = True
     for i in range(N):
         if not np.isfinite(u[i]):
@@ -261,8 +320,7 @@ def rk4_combine(h, x, C, kx, kC):
     """x, C advanced by the RK4 step of size h with stage slopes kx (4, N, 2), kC (4, nc)."""
     for i in range(x.shape[0]):
         for cc in range(2):
-            x[i, cc] += h / 6.0 * (kx[0, i, cc] + 2.0 * kx[1, i, cc] + 2.0 * kx[2, i, cc]
-                                   + kx[3, i, cc])
+            x[i, cc] += h / 6.0 * (kx[0, i, cc] + 2.0 * kx[1, i, cc] + 2.0 * kx[2, i, cc] + kx[3, i, cc])
     for n in range(C.shape[0]):
         C[n] += h / 6.0 * (kC[0, n] + 2.0 * kC[1, n] + 2.0 * kC[2, n] + kC[3, n])
 
@@ -314,7 +372,15 @@ def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
     for b in range(B):
         seen[0] = np.nan  # ref and w hold no time yet (w depends on the copy)
         pb = copy_plant(plant, b)  # once per copy: views, built outside the hot loop
-        x, family, theta, phi, w_amp, w_freq, w_phase = pb.x, pb.family, pb.theta, pb.phi, pb.w_amp, pb.w_freq, pb.w_phase
+        x, family, theta, phi, w_amp, w_freq, w_phase = (
+            pb.x,
+            pb.family,
+            pb.theta,
+            pb.phi,
+            pb.w_amp,
+            pb.w_freq,
+            pb.w_phase,
+        )
         C = C_all[b]
         switches = out.switches[b]
         for i in range(N):
@@ -332,9 +398,38 @@ def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
         while True:
             for i in range(N):
                 q_before[i] = qm[i]
-            if not sample_instant(t, x, C, cfg, ref_params, y, ref, u, info, dC0, qm, umax, qmax, switches,
-                                  prm, c_family, gains, gam, gamE, indptr, indices, weights, msg, w1, v,
-                                  w_amp, w_freq, w_phase, w, seen):
+            if not sample_instant(
+                t,
+                x,
+                C,
+                cfg,
+                ref_params,
+                y,
+                ref,
+                u,
+                info,
+                dC0,
+                qm,
+                umax,
+                qmax,
+                switches,
+                prm,
+                c_family,
+                gains,
+                gam,
+                gamE,
+                indptr,
+                indices,
+                weights,
+                msg,
+                w1,
+                v,
+                w_amp,
+                w_freq,
+                w_phase,
+                w,
+                seen,
+            ):
                 st = DIVERGED
                 break
             held = True  # no Q changed: the control law's evaluation at t is RK4's first stage
@@ -364,9 +459,37 @@ def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
                         kC[0, n] = dC0[n]
                     plant_rhs_w(xs, qm, family, theta, phi, w, kx[0])  # w: at t, from the sampling instant
                 else:
-                    loop_rhs(ts, xs, Cs, qm, ref_kind, ref_params, y, ref, info_s, kx[stage], kC[stage], family,
-                             theta, phi, w_amp, w_freq, w_phase, w, seen, prm, gains, gam, gamE, indptr,
-                             indices, weights, msg, w1, v)
+                    loop_rhs(
+                        ts,
+                        xs,
+                        Cs,
+                        qm,
+                        ref_kind,
+                        ref_params,
+                        y,
+                        ref,
+                        info_s,
+                        kx[stage],
+                        kC[stage],
+                        family,
+                        theta,
+                        phi,
+                        w_amp,
+                        w_freq,
+                        w_phase,
+                        w,
+                        seen,
+                        prm,
+                        gains,
+                        gam,
+                        gamE,
+                        indptr,
+                        indices,
+                        weights,
+                        msg,
+                        w1,
+                        v,
+                    )
             rk4_combine(h, x, C, kx, kC)
             k += 1
             if fixed:

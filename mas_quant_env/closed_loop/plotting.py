@@ -75,10 +75,8 @@ def build_figure(runs, what: str = "both", title: str | None = None):
         ax.plot(runs[0].t, runs[0].y_r, "k--", lw=1.5, label="$y_r$")
         for r_i, r in enumerate(runs):
             for i in range(n):
-                ax.plot(r.t, r.y[:, i], lw=1, color=f"C{i % 10}", alpha=alpha,
-                        label=lab(r_i, f"$y_{i + 1}$"))
-                ax_e.plot(r.t, r.error[:, i], lw=1, color=f"C{i % 10}", alpha=alpha,
-                          label=lab(r_i, f"$y_{i + 1}-y_r$"))
+                ax.plot(r.t, r.y[:, i], lw=1, color=f"C{i % 10}", alpha=alpha, label=lab(r_i, f"$y_{i + 1}$"))
+                ax_e.plot(r.t, r.error[:, i], lw=1, color=f"C{i % 10}", alpha=alpha, label=lab(r_i, f"$y_{i + 1}-y_r$"))
         ax.set_ylabel("output")
         ax.legend(loc="upper right", ncol=n + 1, fontsize=8)
         ax_e.set_ylabel("tracking error")
@@ -88,8 +86,15 @@ def build_figure(runs, what: str = "both", title: str | None = None):
         ax = axes[k]
         for r_i, r in enumerate(runs):
             for i in range(n):
-                ax.step(r.t, r.q[:, i], where="post", lw=0.8, color=f"C{i % 10}", alpha=alpha,
-                        label=lab(r_i, f"$Q_{i + 1}(u_{i + 1})$"))
+                ax.step(
+                    r.t,
+                    r.q[:, i],
+                    where="post",
+                    lw=0.8,
+                    color=f"C{i % 10}",
+                    alpha=alpha,
+                    label=lab(r_i, f"$Q_{i + 1}(u_{i + 1})$"),
+                )
         ax.set_ylim(-lim, lim)
         ax.set_ylabel("quantized input")
         ax.legend(loc="upper right", ncol=n, fontsize=8)
@@ -113,22 +118,31 @@ def _full_range_panel(ax, runs, n, alpha, lim, peak):
         a = np.where(a[1:] > 0, a[1:], np.nan)
         t = np.concatenate([[left], r.t[1:]])
         for i in range(n):
-            ax.step(t, np.concatenate([a[:1, i], a[:, i]]), where="pre", lw=0.8, color=f"C{i % 10}",
-                    alpha=alpha, label=f"$|Q_{i + 1}|$" if r_i == 0 else None)
+            ax.step(
+                t,
+                np.concatenate([a[:1, i], a[:, i]]),
+                where="pre",
+                lw=0.8,
+                color=f"C{i % 10}",
+                alpha=alpha,
+                label=f"$|Q_{i + 1}|$" if r_i == 0 else None,
+            )
     ax.axhline(lim, color="k", ls=":", lw=1.0, label=f"±{lim:.3g} (y limit above)")
     value, r_i, i, kk = peak
     t = runs[r_i].t
     when = f"t in ({t[kk - 1]:.3g}, {t[kk]:.3g}] s" if kk else f"t = {t[0]:.3g} s"
     kk = max(kk, 1)
     ax.plot([t[kk]], [value], "v", color=f"C{i % 10}", mec="k", ms=7, zorder=5)
-    ax.annotate(f"{value:.3g}", (t[kk], value), xytext=(7, 0), textcoords="offset points",
-                fontsize=8, va="center")
+    ax.annotate(f"{value:.3g}", (t[kk], value), xytext=(7, 0), textcoords="offset points", fontsize=8, va="center")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlim(left, max(r.t[-1] for r in runs))
     ax.set_ylim(top=value * 5)
-    ax.set_title(f"Full range: the panel above is clipped at ±{lim:.3g}; max |Q_i| = {value:.3g} "
-                 f"($Q_{{{i + 1}}}$, {when})", fontsize=9, loc="left")
+    ax.set_title(
+        f"Full range: the panel above is clipped at ±{lim:.3g}; max |Q_i| = {value:.3g} ($Q_{{{i + 1}}}$, {when})",
+        fontsize=9,
+        loc="left",
+    )
     ax.set_ylabel("max |Q_i| over the\nsamples of each step")
     ax.set_xlabel(f"t (s), log scale; steps = output grid ({t[1] - t[0]:.3g} s)")
     ax.grid(alpha=0.3, which="major")

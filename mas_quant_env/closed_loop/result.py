@@ -136,8 +136,12 @@ class SimulationResult:
     def to_csv(self, path):
         """Write columns ``t, y_r, y_1..y_N, u_1..u_N, Q_1..Q_N`` (one row per grid point)."""
         n = self.n_agents
-        cols = (["t", "y_r"] + [f"y_{i + 1}" for i in range(n)] + [f"u_{i + 1}" for i in range(n)]
-                + [f"Q_{i + 1}" for i in range(n)])
+        cols = (
+            ["t", "y_r"]
+            + [f"y_{i + 1}" for i in range(n)]
+            + [f"u_{i + 1}" for i in range(n)]
+            + [f"Q_{i + 1}" for i in range(n)]
+        )
         data = np.column_stack([self.t, self.y_r, self.y, self.u, self.q])
         with atomic_path(path) as tmp:
             np.savetxt(tmp, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")

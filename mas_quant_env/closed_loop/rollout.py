@@ -13,8 +13,13 @@ from .driver import check_batch_size, generators
 from .result import SimulationResult, SimulationResults
 
 
-def rollout_policy(scenario: Scenario, controller: KFilterBackstepping, horizon: float | None = None,
-                   batch_size: int | None = None, rng=None):
+def rollout_policy(
+    scenario: Scenario,
+    controller: KFilterBackstepping,
+    horizon: float | None = None,
+    batch_size: int | None = None,
+    rng=None,
+):
     """Run ``controller`` as a sampled policy on :class:`~mas_quant_env.core.BatchedSystem`
     (the environments' plant, control period ``scenario.dt``), as on an environment with
     ``u_max=None``: each period the controller gets ``t``, ``y``, ``q`` and the reference rows
@@ -71,11 +76,31 @@ def rollout_policy(scenario: Scenario, controller: KFilterBackstepping, horizon:
     wall = time.perf_counter() - t0
     t_grid = np.arange(T) * scenario.dt
     y_r = scenario.reference.evaluate(t_grid)[0]
-    out = SimulationResults(SimulationResult(
-        t=t_grid, y_r=y_r, y=Y[b], u=U[b], q=Q[b], u_absmax=np.abs(U[b]), q_absmax=np.abs(Q[b]),
-        mu_hat=MU_[b], theta_hat=np.full((T, N, S), np.nan), theta_hat_ij=np.full((T, E, S), np.nan),
-        z1=Z1[b], z2=Z2[b], h_min=np.full(T, scenario.dt), n_steps=np.ones(T, dtype=np.int64),
-        switches=sysm.switches[b].copy(), status="ok" if active[b] else "diverged",
-        t_end=float(t_end[b]), total_steps=n_steps, wall_time=wall, mode="policy",
-        dt=scenario.dt, tau=tuple(controller.params["tau"].tolist())) for b in range(B))
+    out = SimulationResults(
+        SimulationResult(
+            t=t_grid,
+            y_r=y_r,
+            y=Y[b],
+            u=U[b],
+            q=Q[b],
+            u_absmax=np.abs(U[b]),
+            q_absmax=np.abs(Q[b]),
+            mu_hat=MU_[b],
+            theta_hat=np.full((T, N, S), np.nan),
+            theta_hat_ij=np.full((T, E, S), np.nan),
+            z1=Z1[b],
+            z2=Z2[b],
+            h_min=np.full(T, scenario.dt),
+            n_steps=np.ones(T, dtype=np.int64),
+            switches=sysm.switches[b].copy(),
+            status="ok" if active[b] else "diverged",
+            t_end=float(t_end[b]),
+            total_steps=n_steps,
+            wall_time=wall,
+            mode="policy",
+            dt=scenario.dt,
+            tau=tuple(controller.params["tau"].tolist()),
+        )
+        for b in range(B)
+    )
     return out[0] if batch_size is None else out

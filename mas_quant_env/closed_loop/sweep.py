@@ -22,16 +22,27 @@ from .driver import simulate
 MANIPULATOR_NOMINAL = (0.5, 1.0, 2.0)  # B, M, m g l
 
 
-def random_scenario(rng, n_agents: int | None = None, spread: float = 0.5, acyclic: bool = True,
-                    disturbance_bound: float = 0.5, manipulator_fraction: float = 0.5) -> Scenario:
+def random_scenario(
+    rng,
+    n_agents: int | None = None,
+    spread: float = 0.5,
+    acyclic: bool = True,
+    disturbance_bound: float = 0.5,
+    manipulator_fraction: float = 0.5,
+) -> Scenario:
     """A random heterogeneous scenario (see module docstring); ``rng`` a Generator or seed."""
     rng = np.random.default_rng(rng)
     if not 0 <= spread < 1:
         raise ValueError(f"spread must be in [0, 1), got {spread}")
     n = int(rng.integers(3, 6)) if n_agents is None else int(n_agents)
     for _ in range(100):
-        g = Graph.random(n, rng, mean_in_degree=float(rng.uniform(1.0, min(2.0, n - 1))),
-                         acyclic=acyclic, n_pinned=int(rng.integers(1, 3)) if n > 2 else 1)
+        g = Graph.random(
+            n,
+            rng,
+            mean_in_degree=float(rng.uniform(1.0, min(2.0, n - 1))),
+            acyclic=acyclic,
+            n_pinned=int(rng.integers(1, 3)) if n > 2 else 1,
+        )
         if acyclic or not g.is_acyclic():
             break
         if not acyclic:  # force a cycle: close the spanning path back to the root
@@ -56,9 +67,18 @@ def random_scenario(rng, n_agents: int | None = None, spread: float = 0.5, acycl
     return Scenario(graph=g, agents=tuple(agents), y0=y0, disturbance=dist)
 
 
-def theorem1_sweep(n_scenarios: int = 20, seed: int = 0, tau: float = 2.0, horizon: float = 20.0,
-                   acyclic: bool = True, tol: float = 0.4, max_steps: int = 4_000_000, jobs: int = 1,
-                   use_ray: bool | None = False, **controller_kw) -> list[dict]:
+def theorem1_sweep(
+    n_scenarios: int = 20,
+    seed: int = 0,
+    tau: float = 2.0,
+    horizon: float = 20.0,
+    acyclic: bool = True,
+    tol: float = 0.4,
+    max_steps: int = 4_000_000,
+    jobs: int = 1,
+    use_ray: bool | None = False,
+    **controller_kw,
+) -> list[dict]:
     """Run the faithful closed loop on ``n_scenarios`` random scenarios; one dict per run with
     ``n_agents``, ``families``, ``status`` ("ok", "diverged", or "step limit" when the
     adaptive period needed more than ``max_steps`` samples), ``bounded``, ``t_end``,
@@ -71,8 +91,19 @@ def theorem1_sweep(n_scenarios: int = 20, seed: int = 0, tau: float = 2.0, horiz
     None: Ray if ``$RAY_ADDRESS`` is set) give the same rows as one process.
     """
     root = np.random.default_rng(seed)
-    items = [dict(index=k, seed=int(root.integers(2 ** 63)), tau=tau, horizon=horizon, acyclic=acyclic,
-                  tol=tol, max_steps=max_steps, controller_kw=controller_kw) for k in range(n_scenarios)]
+    items = [
+        dict(
+            index=k,
+            seed=int(root.integers(2**63)),
+            tau=tau,
+            horizon=horizon,
+            acyclic=acyclic,
+            tol=tol,
+            max_steps=max_steps,
+            controller_kw=controller_kw,
+        )
+        for k in range(n_scenarios)
+    ]
     return fan_out(theorem1_run, items, jobs=jobs, use_ray=use_ray)
 
 
@@ -87,11 +118,19 @@ def theorem1_run(item: dict) -> dict:
     m = r.metrics(windows=((t0, None),), rms_window=(t0, None))
     ke = [key for key in m if key.startswith("max_err")][0]
     kr = [key for key in m if key.startswith("rms")][0]
-    return dict(index=item["index"], n_agents=sc.n_agents, n_edges=sc.graph.n_edges,
-                families="".join(a.family[0] for a in sc.agents),
-                acyclic=sc.graph.is_acyclic(), depth=sc.graph.depth(), status=r.status,
-                bounded=r.bounded, t_end=r.t_end,
-                max_err_late=float(np.nanmax(m[ke])) if r.bounded else np.nan,
-                rms_late=float(np.nanmax(m[kr])) if r.bounded else np.nan,
-                max_u=float(np.nanmax(m["max_u"])), steps=r.total_steps,
-                wall=r.wall_time)
+    return dict(
+        index=item["index"],
+        n_agents=sc.n_agents,
+        n_edges=sc.graph.n_edges,
+        families="".join(a.family[0] for a in sc.agents),
+        acyclic=sc.graph.is_acyclic(),
+        depth=sc.graph.depth(),
+        status=r.status,
+        bounded=r.bounded,
+        t_end=r.t_end,
+        max_err_late=float(np.nanmax(m[ke])) if r.bounded else np.nan,
+        rms_late=float(np.nanmax(m[kr])) if r.bounded else np.nan,
+        max_u=float(np.nanmax(m["max_u"])),
+        steps=r.total_steps,
+        wall=r.wall_time,
+    )

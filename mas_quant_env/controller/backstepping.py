@@ -245,8 +245,25 @@ def controller_rhs(y, q, C, ref, ca, scratch, dC, info):
     reference rows ref (N, 3). ``ca`` is the :class:`~.layout.ControllerArrays`, ``scratch``
     a :class:`~.layout.ControllerScratch`. ``info`` (N, 7) receives
     (z1, z2, alpha1, alpha2, beta, gain, d alpha1/d y_i)."""
-    rhs_unpacked(y, q, C, ref, ca.prm, ca.family, ca.phi, ca.gam, ca.gamE, ca.indptr, ca.indices,
-                 ca.weights, scratch.msg, scratch.w1, scratch.v, dC, info)
+    rhs_unpacked(
+        y,
+        q,
+        C,
+        ref,
+        ca.prm,
+        ca.family,
+        ca.phi,
+        ca.gam,
+        ca.gamE,
+        ca.indptr,
+        ca.indices,
+        ca.weights,
+        scratch.msg,
+        scratch.w1,
+        scratch.v,
+        dC,
+        info,
+    )
 
 
 @njit(cache=True, inline="always")
@@ -258,8 +275,9 @@ def rhs_unpacked(y, q, C, ref, prm, family, phi, gam, gamE, indptr, indices, wei
     pack_all(y, q, C, prm, family, phi, S, N, msg)  # one message per agent
     for i in range(N):
         k_filter_rhs(i, C, msg, prm, S, N, dC)  # eq. (3)
-        z1, z2, a1, a2, beta, gain, dyi = agent_terms(i, C, msg, ref, prm, gam, gamE, indptr,
-                                                      indices, weights, S, N, dC, w1, v)
+        z1, z2, a1, a2, beta, gain, dyi = agent_terms(
+            i, C, msg, ref, prm, gam, gamE, indptr, indices, weights, S, N, dC, w1, v
+        )
         info[i, 0] = z1
         info[i, 1] = z2
         info[i, 2] = a1
@@ -276,13 +294,30 @@ def sample_inputs(y, q_prev, C, ref, ca, scratch, dC, info, u):
     Messages carry the neighbours' input over the previous step, ``q_prev`` (errata E25).
     Fills ``u`` (N,) and ``info``; ``dC`` gets the adaptive-law rates at this instant.
     """
-    inputs_unpacked(y, q_prev, C, ref, ca.prm, ca.family, ca.phi, ca.gam, ca.gamE, ca.indptr, ca.indices,
-                    ca.weights, scratch.msg, scratch.w1, scratch.v, dC, info, u)
+    inputs_unpacked(
+        y,
+        q_prev,
+        C,
+        ref,
+        ca.prm,
+        ca.family,
+        ca.phi,
+        ca.gam,
+        ca.gamE,
+        ca.indptr,
+        ca.indices,
+        ca.weights,
+        scratch.msg,
+        scratch.w1,
+        scratch.v,
+        dC,
+        info,
+        u,
+    )
 
 
 @njit(cache=True, inline="always")
-def inputs_unpacked(y, q_prev, C, ref, prm, family, phi, gam, gamE, indptr, indices, weights, msg, w1, v,
-                    dC, info, u):
+def inputs_unpacked(y, q_prev, C, ref, prm, family, phi, gam, gamE, indptr, indices, weights, msg, w1, v, dC, info, u):
     """:func:`sample_inputs` with the fields as arguments (see :func:`rhs_unpacked`)."""
     N, S, E = prm.shape[0], gam.shape[1], weights.shape[0]
     rhs_unpacked(y, q_prev, C, ref, prm, family, phi, gam, gamE, indptr, indices, weights, msg, w1, v, dC, info)
@@ -300,8 +335,7 @@ def alpha1_partials(i, C, msg, ref, prm, indptr, indices, weights, S, N):
     neighbour entries in CSR edge order.
     """
     w1 = np.empty(S)
-    alpha1, z1, c, K, da_yi = alpha1_core(i, C, msg, ref[i, 0], ref[i, 1], prm, indptr, indices,
-                                          weights, S, N, w1)
+    alpha1, z1, c, K, da_yi = alpha1_core(i, C, msg, ref[i, 0], ref[i, 1], prm, indptr, indices, weights, S, N, w1)
     deg = indptr[i + 1] - indptr[i]
     d_yj = np.empty(deg)
     d_thij = np.empty((deg, S))

@@ -112,9 +112,11 @@ class ControllerDivergedError(RuntimeError):
 
     def __init__(self, t: float):
         self.t = float(t)
-        super().__init__(f"KFilterBackstepping diverged at t = {self.t:g} s: its control inputs or "
-                         "states became non-finite (the gains do not suit this scenario or control "
-                         "period, errata E26); start a new episode or call reset()")
+        super().__init__(
+            f"KFilterBackstepping diverged at t = {self.t:g} s: its control inputs or "
+            "states became non-finite (the gains do not suit this scenario or control "
+            "period, errata E26); start a new episode or call reset()"
+        )
 
 
 _POSITIVE = ("g1", "g2", "k1", "k2", "gamma", "sigma1", "sigma2", "sigma3", "varrho")
@@ -140,8 +142,9 @@ def _gain_matrices(name, value, count, s, what):
     elif g.shape == (s, s):
         g = np.broadcast_to(g, (count, s, s))
     elif g.shape != (count, s, s):
-        raise ValueError(f"{name} must be a scalar, ({count},) per {what}, ({s}, {s}) or "
-                         f"({count}, {s}, {s}); got shape {g.shape}")
+        raise ValueError(
+            f"{name} must be a scalar, ({count},) per {what}, ({s}, {s}) or ({count}, {s}, {s}); got shape {g.shape}"
+        )
     g = np.ascontiguousarray(g, dtype=np.float64).copy()
     for n in range(count):
         if not np.all(np.isfinite(g[n])) or not np.allclose(g[n], g[n].T):
@@ -202,10 +205,27 @@ class KFilterBackstepping:
         entries whose input exceeded it and were saturated at that call.
     """
 
-    def __init__(self, scenario: Scenario, tau=6.0, g1=4.0, g2=4.0, k1=2.0, k2=2.0, Gamma=1.0,
-                 Gamma_ij=1.0, gamma=1.0, sigma1=0.1, sigma2=0.1, sigma3=0.1, varrho=0.1,
-                 theta_hat0=0.0, theta_hat_ij0=0.0, mu_hat0=0.0, max_substep=1e-3,
-                 allow_cyclic=False):
+    def __init__(
+        self,
+        scenario: Scenario,
+        tau=6.0,
+        g1=4.0,
+        g2=4.0,
+        k1=2.0,
+        k2=2.0,
+        Gamma=1.0,
+        Gamma_ij=1.0,
+        gamma=1.0,
+        sigma1=0.1,
+        sigma2=0.1,
+        sigma3=0.1,
+        varrho=0.1,
+        theta_hat0=0.0,
+        theta_hat_ij0=0.0,
+        mu_hat0=0.0,
+        max_substep=1e-3,
+        allow_cyclic=False,
+    ):
         if not isinstance(scenario, Scenario):
             raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
         self.scenario = scenario
@@ -213,14 +233,26 @@ class KFilterBackstepping:
         n, s, e = scenario.n_agents, scenario.n_params, g.n_edges
         self.n_agents, self.n_params, self.n_edges = n, s, e
         if not g.is_acyclic():
-            text = ("the communication graph has a directed cycle: through beta_i (errata E25) "
-                    "the control laws form an algebraic loop of gain prod |mu_hat_i|/c_i, and the "
-                    "design is ill-posed at any sampling period (errata E28)")
+            text = (
+                "the communication graph has a directed cycle: through beta_i (errata E25) "
+                "the control laws form an algebraic loop of gain prod |mu_hat_i|/c_i, and the "
+                "design is ill-posed at any sampling period (errata E28)"
+            )
             if not allow_cyclic:
                 raise ValueError(text + "; pass allow_cyclic=True to run it anyway")
             warnings.warn(text, UserWarning, stacklevel=2)
-        vals = {"tau": tau, "g1": g1, "g2": g2, "k1": k1, "k2": k2, "gamma": gamma,
-                "sigma1": sigma1, "sigma2": sigma2, "sigma3": sigma3, "varrho": varrho}
+        vals = {
+            "tau": tau,
+            "g1": g1,
+            "g2": g2,
+            "k1": k1,
+            "k2": k2,
+            "gamma": gamma,
+            "sigma1": sigma1,
+            "sigma2": sigma2,
+            "sigma3": sigma3,
+            "varrho": varrho,
+        }
         arr = {k: _per_agent(k, v, n) for k, v in vals.items()}
         if np.any(arr["tau"] < 1.0):
             raise ValueError(f"tau must be >= 1 for every agent (eq. 3, errata E24), got {arr['tau'].tolist()}")
@@ -233,9 +265,18 @@ class KFilterBackstepping:
             raise ValueError("every agent needs an in-neighbour or h_i > 0 (c_i > 0, errata E7)")
         self.params = arr
         prm = np.zeros((n, NP))
-        for key, col in (("tau", P_TAU), ("g1", P_G1), ("g2", P_G2), ("k1", P_K1), ("k2", P_K2),
-                         ("gamma", P_GAMMA), ("sigma1", P_SIG1), ("sigma2", P_SIG2),
-                         ("sigma3", P_SIG3), ("varrho", P_VARRHO)):
+        for key, col in (
+            ("tau", P_TAU),
+            ("g1", P_G1),
+            ("g2", P_G2),
+            ("k1", P_K1),
+            ("k2", P_K2),
+            ("gamma", P_GAMMA),
+            ("sigma1", P_SIG1),
+            ("sigma2", P_SIG2),
+            ("sigma3", P_SIG3),
+            ("varrho", P_VARRHO),
+        ):
             prm[:, col] = arr[key]
         prm[:, P_H] = g.pinning
         self.prm = prm
@@ -253,8 +294,7 @@ class KFilterBackstepping:
         the0 = np.broadcast_to(the0, (e, s)) if the0.ndim == 0 else the0
         mu0 = np.asarray(mu_hat0, dtype=np.float64)
         mu0 = np.broadcast_to(mu0, (n,)) if mu0.ndim == 0 else mu0
-        for name, a_, shape in (("theta_hat0", th0, (n, s)), ("theta_hat_ij0", the0, (e, s)),
-                                ("mu_hat0", mu0, (n,))):
+        for name, a_, shape in (("theta_hat0", th0, (n, s)), ("theta_hat_ij0", the0, (e, s)), ("mu_hat0", mu0, (n,))):
             if a_.shape != shape:
                 raise ValueError(f"{name} must be a scalar or have shape {shape}, got {a_.shape}")
             if not np.all(np.isfinite(a_)):
@@ -264,9 +304,16 @@ class KFilterBackstepping:
             raise ValueError(f"max_substep must be > 0 (seconds), got {max_substep}")
         self.max_substep = float(max_substep)
         self.n_state = n_ctrl_state(n, s, e)
-        self.arrays = ControllerArrays(prm=self.prm, family=self.family, phi=self.phi,
-                                       gam=self.Gamma, gamE=self.Gamma_ij, indptr=self.indptr,
-                                       indices=self.indices, weights=self.weights)
+        self.arrays = ControllerArrays(
+            prm=self.prm,
+            family=self.family,
+            phi=self.phi,
+            gam=self.Gamma,
+            gamE=self.Gamma_ij,
+            indptr=self.indptr,
+            indices=self.indices,
+            weights=self.weights,
+        )
         self.reset()  # sets the controller state _C
 
     # ------------------------------------------------------------------ presets
@@ -277,8 +324,19 @@ class KFilterBackstepping:
 
     #: Gains of :meth:`practical` (found by ``examples/practical_tuning.py``).
     #: Bounded on Scenario.paper() at dt = 0.01 s and at 0.02 s (2x margin on the period).
-    PRACTICAL = dict(tau=2.4, g1=1.0, g2=8.0, k1=0.54, k2=1.6, gamma=0.0017, sigma1=0.011,
-                     sigma2=0.011, sigma3=1.1, varrho=0.018, mu_hat0=1.5)
+    PRACTICAL = dict(
+        tau=2.4,
+        g1=1.0,
+        g2=8.0,
+        k1=0.54,
+        k2=1.6,
+        gamma=0.0017,
+        sigma1=0.011,
+        sigma2=0.011,
+        sigma3=1.1,
+        varrho=0.018,
+        mu_hat0=1.5,
+    )
 
     @classmethod
     def practical(cls, scenario: Scenario, **overrides) -> KFilterBackstepping:
@@ -291,8 +349,19 @@ class KFilterBackstepping:
     #: Gains of :meth:`practical_v1`, found by ``examples/practical_tuning.py --dt 0.05
     #: --samples 300 --refine 150 --margin 1.5`` (seed 0): bounded on Scenario.paper() sampled
     #: at 0.05 s and at 0.075 s, and on 8 of 8 randomized draws.
-    PRACTICAL_V1 = dict(tau=1.5, g1=4.1, g2=8.0, k1=0.5, k2=0.1, gamma=0.0011, sigma1=0.97,
-                        sigma2=0.97, sigma3=0.082, varrho=0.04, mu_hat0=1.1)
+    PRACTICAL_V1 = dict(
+        tau=1.5,
+        g1=4.1,
+        g2=8.0,
+        k1=0.5,
+        k2=0.1,
+        gamma=0.0011,
+        sigma1=0.97,
+        sigma2=0.97,
+        sigma3=0.082,
+        varrho=0.04,
+        mu_hat0=1.1,
+    )
 
     @classmethod
     def practical_v1(cls, scenario: Scenario, **overrides) -> KFilterBackstepping:
@@ -308,9 +377,9 @@ class KFilterBackstepping:
         """Flat controller state at t = 0: filters zero, estimates at their initial values."""
         n, s, e = self.n_agents, self.n_params, self.n_edges
         c = np.zeros(self.n_state)
-        c[TH(n, s):TH(n, s) + n * s] = self.theta_hat0.ravel()
-        c[THE(n, s):THE(n, s) + e * s] = self.theta_hat_ij0.ravel()
-        c[MU(n, s, e):MU(n, s, e) + n] = self.mu_hat0
+        c[TH(n, s) : TH(n, s) + n * s] = self.theta_hat0.ravel()
+        c[THE(n, s) : THE(n, s) + e * s] = self.theta_hat_ij0.ravel()
+        c[MU(n, s, e) : MU(n, s, e) + n] = self.mu_hat0
         return c
 
     def reset(self, batch_size: int | None = None):
@@ -335,19 +404,19 @@ class KFilterBackstepping:
         n, s, e = self.n_agents, self.n_params, self.n_edges
         c = self._C[b]
         return {
-            "zeta": c[ZETA(n):ZETA(n) + 2 * n].reshape(n, 2).copy(),
-            "Xi": c[XI(n):XI(n) + 2 * n * s].reshape(n, 2, s).copy(),
-            "eta": c[ETA(n, s):ETA(n, s) + 2 * n].reshape(n, 2).copy(),
-            "theta_hat": c[TH(n, s):TH(n, s) + n * s].reshape(n, s).copy(),
-            "theta_hat_ij": c[THE(n, s):THE(n, s) + e * s].reshape(e, s).copy(),
-            "mu_hat": c[MU(n, s, e):MU(n, s, e) + n].copy(),
+            "zeta": c[ZETA(n) : ZETA(n) + 2 * n].reshape(n, 2).copy(),
+            "Xi": c[XI(n) : XI(n) + 2 * n * s].reshape(n, 2, s).copy(),
+            "eta": c[ETA(n, s) : ETA(n, s) + 2 * n].reshape(n, 2).copy(),
+            "theta_hat": c[TH(n, s) : TH(n, s) + n * s].reshape(n, s).copy(),
+            "theta_hat_ij": c[THE(n, s) : THE(n, s) + e * s].reshape(e, s).copy(),
+            "mu_hat": c[MU(n, s, e) : MU(n, s, e) + n].copy(),
         }
 
     @property
     def mu_hat(self) -> np.ndarray:
         """(B, N) mu_hat_i of every copy (a copy)."""
         n, s, e = self.n_agents, self.n_params, self.n_edges
-        return self._C[:, MU(n, s, e):MU(n, s, e) + n].copy()
+        return self._C[:, MU(n, s, e) : MU(n, s, e) + n].copy()
 
     def messages(self, y, q, b: int = 0) -> list[AgentMessage]:
         """The messages every agent j sends given outputs y (N,) and applied inputs q (N,)."""
@@ -357,16 +426,28 @@ class KFilterBackstepping:
             fam = FAMILIES[self.family_names[j]]
             f1, f2, df1, phi = fam.regressors(np.array([y[j]]), self.phi[j])
             pad = self.n_params - fam.n_params
-            out.append(AgentMessage(
-                sender=j, y=float(y[j]), zeta=st["zeta"][j], Xi=st["Xi"][j], eta=st["eta"][j],
-                q_applied=float(q[j]), family=self.family_names[j], phi=float(phi[0]),
-                tau=float(self.prm[j, P_TAU]), g2=float(self.prm[j, P_G2]),
-                f1=np.pad(f1[0], (0, pad)), f2=np.pad(f2[0], (0, pad)), df1=np.pad(df1[0], (0, pad))))
+            out.append(
+                AgentMessage(
+                    sender=j,
+                    y=float(y[j]),
+                    zeta=st["zeta"][j],
+                    Xi=st["Xi"][j],
+                    eta=st["eta"][j],
+                    q_applied=float(q[j]),
+                    family=self.family_names[j],
+                    phi=float(phi[0]),
+                    tau=float(self.prm[j, P_TAU]),
+                    g2=float(self.prm[j, P_G2]),
+                    f1=np.pad(f1[0], (0, pad)),
+                    f2=np.pad(f2[0], (0, pad)),
+                    df1=np.pad(df1[0], (0, pad)),
+                )
+            )
         return out
 
     def in_neighbors(self, i: int) -> np.ndarray:
         """The agents whose messages agent i reads."""
-        return self.indices[self.indptr[i]:self.indptr[i + 1]].copy()
+        return self.indices[self.indptr[i] : self.indptr[i + 1]].copy()
 
     # ------------------------------------------------------------------ policy
     @classmethod
@@ -394,10 +475,12 @@ class KFilterBackstepping:
         view = find_view(env)
         sc = view.scenario
         if not sc.graph.is_acyclic() and not overrides.get("allow_cyclic", False):
-            raise ValueError("KFilterBackstepping.for_env: the communication graph has a directed cycle, "
-                             "so the K-filter design is ill-posed at any sampling period (errata E28); "
-                             "use a model-free baseline (e.g. PD consensus) on this task, or pass "
-                             "allow_cyclic=True to run it anyway")
+            raise ValueError(
+                "KFilterBackstepping.for_env: the communication graph has a directed cycle, "
+                "so the K-filter design is ill-posed at any sampling period (errata E28); "
+                "use a model-free baseline (e.g. PD consensus) on this task, or pass "
+                "allow_cyclic=True to run it anyway"
+            )
         return getattr(cls, cls.tuning_for_period(view.decision_period))(sc, **overrides)
 
     @staticmethod
@@ -409,9 +492,11 @@ class KFilterBackstepping:
             return "practical"
         if period <= 0.075 * (1 + 1e-9):
             return "practical_v1"
-        raise ValueError(f"KFilterBackstepping: no shipped tuning is known to stay bounded at a "
-                         f"decision period of {period:g} s (practical: up to 0.02 s, practical_v1: up to "
-                         f"0.075 s); search one with `python examples/practical_tuning.py --dt {period:g}`")
+        raise ValueError(
+            f"KFilterBackstepping: no shipped tuning is known to stay bounded at a "
+            f"decision period of {period:g} s (practical: up to 0.02 s, practical_v1: up to "
+            f"0.075 s); search one with `python examples/practical_tuning.py --dt {period:g}`"
+        )
 
     def act(self, env_or_measurements, agents=None):
         """Control inputs for the current sample.
@@ -473,9 +558,14 @@ class KFilterBackstepping:
         span[~fresh] = t[~fresh] - self._t_prev[~fresh]
         n_sub = max(1, int(math.ceil(span.max() / self.max_substep - 1e-9))) if span.max() > 0 else 1
         u = np.zeros((bsz, n))
-        samples = PolicySamples(y_prev=self._y_prev, y_now=np.ascontiguousarray(y),
-                                ref_prev=self._ref_prev, ref_now=np.ascontiguousarray(ref),
-                                q=np.ascontiguousarray(q), span=span)
+        samples = PolicySamples(
+            y_prev=self._y_prev,
+            y_now=np.ascontiguousarray(y),
+            ref_prev=self._ref_prev,
+            ref_now=np.ascontiguousarray(ref),
+            q=np.ascontiguousarray(q),
+            span=span,
+        )
         policy_kernel(self._C, samples, n_sub, self.arrays, self.diverged, u, self.last_info)
         self._t_prev = t.copy()
         self._y_prev = y.copy()
