@@ -58,7 +58,7 @@ class _PackageStamp:
     def from_function(cls, py_func, py_file):
         if not _in_package(py_file):
             return None
-        return super().from_function(py_func, py_file)  # ty: ignore[unresolved-attribute]
+        return super().from_function(py_func, py_file)  # ty: ignore[missing-attribute]
 
     def get_source_stamp(self):
         return _stamp()
@@ -73,7 +73,7 @@ def _locators() -> list:
 
 def install() -> None:
     """Put the package's locators first in numba's list (once; before any kernel compiles)."""
-    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # numba < 0.61 names it _CacheImpl
+    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # numba < 0.61: _CacheImpl
     classes = impl._locator_classes
     if any(issubclass(c, _PackageStamp) for c in classes):
         return

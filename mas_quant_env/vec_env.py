@@ -143,12 +143,15 @@ class ConsensusVecEnv(TrackingView, VecEnv):
     def step_wait(self):
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
-        if np.size(self._actions) != self.num_envs:
+        actions = self._actions
+        if actions is None:
+            raise RuntimeError("call step_async(actions) before step_wait()")
+        if np.size(actions) != self.num_envs:
             raise ValueError(
-                f"actions must have shape ({self.num_envs}, 1) or ({self.num_envs},), got {np.shape(self._actions)}"
+                f"actions must have shape ({self.num_envs}, 1) or ({self.num_envs},), got {np.shape(actions)}"
             )
         b = self._batch
-        term, trunc = self._advance(as_actions(self._actions, (self.batch_size, self.n_agents)))
+        term, trunc = self._advance(as_actions(actions, (self.batch_size, self.n_agents)))
         n, nd = self.n_agents, self.num_envs
         # float32 like SB3's DummyVecEnv; costs beyond the float32 range are clamped to it
         rewards = np.maximum(b.reward.reshape(nd), -FLOAT32_MAX).astype(np.float32)
@@ -158,7 +161,7 @@ class ConsensusVecEnv(TrackingView, VecEnv):
             for k in set(self._filled):
                 self._empty_infos[k] = SlotInfo(self._filled, k)
             self._filled.clear()
-        infos = self._empty_infos.copy()
+        infos: list[dict] = list(self._empty_infos)  # SlotInfo, or a plain dict at a copy's episode end
         if done_copies.size:  # once per episode per copy
             terminal = b.obs[done_copies].copy()
             for c, bc in enumerate(done_copies):

@@ -10,6 +10,7 @@ import os
 import subprocess
 import sys
 import time
+from typing import Any
 
 import numpy as np
 
@@ -380,7 +381,7 @@ def bench_memory(repeats, b=4096, steps=200):
 
 #: what each section needs beyond ``import mas_quant_env`` (the ``bench`` extra), checked first
 #: the training run of ``baselines/configs/ppo_v1.toml`` (tests/test_bench.py checks that they agree)
-PPO_V1 = {
+PPO_V1: dict[str, Any] = {
     "n_copies": 128,
     "threads": 1,
     "env": {"max_cycles": 200, "u_max": 10.0, "observation": "state"},
@@ -431,7 +432,7 @@ def bench_train(repeats, config=None, rollouts=2):
     from ..scenario import Scenario
     from ..vec_env import ConsensusVecEnv
 
-    cfg = PPO_V1 if config is None else config
+    cfg: dict[str, Any] = PPO_V1 if config is None else config
     kw = cfg["algo_kwargs"]
     torch.set_num_threads(cfg["threads"])
     venv = ConsensusVecEnv(
@@ -441,7 +442,7 @@ def bench_train(repeats, config=None, rollouts=2):
     slots, n_steps = venv.num_envs, kw["n_steps"]
     steps = n_steps * rollouts
     acts = np.random.default_rng(0).uniform(-1, 1, (steps, slots, 1)).astype(np.float32)
-    obs = [venv.reset()]
+    obs: list = [venv.reset()]
 
     def env_only():
         for a in acts:
@@ -467,7 +468,7 @@ def bench_train(repeats, config=None, rollouts=2):
         model.learn(total_timesteps=steps * slots, reset_num_timesteps=False)
         walls.append(steps * slots / (time.perf_counter() - t0))
     loop_rate = stats(walls)
-    d, widths = venv.observation_space.shape[0], kw["policy_kwargs"]["net_arch"]
+    d, widths = obs[0].shape[1], kw["policy_kwargs"]["net_arch"]
     layers = list(zip([d, *widths], [*widths, 1]))
     forward = 2.0 * 2 * sum(a * b for a, b in layers)  # actor and critic, 2 FLOP per multiply-add
     per_step = forward * (1 + 3 * kw["n_epochs"])
