@@ -73,7 +73,8 @@ def _locators() -> list:
 
 def install() -> None:
     """Put the package's locators first in numba's list (once; before any kernel compiles)."""
-    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # numba < 0.61: _CacheImpl
+    # numba 0.68 names the class CacheImpl, older releases _CacheImpl
+    impl = next(getattr(caching, name) for name in ("CacheImpl", "_CacheImpl") if hasattr(caching, name))
     classes = impl._locator_classes
     if any(issubclass(c, _PackageStamp) for c in classes):
         return
