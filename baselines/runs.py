@@ -28,8 +28,8 @@ the folder given as ``run_dir``)::
 and each trainer's own files beside them: SB3's ``model.zip``, ``vecnormalize.pkl``,
 ``learning_curve.json`` and ``checkpoints/`` (:mod:`.sb3`); RLlib's ``checkpoint/``,
 ``checkpoints/iter_<k>/``, ``progress.csv`` and ``result.json`` (:mod:`.rllib`). Every file is
-written to a temporary name and renamed (:mod:`mas_quant_env.files`). Folders written before
-``backend.txt`` existed tell the back end by ``seed.txt``, which only RLlib wrote then.
+written to a temporary name and renamed (:mod:`mas_quant_env.files`). A folder without
+``backend.txt`` (written before it existed) tells the back end by its configuration.
 
 Run folders hold pickles (SB3's ``model.zip`` and ``vecnormalize.pkl``, RLlib checkpoints):
 loading one executes code, so treat a run folder as trusted input, like any model file.
@@ -51,7 +51,7 @@ import numpy as np
 from mas_quant_env.files import write_json, write_text
 
 from .errors import ConfigError
-from .tomlio import dump_toml
+from .tomlio import dump_toml, read_toml
 
 #: distributions whose versions every run records
 PACKAGES = (
@@ -177,12 +177,16 @@ class RunFolder:
 
     @property
     def backend(self) -> str:
-        """``"sb3"`` or ``"rllib"``: ``backend.txt``, or for a folder written before it existed,
-        ``"rllib"`` if it has a ``seed.txt`` (only RLlib wrote one then), else ``"sb3"``."""
+        """``"sb3"`` or ``"rllib"``: ``backend.txt``; for a folder without it (written before it
+        existed, or killed between ``config.toml`` and it), the configuration says: RLlib's has
+        ``iterations``, SB3's does not (an unreadable one: ``"sb3"``, whose loader names the problem)."""
         try:
             recorded = (self.path / "backend.txt").read_text().strip()
         except OSError:
-            return "rllib" if (self.path / "seed.txt").is_file() else "sb3"
+            try:
+                return "rllib" if "iterations" in read_toml(self.path / "config.toml") else "sb3"
+            except ConfigError:
+                return "sb3"
         if recorded not in BACKENDS:
             raise ConfigError(
                 f"{self.path / 'backend.txt'}: unknown back end {recorded!r}; expected one of {list(BACKENDS)}"

@@ -239,10 +239,13 @@ def test_run_folder_writer(tmp_path):
         RunFolder.create("tune", {}, 0, path=tmp_path / "bad")
     with pytest.raises(ConfigError, match="not empty"):
         RunFolder.create("sb3", {}, 0, path=run.path)
-    # folders from before backend.txt: a seed.txt meant RLlib (SB3 wrote none)
+    # a folder without backend.txt (from before it existed, or killed right after config.toml):
+    # the configuration says, RLlib's has iterations
     (run.path / "backend.txt").unlink()
+    assert run.backend == "sb3"  # {"name": "x", "seed": 3}
+    (run.path / "config.toml").write_text("iterations = 2\n")
     assert run.backend == "rllib"
-    (run.path / "seed.txt").unlink()
+    (run.path / "config.toml").write_text("not toml [")
     assert run.backend == "sb3"
     (run.path / "backend.txt").write_text("tune\n")
     with pytest.raises(ConfigError, match="unknown back end"):
