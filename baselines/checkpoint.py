@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import pickle
 import random
-import re
 import shutil
 import signal
 import sys
@@ -40,7 +39,8 @@ from .errors import ConfigError, require
 
 #: folder of a run's checkpoints
 FOLDER = "checkpoints"
-_NAME = re.compile(r"^step-(\d+)$")
+#: a checkpoint's name: this prefix and its agent-steps (RLlib's runs use ``iter_<iteration>``)
+PREFIX = "step-"
 
 
 class Interrupted(Exception):
@@ -81,18 +81,19 @@ def stop_on_sigint(stop: dict):
         signal.signal(signal.SIGINT, old)
 
 
-def checkpoints(run_dir) -> list:
-    """The complete checkpoints of a run folder, oldest first."""
+def checkpoints(run_dir, prefix: str = PREFIX) -> list:
+    """The complete checkpoints ``checkpoints/<prefix><number>`` of a run folder, oldest first
+    (each is renamed into place whole: a folder of that name is complete)."""
     d = Path(run_dir) / FOLDER
     if not d.is_dir():
         return []
-    found = [(int(m.group(1)), p) for p in d.iterdir() if p.is_dir() and (m := _NAME.match(p.name))]
-    return [p for _, p in sorted(found)]
+    numbered = ((p.name[len(prefix) :], p) for p in d.iterdir() if p.is_dir() and p.name.startswith(prefix))
+    return [p for _, p in sorted((int(k), p) for k, p in numbered if k.isdigit())]
 
 
-def latest(run_dir) -> Path | None:
+def latest(run_dir, prefix: str = PREFIX) -> Path | None:
     """The newest complete checkpoint of a run folder (None if it has none)."""
-    found = checkpoints(run_dir)
+    found = checkpoints(run_dir, prefix)
     return found[-1] if found else None
 
 
@@ -136,7 +137,7 @@ def save(run_dir, model, env, extra: dict) -> Path:
     }
     folder = Path(run_dir) / FOLDER
     folder.mkdir(exist_ok=True)
-    target = folder / f"step-{int(model.num_timesteps)}"
+    target = folder / f"{PREFIX}{int(model.num_timesteps)}"
     if target.exists():  # already taken at this step (a resumed run passing its own checkpoint)
         return target
     with atomic_dir(target) as tmp:

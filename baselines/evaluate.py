@@ -32,6 +32,7 @@ from .policies import ANALYTIC, Policy, analytic_policy, env_kwargs
 from .report import metrics_table, write_results
 from .rllib.policy import RLlibPolicy, is_rllib_run
 from .rollout import NotApplicable, policy_options, rollout
+from .runs import RunFolder
 from .sb3 import SB3Policy, is_sb3_run
 from .scenarios import build_scenario, default_eval_scenarios
 from .threads import set_threads
@@ -221,12 +222,8 @@ def build_policy(spec, eval_cfg=None) -> Policy:
     det = getattr(eval_cfg, "deterministic", True)
     if is_sb3_run(p):
         return SB3Policy(p, deterministic=det)
-    unfinished = (p / "config.toml").is_file() and not (p / "train_info.json").is_file()
-    if unfinished:  # an interrupted RLlib run (SB3Policy says the same of an SB3 one)
-        raise ConfigError(
-            f"{s} is not a finished run (no train_info.json, which training writes last): "
-            f"continue it with mas-quant-env train --resume {s}"
-        )
+    if (p / "config.toml").is_file():  # an RLlib run folder (SB3Policy checks its own the same way)
+        RunFolder(p).require_complete()
     if is_rllib_run(p):
         return RLlibPolicy(p, deterministic=det)
     if not p.exists():

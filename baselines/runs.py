@@ -175,6 +175,14 @@ class RunFolder:
         """True once :meth:`write_train_info` has run (an interrupted run has no ``train_info.json``)."""
         return (self.path / "train_info.json").is_file()
 
+    def require_complete(self) -> None:
+        """ConfigError unless the run is :attr:`complete`: an interrupted run is not a policy yet."""
+        if not self.complete:
+            raise ConfigError(
+                f"{self.path} is not a finished run (no train_info.json, which training writes last): "
+                f"continue it with mas-quant-env train --resume {self.path}"
+            )
+
     @property
     def backend(self) -> str:
         """``"sb3"`` or ``"rllib"``: ``backend.txt``; for a folder without it (written before it

@@ -526,11 +526,7 @@ class SB3Policy(LearnedPolicy):
 
     def __init__(self, run_dir, deterministic: bool = True, name: str | None = None):
         config = read_run_config(run_dir)
-        if not run_complete(run_dir):
-            raise ConfigError(
-                f"{run_dir} is not a finished run (no train_info.json, which training "
-                f"writes last): continue it with mas-quant-env train --resume {run_dir}"
-            )
+        RunFolder(run_dir).require_complete()
         model, normalize = load_model(run_dir)
         self._setup(config, model, normalize, deterministic, name)
         self.run_dir = Path(run_dir)

@@ -20,6 +20,7 @@ os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
 
 import numpy as np
 import pytest
+from mas_quant_baselines import checkpoint
 from mas_quant_baselines.errors import ConfigError
 from mas_quant_baselines.rllib import (
     POLICY_ID,
@@ -449,7 +450,10 @@ def test_interrupted_run_resumes_from_its_last_checkpoint(tmp_path, ray_tmp, mon
         rllib_train.train(cfg, ray_tmp_dir=ray_tmp, num_cpus=2, run_dir=tmp_path / "run")
     monkeypatch.setattr(rllib_train, "_save", real)
     run = tmp_path / "run"
-    assert not (run / "train_info.json").exists() and rllib_train.latest_checkpoint(run).name == "iter_1"
+    assert (
+        not (run / "train_info.json").exists()
+        and checkpoint.latest(run, rllib_train.CHECKPOINT_PREFIX).name == "iter_1"
+    )
     (run / "backend.txt").unlink()  # as a folder written before the record: seed.txt still says RLlib
     args = _cli_parser().parse_args(["train", "--resume", str(run), "--ray-tmp-dir", ray_tmp, "--num-cpus", "2"])
     assert args.func(args) == 0

@@ -21,12 +21,16 @@ import numpy as np
 
 from mas_quant_env.files import atomic_dir, atomic_path, write_json
 
+from .. import checkpoint
 from ..errors import ConfigError, require
 from ..runs import RunFolder, check_empty_or_absent, jsonable, versions
 from ..tomlio import read_toml
 from .cluster import check_env_runner_cpus, init_ray
 from .config import RLlibTrainConfig
 from .env import POLICY_ID, make_parallel_env, register, shared_policy_mapping
+
+#: name of an intermediate checkpoint: this prefix and its iteration (``checkpoints/iter_<k>``)
+CHECKPOINT_PREFIX = "iter_"
 
 #: Columns of ``progress.csv``.
 PROGRESS_COLUMNS = (
@@ -218,19 +222,12 @@ def resume(
     if RunFolder(run_dir).complete:
         print(f"[train] {run_dir} is complete (train_info.json): nothing to resume", flush=True)
         return run_dir
-    ckpt = latest_checkpoint(run_dir)
+    ckpt = checkpoint.latest(run_dir, CHECKPOINT_PREFIX)
     if ckpt is None:
         print(f"[train] {run_dir} has no checkpoint yet: training it from the start", flush=True)
     else:
         print(f"[train] resuming {run_dir} from {ckpt.name}", flush=True)
     return _run(cfg, run_dir, ckpt, address, ray_tmp_dir, num_cpus, quiet, progress)
-
-
-def latest_checkpoint(run_dir) -> Path | None:
-    """The newest complete ``checkpoints/iter_<k>`` of a run folder (None if none)."""
-    d = Path(run_dir) / "checkpoints"
-    its = sorted((int(p.name[5:]), p) for p in d.glob("iter_*") if p.name[5:].isdigit()) if d.is_dir() else []
-    return its[-1][1] if its else None
 
 
 def _save(algo, path: Path) -> None:
@@ -293,7 +290,7 @@ def _run(cfg, run_dir, ckpt, address, ray_tmp_dir, num_cpus, quiet, progress) ->
         rows = []
         if ckpt is not None:
             algo.restore_from_path(str(ckpt.resolve()))
-            first = int(ckpt.name[5:]) + 1
+            first = int(ckpt.name[len(CHECKPOINT_PREFIX) :]) + 1
             rows = _progress_rows(run_dir / "progress.csv", first - 1)
         setup_s = time.perf_counter() - t_setup
         tb = require("tensorboardX", "rllib", "RLlib training's TensorBoard log").SummaryWriter(str(run_dir / "tb"))
@@ -326,7 +323,7 @@ def _run(cfg, run_dir, ckpt, address, ray_tmp_dir, num_cpus, quiet, progress) ->
                         flush=True,
                     )
                 if it % every == 0 and it < cfg.iterations:
-                    _save(algo, run_dir / "checkpoints" / f"iter_{it}")
+                    _save(algo, run_dir / checkpoint.FOLDER / f"{CHECKPOINT_PREFIX}{it}")
         wall = time.perf_counter() - t0
         _save(algo, run_dir / "checkpoint")
         write_json(run_dir / "result.json", jsonable({k: v for k, v in result.items() if k != "config"}))
