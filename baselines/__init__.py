@@ -1,7 +1,8 @@
 """SB3 and RLlib baselines for mas_quant_env: training, evaluation, the results run and the leaderboard.
 
 Heavy libraries (torch, stable-baselines3, sb3-contrib, Ray) are imported inside the
-functions that need them, so ``import baselines`` stays cheap; a missing one raises
+functions that need them, so ``import baselines`` stays cheap (its configs, which
+import the environment's kernels, load on first use); a missing one raises
 :class:`~.errors.MissingExtra` naming the extra to install. Every import inside the package
 is relative (it can be installed under another top-level name) and points down this stack:
 
@@ -42,6 +43,14 @@ Entry points
   the v1 suite, ``docs/leaderboard.md``.
 """
 
-from .config import EvalConfig, ResultsConfig, TrainConfig, load_config
-
 __all__ = ["EvalConfig", "ResultsConfig", "TrainConfig", "load_config"]
+
+
+def __getattr__(name: str):
+    # the configs on first use (PEP 562): they import the environment's options and kernels,
+    # which the command line's ``--help`` does not need
+    if name in __all__:
+        from . import config
+
+        return getattr(config, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -2,8 +2,9 @@
 
 :func:`add_commands` registers the four commands on an argparse subparsers object (the one
 function ``mas-quant-env`` calls); :func:`rllib_main` is ``python -m mas_quant_baselines.rllib``. The
-modules imported here keep torch, SB3 and Ray out until a command runs (the residual VecEnv's
-class is built on first use, :mod:`.residual`), so ``mas-quant-env --help`` imports none of them.
+modules imported here keep torch, SB3, Ray and the environment's kernels out until a command
+runs (each handler imports what it needs; the residual VecEnv's class is built on first use,
+:mod:`.residual`), so ``mas-quant-env --help`` imports none of them.
 
 Every handler reads and checks its inputs before any work starts; a bad value, a missing
 extra or an unusable file prints one ``error: ...`` line and returns exit code 2.
@@ -11,6 +12,7 @@ extra or an unusable file prints one ``error: ...`` line and returns exit code 2
 
 from __future__ import annotations
 
+import argparse
 import functools
 import json
 import shlex
@@ -20,30 +22,13 @@ import time
 from pathlib import Path
 
 from mas_quant_env._argparse import HelpFormatter, OneLineParser
+from mas_quant_env.catalog import TASK_NAMES
 from mas_quant_env.fanout import JobFailed, ray_requested
 from mas_quant_env.files import os_error_text
-from mas_quant_env.tasks import TASK_NAMES
 
 from .checkpoint import Interrupted
-from .config import EvalConfig, ResultsConfig, TrainConfig, load_config
 from .errors import ConfigError, require
-from .evaluate import build_policy, evaluate_config, evaluate_runs, record_video
-from .leaderboard import LeaderboardConfig, render_recorded, run_leaderboard
-from .report import write_results
-from .rllib.cli import (
-    RLLIB_ONLY_OPTIONS,
-    add_ray_options,
-    add_rllib_train_args,
-    config_from_args,
-    resume_from_args,
-    train_from_args,
-)
-from .run_results import run_results
 from .runs import RunFolder, check_empty_or_absent, check_folder_path, prepare_dir
-from .sb3 import read_run_config
-from .sb3 import resume as resume_sb3
-from .sb3 import train as train_sb3
-from .scenarios import build_scenario
 from .tomlio import apply_overrides, builtin_configs, read_toml
 
 #: the analytic policies ``evaluate`` adds by default
@@ -101,6 +86,8 @@ def require_all(needs, what: str) -> None:
 # ---------------------------------------------------------------------------- train, then evaluate
 def evaluate_new_run(run_dir: Path, eval_table: dict):
     """``train --evaluate``: the run next to the analytic baselines into ``<run>/eval``."""
+    from .evaluate import evaluate_runs
+
     return evaluate_runs([run_dir], eval_table, out_dir=run_dir / "eval", progress=True)
 
 
@@ -266,6 +253,9 @@ def add_train_command(subparsers):
 
 @cli_errors
 def _cmd_train(args) -> int:
+    from .config import TrainConfig, load_config
+    from .sb3 import train as train_sb3
+
     if args.resume is not None:
         return _resume(args)
     if getattr(args, "backend", "sb3") == "rllib":
@@ -296,6 +286,10 @@ def _cmd_train(args) -> int:
 
 def _resume(args) -> int:
     """``train --resume RUN``: the run's own configuration, from its newest checkpoint."""
+    from .rllib.cli import resume_from_args
+    from .sb3 import read_run_config
+    from .sb3 import resume as resume_sb3
+
     given = [
         o
         for o, v in (
@@ -332,6 +326,8 @@ def _resume(args) -> int:
 
 
 def _train_rllib(args) -> int:
+    from .rllib.cli import config_from_args, train_from_args
+
     args.overrides = scenario_overrides(args, "scenario") + list(getattr(args, "overrides", None) or [])
     if getattr(args, "task", None) and not getattr(args, "config", None):
         args.config = "rllib_ppo_v1"  # the suite is v1's
@@ -351,6 +347,59 @@ def _train_rllib(args) -> int:
         evaluate_new_run(run_dir, cfg.eval)
     _print_run(run_dir, evaluate, seconds)
     return 0
+
+
+# ---------------------------------------------------------------------------- RLlib options
+#: dest -> default of the options only the RLlib backend has (refused with ``--backend sb3``)
+RLLIB_ONLY_OPTIONS = {"num_env_runners": None, "address": None, "ray_tmp_dir": None, "num_cpus": None, "verbose": False}
+
+
+def add_ray_options(p: argparse.ArgumentParser) -> None:
+    """``--num-env-runners``, ``--address``, ``--ray-tmp-dir``, ``--num-cpus``, ``--verbose``."""
+    p.add_argument(
+        "--num-env-runners",
+        type=int,
+        default=None,
+        help="remote EnvRunner actors (0: sample in the driver); overrides the config",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="existing Ray cluster to join, e.g. <head-ip>:6379 or auto (default: "
+        "$RAY_ADDRESS; neither set: start a local Ray instance)",
+    )
+    p.add_argument(
+        "--ray-tmp-dir", default=None, help="temp/session/log folder of a local Ray instance (Ray's default /tmp/ray)"
+    )
+    p.add_argument(
+        "--num-cpus", type=int, default=None, help="logical CPUs of a local Ray instance (default: detected)"
+    )
+    p.add_argument("--verbose", action="store_true", help="show Ray's INFO logs and EnvRunner output")
+
+
+def add_rllib_train_args(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add every option of ``python -m mas_quant_baselines.rllib`` to ``p`` (a standalone command)."""
+    p.add_argument(
+        "--config", default=None, help="TOML file with RLlibTrainConfig fields (default: the built-in defaults)"
+    )
+    p.add_argument(
+        "overrides",
+        nargs="*",
+        metavar="key=value",
+        help="config overrides, e.g. iterations=20 env.max_cycles=500 scenario.theta_spread=0.2",
+    )
+    p.add_argument("--iterations", type=int, default=None, help="training iterations; overrides the config")
+    p.add_argument("--seed", type=int, default=None, help="overrides the config")
+    p.add_argument("--name", default=None, help="run name; overrides the config")
+    p.add_argument("--out-dir", default=None, help="parent folder of the run folder; overrides the config")
+    p.add_argument("--run-dir", default=None, help="write into this folder instead of <out_dir>/<name>")
+    p.add_argument(
+        "--evaluate",
+        action="store_true",
+        help="evaluate the final checkpoint with the analytic baselines into <run>/eval",
+    )
+    add_ray_options(p)
+    return p
 
 
 def rllib_main(argv=None) -> int:
@@ -451,6 +500,11 @@ def eval_out_dir(out, runs, force: bool) -> Path:
 
 @cli_errors
 def _cmd_evaluate(args) -> int:
+    from .config import EvalConfig
+    from .evaluate import build_policy, evaluate_config, record_video
+    from .report import write_results
+    from .scenarios import build_scenario
+
     data = read_toml(args.config) if args.config else {}
     data = data.get("eval", data)
     column = scenario_spec(args)
@@ -522,6 +576,9 @@ def add_results_command(subparsers):
 
 @cli_errors
 def _cmd_results(args) -> int:
+    from .config import ResultsConfig, load_config
+    from .run_results import run_results
+
     cfg = load_config(ResultsConfig, args.config, args.overrides)
     rows = cfg.train_configs()  # every row resolves (files, keys, ranges) before the first training starts
     check_folder_path(cfg.out_dir, "results.out_dir")
@@ -567,6 +624,9 @@ def add_leaderboard_command(subparsers):
 
 @cli_errors
 def _cmd_leaderboard(args) -> int:
+    from .config import load_config
+    from .leaderboard import LeaderboardConfig, render_recorded, run_leaderboard
+
     cfg = load_config(LeaderboardConfig, args.config, args.overrides)
     check_folder_path(cfg.out_dir, "leaderboard.out_dir")
     if cfg.docs:

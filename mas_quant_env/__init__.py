@@ -4,27 +4,60 @@ Simulation core, PettingZoo / Gymnasium / SB3 environments and the K-filter adap
 backstepping reference controller of Machines 2023, 11(5), 524.
 """
 
-from . import _numba_cache
+from __future__ import annotations
 
-_numba_cache.install()  # before any kernel is defined: cached kernels are keyed on every source file
+import importlib
 
-from ._checks import ConfigTypeError
-from .closed_loop import SimulationResult, SimulationResults, rollout_policy, simulate
-from .controller import ControllerDivergedError, KFilterBackstepping
-from .core import BatchedSystem, open_loop
-from .disturbance import Disturbance
-from .engine import NonFiniteActionError
-from .models import AgentModel
-from .options import EnvOptions
-from .quantizer import HysteresisQuantizer, IdentityQuantizer, LogarithmicQuantizer, QuantizerSpec, UniformQuantizer
-from .reference import Reference
 from .registration import GYM_ID, GYM_IDS, PETTINGZOO_ID, PETTINGZOO_IDS, register_envs
-from .scenario import Scenario
-from .topology import Graph
 
 register_envs()
 
 __version__ = "0.5.0"
+
+#: where each public name is defined, imported on first use (PEP 562): ``import mas_quant_env``
+#: and the command line's ``--help`` compile and load no kernel
+_EXPORTS = {
+    "ConfigTypeError": "._checks",
+    "SimulationResult": ".closed_loop",
+    "SimulationResults": ".closed_loop",
+    "rollout_policy": ".closed_loop",
+    "simulate": ".closed_loop",
+    "ControllerDivergedError": ".controller",
+    "KFilterBackstepping": ".controller",
+    "BatchedSystem": ".core",
+    "open_loop": ".core",
+    "Disturbance": ".disturbance",
+    "NonFiniteActionError": ".engine",
+    "AgentModel": ".models",
+    "EnvOptions": ".options",
+    "HysteresisQuantizer": ".quantizer",
+    "IdentityQuantizer": ".quantizer",
+    "LogarithmicQuantizer": ".quantizer",
+    "QuantizerSpec": ".quantizer",
+    "UniformQuantizer": ".quantizer",
+    "Reference": ".reference",
+    "Scenario": ".scenario",
+    "Graph": ".topology",
+}
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name], __name__), name)
+    else:
+        try:  # a submodule not imported yet, such as mas_quant_env.consensus_tracking_v1
+            value = importlib.import_module(f".{name}", __name__)
+        except ModuleNotFoundError as e:
+            if e.name != f"{__name__}.{name}":
+                raise
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted({*globals(), *_EXPORTS})
+
 
 __all__ = [
     "AgentModel",

@@ -1,12 +1,22 @@
-"""Compilation helpers shared by the batched kernels."""
+"""Compilation helpers shared by the batched kernels.
+
+Every kernel module takes :func:`njit` from here, not from numba: importing this module first
+puts the package's cache locators (:mod:`mas_quant_env._numba_cache`) in front of numba's, so
+they are in place before any kernel is defined, whichever module a program imports first
+(``import mas_quant_env`` itself loads no kernel).
+"""
 
 from __future__ import annotations
 
 import types
 
-from numba import njit
+from numba import njit, typeof
 from numba import types as nb_types
 from numba.experimental import structref
+
+from . import _numba_cache
+
+_numba_cache.install()  # on the first import of any kernel module, before its decorators run
 
 
 def serial_and_parallel(fn):
@@ -21,6 +31,17 @@ def serial_and_parallel(fn):
     twin.__qualname__ = fn.__qualname__ + "_parallel"
     twin.__module__, twin.__doc__ = fn.__module__, fn.__doc__
     return njit(cache=True)(fn), njit(cache=True, parallel=True)(twin)
+
+
+def entry_point(dispatcher, *args):
+    """The compiled function of ``dispatcher`` for the numba types of ``args`` (compiled, or
+    loaded from the disk cache, now): the same machine code, called without the dispatcher's
+    typing of every argument at every call (about 1.5 us for a :class:`KernelArgs`).
+
+    Call it only with arguments of exactly those types (same dtypes, dimensions, layout and
+    alignment; a read-only array may stand for a writable one that the kernel only reads).
+    """
+    return dispatcher.compile(tuple(typeof(a) for a in args))
 
 
 @structref.register

@@ -22,11 +22,12 @@ PACKAGE = Path(__file__).resolve().parent
 
 def source_hash(root: Path = PACKAGE) -> str:
     """SHA-256 of the relative path and bytes of the compiled sources under ``root``: every
-    ``.py`` file that mentions numba, and the top ``__init__.py`` (the version)."""
+    ``.py`` file that mentions numba or ``njit`` (the kernel modules take it from
+    ``_compile``), and the top ``__init__.py`` (the version)."""
     h = hashlib.sha256()
     for p in sorted(root.rglob("*.py")):
         data = p.read_bytes()
-        if b"numba" in data or p == root / "__init__.py":
+        if b"numba" in data or b"njit" in data or p == root / "__init__.py":
             h.update(p.relative_to(root).as_posix().encode())
             h.update(b"\0")
             h.update(data)
@@ -72,7 +73,8 @@ def _locators() -> list:
 
 
 def install() -> None:
-    """Put the package's locators first in numba's list (once; before any kernel compiles)."""
+    """Put the package's locators first in numba's list (once; before any kernel is defined:
+    :mod:`mas_quant_env._compile`, from which every kernel module takes ``njit``, calls it)."""
     # numba 0.68 names the class CacheImpl, older releases _CacheImpl
     impl = next(getattr(caching, name) for name in ("CacheImpl", "_CacheImpl") if hasattr(caching, name))
     classes = impl._locator_classes

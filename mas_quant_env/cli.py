@@ -167,7 +167,7 @@ def _check_extras(needs, what: str) -> None:
 
 
 def _add_scenario_option(p) -> None:
-    from .tasks import TASK_NAMES
+    from .catalog import TASK_NAMES
 
     p.add_argument(
         "--scenario",
@@ -197,7 +197,7 @@ def folder_path(text: str) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
-    from .scenario_file import CONTROLLER_KINDS  # the K-filter constructors simulate offers
+    from .catalog import CONTROLLER_KINDS
 
     p = OneLineParser(prog="mas-quant-env", description=DESCRIPTION)
     p.add_argument("--version", action="version", version=f"mas-quant-env {__version__}")

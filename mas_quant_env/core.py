@@ -10,6 +10,12 @@ one gathers the states into the agent-major scratch :class:`Lanes`, and one runs
 which the compiler turns into SIMD instructions over the block. Every lane does the operations
 of one copy in the order of the scalar method, so the results are those of B separate
 integrations, bit for bit.
+
+numba inlines (``inline="always"``) only the small helpers whose loops the compiler must see
+whole, such as :func:`rk4_lanes`; it copies and types a callee's code once per call site, so
+inlining the larger ones (:func:`advance_block`, the quantizer's search, the drift of each
+model) cost seconds of compile time at the first step and nothing at run time, where LLVM
+inlines or calls them as it finds best.
 """
 
 from __future__ import annotations
@@ -17,10 +23,10 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import get_num_threads, njit, prange
+from numba import get_num_threads, prange
 
 from ._checks import ConfigTypeError, integer, nbytes
-from ._compile import kernel_args, serial_and_parallel
+from ._compile import kernel_args, njit, serial_and_parallel
 from .models import MANIPULATOR, SHIP, family_drift, manipulator_drift, ship_drift
 from .quantizer import HYSTERESIS, bracket_table, hysteresis_bracketed, level_table, quantize_tabled
 from .scenario import Scenario
@@ -202,7 +208,7 @@ def rk4_lanes(code, i, m, h, n_steps, x1s, x2s, u2s, th, w):
             x2s[i, lane] = x2 + h / 6.0 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def advance_block(u, p, ln, first, m):
     """One control period of the copies b = first + lane, lane < m, with ``ln.running[lane]``,
     in place: Q = quantize(u, Q^-) (eq. 2) per agent, then eq. (1) over [t, t + dt] with Q
@@ -335,7 +341,7 @@ def check_memory(what: str, n_bytes: float) -> None:
         )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def copy_diverged(x, b, bound):
     """True if a state of copy b is beyond ``bound`` or non-finite."""
     for i in range(x.shape[1]):

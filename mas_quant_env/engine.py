@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._compile import kernel_args
+from ._compile import entry_point, kernel_args
 from .core import BatchedSystem, check_memory
 from .observation import ObservationArrays, ObservationLayout, evaluate, reference_limits
 from .options import EnvOptions, check_max_cycles
@@ -133,14 +133,16 @@ class TrackingBatch:
             period_y=np.zeros((0, 0, 0)),
             period_q=np.zeros((0, 0, 0)),
         )
-        self._kernel_args = None  # KernelArgs of (episode, plant, observed, lanes), built on first use
+        #: KernelArgs of (episode, plant, observed, lanes) and the step kernel's entry point for
+        #: them, built on first use (and again when an argument group changes)
+        self._kernel_args = self._kernel = None
         o = self._observed
         self.obs, self.err, self.z1, self.reward, self.ref, self.hist = o.obs, o.err, o.z1, o.reward, o.ref, o.hist
 
     def __getstate__(self):
         # the compiled struct holds references that only this process's arrays can fill:
         # a copy or an unpickled batch builds its own at its first step
-        return {**self.__dict__, "_kernel_args": None}
+        return {**self.__dict__, "_kernel_args": None, "_kernel": None}
 
     @property
     def max_cycles(self) -> int:
@@ -150,14 +152,14 @@ class TrackingBatch:
     @max_cycles.setter
     def max_cycles(self, value):
         self._episode = self._episode._replace(max_cycles=check_max_cycles(value))
-        self._kernel_args = None
+        self._kernel_args = self._kernel = None
 
     def record_periods(self, on: bool = True) -> None:
         """Record y_i and Q_i after every plant period of a decision (read by
         :meth:`period_metrics`); off by default, as it costs memory traffic on every step."""
         shape = (self.batch_size, self.action_repeat, self.n_agents) if on else (0, 0, 0)
         self._episode = self._episode._replace(period_y=np.full(shape, np.nan), period_q=np.full(shape, np.nan))
-        self._kernel_args = None
+        self._kernel_args = self._kernel = None
 
     def period_metrics(self) -> dict:
         """``y`` and ``q`` (B, action_repeat, N): the outputs and quantized inputs after each plant
@@ -197,6 +199,8 @@ class TrackingBatch:
         a = np.ascontiguousarray(actions, dtype=np.float64)
         if a.shape != (self.batch_size, self.n_agents):
             raise ValueError(f"actions must have shape {(self.batch_size, self.n_agents)}, got {a.shape}")
+        if not a.flags.aligned:  # the compiled entry point takes aligned arrays only
+            a = a.copy()
         sysm, sc = self.system, self.scenario
         if self._custom_reference:  # a Python callable: evaluated here, at the new times
             ref_now = self.ref.copy()
@@ -205,9 +209,10 @@ class TrackingBatch:
                 self._set_custom_reference((sysm.steps + 1 + j) * sc.dt, ref_now)
                 seq[:, j] = self.ref
         kernel, chunks = sysm.kernel_choice(env_step, env_step_parallel)
-        if self._kernel_args is None:
+        if self._kernel is None:
             self._kernel_args = kernel_args(tuple(self._episode), sysm.plant_args, tuple(self._observed), sysm.lanes)
-        bad = kernel(a, self._kernel_args, chunks)
+            self._kernel = entry_point(kernel, a, self._kernel_args, chunks)
+        bad = self._kernel(a, self._kernel_args, chunks)
         if bad >= 0:
             if self._custom_reference:
                 self.ref[:] = ref_now  # a rejected step changes nothing

@@ -21,9 +21,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from ._checks import choice, mapping, num, real, real_array
+from ._compile import njit
 
 SHIP = 0
 MANIPULATOR = 1
@@ -54,13 +54,13 @@ def regressors_into(code, y, phi_gain, out, r, f1, f2, df1, s):
     return phi_gain
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def ship_drift(y, theta0, theta1, theta2):
     """(f1(y) theta, f2(y) theta) of the ship, eq. (41)."""
     return -y * theta0, -y * y * y * theta1 - y * theta2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def manipulator_drift(y, theta0, theta1):
     """(f1(y) theta, f2(y) theta) of the single-link manipulator."""
     return -y * theta0, -np.sin(y) * theta1

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from ._compile import njit
 from .quantizer import quantize
 from .reference import Reference
 from .scenario import Scenario
@@ -184,7 +184,7 @@ class ObservationArrays(NamedTuple):
     reward: np.ndarray
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def observe_copy(b, x, q, o):
     """Observations, errors and rewards of copy b, in place (see :func:`evaluate`)."""
     observe_unpacked(

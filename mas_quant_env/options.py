@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._checks import choice, did_you_mean, integer, real
+from .catalog import TASK_DEFAULTS as TASK_DEFAULTS  # re-exported: the versions' defaults
 from .observation import OBSERVATION_MODES
 from .scenario import Scenario
 
@@ -129,12 +130,6 @@ class EnvOptions:
 
 
 OPTION_FIELDS = tuple(f.name for f in dataclasses.fields(EnvOptions))
-
-#: the option defaults of each task version (frozen: a change is a new version)
-TASK_DEFAULTS = {
-    "v0": {},
-    "v1": {"action_repeat": 5, "input_weight": 1e-3, "reward": "consensus", "history": 2, "history_signal": "z1"},
-}
 
 
 #: keywords a user may try for the number of agents (answered with where N comes from)

@@ -17,10 +17,11 @@ from typing import NamedTuple
 
 import numpy as np
 from llvmlite import ir
-from numba import njit, types
+from numba import types
 from numba.extending import intrinsic
 
 from ._checks import choice, mapping, real
+from ._compile import njit
 
 NONE = 0
 HYSTERESIS = 1
@@ -99,7 +100,7 @@ def _hysteresis(u, prev, rho, eps, levels):
     return su * min(max(m, lo), hi)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def quantize_tabled(code, u, prev, p0, p1, levels):
     """:func:`quantize` with the hysteresis levels read from ``levels`` (a :func:`level_table`;
     empty: computed), the same results bit for bit. The simulation core's hot path."""
@@ -188,7 +189,7 @@ def bracket_table(code: int, rho: float, eps: float, levels: np.ndarray) -> Brac
     return empty
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def hysteresis_bracketed(u, prev, rho, levels, start, top, raised, shift, first, dead):
     """(Q, exact): eq. (2) in the closed form of errata E1 (:func:`_hysteresis`), with the level
     bracket read from a :class:`BracketTable` (``start`` ... ``dead``) and the branches as

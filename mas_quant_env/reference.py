@@ -10,9 +10,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
 
 from ._checks import ConfigTypeError, choice, mapping, num, real_array, show
+from ._compile import njit
 
 PAPER = 0
 SINUSOID = 1

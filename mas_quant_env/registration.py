@@ -6,6 +6,8 @@ Entry points are strings, so nothing heavy is imported until an env is made.
 
 from __future__ import annotations
 
+from .catalog import SUITE_VERSION, TASK_DEFAULTS, TASK_NAMES, task_gym_id
+
 GYM_ID = "mas_quant_env/ConsensusTracking-v0"
 PETTINGZOO_ID = "mas_quant_env/consensus_tracking-v0"
 GYM_IDS = {"v0": GYM_ID, "v1": "mas_quant_env/ConsensusTracking-v1"}
@@ -15,9 +17,7 @@ PETTINGZOO_IDS = {"v0": PETTINGZOO_ID, "v1": "mas_quant_env/consensus_tracking-v
 def task_gym_ids() -> dict:
     """Gymnasium id of every task of the v1 suite (``mas_quant_env/ConsensusTracking-<task>-v1``,
     in the style of ALE's ``Pong-ram-v5``), by task name."""
-    from .tasks import TASK_NAMES, get_task
-
-    return {name: get_task(name).gym_id for name in TASK_NAMES}
+    return {name: task_gym_id(name) for name in TASK_NAMES}
 
 
 def register_envs() -> None:
@@ -25,9 +25,6 @@ def register_envs() -> None:
     task of the v1 suite (:func:`task_gym_ids`) and, where pettingzoo has a registry, each
     version's PettingZoo id (``PETTINGZOO_IDS``, parallel and aec)."""
     import gymnasium
-
-    from .options import TASK_DEFAULTS
-    from .tasks import SUITE_VERSION
 
     ids = [(gym_id, TASK_DEFAULTS[version], None) for version, gym_id in GYM_IDS.items()]
     ids += [(gym_id, TASK_DEFAULTS[SUITE_VERSION], name) for name, gym_id in task_gym_ids().items()]

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from . import tasks
 from ._checks import did_you_mean
+from .catalog import CONTROLLER_KINDS
 from .files import write_text
 from .options import SCENARIO_FIELDS
 from .scenario import Scenario
@@ -28,7 +29,6 @@ else:  # Python 3.10
     import tomli as tomllib
 
 SUFFIXES = (".json", ".toml")
-CONTROLLER_KINDS = ("paper", "practical", "practical_v1")
 
 
 def read_table(path) -> dict:

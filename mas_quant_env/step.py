@@ -13,9 +13,9 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
-from ._compile import serial_and_parallel
+from ._compile import njit, serial_and_parallel
 from .core import LANES, Lanes, PlantArrays, advance_block, copy_diverged, make_lanes
 from .observation import ObservationArrays, observe_unpacked
 from .reference import CUSTOM, reference_eval

@@ -27,14 +27,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .catalog import SUITE_VERSION as SUITE_VERSION  # re-exported: the suite's version
+from .catalog import TASK_NAMES, task_gym_id
 from .disturbance import Disturbance
 from .models import AgentModel
 from .quantizer import QuantizerSpec
 from .scenario import Scenario, paper_ships
 from .topology import Graph
 
-#: the env version whose suite this is
-SUITE_VERSION = "v1"
 #: seed of the ``large`` task's random graph: seed 0 gives depth 7 (the issue asks for >= 4)
 LARGE_GRAPH_SEED = 0
 #: single-link manipulator of the ``mixed`` task (as the evaluation's held-out ``mixed`` column)
@@ -63,7 +63,7 @@ class Task:
     @property
     def gym_id(self) -> str:
         """The Gymnasium id of the task (``paper`` is also ``ConsensusTracking-v1``)."""
-        return f"mas_quant_env/ConsensusTracking-{self.name}-{SUITE_VERSION}"
+        return task_gym_id(self.name)
 
 
 def _paper() -> Scenario:
@@ -132,8 +132,6 @@ _DEFINITIONS = (
     ),
 )
 
-#: task names, in the suite's order
-TASK_NAMES = tuple(d[0] for d in _DEFINITIONS)
 _CACHE: dict = {}
 
 
@@ -142,7 +140,7 @@ def get_task(name) -> Task:
     if not isinstance(name, str) or name not in TASK_NAMES:
         raise ValueError(f"task must be one of {list(TASK_NAMES)}, got {name!r}")
     if name not in _CACHE:
-        _, purpose, build, kfilter = _DEFINITIONS[TASK_NAMES.index(name)]
+        _, purpose, build, kfilter = next(d for d in _DEFINITIONS if d[0] == name)
         _CACHE[name] = Task(name, purpose, build(), kfilter)
     return _CACHE[name]
 

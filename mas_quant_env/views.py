@@ -19,6 +19,7 @@ from .options import split_kwargs
 
 _DTYPE = operator.attrgetter("dtype")
 _BOOL = np.dtype(bool)
+_FLOATS = frozenset({np.dtype(np.float32), np.dtype(np.float64)})
 
 
 def _holds_bool(seq) -> bool:
@@ -42,6 +43,17 @@ def as_actions(values, shape: tuple, what: str = "actions") -> np.ndarray:
     naming ``what`` and what was expected. Non-finite values pass (the step refuses them,
     naming the agent).
     """
+    if type(values) is list:
+        try:  # the usual list of float arrays or numpy floats: one conversion, no bool possible
+            floats = _FLOATS.issuperset(map(_DTYPE, values))
+        except AttributeError:  # a Python number or another object among them
+            floats = False
+        if floats:
+            try:
+                a = np.asarray(values, dtype=np.float64)
+            except ValueError:  # ragged nesting
+                raise ValueError(f"{what} must have shape {shape}; got entries of different shapes") from None
+            return _shaped(a, shape, what)
     try:
         a = np.asarray(values)
     except ValueError:  # ragged nesting
@@ -55,11 +67,15 @@ def as_actions(values, shape: tuple, what: str = "actions") -> np.ndarray:
         raise TypeError(
             f"{what} must be real numbers (a float or integer array of shape {shape}), got {_describe(values, a)}"
         )
+    return _shaped(a, shape, what).astype(np.float64, copy=False)
+
+
+def _shaped(a: np.ndarray, shape: tuple, what: str) -> np.ndarray:
     if a.shape != shape:
         if a.size != math.prod(shape):
             raise ValueError(f"{what} must have shape {shape}, got {a.shape}")
         a = a.reshape(shape)
-    return a.astype(np.float64, copy=False)
+    return a
 
 
 def _describe(values, a) -> str:

@@ -220,6 +220,24 @@ def test_commands_that_do_not_train_never_import_torch(argv, run_python):
     assert r.stdout.strip().splitlines()[-1] in ("0 []", "None []"), r.stdout[-500:] + r.stderr[-2000:]
 
 
+@pytest.mark.parametrize(
+    "argv",
+    [["--help"], ["--version"], *([c, "--help"] for c in ("train", "evaluate", "results", "leaderboard", "bench"))],
+    ids=lambda a: " ".join(a),
+)
+def test_help_loads_no_kernel(argv, run_python):
+    """Help and the version answer without importing numba (or anything that defines a kernel),
+    so they return in a fraction of a second; ``import mas_quant_env`` alone does not either."""
+    code = (
+        "import sys\nimport mas_quant_env\nassert 'numba' not in sys.modules\n"
+        "from mas_quant_env.cli import main\n"
+        f"try:\n    rc = main({argv!r})\nexcept SystemExit as e:\n    rc = e.code\n"
+        "print(rc, sorted(m for m in ('numba', 'torch') if m in sys.modules))\n"
+    )
+    r = run_python(code)
+    assert r.stdout.strip().splitlines()[-1] in ("0 []", "None []"), r.stdout[-500:] + r.stderr[-2000:]
+
+
 def test_output_cut_short_by_its_reader_is_no_traceback(tmp_path):
     """``mas-quant-env tasks | head -1``: a reader that went away ends the command quietly
     (here the pipe's read end is closed before the command writes, so every write fails)."""

@@ -672,3 +672,43 @@ def test_a_bool_among_the_actions_of_any_view_is_refused():
     for bad in ([True], (True,), np.ma.array([True])):
         with pytest.raises(TypeError, match="action of agent_1"):
             par.step({a: (bad if a == "agent_1" else np.array([0.1])) for a in par.agents})
+
+
+_ACTION_VALUES = st.one_of(
+    st.floats(width=32).map(lambda v: np.array([v], dtype=np.float32)),
+    st.floats().map(lambda v: np.array([v])),
+    st.floats().map(np.float64),
+    st.floats(width=32).map(np.float32),
+    st.floats(),
+    st.integers(-(2**70), 2**70),
+    st.booleans(),
+    st.just(np.array([True])),
+    st.just(np.array([3], dtype=np.int16)),
+    st.just(np.array([0.5, 0.5])),
+    st.just(np.zeros(0)),
+    st.just(np.array([1 + 2j])),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(_ACTION_VALUES, min_size=1, max_size=5))
+def test_the_fast_conversion_of_an_action_list_agrees_with_the_general_one(values):
+    """``as_actions`` converts a list of float arrays in one step; the same values as a tuple
+    take the general checks. Both accept the same inputs with the same float64 values, and
+    refuse the same ones with the same error."""
+    from mas_quant_env.views import as_actions
+
+    shape = (1, len(values))
+
+    def outcome(seq):
+        try:
+            return as_actions(seq, shape)
+        except (TypeError, ValueError) as e:
+            return type(e), str(e)
+
+    fast, general = outcome(list(values)), outcome(tuple(values))
+    if isinstance(general, np.ndarray):
+        assert isinstance(fast, np.ndarray) and fast.dtype == np.float64 and fast.shape == shape
+        np.testing.assert_array_equal(fast, general)
+    else:
+        assert fast == general

@@ -14,14 +14,14 @@ from mas_quant_env import _numba_cache
 
 PACKAGE = Path(mas_quant_env.__file__).resolve().parent
 
-CALLER = """from numba import njit
+CALLER = """from ._compile import njit
 from .cache_probe_callee import value
 
 @njit(cache=True)
 def probe():
     return value() + 1
 """
-CALLEE = """from numba import njit
+CALLEE = """from ._compile import njit
 
 @njit(cache=True)
 def value():
@@ -94,3 +94,29 @@ def test_a_read_only_installation_caches_in_the_user_folder(tmp_path):
         assert list((tmp_path / "user-cache" / "numba").rglob("*.nbi"))
     finally:
         subprocess.run(["umount", str(disk)], check=False)
+
+
+def test_every_kernel_module_takes_njit_from_the_package():
+    """``import mas_quant_env`` loads no numba, so the package's cache locators are installed by
+    ``mas_quant_env._compile`` when a kernel module first imports it; a module that took numba's
+    own ``njit`` would define kernels under numba's locators (keyed on their own file only)."""
+    import re
+
+    own = []
+    for p in sorted(PACKAGE.rglob("*.py")):
+        if p.name == "_compile.py":
+            continue
+        text = p.read_text()
+        if re.search(r"^from numba import .*\b(njit|jit)\b|numba\.(njit|jit)\b", text, re.M):
+            own.append(p.relative_to(PACKAGE).as_posix())
+        if "cache=True" in text:
+            assert re.search(r"^from \.+_compile import .*\bnjit\b", text, re.M), p
+    assert not own, own
+    code = (
+        "import sys, mas_quant_env; assert 'numba' not in sys.modules\n"
+        "import mas_quant_env.quantizer\nfrom numba.core import caching\n"
+        "print(type(caching.CacheImpl._locator_classes[0]).__name__, caching.CacheImpl._locator_classes[0].__name__)"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.split()[-1] == "PackageUserProvidedCacheLocator", r.stdout

@@ -21,6 +21,7 @@ os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
 import numpy as np
 import pytest
 from mas_quant_baselines import checkpoint
+from mas_quant_baselines.cli import add_rllib_train_args
 from mas_quant_baselines.errors import ConfigError
 from mas_quant_baselines.rllib import (
     POLICY_ID,
@@ -29,7 +30,7 @@ from mas_quant_baselines.rllib import (
     make_parallel_env,
     shared_policy_mapping,
 )
-from mas_quant_baselines.rllib.cli import add_rllib_train_args, config_from_args
+from mas_quant_baselines.rllib.cli import config_from_args
 from mas_quant_baselines.rllib.cluster import check_env_runner_cpus
 from mas_quant_baselines.runs import RunFolder
 

@@ -439,6 +439,7 @@ def test_train_and_evaluate_take_a_task(tmp_path, capsys, monkeypatch):
     assert res["scenarios"] == ["cyclic"] and "E28" in json.dumps(res["settings"]["not_applicable"])
     # the RLlib backend gets the task too (its training is stubbed: Ray is not needed here)
     import mas_quant_baselines.cli as bcli
+    import mas_quant_baselines.rllib.cli as rcli
 
     seen = {}
 
@@ -447,7 +448,7 @@ def test_train_and_evaluate_take_a_task(tmp_path, capsys, monkeypatch):
         raise SystemExit(0)
 
     monkeypatch.setattr(bcli, "require_all", lambda *a, **k: None)
-    monkeypatch.setattr(bcli, "train_from_args", fake_train)
+    monkeypatch.setattr(rcli, "train_from_args", fake_train)
     with pytest.raises(SystemExit):
         cli_main(
             [
@@ -464,3 +465,13 @@ def test_train_and_evaluate_take_a_task(tmp_path, capsys, monkeypatch):
     assert (
         seen["cfg"].scenario == {"task": "large", "horizon": 4.0} and seen["cfg"].env["action_repeat"] == 5
     )  # rllib_ppo_v1
+
+
+def test_the_catalog_names_the_tasks_the_suite_defines():
+    """``mas_quant_env.catalog`` (what registration and the command line read without loading
+    a kernel) lists the suite's tasks in its order, with their Gymnasium ids."""
+    from mas_quant_env import catalog, tasks
+
+    assert tuple(d[0] for d in tasks._DEFINITIONS) == catalog.TASK_NAMES
+    assert all(tasks.get_task(n).gym_id == catalog.task_gym_id(n) for n in catalog.TASK_NAMES)
+    assert catalog.TASK_DEFAULTS is __import__("mas_quant_env.options").options.TASK_DEFAULTS

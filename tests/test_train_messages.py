@@ -226,7 +226,7 @@ def test_train_defaults_to_ppo_v1_and_ppo_still_works(monkeypatch, capsys):
         seen.append(cfg)
         raise ConfigError("stop here")
 
-    monkeypatch.setattr(bcli, "train_sb3", stop)
+    monkeypatch.setattr(sb3, "train", stop)  # as the train command finds it when it runs
     assert cli_main(["train", "seed=1"]) == 2
     assert cli_main(["train", "--config", "ppo", "total_timesteps=2048"]) == 2
     assert "stop here" in capsys.readouterr().err

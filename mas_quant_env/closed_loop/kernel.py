@@ -19,8 +19,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from .._compile import njit
 from ..controller.backstepping import inputs_unpacked, rhs_unpacked
 from ..controller.layout import MU, P_H, TH, THE, controller_scratch
 from ..core import copy_diverged, disturbance_at, plant_rhs_w

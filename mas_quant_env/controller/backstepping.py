@@ -26,8 +26,8 @@ d/dt mu_hat_i (33), and u_i (32) from alpha_i2 (28). The ideal input is phi_i Q_
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from .._compile import njit
 from .k_filter import k_filter_rhs, pack_message
 from .layout import (
     ETA,

@@ -14,8 +14,7 @@ state estimate (4) is ``x_hat_i = zeta_i + Xi_i theta_i + eta_i``; its error obe
 
 from __future__ import annotations
 
-from numba import njit
-
+from .._compile import njit
 from ..models import regressors_into
 from .layout import (
     ETA,

@@ -14,8 +14,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from .._compile import njit
 from .backstepping import controller_rhs, sample_inputs
 from .layout import controller_scratch
 
