@@ -26,7 +26,7 @@ import numpy as np
 from numba import get_num_threads, prange
 
 from ._checks import ConfigTypeError, integer, nbytes
-from ._compile import kernel_args, njit, serial_and_parallel
+from ._compile import kernel_args, njit
 from .models import MANIPULATOR, SHIP, family_drift, manipulator_drift, ship_drift
 from .quantizer import HYSTERESIS, bracket_table, hysteresis_bracketed, level_table, quantize_tabled
 from .scenario import Scenario
@@ -306,26 +306,32 @@ def advance_copies(u, active, plant, ln, first, stop):
         advance_block(u, plant, ln, start, m)
 
 
-def _batch_step(u, active, args, n_chunks):
+@njit(cache=True)
+def batch_step(u, active, args, n_chunks):
     """One control period (:func:`advance_block`) for every active copy b (``active[b]``).
 
     ``args`` is a :class:`~mas_quant_env._compile.KernelArgs` with the ``plant`` group
-    (:class:`PlantArrays`) and the ``lanes`` scratch (:class:`Lanes`) of the serial call.
-    Copies are split into ``n_chunks`` contiguous chunks (run in parallel by
-    :data:`batch_step_parallel`, each chunk with scratch of its own); each copy is
-    independent, so results do not depend on the chunking. The chunk body is a function call:
-    numba's parallel loops lose writes to arrays taken out of a tuple argument inside the
-    loop body itself.
+    (:class:`PlantArrays`) and the ``lanes`` scratch (:class:`Lanes`). This kernel takes every
+    copy in one go (``n_chunks`` is 1, passed for the call it shares with
+    :func:`batch_step_parallel`).
     """
-    plant, lanes = PlantArrays(*args.plant), Lanes(*args.lanes)
+    advance_copies(u, active, PlantArrays(*args.plant), Lanes(*args.lanes), 0, u.shape[0])
+
+
+@njit(cache=True, parallel=True)
+def batch_step_parallel(u, active, args, n_chunks):
+    """:func:`batch_step` with the copies in ``n_chunks`` contiguous chunks on numba's threads,
+    each chunk with scratch of its own; each copy is independent, so results do not depend on
+    the chunking. The chunk body is a function call: numba's parallel loops lose writes to
+    arrays taken out of a tuple argument inside the loop body itself.
+    """
+    plant = PlantArrays(*args.plant)
     nb = u.shape[0]
     size = (nb + n_chunks - 1) // n_chunks
     for chunk in prange(n_chunks):
-        ln = lanes if n_chunks == 1 else make_lanes(plant)
-        advance_copies(u, active, plant, ln, chunk * size, min(nb, (chunk + 1) * size))
+        advance_copies(u, active, plant, make_lanes(plant), chunk * size, min(nb, (chunk + 1) * size))
 
 
-batch_step, batch_step_parallel = serial_and_parallel(_batch_step)
 #: batches at least this large use the multi-threaded kernel
 PARALLEL_MIN_BATCH = 256
 #: largest allocation a batch may ask for (a larger one is refused with the size it needs)
@@ -433,7 +439,7 @@ class BatchedSystem:
         )
         self.plant_args = tuple(self.plant_arrays)  # what the kernels receive (see PlantArrays)
         #: scratch of the serial kernels (threaded chunks allocate their own)
-        self.lanes = tuple(make_lanes(self.plant_arrays))
+        self.lanes = tuple(make_lanes.py_func(self.plant_arrays))  # plain numpy: compiled only for the threaded kernels
         self._step_args = None  # KernelArgs of step(), built on first use
 
     def __getstate__(self):

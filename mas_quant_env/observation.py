@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._compile import njit
-from .quantizer import quantize
+from .quantizer import level_table, quantize_tabled
 from .reference import Reference
 from .scenario import Scenario
 
@@ -53,7 +53,9 @@ def quantized_input_bound(scenario: Scenario, u_max: float | None) -> float:
     p0, p1 = scenario.quantizer.params
     # with the largest memory the hysteresis output is the falling branch hi(u_max), the
     # largest value Q can take for |u| <= u_max; static quantizers ignore the memory
-    return float(abs(quantize(scenario.quantizer.code, float(u_max), 1e300, p0, p1)))
+    code, p0, p1 = scenario.quantizer.code, float(p0), float(p1)
+    # the step kernel's own quantizer call (compiled once for both), the same bits as quantize()
+    return float(abs(quantize_tabled(code, float(u_max), 1e300, p0, p1, level_table(code, p0, p1))))
 
 
 @dataclass(frozen=True)

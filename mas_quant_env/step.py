@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import prange
 
-from ._compile import njit, serial_and_parallel
+from ._compile import njit
 from .core import LANES, Lanes, PlantArrays, advance_block, copy_diverged, make_lanes
 from .observation import ObservationArrays, observe_unpacked
 from .reference import CUSTOM, reference_eval
@@ -162,7 +162,8 @@ def step_copies(actions, e, plant, o, lanes, first, stop):
             truncated[b] = steps[b] >= max_steps and not out
 
 
-def _env_step(actions, args, n_chunks):
+@njit(cache=True)
+def env_step(actions, args, n_chunks):
     """Advance every copy one control period; returns -1, or the flat index b * N + i of the
     first non-finite action (then nothing has changed).
 
@@ -175,22 +176,42 @@ def _env_step(actions, args, n_chunks):
     at the new times (read from ``e.ref_seq`` when ``ref_code`` is CUSTOM); ``o.hist`` is
     shifted before the step. ``e.diverged`` (B,):
     a state left ``o.bound`` or became non-finite; ``e.truncated`` (B,): the episode reached
-    ``max_cycles`` decisions without diverging. The chunks of copies run in parallel in
-    :data:`env_step_parallel`, each with scratch of its own (a function call per chunk, as in
-    :func:`~mas_quant_env.core._batch_step`).
+    ``max_cycles`` decisions without diverging.
+
+    This kernel takes every copy in one go with the batch's own scratch (``n_chunks`` is 1,
+    passed for the call it shares with :func:`env_step_parallel`, which runs chunks of copies
+    on numba's threads with the same results).
     """
+    bad = first_non_finite(actions)
+    if bad < 0:
+        e, plant, o = EpisodeArrays(*args.episode), PlantArrays(*args.plant), ObservationArrays(*args.observed)
+        step_copies(actions, e, plant, o, Lanes(*args.lanes), 0, actions.shape[0])
+    return bad
+
+
+@njit(cache=True, parallel=True)
+def env_step_parallel(actions, args, n_chunks):
+    """:func:`env_step` with the copies in ``n_chunks`` contiguous chunks on numba's threads,
+    each chunk with scratch of its own (a function call per chunk, as in
+    :func:`~mas_quant_env.core.batch_step_parallel`); the copies are independent, so the
+    results are those of :func:`env_step`."""
+    bad = first_non_finite(actions)
+    if bad >= 0:
+        return bad
     e, plant, o = EpisodeArrays(*args.episode), PlantArrays(*args.plant), ObservationArrays(*args.observed)
-    lanes = Lanes(*args.lanes)
+    nb = actions.shape[0]
+    size = (nb + n_chunks - 1) // n_chunks
+    for chunk in prange(n_chunks):
+        step_copies(actions, e, plant, o, make_lanes(plant), chunk * size, min(nb, (chunk + 1) * size))
+    return -1
+
+
+@njit(cache=True)
+def first_non_finite(actions):
+    """-1, or the flat index b * N + i of the first non-finite action of (B, N) ``actions``."""
     nb, n = actions.shape
     for b in range(nb):
         for i in range(n):
             if not np.isfinite(actions[b, i]):
                 return b * n + i
-    size = (nb + n_chunks - 1) // n_chunks
-    for chunk in prange(n_chunks):
-        ln = lanes if n_chunks == 1 else make_lanes(plant)
-        step_copies(actions, e, plant, o, ln, chunk * size, min(nb, (chunk + 1) * size))
     return -1
-
-
-env_step, env_step_parallel = serial_and_parallel(_env_step)
