@@ -68,13 +68,22 @@ def import_graph(pkg_dir: Path, pkg: str) -> tuple[dict, list]:
     return graph, offenders
 
 
+#: modules whose handlers import what they run, so that ``mas-quant-env --help`` loads no
+#: kernel: the commands (top of the stack) and the package's lazy exports (PEP 562)
+LAZY_IMPORTERS = {"baselines.cli", "baselines"}
+
+
 def test_baselines_imports_point_down_only():
     """No import cycle among baselines' modules (function-local imports counted too), and every
-    intra-package import is relative and at module level (none hides a cycle)."""
+    intra-package import is relative and at module level (none hides a cycle), but in the
+    command module and the package's lazy exports, whose function-local imports the cycle check
+    still follows."""
     graph, offenders = import_graph(PKG, "baselines")
     assert len(graph) > 20 and graph["baselines.cli"]  # the walker saw the package
     assert _find_cycle(graph) is None, _find_cycle(graph)
-    assert offenders == []
+    lazy = [o for o in offenders if o[0] in LAZY_IMPORTERS and o[2].startswith("from .")]
+    assert lazy, "the command module imports its handlers' modules when they run"
+    assert [o for o in offenders if o not in lazy] == []
 
 
 # ---------------------------------------------------------------------------- installable
