@@ -180,8 +180,10 @@ def test_train_command_backend_switch(monkeypatch, capsys):
     args = parser.parse_args(["train", "--num-env-runners", "2"])
     assert args.func(args) == 2 and "--num-env-runners only apply to --backend rllib" in capsys.readouterr().err
     # --backend sb3 (default) trains the SB3 config named by --config, ppo by default
-    monkeypatch.setattr(
-        cli, "train_sb3", lambda cfg, **kw: seen.update(sb3=cfg) or (_ for _ in ()).throw(ConfigError("stop sb3"))
+    import mas_quant_baselines.sb3 as sb3
+
+    monkeypatch.setattr(  # as the train command finds it when it runs
+        sb3, "train", lambda cfg, **kw: seen.update(sb3=cfg) or (_ for _ in ()).throw(ConfigError("stop sb3"))
     )
     for argv, algo in ((["train", "seed=1"], "ppo"), (["train", "--config", "sac"], "sac")):
         a = parser.parse_args(argv)
