@@ -80,7 +80,7 @@ class LeaderboardConfig:
     Attributes
     ----------
     tasks : list of str
-        Task names (:data:`mas_quant_env.tasks.TASK_NAMES`).
+        Task names (:data:`mas_quant_env.catalog.TASK_NAMES`).
     learned : dict
         ``label``, ``config`` (built-in name or path of a TrainConfig), ``seeds``,
         ``total_timesteps``, ``slots`` (``n_copies = slots // N``), ``overrides`` (TrainConfig

@@ -439,7 +439,8 @@ class BatchedSystem:
         )
         self.plant_args = tuple(self.plant_arrays)  # what the kernels receive (see PlantArrays)
         #: scratch of the serial kernels (threaded chunks allocate their own)
-        self.lanes = tuple(make_lanes.py_func(self.plant_arrays))  # plain numpy: compiled only for the threaded kernels
+        # the plain Python function (numpy), so that only the threaded kernels compile it
+        self.lanes = tuple(make_lanes.py_func(self.plant_arrays))  # ty: ignore[too-many-positional-arguments]
         self._step_args = None  # KernelArgs of step(), built on first use
 
     def __getstate__(self):

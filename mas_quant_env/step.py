@@ -51,7 +51,7 @@ class EpisodeArrays(NamedTuple):
 
 @njit(cache=True)
 def step_copies(actions, e, plant, o, lanes, first, stop):
-    """The decision of copies b in [first, stop) (see :func:`_env_step`): ``e.repeat`` plant
+    """The decision of copies b in [first, stop) (see :func:`env_step`): ``e.repeat`` plant
     periods with the action held, each quantized (eq. 2), integrated (eq. 1) and observed;
     the reward is the mean over the periods, everything else describes the last one.
 
