@@ -53,4 +53,11 @@ def __getattr__(name: str):
         from . import config
 
         return getattr(config, name)
+    if not name.startswith("_"):  # a submodule not imported yet, such as .policies
+        import importlib
+
+        try:
+            return importlib.import_module(f".{name}", __name__)
+        except ImportError as e:
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r} ({e})") from e
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

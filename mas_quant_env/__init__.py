@@ -44,13 +44,13 @@ _EXPORTS = {
 def __getattr__(name: str):
     if name in _EXPORTS:
         value = getattr(importlib.import_module(_EXPORTS[name], __name__), name)
+    elif name.startswith("_"):  # no private module or dunder (``__main__`` runs the command line)
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     else:
         try:  # a submodule not imported yet, such as mas_quant_env.consensus_tracking_v1
             value = importlib.import_module(f".{name}", __name__)
-        except ModuleNotFoundError as e:
-            if e.name != f"{__name__}.{name}":
-                raise
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+        except ImportError as e:  # no such module, or one whose extra is missing: hasattr() is False
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r} ({e})") from e
     globals()[name] = value
     return value
 

@@ -20,10 +20,12 @@ _numba_cache.install()  # on the first import of any kernel module, before its d
 def entry_point(dispatcher, *args):
     """The compiled function of ``dispatcher`` for the numba types of ``args`` (compiled, or
     loaded from the disk cache, now): the same machine code, called without the dispatcher's
-    typing of every argument at every call (about 1.5 us for a :class:`KernelArgs`).
+    typing of every argument at every call (a :class:`KernelArgs` is a large type).
 
-    Call it only with arguments of exactly those types (same dtypes, dimensions, layout and
-    alignment; a read-only array may stand for a writable one that the kernel only reads).
+    It checks nothing: call it only with arguments of exactly those types, which the caller
+    makes sure of (same dtype, number of dimensions, layout and alignment; a read-only array may
+    stand for a writable one that the kernel only reads). A wrong one is undefined behaviour,
+    not an error.
     """
     return dispatcher.compile(tuple(typeof(a) for a in args))
 

@@ -121,3 +121,46 @@ def test_issue13_defect1_configurations_are_refused(build, word):
     """The configurations that used to return inf observations are refused at construction."""
     with pytest.raises(ValueError, match=word):
         build()
+
+
+def test_action_arrays_of_any_layout_step_as_plain_ones():
+    """The step kernel is called through its compiled entry point, which checks nothing: read-only,
+    Fortran-order, unaligned, big-endian and float32 actions, first or later, step exactly as
+    the same values in a plain float64 array."""
+    import copy
+
+    from mas_quant_env.engine import TrackingBatch
+    from mas_quant_env.options import split_kwargs
+
+    scenario, options = split_kwargs({"action_repeat": 2})
+    template = TrackingBatch(scenario, 3, options)
+    template.reset()
+    plain = np.random.default_rng(1).uniform(-1.0, 1.0, (3, 4))
+    readonly = plain.copy()
+    readonly.flags.writeable = False
+    raw = np.zeros(plain.nbytes + 1, dtype=np.uint8)
+    unaligned = np.frombuffer(raw[1:].data, dtype=np.float64).reshape(3, 4)
+    unaligned[...] = plain
+    assert not unaligned.flags.aligned
+    variants = {
+        "read-only": readonly,
+        "Fortran order": np.asfortranarray(plain),
+        "unaligned": unaligned,
+        "big-endian": plain.astype(">f8"),
+        "float32": plain.astype(np.float32),
+    }
+
+    def run(batch, actions):
+        out = []
+        for _ in range(2):
+            batch.step(actions)
+            out.append((batch.obs.tobytes(), batch.reward.tobytes(), batch.system.x.tobytes()))
+        return out
+
+    for name, odd in variants.items():
+        expected = run(copy.deepcopy(template), np.array(odd, dtype=np.float64))
+        assert run(copy.deepcopy(template), odd) == expected, name  # odd first: the entry point is built from it
+        mixed = copy.deepcopy(template)
+        mixed.step(np.array(odd, dtype=np.float64))
+        mixed.step(odd)
+        assert (mixed.obs.tobytes(), mixed.reward.tobytes()) == expected[1][:2], name

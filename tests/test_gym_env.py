@@ -109,3 +109,17 @@ def test_package_import_stays_light(run_python):
     )
     r = run_python(code)
     assert r.returncode == 0, r.stderr
+
+
+def test_lazy_package_attributes():
+    """The package's exports and submodules load on first use; private names and unknown ones
+    are plain AttributeErrors (``hasattr(mas_quant_env, "__main__")`` must not run the CLI)."""
+    import mas_quant_baselines
+
+    import mas_quant_env
+
+    assert not hasattr(mas_quant_env, "__main__") and not hasattr(mas_quant_env, "no_such_module")
+    assert mas_quant_env.consensus_tracking_v1.parallel_env and mas_quant_env.Scenario.paper
+    assert set(mas_quant_env.__all__) <= set(dir(mas_quant_env))
+    assert not hasattr(mas_quant_baselines, "__main__") and not hasattr(mas_quant_baselines, "no_such_module")
+    assert mas_quant_baselines.policies.analytic_policy and mas_quant_baselines.TrainConfig

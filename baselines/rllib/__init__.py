@@ -13,8 +13,9 @@ Modules (each imports only those above it):
 - :mod:`.cluster`: the EnvRunner CPU check and Ray start-up;
 - :mod:`.train`: :func:`train`, the run folder;
 - :mod:`.policy`: :class:`RLlibPolicy`, a checkpoint as an evaluation policy;
-- :mod:`.cli`: the command-line options (``python -m mas_quant_baselines.rllib``, and
-  ``mas-quant-env train --backend rllib`` through :mod:`mas_quant_baselines.cli`).
+- :mod:`.cli`: the run that parsed command-line options describe (the parsers of ``python -m
+  mas_quant_baselines.rllib`` and ``mas-quant-env train --backend rllib`` are built in
+  :mod:`mas_quant_baselines.cli`).
 
 How it works
 ------------
