@@ -12,10 +12,10 @@ of one copy in the order of the scalar method, so the results are those of B sep
 integrations, bit for bit.
 
 numba inlines (``inline="always"``) only the small helpers whose loops the compiler must see
-whole, such as :func:`rk4_lanes`; it copies and types a callee's code once per call site, so
+whole, such as :func:`rk4_lanes`: it copies and retypes a callee's code at every call site, so
 inlining the larger ones (:func:`advance_block`, the quantizer's search, the drift of each
-model) cost seconds of compile time at the first step and nothing at run time, where LLVM
-inlines or calls them as it finds best.
+model) would cost seconds of compile time at the first step and gain nothing at run time, where
+LLVM inlines or calls them as it finds best.
 """
 
 from __future__ import annotations

@@ -71,6 +71,7 @@ def as_actions(values, shape: tuple, what: str = "actions") -> np.ndarray:
 
 
 def _shaped(a: np.ndarray, shape: tuple, what: str) -> np.ndarray:
+    """``a`` reshaped to ``shape`` if it has that many entries; ValueError naming ``what`` otherwise."""
     if a.shape != shape:
         if a.size != math.prod(shape):
             raise ValueError(f"{what} must have shape {shape}, got {a.shape}")
