@@ -111,15 +111,18 @@ def test_package_import_stays_light(run_python):
     assert r.returncode == 0, r.stderr
 
 
-def test_lazy_package_attributes():
+def test_lazy_package_attributes(run_python):
     """The package's exports and submodules load on first use; private names and unknown ones
-    are plain AttributeErrors (``hasattr(mas_quant_env, "__main__")`` must not run the CLI)."""
-    import mas_quant_baselines
-
-    import mas_quant_env
-
-    assert not hasattr(mas_quant_env, "__main__") and not hasattr(mas_quant_env, "no_such_module")
-    assert mas_quant_env.consensus_tracking_v1.parallel_env and mas_quant_env.Scenario.paper
-    assert set(mas_quant_env.__all__) <= set(dir(mas_quant_env))
-    assert not hasattr(mas_quant_baselines, "__main__") and not hasattr(mas_quant_baselines, "no_such_module")
-    assert mas_quant_baselines.policies.analytic_policy and mas_quant_baselines.TrainConfig
+    are plain AttributeErrors (``hasattr(mas_quant_env, "__main__")`` must not run the CLI).
+    In a new interpreter: a test before this one may have imported a ``__main__`` module."""
+    code = (
+        "import mas_quant_env, mas_quant_baselines\n"
+        "for pkg in (mas_quant_env, mas_quant_baselines):\n"
+        "    assert not hasattr(pkg, '__main__') and not hasattr(pkg, 'no_such_module'), pkg\n"
+        "assert mas_quant_env.consensus_tracking_v1.parallel_env and mas_quant_env.Scenario.paper\n"
+        "assert set(mas_quant_env.__all__) <= set(dir(mas_quant_env))\n"
+        "assert mas_quant_baselines.policies.analytic_policy and mas_quant_baselines.TrainConfig\n"
+        "print('ok')\n"
+    )
+    r = run_python(code)
+    assert r.returncode == 0 and r.stdout.strip().endswith("ok"), r.stderr[-2000:]
