@@ -613,7 +613,16 @@ def add_leaderboard_command(subparsers):
         metavar="FILE",
         default=None,
         help="rewrite leaderboard.md, its docs copy and the README block from a recorded "
-        "leaderboard.json, without training or evaluating (default: run the leaderboard)",
+        "leaderboard.json, without training or evaluating (default: run the leaderboard); with "
+        "--only, the recording to compare with (default: the docs copy's leaderboard.json)",
+    )
+    p.add_argument(
+        "--only",
+        metavar="TASK:ROW",
+        default=None,
+        help="re-run one row of one task with the recording's config (its search, or its training on "
+        "every seed) in <out_dir>/only and compare its numbers with the recording; exit 1 if they "
+        'differ (e.g. --only "paper:PPO (state)")',
     )
     p.add_argument(
         "overrides", nargs="*", metavar="key=value", help='e.g. learned.total_timesteps=50000 tasks=["paper","cyclic"]'
@@ -625,12 +634,22 @@ def add_leaderboard_command(subparsers):
 @cli_errors
 def _cmd_leaderboard(args) -> int:
     from .config import load_config
-    from .leaderboard import LeaderboardConfig, render_recorded, run_leaderboard
+    from .leaderboard import LeaderboardConfig, reproduce_row, run_leaderboard
+    from .leaderboard_doc import render_recorded
 
     cfg = load_config(LeaderboardConfig, args.config, args.overrides)
     check_folder_path(cfg.out_dir, "leaderboard.out_dir")
     if cfg.docs:
         check_folder_path(str(Path(cfg.docs).parent), "leaderboard.docs (its folder)")
+    if args.only is not None:
+        task, sep, row = args.only.partition(":")
+        if not sep or not task or not row:
+            raise ConfigError(f"--only must look like TASK:ROW (e.g. 'paper:PPO (state)'), got {args.only!r}")
+        recorded = args.from_json or (str(Path(cfg.docs).with_suffix(".json")) if cfg.docs else "")
+        if not recorded:
+            raise ConfigError("--only needs the recording to compare with: --from-json FILE (docs is '')")
+        require_all(SB3_NEEDS + EVALUATE_NEEDS, "mas-quant-env leaderboard")
+        return 0 if reproduce_row(recorded, task, row, Path(cfg.out_dir) / "only") else 1
     if args.from_json is not None:
         render_recorded(cfg, args.from_json)
         return 0

@@ -191,11 +191,34 @@ def evaluate(
 # ---------------------------------------------------------------------------- policies by name
 
 
+#: where the leaderboard's trained policies ship (``leaderboard.ship``), and how they are named
+ZOO = Path(__file__).resolve().parent / "zoo"
+ZOO_PREFIX = "zoo:"
+
+
+def shipped_policies() -> list:
+    """The names of the shipped policies: ``<config>/<task>/seed<k>`` (e.g. ``ppo_v1/paper/seed0``)."""
+    return sorted(p.parent.relative_to(ZOO).as_posix() for p in ZOO.glob("*/*/*/model.zip"))
+
+
+def shipped_policy(name: str) -> Path:
+    """The run folder of the shipped policy ``name`` (:func:`shipped_policies`); ConfigError
+    listing the names otherwise."""
+    path = ZOO / name
+    if ".." in Path(name).parts or not (path / "model.zip").is_file():
+        names = shipped_policies()
+        shown = ", ".join(names[:8]) + (f", ... ({len(names)} in all)" if len(names) > 8 else "")
+        raise ConfigError(f"policy '{ZOO_PREFIX}{name}': no shipped policy of that name; shipped: {shown or 'none'}")
+    return path
+
+
 def build_policy(spec, eval_cfg=None) -> Policy:
     """A policy from a name or a run folder.
 
     ``"zero"``, ``"pd"``, ``"kfilter"`` (practical tuning), ``"kfilter:<tuning>"``, the path
-    of an SB3 run folder (with ``model.zip``) or of an RLlib run folder or checkpoint. An
+    of an SB3 run folder (with ``model.zip``) or of an RLlib run folder or checkpoint, or
+    ``"zoo:<config>/<task>/seed<k>"``, a policy of the leaderboard shipped with the package
+    (:func:`shipped_policies`). An
     analytic name may end in ``@k``: a decision every k plant periods (``"pd@5"``), the row
     named with the suffix. Gains come from ``eval_cfg.pd`` / ``eval_cfg.kfilter``; a Policy
     object is returned as is.
@@ -218,7 +241,7 @@ def build_policy(spec, eval_cfg=None) -> Policy:
             return analytic_policy(name, gains, k)
         except (TypeError, ValueError) as exc:  # unknown or out-of-range gains in eval.pd / eval.kfilter
             raise ConfigError(f"policy {s!r} (eval.pd / eval.kfilter): {exc}") from exc
-    p = Path(s)
+    p = shipped_policy(s[len(ZOO_PREFIX) :]) if s.startswith(ZOO_PREFIX) else Path(s)
     det = getattr(eval_cfg, "deterministic", True)
     if is_sb3_run(p):
         return SB3Policy(p, deterministic=det)

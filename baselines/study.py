@@ -129,29 +129,24 @@ def run_summary(per_seed: dict, names: list) -> dict:
 LOWER_IS_BETTER = ("rms_error", "max_error", "energy", "diverged")
 
 
-def beats(
-    run: dict, references: list, metrics=("rms_error", "mean_reward"), diverged_reference_beaten: bool = False
-) -> bool:
+def beats(run: dict, references: list, metrics=("rms_error", "mean_reward")) -> bool:
     """Whether one run beats every reference on every metric of ``metrics``.
 
-    The single rule of both studies. ``run`` and each reference are :func:`run_summary`
-    results over one run (``metric -> {"mean", ...}``; the mean is that run's mean over its
-    evaluation episodes). The run beats them if it never diverged (its ``diverged`` mean is 0;
-    NaN, no episode, is not 0) and, against each reference, is strictly better on each metric:
-    lower ``rms_error`` (and the other :data:`LOWER_IS_BETTER` metrics), higher
-    ``mean_reward``. A NaN on either side is not better, so it is never beaten.
-
-    A reference that diverged on some episode is compared like any other (its means average
-    the episodes that did not diverge), unless ``diverged_reference_beaten``: then it counts
-    as beaten. The results study counts runs beating PD with the default (one reference,
-    ``rms_error`` and ``mean_reward``); the leaderboard counts runs beating every analytic row
-    that ran (refused rows are left out of ``references``) with
-    ``diverged_reference_beaten=True``, on the metrics of each of its criteria.
+    The single rule of the results tables and the leaderboard. ``run`` and each reference
+    are :func:`run_summary` results over one run (``metric -> {"mean", ...}``; the mean is
+    that run's mean over its evaluation episodes). The run beats them if it never diverged
+    (its ``diverged`` mean is 0; NaN, no episode, is not 0) and, against each reference that
+    never diverged, is strictly better on each metric: lower ``rms_error`` (and the other
+    :data:`LOWER_IS_BETTER` metrics), higher ``mean_reward``. A reference that diverged on
+    some episode is beaten by any run that never did (its means average only the episodes
+    that survived, so comparing them would reward the divergence). A NaN on either side is
+    not better, so a run with a NaN metric beats no one. A reference that did not run (a
+    refused design) is not in ``references``.
     """
     if run["diverged"]["mean"] != 0:
         return False
     for ref in references:
-        if diverged_reference_beaten and ref["diverged"]["mean"] > 0:
+        if ref["diverged"]["mean"] > 0:
             continue
         for m in metrics:
             mine, theirs = run[m]["mean"], ref[m]["mean"]

@@ -4,7 +4,8 @@ The Section 4 gains need sampling periods of ~1e-5 s (see examples/stability_bou
 script keeps the controller structure (eqs. 3-33) and searches its design parameters for the
 environments' control period (default dt = 0.01 s) on ``Scenario.paper()``:
 
-1. random search (log-uniform ranges below), then local perturbations of the best three, with
+1. random search (the log-uniform ranges of ``mas_quant_env.controller.tuning.RANGES``), then
+   local perturbations of the best three, with
    the compiled fixed-period closed loop ``simulate(..., dt=dt)``, 30 s; score = mean over
    agents of max |y_i - y_r| on [10, 30] s, counted only if the run is bounded at dt and also
    at ``margin * dt`` (default 2, a robustness margin on the period);
@@ -29,44 +30,7 @@ import numpy as np
 
 from mas_quant_env import Disturbance, KFilterBackstepping, Scenario, simulate
 from mas_quant_env.closed_loop import rollout_policy
-
-RANGES = {  # log-uniform unless noted
-    "tau": (1.0, 4.0),
-    "k1": (0.1, 3.0),
-    "k2": (0.1, 3.0),
-    "g1": (1.0, 8.0),
-    "g2": (1.0, 8.0),
-    "gamma": (1e-3, 2.0),
-    "sigma1": (0.01, 1.0),
-    "sigma3": (0.01, 3.0),
-    "varrho": (0.01, 2.0),
-}
-MU0 = (0.0, 0.5, 1.0, 1.5, 2.0)
-
-
-def draw(rng):
-    kw = {k: float(np.exp(rng.uniform(np.log(a), np.log(b)))) for k, (a, b) in RANGES.items()}
-    kw["sigma2"] = kw["sigma1"]
-    kw["mu_hat0"] = float(rng.choice(MU0))
-    return kw
-
-
-def perturb(kw, rng, scale=0.3):
-    out = {}
-    for k, v in kw.items():
-        if k == "mu_hat0":
-            out[k] = float(max(0.0, v + rng.normal(0.0, 0.3)))
-        elif k == "sigma2":
-            continue
-        else:
-            lo, hi = RANGES.get(k, (0.0, np.inf))
-            out[k] = float(np.clip(v * np.exp(rng.normal(0.0, scale)), lo, hi))
-    out["sigma2"] = out["sigma1"]
-    return out
-
-
-def rounded(kw):
-    return {k: float(f"{v:.2g}") for k, v in kw.items()}
+from mas_quant_env.controller.tuning import draw, perturb, rounded
 
 
 def score(res):

@@ -287,10 +287,16 @@ TINY_STUDY = [
     "pd_search.kp=[20.0]",
     "pd_search.kd=[5.0]",
     "pd_search.n_seeds=1",
+    "pd_search.widen=0",
+    "heldout=[]",
     "eval.n_seeds=2",
     "eval.horizon=1.0",
     "eval.settle=0.5",
+    "kfilter_search.samples=0",
+    "kfilter_search.refine=0",
+    "stats.reps=200",
     'readme=""',
+    'ship=""',
     "jobs=1",
 ]
 

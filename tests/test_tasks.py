@@ -200,6 +200,7 @@ def test_theorem1_sweep_is_the_same_in_processes():
 # ---------------------------------------------------------------- the leaderboard, end to end
 TINY = [
     'tasks=["paper","cyclic"]',
+    "heldout=[7002]",
     "learned.seeds=[0,1]",
     "learned.total_timesteps=1024",
     "learned.slots=16",
@@ -207,10 +208,15 @@ TINY = [
     "pd_search.kp=[20.0,100.0]",
     "pd_search.kd=[5.0]",
     "pd_search.n_seeds=2",
+    "pd_search.widen=0",
+    "kfilter_search.samples=2",
+    "kfilter_search.refine=1",
     "eval.n_seeds=2",
     "eval.horizon=1.0",
     "eval.settle=0.5",
+    "stats.reps=200",
     'readme=""',
+    'ship=""',
 ]
 
 
@@ -219,56 +225,143 @@ def same(a, b) -> bool:
     return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 
-def _leaderboard(tmp_path, name, jobs):
+def _leaderboard(root, name, jobs, *extra):
     pytest.importorskip("stable_baselines3")
-    out = tmp_path / name
-    argv = [
-        "leaderboard",
-        f"out_dir={out}",
-        f"docs={tmp_path / name / 'docs' / 'leaderboard.md'}",
-        f"jobs={jobs}",
-        *TINY,
-    ]
+    pytest.importorskip("rliable")
+    pytest.importorskip("matplotlib")
+    out = root / name
+    argv = ["leaderboard", f"out_dir={out}", f"docs={out / 'docs' / 'leaderboard.md'}", f"jobs={jobs}", *TINY, *extra]
     assert cli_main(argv) == 0
     return out, json.loads((out / "leaderboard.json").read_text())
 
 
-def test_leaderboard_command_end_to_end(tmp_path):
-    out, lb = _leaderboard(tmp_path, "serial", 1)
+@pytest.fixture(scope="module")
+def tiny_leaderboard(tmp_path_factory):
+    """One tiny leaderboard run (two tasks, one held-out scenario), shared by the tests below."""
+    root = tmp_path_factory.mktemp("leaderboard")
+    out, lb = _leaderboard(root, "serial", 1, f'ship="{root / "zoo"}"')
+    return root, out, lb
+
+
+def test_leaderboard_command_end_to_end(tiny_leaderboard):
+    root, out, lb = tiny_leaderboard
     md = (out / "docs" / "leaderboard.md").read_text()
     assert md == (out / "leaderboard.md").read_text()
     for part in (
+        "## Summary, same rate",
+        "## Summary, best rate",
         "## `paper`",
         "## `cyclic`",
+        "## Held-out split",
         "## Generalization",
+        "## Reproducing a row",
         "PD consensus (kp ",
         "K-filter (practical)",
+        "K-filter (searched)",
+        "open loop",
         "ill-posed",
         "errata E28",
         "PPO (state)",
         "| `cyclic` |",
+        "| `heldout-7002` |",
+        "IQM normalized score",
+        "P(> PD consensus)",
+        "leaderboard_profile_same_rate.png",
     ):
         assert part in md, part
     assert set(lb["generalization"]) == {"paper", "cyclic"}
-    assert all(set(row) == {"paper", "cyclic"} for row in lb["generalization"].values())
+    assert all(set(row) == {"paper", "cyclic", "heldout-7002"} for row in lb["generalization"].values())
     cyc = {r["row"]: r for r in lb["tasks"]["cyclic"]["rows"]}
-    assert "E28" in cyc["K-filter (practical)"]["not_applicable"]
+    assert "E28" in cyc["K-filter practical (0.01 s)"]["not_applicable"]
+    assert "E28" in cyc["K-filter searched (0.05 s)"]["not_applicable"]
     assert cyc["PPO (state)"]["period"] == pytest.approx(0.05)
-    assert lb["pd_search"]["paper"]["kp"] in (20.0, 100.0) and len(lb["pd_search"]["paper"]["grid"]) == 2
+    assert cyc["PD consensus (0.05 s)"]["period"] == pytest.approx(0.05)
+    assert cyc["PD consensus (0.01 s)"]["period"] == pytest.approx(0.01)
+    for track in ("same_rate", "best_rate"):
+        rows = lb["tasks"]["paper"]["tracks"][track]["rows"]
+        assert rows[0] == "zero input" and rows[-1] == "PPO (state)" and len(rows) == 5
+        periods = {r["period"] for r in lb["tasks"]["paper"]["rows"] if r["row"] in rows[1:-1]}
+        assert periods == {0.05 if track == "same_rate" else 0.01}
+        pd = lb["pd_search"]["paper"][track]
+        assert pd["kp"] in (20.0, 100.0) and len(pd["grid"]) == 2
+    # every run's record: resolved config and its hash, seed, commit, versions, CPU, cost
     for task in ("paper", "cyclic"):
         for s in (0, 1):
             assert (out / "train" / task / f"seed{s}" / "model.zip").is_file()
+            assert (root / "zoo" / task / f"seed{s}" / "model.zip").is_file()
+            assert not (root / "zoo" / task / f"seed{s}" / "checkpoints").exists()
+            rec = lb["runs"][f"{task}/seed{s}"]
+            assert rec["seed"] == s and rec["agent_steps"] >= 1024 and rec["wall_seconds"] > 0
+            assert len(rec["config_sha256"]) == 64 and rec["versions"]["torch"] and rec["cpu"]
+    # the marl-eval export: every entry, the same rows, one list entry per evaluation episode
+    me = json.loads((out / "docs" / "leaderboard_marl_eval.json").read_text())["mas_quant_env"]
+    assert set(me) == {"paper", "cyclic", "heldout-7002"}
+    assert len({tuple(sorted(rows)) for rows in me.values()}) == 1
+    run = me["paper"]["PPO (state) [trained on paper]"]["seed_0"]
+    assert len(run["absolute_metrics"]["rms_error"]) == 2 and run["step_0"]["step_count"] == 1024
+    for track in ("same_rate", "best_rate"):
+        assert (out / "docs" / f"leaderboard_profile_{track}.png").stat().st_size > 1000
+        agg = lb["aggregate"][track]
+        assert set(agg["iqm"]) == {"open loop", "PD consensus", "K-filter", "PPO (state)"}
+        assert agg["runs"]["PPO (state)"] == 2 and agg["runs"]["PD consensus"] == 1
+        lo, hi = agg["improvement"]["PPO (state)"]["PD consensus"][1:]
+        assert 0 <= lo <= hi <= 1
+    assert set(lb["aggregate"]["heldout"]["iqm"]) >= {"PPO (state) [trained on paper]", "PD consensus"}
     # two worker processes give the same numbers as one
-    _, lb2 = _leaderboard(tmp_path, "pool", 2)
-    assert same(lb2["pd_search"], lb["pd_search"])
+    _, lb2 = _leaderboard(root, "pool", 2)
+    assert same(lb2["pd_search"], lb["pd_search"]) and same(lb2["kfilter_search"], lb["kfilter_search"])
     for task in ("paper", "cyclic"):
         assert same(lb2["tasks"][task]["per_seed"], lb["tasks"][task]["per_seed"])
+    assert same(lb2["aggregate"], lb["aggregate"])
 
 
-def test_leaderboard_writes_its_readme_block_and_rerenders_from_json(tmp_path, capsys):
+@pytest.mark.parametrize(
+    "row", ["paper:PPO (state)", "paper:PD consensus (0.05 s)", "paper:K-filter searched (0.05 s)", "cyclic:zero input"]
+)
+def test_leaderboard_reruns_one_row_and_reproduces_it(tiny_leaderboard, tmp_path, capsys, row):
+    """``--only TASK:ROW`` re-runs one row (its training on every seed, or its search) with the
+    recorded config and finds the recorded numbers; a changed recording is reported, exit 1."""
+    _, out, lb = tiny_leaderboard
+    rec = out / "leaderboard.json"
+    assert cli_main(["leaderboard", "--only", row, "--from-json", str(rec), f"out_dir={tmp_path}"]) == 0
+    assert f"{row} reproduces" in capsys.readouterr().out
+    if row != "paper:PPO (state)":
+        return
+    task, _, name = row.partition(":")
+    bad = json.loads(rec.read_text())
+    bad["tasks"][task]["per_seed"][f"PPO (state) [{task}] (seed 1)"][0]["rms_error"] += 1e-9
+    (tmp_path / "bad.json").write_text(json.dumps(bad))
+    argv = ["leaderboard", "--only", row, "--from-json", str(tmp_path / "bad.json"), f"out_dir={tmp_path / 'b'}"]
+    assert cli_main(argv) == 1
+    text = capsys.readouterr().out
+    assert "PPO (state) [paper] (seed 1): the per-episode metrics differ" in text and "does NOT reproduce" in text
+    for bad_row, what in (("paper", "TASK:ROW"), ("paper:nope", "the recorded rows of 'paper'")):
+        assert cli_main(["leaderboard", "--only", bad_row, "--from-json", str(rec), f"out_dir={tmp_path}"]) == 2
+        assert what in capsys.readouterr().err
+
+
+def test_a_shipped_policy_evaluates_by_name(tiny_leaderboard, tmp_path, monkeypatch):
+    """``zoo:<name>`` names a policy shipped by ``leaderboard.ship``; an unknown name lists them."""
+    from mas_quant_baselines import evaluate as ev
+    from mas_quant_baselines.errors import ConfigError
+    from mas_quant_baselines.sb3 import SB3Policy
+
+    root, out, lb = tiny_leaderboard
+    monkeypatch.setattr(ev, "ZOO", root)
+    assert "paper/seed0" in ev.shipped_policies()
+    pol = ev.build_policy("zoo:paper/seed0")
+    assert isinstance(pol, SB3Policy)
+    res = ev.evaluate([pol], {"paper": get_task("paper").scenario}, [1000, 1001], 1.0, 0.5)
+    want = lb["tasks"]["paper"]["per_seed"]["PPO (state) [paper] (seed 0)"]
+    assert same(res.per_seed[pol.name]["paper"], want)
+    with pytest.raises(ConfigError, match="no shipped policy of that name; shipped: cyclic/seed0"):
+        ev.build_policy("zoo:paper/seed9")
+
+
+def test_leaderboard_writes_its_readme_block_and_rerenders_from_json(tiny_leaderboard, tmp_path, capsys):
     """The README block comes from the leaderboard's own output; ``--from-json`` rewrites every
     document of a recorded run exactly as the run wrote them, without training."""
-    out, lb = _leaderboard(tmp_path, "run", 1)
+    _, out, lb = tiny_leaderboard
     readme = tmp_path / "README.md"
     readme.write_text("# x\n\n<!-- leaderboard: begin -->\nold\n<!-- leaderboard: end -->\n\nafter\n")
     docs = tmp_path / "docs2" / "leaderboard.md"
@@ -283,6 +376,9 @@ def test_leaderboard_writes_its_readme_block_and_rerenders_from_json(tmp_path, c
     assert cli_main(argv) == 0
     assert docs.read_text() == (out / "leaderboard.md").read_text()
     assert same(json.loads(docs.with_suffix(".json").read_text()), lb)
+    assert (docs.parent / "leaderboard_marl_eval.json").read_bytes() == (
+        out / "leaderboard_marl_eval.json"
+    ).read_bytes()
     text = readme.read_text()
     assert text.startswith("# x\n\n<!-- leaderboard: begin -->\n<!-- written by `mas-quant-env leaderboard")
     assert text.endswith("<!-- leaderboard: end -->\n\nafter\n") and "old" not in text
@@ -290,7 +386,7 @@ def test_leaderboard_writes_its_readme_block_and_rerenders_from_json(tmp_path, c
     for task in ("paper", "cyclic"):
         row = next(line for line in text.splitlines() if line.startswith(f"| `{task}` |"))
         assert f"{own[task]:.3g}" in row, row
-    assert "PPO (state) every 0.05 s" in text and "K-filter (practical) every 0.01 s" in text
+    assert "same rate" in text and "best rate" in text
     # the block of a README without markers, and a file that is no leaderboard, are one-line errors
     capsys.readouterr()
     bare = tmp_path / "bare.md"
@@ -346,6 +442,16 @@ def test_leaderboard_bad_options_are_one_line(tmp_path, capsys):
         ('learned.config="ppo"', 'needs version = "v1"'),
         ("learned.overrides={n_copies=8}", "leaderboard.learned.overrides cannot set ['n_copies']"),
         ("learned.overrides={threads=0}", "leaderboard.learned (config + overrides): train.threads"),
+        ("heldout=[-1]", "leaderboard.heldout[]"),
+        ("heldout=[1,1]", "leaderboard.heldout must be a list of distinct"),
+        ("tracks.same_rate=4", "leaderboard.tracks.same_rate must be the learned rows' decision period"),
+        ("tracks.best_rate=0", "leaderboard.tracks.best_rate"),
+        ("tracks.fast=1", "leaderboard.tracks: unknown key"),
+        ("pd_search.widen=-1", "leaderboard.pd_search.widen"),
+        ("pd_search.kd=[5.0,5.0]", "leaderboard.pd_search.kd must be a nonempty list of distinct"),
+        ('kfilter_search.start="nope"', "leaderboard.kfilter_search.start"),
+        ("kfilter_search.samples=-1", "leaderboard.kfilter_search.samples"),
+        ("stats.reps=5", "leaderboard.stats.reps"),
     ):
         # on top of the tiny budget: a check that missed would cost seconds, not a full run
         assert cli_main(["leaderboard", f"out_dir={tmp_path / 'lb'}", *TINY, bad]) == 2

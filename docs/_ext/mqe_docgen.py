@@ -694,14 +694,11 @@ def _scores_section(ctx: _Context, card: _Card) -> list:
     label = cfg.get("learned", {}).get("label", "")
     ev = cfg.get("eval", {})
     v0w = EnvOptions(**TASK_DEFAULTS["v0"])
-    pd = lb.get("pd_search", {}).get(card.name, {})
     table, shown = [], {}
     analytic, learned = [], None
     for row in rows["rows"]:
         s = row["summary"]
-        name = row["row"]
-        if name.startswith("PD consensus") and "kp" in pd:
-            name = f"PD consensus (kp {_g(pd['kp'])}, kd {_g(pd['kd'])})"
+        name = row.get("label", row["row"])
         shown[row["row"]] = name
         if row.get("not_applicable"):
             cells = ["refused"] * 4
@@ -717,14 +714,20 @@ def _scores_section(ctx: _Context, card: _Card) -> list:
             learned = row
         else:
             analytic.append(row)
-    ok = [r for r in analytic if not r.get("not_applicable") and r["summary"]["diverged"]["mean"] == 0]
+    ok = [
+        r
+        for r in analytic
+        if r.get("kind", "pd") in ("pd", "kfilter")
+        and not r.get("not_applicable")
+        and r["summary"]["diverged"]["mean"] == 0
+    ]
 
     def best(metric, pick):
         cand = [r for r in ok if math.isfinite(r["summary"][metric]["mean"])]
         if not cand:
             return "—"
         r = pick(cand, key=lambda r: r["summary"][metric]["mean"])
-        return f"{_fmt_value(r['summary'][metric]['mean'])} ({shown[r['row']]})"
+        return f"{_fmt_value(r['summary'][metric]['mean'])} ({shown[r['row']]}, every {_g(r['period'])} s)"
 
     cmd = lb.get("command", "mas-quant-env leaderboard --config leaderboard")
     proto = (

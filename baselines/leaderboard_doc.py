@@ -1,0 +1,451 @@
+"""The leaderboard's documents: ``leaderboard.md``, its JSON, the marl-eval export, the
+performance-profile figures and the README block, from the output of
+:func:`~.leaderboard.run_leaderboard` (or a recorded ``leaderboard.json``)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from mas_quant_env.files import copy_file, write_json, write_text
+from mas_quant_env.tasks import get_task
+
+from .errors import ConfigError
+from .leaderboard import (
+    README_MARKERS,
+    TRACKS,
+    LeaderboardConfig,
+    entry_scenario,
+    ranked_analytic,
+    run_name,
+    track_rows,
+)
+from .metrics import METRIC_LABELS
+from .study import check_block, fmt_cell, fmt_value, write_block
+
+#: the metrics of an entry's table
+TABLE_METRICS = ("rms_error", "max_error", "mean_reward", "energy", "diverged")
+TRACK_TITLES = {"same_rate": "same rate", "best_rate": "best rate"}
+#: what each track compares
+TRACK_TEXT = {
+    "same_rate": "every row decides at the learned rows' period, from the information the environment gives",
+    "best_rate": "the analytic rows decide at the plant period, where they do best, against the same learned rows",
+}
+#: file names beside ``leaderboard.md``
+MARL_EVAL = "leaderboard_marl_eval.json"
+PROFILE = "leaderboard_profile_{track}.png"
+
+
+def _training_note(out: dict) -> str:
+    """How long training took: elapsed in this invocation and summed over the runs' own records."""
+    summed = f"{out['wall']['train_runs'] / 60:.1f} min summed over the runs"
+    if not out["trained"]:
+        return f"all {out['reused']} runs reused from an earlier invocation ({summed} when they were trained)"
+    reused = f", {out['reused']} reused" if out["reused"] else ""
+    return f"{out['wall']['train'] / 60:.1f} min elapsed ({out['trained']} runs trained{reused}; {summed})"
+
+
+def _runs_by_task(runs: list, total: int) -> str:
+    """``k/total`` for the k ``(training task, seed)`` pairs ``runs``, and their tasks."""
+    count: dict = {}
+    for task, _ in runs:
+        count[task] = count.get(task, 0) + 1
+    where = ", ".join(f"{n} `{t}`" for t, n in count.items())
+    return f"{len(runs)}/{total}" + (f" ({where})" if where else "")
+
+
+def _best(rows: list, metric: str, pick) -> str:
+    """The best finite value of ``metric`` among ``rows`` and its row's label, or a dash."""
+    rows = [r for r in rows if math.isfinite(r["summary"][metric]["mean"])]
+    if not rows:
+        return "—"
+    best = pick(rows, key=lambda r: r["summary"][metric]["mean"])
+    return f"{fmt_value(best['summary'][metric]['mean'])} ({best['label']})"
+
+
+def _protocol(cfg: LeaderboardConfig, out: dict) -> str:
+    lab, ev, ps, ks = cfg.learned["label"], cfg.eval_config, cfg.pd_search, cfg.kfilter_search
+    seeds = f"{ev.first_seed}–{ev.first_seed + ev.n_seeds - 1}"
+    return (
+        f"Protocol: every row runs on the same {ev.n_seeds} evaluation seeds {seeds} (paired: the same "
+        f"parameter draws, initial states and disturbances), {ev.horizon:g} s episodes, RMS and max tracking "
+        f"error |y_i − y_r| over t ≥ {ev.settle:g} s, **reward** −(e² + 0.01 Q²) (the default v0 weights, every "
+        "plant period), control energy (1/N) Σ_i ∫Q_i² dt, divergence rate; every row is recorded at the plant "
+        f"period dt = 0.01 s whatever its decision period. **{lab}**: `{cfg.learned['config']}` trained on the "
+        f"task's own distribution, {cfg.learned['total_timesteps']:,} agent-steps per run, n_copies = "
+        f"{cfg.learned['slots']} // N, training seeds {cfg.learned['seeds']}; cells give the mean over training "
+        "seeds with a 95 % percentile-bootstrap interval. **Open loop**: the nominal model's inverse dynamics "
+        "along the reference (no measurement; errors come from the quantizer, the disturbance, the initial "
+        f"state and the drawn parameters), clipped to ±{ps['u_max']:g}. **PD consensus**: u_i = −(kp z_i + kd "
+        f"ż_i)/(d_i + h_i), clipped to ±{ps['u_max']:g}, with the (kp, kd) of the grid kp ∈ {ps['kp']}, kd ∈ "
+        f"{ps['kd']} (widened up to {ps['widen']} times past an edge) that has the best reward on the tuning "
+        f"seeds {ps['first_seed']}–{ps['first_seed'] + ps['n_seeds'] - 1} without divergence, searched at each "
+        f"track's period. **K-filter**: the paper's controller, unsaturated; at the best rate with "
+        f"`KFilterBackstepping.{cfg.kfilter['tuning']}` gains, at the same rate with the gains of the "
+        f"practical-tuning search run on the task at that period (`{ks['start']}` and {ks['samples']} random "
+        f"draws, {ks['refine']} refinements, search seed {ks['seed']}; same tuning seeds and criterion as PD). "
+        "A run beats a row if it never diverges and is strictly better on the criterion's metrics than each "
+        "row that never diverged (a row that diverges on some episode counts as beaten, a refused row is left "
+        "out): `mas_quant_baselines.study.beats`, the rule of the results tables too."
+    )
+
+
+def _summary_table(cfg: LeaderboardConfig, out: dict, track: str) -> list:
+    lab, n = cfg.learned["label"], len(cfg.learned["seeds"])
+    lines = [
+        f"| task | best analytic RMS | best analytic reward | {lab} RMS | {lab} reward "
+        "| own runs beating every analytic row: RMS / reward / both | runs of any task beating every analytic row on both |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for task in cfg.tasks:
+        e = out["tasks"][task]
+        rows = track_rows(e, track)
+        ok = ranked_analytic(rows)
+        own = next(r for r in rows if r["kind"] == "learned")["summary"]
+        b = e["tracks"][track]["beats_all"]
+        lines.append(
+            f"| `{task}` | {_best(ok, 'rms_error', min)} | {_best(ok, 'mean_reward', max)} | "
+            f"{fmt_cell(own['rms_error'], 'rms_error')} | {fmt_cell(own['mean_reward'], 'mean_reward')} | "
+            f"{b['rms']}/{n} / {b['reward']}/{n} / {b['both']}/{n} | "
+            f"{_runs_by_task(b['any_task'], n * len(cfg.tasks))} |"
+        )
+    return lines
+
+
+def _aggregate_section(cfg: LeaderboardConfig, out: dict, track: str, figure: str | None) -> list:
+    agg = out.get("aggregate", {}).get(track)
+    if not agg:
+        return []
+    lines = [
+        f"Across the {len(cfg.tasks)} tasks, {TRACK_TITLES[track]}: interquartile mean (IQM) of the normalized "
+        "score (RMS_zero − RMS) / (RMS_zero − RMS_best), where RMS_zero is the task's zero-input row and "
+        "RMS_best its best closed-loop analytic row of the track (1: as good as it, above 1: better); a run "
+        "that diverges on some episode, or a refused row, scores 0. Intervals: 95 % stratified bootstrap over "
+        f"runs within tasks ({agg['reps']} resamples, rliable). P(row > analytic row): probability that a "
+        "run of the row has a lower RMS than the analytic row on a task drawn at random (ties count half).",
+        "",
+        "| row | runs per task | IQM normalized score [95 % CI] | "
+        + " | ".join(f"P(> {a})" for a in agg["analytic"])
+        + " |",
+        "|---|---|---|" + "---|" * len(agg["analytic"]),
+    ]
+    for row, v in agg["iqm"].items():
+        cells = []
+        for a in agg["analytic"]:
+            p = agg["improvement"].get(row, {}).get(a)
+            cells.append("—" if p is None else f"{p[0]:.2f} [{p[1]:.2f}, {p[2]:.2f}]")
+        lines.append(
+            f"| {row} | {agg['runs'][row]} | {fmt_value(v[0])} [{fmt_value(v[1])}, {fmt_value(v[2])}] | "
+            + " | ".join(cells)
+            + " |"
+        )
+    if figure:
+        lines += ["", f"![performance profile, {TRACK_TITLES[track]}]({figure})"]
+    return lines
+
+
+def _entry_table(e: dict, tracks=TRACKS) -> list:
+    lines = [
+        "| policy | decision period | track | " + " | ".join(METRIC_LABELS[m] for m in TABLE_METRICS) + " |",
+        "|" + "---|" * (len(TABLE_METRICS) + 3),
+    ]
+    for row in e["rows"]:
+        cells = (
+            ["refused"] * len(TABLE_METRICS)
+            if row.get("not_applicable")
+            else [fmt_cell(row["summary"][m], m) for m in TABLE_METRICS]
+        )
+        where = " + ".join(TRACK_TITLES[t] for t in tracks if t in row["tracks"])
+        lines.append(f"| {row['label']} | {row['period']:g} s | {where} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _entry_notes(out: dict, entry: str, e: dict) -> list:
+    lines = []
+    for track in TRACKS:
+        pd = out["pd_search"][entry][track]
+        how = (
+            "every grid point diverged on some tuning seed: these diverged least"
+            if pd.get("all_diverged")
+            else "interior to the searched grid"
+            if pd.get("interior")
+            else "on the searched grid's edge after the allowed widening"
+        )
+        lines.append(
+            f"PD gains at the {TRACK_TITLES[track]} ({pd['kp']:g}, {pd['kd']:g}): {how} "
+            f"(kp ∈ {pd['kp_grid']}, kd ∈ {pd['kd_grid']})."
+        )
+    kf = out["kfilter_search"][entry]
+    if kf.get("gains"):
+        lines.append(
+            f"K-filter search at the same rate: {kf['bounded']} of {kf['tried']} candidates stayed bounded on "
+            f"the tuning seeds; chosen: " + ", ".join(f"{k} = {v:.3g}" for k, v in kf["gains"].items()) + "."
+        )
+    for row in e["rows"]:
+        if row.get("not_applicable"):
+            # the controller's message ends with an option for direct users; the config has none
+            reason = row["not_applicable"].split(": ", 1)[-1].split("; pass allow_cyclic")[0]
+            if reason.startswith("none of"):
+                reason = row["not_applicable"]
+            lines.append(f"{row['label']} at {row['period']:g} s is refused on this entry: {reason}.")
+        elif row["summary"]["diverged"]["mean"] > 0:
+            lines.append(
+                f"{row['label']} at {row['period']:g} s diverges on {row['summary']['diverged']['mean']:.0%} of "
+                "the episodes (its other cells average the episodes that did not)."
+            )
+    return [x for line in lines for x in ("", line)]
+
+
+def _heldout_section(cfg: LeaderboardConfig, out: dict) -> list:
+    from mas_quant_env.heldout import describe
+
+    if not out.get("heldout"):
+        return []
+    lab = cfg.learned["label"]
+    lines = [
+        "## Held-out split",
+        "",
+        f"{len(out['heldout'])} scenarios drawn by `mas_quant_env.heldout` (random acyclic graphs with N from 3 "
+        "to 12, mixed ship and manipulator agents, parameters, quantizer, disturbance and per-reset spreads "
+        "from stated ranges) that no row trains on. The analytic rows are searched on each scenario as on a "
+        f"task (same tuning seeds); every learned run is used as trained. Same rate, RMS error: the best "
+        f"closed-loop analytic row and {lab} trained on each task (mean over its training seeds [95 % "
+        "interval]; divergence rate when > 0).",
+        "",
+        "| scenario | N | depth | ships / manipulators | best analytic RMS | "
+        + " | ".join(f"trained on `{t}`" for t in cfg.tasks)
+        + " |",
+        "|---|---|---|---|---|" + "---|" * len(cfg.tasks),
+    ]
+    for entry, e in out["heldout"].items():
+        d = describe(entry_scenario(entry))
+        ok = ranked_analytic(track_rows(e, "same_rate"))
+        cells = []
+        for src in cfg.tasks:
+            s = out["generalization"][src][entry]
+            c = fmt_cell(s["rms_error"], "rms_error")
+            cells.append(c + (f" ({s['diverged']['mean']:.0%} div.)" if s["diverged"]["mean"] > 0 else ""))
+        lines.append(
+            f"| `{entry}` | {d['n_agents']} | {d['graph_depth']} | {d['n_ships']} / {d['n_manipulators']} | "
+            f"{_best(ok, 'rms_error', min)} | " + " | ".join(cells) + " |"
+        )
+    agg = out.get("aggregate", {}).get("heldout")
+    if agg:
+        lines += [
+            "",
+            "Across the held-out scenarios (same rate): IQM of the normalized score [95 % stratified-bootstrap "
+            "interval] of each row.",
+            "",
+            "| row | runs per scenario | IQM normalized score [95 % CI] |",
+            "|---|---|---|",
+        ]
+        for row, v in agg["iqm"].items():
+            lines.append(f"| {row} | {agg['runs'][row]} | {fmt_value(v[0])} [{fmt_value(v[1])}, {fmt_value(v[2])}] |")
+    return lines
+
+
+def leaderboard_markdown(cfg: LeaderboardConfig, out: dict, figures: dict | None = None) -> str:
+    """The leaderboard page; ``figures``: track -> the performance-profile file to show."""
+    v, lab = out["versions"], cfg.learned["label"]
+    wall = out["wall"]
+    figures = figures or {}
+    lines = [
+        "# Task-suite leaderboard (consensus_tracking_v1)",
+        "",
+        f"Written by `{out['command']}`; do not edit by hand. Every number below comes from that run.",
+        "",
+        f"Machine: {v['cpu']}, {v['cpu_count']} cores; torch {v['torch']} CPU, stable-baselines3 "
+        f"{v['stable-baselines3']}. Back end: {out['backend']}. Wall time: searches {wall['search'] / 60:.1f} min, "
+        f"training {_training_note(out)}, evaluation {wall['eval'] / 60:.1f} min.",
+        "",
+        _protocol(cfg, out),
+        "",
+        "Two tracks: **same rate** ("
+        + TRACK_TEXT["same_rate"]
+        + ") and **best rate** ("
+        + TRACK_TEXT["best_rate"]
+        + ").",
+        "",
+        "| task | N | graph depth | purpose |",
+        "|---|---|---|---|",
+    ]
+    for task in cfg.tasks:
+        t = get_task(task)
+        depth = t.scenario.graph.depth()
+        lines.append(f"| `{task}` | {t.scenario.n_agents} | {'cyclic' if depth < 0 else depth} | {t.purpose} |")
+    n = len(cfg.learned["seeds"])
+    for track in TRACKS:
+        lines += [
+            "",
+            f"## Summary, {TRACK_TITLES[track]}",
+            "",
+            f"Best closed-loop analytic row of the track by RMS error and by reward (rows that diverge on some "
+            f"episode excluded), {lab} trained on the task, how many of the task's {n} training runs beat every "
+            "analytic row of the track on RMS error, on reward, and on both, and how many runs of any training "
+            "task beat every analytic row on both.",
+            "",
+            *_summary_table(cfg, out, track),
+            "",
+            *_aggregate_section(cfg, out, track, figures.get(track)),
+        ]
+    for task in cfg.tasks:
+        e = out["tasks"][task]
+        lines += [
+            "",
+            f"## `{task}`",
+            "",
+            get_task(task).purpose + ".",
+            "",
+            *_entry_table(e),
+            *_entry_notes(out, task, e),
+        ]
+    lines += ["", *_heldout_section(cfg, out)]
+    lines += [
+        "",
+        "## Generalization",
+        "",
+        f"RMS tracking error of {lab} trained on the row's task and evaluated on the column's task "
+        "(mean over training seeds [95 % interval]; divergence rate in parentheses when > 0). The diagonal "
+        "is the leaderboard's own row.",
+        "",
+        "| trained on \\ evaluated on | " + " | ".join(f"`{t}`" for t in cfg.tasks) + " |",
+        "|" + "---|" * (len(cfg.tasks) + 1),
+    ]
+    for src in cfg.tasks:
+        cells = []
+        for dst in cfg.tasks:
+            s = out["generalization"][src][dst]
+            c = fmt_cell(s["rms_error"], "rms_error")
+            if s["diverged"]["mean"] > 0:
+                c += f" ({s['diverged']['mean']:.0%} div.)"
+            cells.append(c)
+        lines.append(f"| `{src}` | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "## Reproducing a row",
+        "",
+        "`leaderboard.json` beside this file records every run's resolved config and its SHA-256, seed, "
+        "commit, package versions, CPU, wall time and agent-steps, the searches' every point, and every "
+        f"episode's metrics; `{MARL_EVAL}` holds the episodes in marl-eval's format. "
+        "`mas-quant-env leaderboard --only TASK:ROW` re-runs one row of one task (its search, or its "
+        "training on every seed) and compares its numbers with this recording.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def leaderboard_readme(cfg: LeaderboardConfig, out: dict) -> str:
+    """The per-task summary table for a README: per track the best analytic row and the learned
+    row of each task, with the command, machine and budget they come from."""
+    lab, n, v, ev = cfg.learned["label"], len(cfg.learned["seeds"]), out["versions"], cfg.eval_config
+    lines = [
+        f"<!-- written by `{out['command']}`; edit baselines/leaderboard_doc.py, not this block -->",
+        "",
+        f"| task | N | what makes it hard | {lab} RMS [95 % CI] | best analytic RMS, same rate | "
+        f"runs beating every analytic row on both, same rate | best analytic RMS, best rate | "
+        f"runs beating every analytic row on both, best rate |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for task in cfg.tasks:
+        t, e = get_task(task), out["tasks"][task]
+        own = next(r for r in e["rows"] if r["kind"] == "learned")["summary"]
+        cells = []
+        for track in TRACKS:
+            ok = ranked_analytic(track_rows(e, track))
+            cells += [_best(ok, "rms_error", min), f"{e['tracks'][track]['beats_all']['both']}/{n}"]
+        lines.append(
+            f"| `{task}` | {t.scenario.n_agents} | {t.purpose} | {fmt_cell(own['rms_error'], 'rms_error')} | "
+            + " | ".join(cells)
+            + " |"
+        )
+    lines += [
+        "",
+        f"RMS tracking error over t ≥ {ev.settle:g} s, {ev.n_seeds} evaluation seeds; {lab} is "
+        f"`{cfg.learned['config']}` trained on the task ({cfg.learned['total_timesteps']:,} agent-steps per run, "
+        f"{n} training seeds: mean and 95 % bootstrap interval), deciding every "
+        f"{cfg.tracks['same_rate'] * 0.01:g} s; the analytic rows decide every {cfg.tracks['same_rate'] * 0.01:g} s "
+        f"(same rate) or {cfg.tracks['best_rate'] * 0.01:g} s (best rate); measured on {v['cpu']}, "
+        f"{v['cpu_count']} cores.",
+    ]
+    return "\n".join(lines)
+
+
+def marl_eval_export(cfg: LeaderboardConfig, out: dict) -> dict:
+    """The episodes of every row on every entry in marl-eval's JSON format
+    (:func:`~.aggregate.marl_eval_json`): the analytic rows by their names (one run) and
+    ``<label> [trained on <task>]`` for the learned runs of each task (one run per training
+    seed). marl-eval needs the same rows on every task, so a row refused on some entry (the
+    K-filter on a cyclic graph) is left out."""
+    from .aggregate import marl_eval_json
+
+    lab = cfg.learned["label"]
+    entries = {**out["tasks"], **out.get("heldout", {})}
+    ran = [
+        {r["row"] for r in e["rows"] if r["kind"] != "learned" and not r.get("not_applicable")}
+        for e in entries.values()
+    ]
+    common = set.intersection(*ran)
+    per_entry = {}
+    for entry, e in entries.items():
+        rows = {r["row"]: {0: e["per_seed"][r["row"]]} for r in e["rows"] if r["row"] in common}
+        for src in cfg.tasks:
+            runs = {s: e["per_seed"][run_name(lab, src, s)] for s in cfg.learned["seeds"]}
+            rows[f"{lab} [trained on {src}]"] = runs
+        per_entry[entry] = rows
+    steps = {name: 0 for name in per_entry[next(iter(per_entry))]}
+    steps.update({name: cfg.learned["total_timesteps"] for name in steps if name.startswith(f"{lab} [")})
+    return marl_eval_json(per_entry, steps)
+
+
+def write_documents(cfg: LeaderboardConfig, out: dict) -> str:
+    """Write ``leaderboard.md``, ``leaderboard.json``, the marl-eval export and the
+    performance-profile figures under ``cfg.out_dir``, their copies beside ``cfg.docs`` and the
+    README block at ``cfg.readme``; returns the Markdown page."""
+    from .aggregate import performance_profile_figure
+
+    out_dir = Path(cfg.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "leaderboard.json", out, indent=1, default=float)
+    write_json(out_dir / MARL_EVAL, marl_eval_export(cfg, out), indent=1, default=float)
+    figures = {}
+    for track in TRACKS:
+        agg = out.get("aggregate", {}).get(track)
+        name = PROFILE.format(track=track)
+        if agg:
+            scores = {row: np.asarray(v) for row, v in agg["scores"].items()}
+            performance_profile_figure(scores, out_dir / name, reps=agg["reps"], seed=cfg.stats["seed"])
+            figures[track] = name
+    text = leaderboard_markdown(cfg, out, figures)
+    write_text(out_dir / "leaderboard.md", text)
+    if cfg.docs:
+        docs = Path(cfg.docs)
+        docs.parent.mkdir(parents=True, exist_ok=True)
+        write_text(docs, text)
+        for name in ("leaderboard.json", MARL_EVAL, *figures.values()):
+            copy_file(out_dir / name, docs.parent / (docs.stem + name[len("leaderboard") :]))
+        print(f"[leaderboard] wrote {docs} and {docs.with_suffix('.json')}", flush=True)
+    if cfg.readme:
+        write_block(Path(cfg.readme), leaderboard_readme(cfg, out), "leaderboard", README_MARKERS, "leaderboard.readme")
+    return text
+
+
+def render_recorded(cfg: LeaderboardConfig, path) -> dict:
+    """Rewrite the documents of a recorded ``leaderboard.json`` without training or evaluating:
+    the numbers and the protocol are the recording's, the output paths (``out_dir``, ``docs``,
+    ``readme``, ``ship``) ``cfg``'s."""
+    try:
+        out = json.loads(Path(path).read_text(encoding="utf-8"))
+        recorded = LeaderboardConfig.from_dict(
+            {**out["config"], "out_dir": cfg.out_dir, "docs": cfg.docs, "readme": cfg.readme, "ship": ""}
+        )
+        for key in ("command", "versions", "tasks", "generalization", "pd_search", "kfilter_search", "wall", "runs"):
+            out[key]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"--from-json: {path} is not a leaderboard.json ({type(exc).__name__}: {exc})") from None
+    if cfg.readme:
+        check_block(Path(cfg.readme), README_MARKERS, "leaderboard.readme")  # before anything is written
+    write_documents(recorded, out)
+    return out
