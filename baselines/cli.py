@@ -429,7 +429,8 @@ def add_evaluate_command(subparsers):
         "runs",
         nargs="*",
         metavar="RUN_DIR_OR_POLICY",
-        help="training run folders (SB3 with model.zip, RLlib with checkpoint/) or policy names",
+        help="training run folders (SB3 with model.zip, RLlib with checkpoint/), policy names, or "
+        "zoo:<config>/<task>/seed<k>, a leaderboard policy shipped with the package (e.g. zoo:ppo_v1/paper/seed0)",
     )
     p.add_argument("--config", default=None, help="TOML file with an [eval] table (or a bare EvalConfig table)")
     p.add_argument(
@@ -635,7 +636,7 @@ def add_leaderboard_command(subparsers):
 def _cmd_leaderboard(args) -> int:
     from .config import load_config
     from .leaderboard import LeaderboardConfig, reproduce_row, run_leaderboard
-    from .leaderboard_doc import render_recorded
+    from .leaderboard_doc import publish, render_recorded
 
     cfg = load_config(LeaderboardConfig, args.config, args.overrides)
     check_folder_path(cfg.out_dir, "leaderboard.out_dir")
@@ -660,5 +661,5 @@ def _cmd_leaderboard(args) -> int:
         SB3_NEEDS + EVALUATE_NEEDS + ((("ray", "rllib"),) if ray_requested(cfg.ray or None) else ()),
         "mas-quant-env leaderboard",
     )
-    run_leaderboard(cfg, config_name=args.config)
+    publish(cfg, run_leaderboard(cfg, config_name=args.config))
     return 0

@@ -43,10 +43,12 @@ from mas_quant_env.controller import KFilterBackstepping
 from mas_quant_env.controller.tuning import draw, perturb, rounded
 from mas_quant_env.fanout import fan_out, ray_requested
 from mas_quant_env.files import atomic_dir, write_text
-from mas_quant_env.heldout import heldout_scenario
+from mas_quant_env.heldout import PREFIX as HELDOUT
+from mas_quant_env.heldout import heldout_name, heldout_scenario
 from mas_quant_env.tasks import SUITE_VERSION, TASK_NAMES, get_task
 
 from . import checkpoint, sb3
+from .aggregate import iqm_interval, normalized_score, probability_of_improvement
 from .config import EvalConfig, TrainConfig, check_bool, check_int, check_num, check_table, from_dict, slug
 from .errors import ConfigError
 from .evaluate import evaluate
@@ -59,7 +61,6 @@ from .study import (
     fresh_run_dir,
     plan_runs,
     run_summary,
-    study_finished,
     study_started,
 )
 from .tomlio import deep_merge, dump_toml, read_toml
@@ -79,8 +80,6 @@ README_MARKERS = ("<!-- leaderboard: begin -->", "<!-- leaderboard: end -->")
 TRACKS = ("same_rate", "best_rate")
 #: the row that every normalized score is measured from
 ZERO = "zero input"
-#: prefix of the held-out split's entries (``heldout-<seed>``)
-HELDOUT = "heldout-"
 
 
 @dataclass
@@ -272,7 +271,7 @@ class LeaderboardConfig:
     @property
     def entries(self) -> list:
         """The tasks, then the held-out scenarios (``heldout-<seed>``)."""
-        return [*self.tasks, *(f"{HELDOUT}{s}" for s in self.heldout)]
+        return [*self.tasks, *(heldout_name(s) for s in self.heldout)]
 
     def train_configs(self) -> dict:
         """Task -> one resolved TrainConfig per training seed (on the task's own scenario)."""
@@ -369,49 +368,27 @@ def analytic_rows(cfg: LeaderboardConfig, entry: str, pd: dict, kf: dict) -> lis
     ``kind``, ``action_repeat``, ``gains``, ``tracks`` and ``not_applicable`` (the reason a
     search found no row to run, else None). ``pd[track]`` / ``kf``: the searches' results."""
     u_max = cfg.pd_search["u_max"]
-    rows = [dict(row=ZERO, label=ZERO, kind="zero", action_repeat=1, gains={}, tracks=list(TRACKS))]
+
+    def row(name, label, kind, k, gains, tracks, not_applicable=None) -> dict:
+        return dict(
+            row=name, label=label, kind=kind, action_repeat=k, gains=gains, tracks=tracks, not_applicable=not_applicable
+        )
+
+    rows = [row(ZERO, ZERO, "zero", 1, {}, list(TRACKS))]
     for track in TRACKS:
-        k = cfg.tracks[track]
+        k, g = cfg.tracks[track], pd[track]
         p = period_text(k)
-        rows.append(
-            dict(row=f"open loop ({p})", label="open loop", kind="open", action_repeat=k, gains={"u_max": u_max})
-        )
-        g = pd[track]
-        rows.append(
-            dict(
-                row=f"PD consensus ({p})",
-                label=f"PD consensus (kp {g['kp']:g}, kd {g['kd']:g})",
-                kind="pd",
-                action_repeat=k,
-                gains={"kp": g["kp"], "kd": g["kd"], "u_max": u_max},
-            )
-        )
-        if track == "same_rate":
-            rows.append(
-                dict(
-                    row=f"K-filter searched ({p})",
-                    label="K-filter (searched)",
-                    kind="kfilter",
-                    action_repeat=k,
-                    gains={"tuning": cfg.kfilter_search["start"], **(kf.get("gains") or {})},
-                    not_applicable=kf.get("not_applicable"),
-                )
-            )
+        rows.append(row(f"open loop ({p})", "open loop", "open", k, {"u_max": u_max}, [track]))
+        pd_gains = {"kp": g["kp"], "kd": g["kd"], "u_max": u_max}
+        label = f"PD consensus (kp {g['kp']:g}, kd {g['kd']:g})"
+        rows.append(row(f"PD consensus ({p})", label, "pd", k, pd_gains, [track]))
+        if track == "same_rate":  # the search's gains on top of the tuning it starts from
+            gains = {"tuning": cfg.kfilter_search["start"], **(kf.get("gains") or {})}
+            name, label, refused = f"K-filter searched ({p})", "K-filter (searched)", kf.get("not_applicable")
         else:
             tuning = cfg.kfilter["tuning"]
-            rows.append(
-                dict(
-                    row=f"K-filter {tuning} ({p})",
-                    label=f"K-filter ({tuning})",
-                    kind="kfilter",
-                    action_repeat=k,
-                    gains={"tuning": tuning},
-                )
-            )
-        for r in rows[-3:]:
-            r["tracks"] = [track]
-    for r in rows:
-        r.setdefault("not_applicable", None)
+            gains, name, label, refused = {"tuning": tuning}, f"K-filter {tuning} ({p})", f"K-filter ({tuning})", None
+        rows.append(row(name, label, "kfilter", k, gains, [track], refused))
     return rows
 
 
@@ -669,13 +646,27 @@ def _run_rms(per_seed: dict, run: str) -> float:
     return s["rms_error"]["mean"] if s["diverged"]["mean"] == 0 else math.nan
 
 
+def usable_entries(entries: dict, track: str) -> tuple[dict, dict]:
+    """The entries whose normalized score is defined in ``track`` (a closed-loop analytic row
+    that never diverged, better than zero input), and why each other entry is left out."""
+    ok, left_out = {}, {}
+    for entry, e in entries.items():
+        ranked = ranked_analytic(track_rows(e, track))
+        zero = _run_rms(e["per_seed"], ZERO)
+        if not ranked:
+            left_out[entry] = "no closed-loop analytic row ran without diverging"
+        elif not min(r["summary"]["rms_error"]["mean"] for r in ranked) < zero:
+            left_out[entry] = "no closed-loop analytic row tracks better than zero input"
+        else:
+            ok[entry] = e
+    return ok, left_out
+
+
 def score_table(entries: dict, track: str, learned: dict) -> dict:
     """Row -> its ``(runs, entries)`` normalized scores on ``entries`` (entry -> its output) in
     ``track``: the analytic rows (one run) and ``learned`` (row name -> entry -> its run names).
     See :func:`~.aggregate.normalized_score`: 0 is zero input, 1 the entry's best closed-loop
     analytic row; a diverged run or a refused row scores 0."""
-    from .aggregate import normalized_score
-
     scores: dict = {}
     for k, (entry, e) in enumerate(entries.items()):
         rows = track_rows(e, track)
@@ -693,8 +684,6 @@ def cross_task(cfg: LeaderboardConfig, out: dict) -> dict:
     """Per track, across the tasks, and on the held-out split: the IQM of each row's normalized
     score and the probability that each learned row improves on each analytic row, with 95 %
     stratified-bootstrap intervals (:mod:`.aggregate`, rliable)."""
-    from .aggregate import iqm_interval, probability_of_improvement
-
     lab, seeds, st = cfg.learned["label"], cfg.learned["seeds"], cfg.stats
     own = {lab: {t: [run_name(lab, t, s) for s in seeds] for t in cfg.tasks}}
     jobs = {track: (out["tasks"], track, own) for track in TRACKS}
@@ -705,13 +694,18 @@ def cross_task(cfg: LeaderboardConfig, out: dict) -> dict:
         }
         jobs["heldout"] = (out["heldout"], "same_rate", trained)
     result = {}
-    for key, (entries, track, learned) in jobs.items():
+    for key, (all_entries, track, learned) in jobs.items():
+        entries, left_out = usable_entries(all_entries, track)
+        if not entries:
+            result[key] = {"entries": [], "left_out": left_out}
+            continue
         scores = score_table(entries, track, learned)
         analytic = [n for n in scores if n not in learned]
         pairs = [(x, a) for x in learned for a in analytic]
         imp = probability_of_improvement(scores, pairs, st["reps"], st["seed"])
         result[key] = {
             "entries": list(entries),
+            "left_out": left_out,
             "reps": st["reps"],
             "analytic": analytic,
             "runs": {n: int(v.shape[0]) for n, v in scores.items()},
@@ -800,9 +794,9 @@ def _search(cfg: LeaderboardConfig, fan: dict, backend: str) -> tuple[dict, dict
 
 
 def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") -> dict:
-    """Search, train, evaluate and write the leaderboard; returns its JSON form."""
-    from .leaderboard_doc import write_documents
-
+    """Search, train and evaluate; returns the leaderboard's JSON form, which
+    :func:`~.leaderboard_doc.publish` writes out (the output folder is marked unfinished until
+    then, so an interrupted invocation continues where it stopped)."""
     if cfg.readme:
         check_block(Path(cfg.readme), README_MARKERS, "leaderboard.readme")  # markers checked before work
     use_ray = ray_requested(cfg.ray or None)
@@ -900,9 +894,6 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
     out["aggregate"] = cross_task(cfg, out)
     if cfg.ship:
         ship_runs(cfg, run_dirs)
-    text = write_documents(cfg, out)
-    study_finished(out_dir)
-    print(text)
     return out
 
 

@@ -1,6 +1,7 @@
 """The leaderboard's documents: ``leaderboard.md``, its JSON, the marl-eval export, the
 performance-profile figures and the README block, from the output of
-:func:`~.leaderboard.run_leaderboard` (or a recorded ``leaderboard.json``)."""
+:func:`~.leaderboard.run_leaderboard` (:func:`publish`) or a recorded ``leaderboard.json``
+(:func:`render_recorded`)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import numpy as np
 from mas_quant_env.files import copy_file, write_json, write_text
 from mas_quant_env.tasks import get_task
 
+from .aggregate import marl_eval_json, performance_profile_figure
 from .errors import ConfigError
 from .leaderboard import (
     README_MARKERS,
@@ -24,7 +26,7 @@ from .leaderboard import (
     track_rows,
 )
 from .metrics import METRIC_LABELS
-from .study import check_block, fmt_cell, fmt_value, write_block
+from .study import check_block, fmt_cell, fmt_value, study_finished, write_block
 
 #: the metrics of an entry's table
 TABLE_METRICS = ("rms_error", "max_error", "mean_reward", "energy", "diverged")
@@ -115,10 +117,18 @@ def _summary_table(cfg: LeaderboardConfig, out: dict, track: str) -> list:
     return lines
 
 
+def _left_out(agg: dict) -> list:
+    """A note naming the entries the cross-task statistics leave out, and why."""
+    if not agg.get("left_out"):
+        return []
+    why = "; ".join(f"`{e}`: {reason}" for e, reason in agg["left_out"].items())
+    return ["", f"Left out of these statistics (the normalized score is undefined there): {why}."]
+
+
 def _aggregate_section(cfg: LeaderboardConfig, out: dict, track: str, figure: str | None) -> list:
     agg = out.get("aggregate", {}).get(track)
-    if not agg:
-        return []
+    if not agg or not agg["entries"]:
+        return _left_out(agg or {})
     lines = [
         f"Across the {len(cfg.tasks)} tasks, {TRACK_TITLES[track]}: interquartile mean (IQM) of the normalized "
         "score (RMS_zero − RMS) / (RMS_zero − RMS_best), where RMS_zero is the task's zero-input row and "
@@ -142,6 +152,7 @@ def _aggregate_section(cfg: LeaderboardConfig, out: dict, track: str, figure: st
             + " | ".join(cells)
             + " |"
         )
+    lines += _left_out(agg)
     if figure:
         lines += ["", f"![performance profile, {TRACK_TITLES[track]}]({figure})"]
     return lines
@@ -233,7 +244,7 @@ def _heldout_section(cfg: LeaderboardConfig, out: dict) -> list:
             f"{_best(ok, 'rms_error', min)} | " + " | ".join(cells) + " |"
         )
     agg = out.get("aggregate", {}).get("heldout")
-    if agg:
+    if agg and agg["entries"]:
         lines += [
             "",
             "Across the held-out scenarios (same rate): IQM of the normalized score [95 % stratified-bootstrap "
@@ -244,7 +255,7 @@ def _heldout_section(cfg: LeaderboardConfig, out: dict) -> list:
         ]
         for row, v in agg["iqm"].items():
             lines.append(f"| {row} | {agg['runs'][row]} | {fmt_value(v[0])} [{fmt_value(v[1])}, {fmt_value(v[2])}] |")
-    return lines
+    return lines + _left_out(agg or {})
 
 
 def leaderboard_markdown(cfg: LeaderboardConfig, out: dict, figures: dict | None = None) -> str:
@@ -379,8 +390,6 @@ def marl_eval_export(cfg: LeaderboardConfig, out: dict) -> dict:
     ``<label> [trained on <task>]`` for the learned runs of each task (one run per training
     seed). marl-eval needs the same rows on every task, so a row refused on some entry (the
     K-filter on a cyclic graph) is left out."""
-    from .aggregate import marl_eval_json
-
     lab = cfg.learned["label"]
     entries = {**out["tasks"], **out.get("heldout", {})}
     ran = [
@@ -404,8 +413,6 @@ def write_documents(cfg: LeaderboardConfig, out: dict) -> str:
     """Write ``leaderboard.md``, ``leaderboard.json``, the marl-eval export and the
     performance-profile figures under ``cfg.out_dir``, their copies beside ``cfg.docs`` and the
     README block at ``cfg.readme``; returns the Markdown page."""
-    from .aggregate import performance_profile_figure
-
     out_dir = Path(cfg.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "leaderboard.json", out, indent=1, default=float)
@@ -414,7 +421,7 @@ def write_documents(cfg: LeaderboardConfig, out: dict) -> str:
     for track in TRACKS:
         agg = out.get("aggregate", {}).get(track)
         name = PROFILE.format(track=track)
-        if agg:
+        if agg and agg["entries"]:
             scores = {row: np.asarray(v) for row, v in agg["scores"].items()}
             performance_profile_figure(scores, out_dir / name, reps=agg["reps"], seed=cfg.stats["seed"])
             figures[track] = name
@@ -429,6 +436,15 @@ def write_documents(cfg: LeaderboardConfig, out: dict) -> str:
         print(f"[leaderboard] wrote {docs} and {docs.with_suffix('.json')}", flush=True)
     if cfg.readme:
         write_block(Path(cfg.readme), leaderboard_readme(cfg, out), "leaderboard", README_MARKERS, "leaderboard.readme")
+    return text
+
+
+def publish(cfg: LeaderboardConfig, out: dict) -> str:
+    """Write the documents of a finished :func:`~.leaderboard.run_leaderboard`, mark its output
+    folder finished and print the page; returns it."""
+    text = write_documents(cfg, out)
+    study_finished(Path(cfg.out_dir))
+    print(text)
     return text
 
 

@@ -15,19 +15,23 @@ scenario=sc)``) to get the v1 options (a decision per 0.05 s, consensus reward, 
 Ranges (:data:`HELDOUT_RANGES`, a :class:`HeldoutRanges`; U(a, b) uniform, U{a..b} uniform
 integers, both ends included), in the draw order:
 
-| # | Draw | Range | Why |
-|---|---|---|---|
-| 1 | N, agents | U{3..12} | from below the ``paper`` task (4) to twice ``mixed`` (6) |
-| 2 | mean in-degree | U(1, 2) | a spanning tree (``mixed``: 6 edges, 6 agents) up to ``large``'s 2 |
-| 3 | pinned agents | U{1..2} | one root as every task, or two |
-| 4 | graph | ``Graph.random(N, rng, mean_in_degree, acyclic=True, n_pinned)`` | a random DAG as ``large``'s: every agent reachable from a pinned one (Assumption 1), no directed cycle (the K-filter needs one, errata E28) |
-| 5 | family of each agent | manipulator with probability 0.5, else ship | mixed families as ``mixed`` |
-| 6 | physical parameters | nominal x U(0.7, 1.3), each entry | ship: the Section 4 ship of agent i mod 4 (Omega, M, l of eq. 40); manipulator: ``mixed``'s (B, M, mgl) = (0.5, 0.5, 2.0) |
-| 7 | quantizer rho | U(0.2, 0.5) | ``paper``'s fine quantizer (0.2) to ``coarse``'s (0.5) |
-| 8 | quantizer epsilon | U(0.3, 0.6) | ``coarse`` (0.3) to ``paper`` (0.6) |
-| 9 | disturbance w_bar | U(0.4, 1.0) | the ``paper`` disturbance's largest norm (0.1 i, i = 4) to ``coarse``'s bound 1 |
-| 10 | theta_spread | U(0, 0.5) | none to ``uncertain``'s +-50 % |
-| 11 | y0_spread | U(0, 0.5) | none to ``uncertain``'s +-0.5 |
+1. N, the number of agents: U{3..12}, from below the ``paper`` task (4) to twice ``mixed`` (6).
+2. Mean in-degree: U(1, 2), from a spanning tree (``mixed``: 6 edges, 6 agents) up to
+   ``large``'s 2.
+3. Pinned agents: U{1..2}, one root as every task, or two.
+4. The graph: ``Graph.random(N, rng, mean_in_degree, acyclic=True, n_pinned)``, a random DAG as
+   ``large``'s: every agent reachable from a pinned one (Assumption 1), no directed cycle (the
+   K-filter needs one, errata E28).
+5. The family of each agent: manipulator with probability 0.5, else ship (mixed families, as
+   ``mixed``).
+6. Physical parameters: nominal x U(0.7, 1.3), each entry; ship: the Section 4 ship of agent
+   i mod 4 (Omega, M, l of eq. 40); manipulator: ``mixed``'s (B, M, mgl) = (0.5, 0.5, 2.0).
+7. Quantizer rho: U(0.2, 0.5), from ``paper``'s fine quantizer (0.2) to ``coarse``'s (0.5).
+8. Quantizer epsilon: U(0.3, 0.6), from ``coarse`` (0.3) to ``paper`` (0.6).
+9. Disturbance bound w_bar: U(0.4, 1.0), from the ``paper`` disturbance's largest norm (0.1 i,
+   i = 4) to ``coarse``'s bound 1.
+10. theta_spread: U(0, 0.5), from none to ``uncertain``'s +-50 %.
+11. y0_spread: U(0, 0.5), from none to ``uncertain``'s +-0.5.
 
 Step 6 draws an (N, 3) block of factors whatever the families (a manipulator uses its first
 three), so the families do not shift the later draws. The quantizer is the hysteresis

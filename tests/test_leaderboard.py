@@ -135,3 +135,26 @@ def test_scores_are_zero_at_the_zero_input_and_one_at_the_best_analytic_row():
     scores = lbm.score_table({"paper": entry}, "same_rate", {"PPO": {"paper": ["run a", "run b"]}})
     assert scores["K-filter"].tolist() == [[1.0]] and scores["open loop"][0, 0] == pytest.approx(0.2 / 0.9)
     np.testing.assert_allclose(scores["PPO"][:, 0], [0.95 / 0.9, 0.0])  # the diverged run scores 0
+
+
+def test_entries_without_a_defined_score_are_left_out_with_the_reason():
+    from mas_quant_baselines.metrics import METRICS
+
+    def entry(pd_rms, pd_div=0):
+        per_seed = {
+            "zero input": [{**dict.fromkeys(METRICS, 0.0), "rms_error": 0.5}],
+            "PD consensus (0.05 s)": [{**dict.fromkeys(METRICS, 0.0), "rms_error": pd_rms, "diverged": pd_div}],
+        }
+        kinds = {"zero input": "zero", "PD consensus (0.05 s)": "pd"}
+        rows = [
+            {"row": n, "kind": k, "not_applicable": None, "summary": lbm.run_summary(per_seed, [n])}
+            for n, k in kinds.items()
+        ]
+        return {"rows": rows, "tracks": {"same_rate": {"rows": list(kinds)}}, "per_seed": per_seed}
+
+    ok, left = lbm.usable_entries({"a": entry(0.1), "b": entry(0.6), "c": entry(math.nan, 1)}, "same_rate")
+    assert list(ok) == ["a"]
+    assert left == {
+        "b": "no closed-loop analytic row tracks better than zero input",
+        "c": "no closed-loop analytic row ran without diverging",
+    }

@@ -239,7 +239,7 @@ def _leaderboard(root, name, jobs, *extra):
 def tiny_leaderboard(tmp_path_factory):
     """One tiny leaderboard run (two tasks, one held-out scenario), shared by the tests below."""
     root = tmp_path_factory.mktemp("leaderboard")
-    out, lb = _leaderboard(root, "serial", 1, f'ship="{root / "zoo"}"')
+    out, lb = _leaderboard(root, "serial", 1, f'ship="{root / "zoo" / "ppo_v1"}"')
     return root, out, lb
 
 
@@ -288,8 +288,8 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
     for task in ("paper", "cyclic"):
         for s in (0, 1):
             assert (out / "train" / task / f"seed{s}" / "model.zip").is_file()
-            assert (root / "zoo" / task / f"seed{s}" / "model.zip").is_file()
-            assert not (root / "zoo" / task / f"seed{s}" / "checkpoints").exists()
+            assert (root / "zoo" / "ppo_v1" / task / f"seed{s}" / "model.zip").is_file()
+            assert not (root / "zoo" / "ppo_v1" / task / f"seed{s}" / "checkpoints").exists()
             rec = lb["runs"][f"{task}/seed{s}"]
             assert rec["seed"] == s and rec["agent_steps"] >= 1024 and rec["wall_seconds"] > 0
             assert len(rec["config_sha256"]) == 64 and rec["versions"]["torch"] and rec["cpu"]
@@ -347,15 +347,15 @@ def test_a_shipped_policy_evaluates_by_name(tiny_leaderboard, tmp_path, monkeypa
     from mas_quant_baselines.sb3 import SB3Policy
 
     root, out, lb = tiny_leaderboard
-    monkeypatch.setattr(ev, "ZOO", root)
-    assert "paper/seed0" in ev.shipped_policies()
-    pol = ev.build_policy("zoo:paper/seed0")
+    monkeypatch.setattr(ev, "ZOO", root / "zoo")
+    assert ev.shipped_policies() == [f"ppo_v1/{t}/seed{s}" for t in ("cyclic", "paper") for s in (0, 1)]
+    pol = ev.build_policy("zoo:ppo_v1/paper/seed0")
     assert isinstance(pol, SB3Policy)
     res = ev.evaluate([pol], {"paper": get_task("paper").scenario}, [1000, 1001], 1.0, 0.5)
     want = lb["tasks"]["paper"]["per_seed"]["PPO (state) [paper] (seed 0)"]
     assert same(res.per_seed[pol.name]["paper"], want)
-    with pytest.raises(ConfigError, match="no shipped policy of that name; shipped: cyclic/seed0"):
-        ev.build_policy("zoo:paper/seed9")
+    with pytest.raises(ConfigError, match="no shipped policy of that name; shipped: ppo_v1/cyclic/seed0"):
+        ev.build_policy("zoo:ppo_v1/paper/seed9")
 
 
 def test_leaderboard_writes_its_readme_block_and_rerenders_from_json(tiny_leaderboard, tmp_path, capsys):
