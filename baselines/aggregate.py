@@ -73,7 +73,7 @@ MARL_EVAL_METRICS = {"return": "mean_reward", **{m: m for m in METRICS}}
 def normalized_score(rms, rms_zero, rms_best_analytic, diverged_score: float = 0.0):
     """Normalized tracking score: ``(rms_zero - rms) / (rms_zero - rms_best_analytic)``.
 
-    0 is the zero input, 1 the task's best analytic row, above 1 better than it, below 0 worse
+    0 is the zero input, 1 the task's best closed-loop analytic row, above 1 better than it, below 0 worse
     than applying no input.
 
     Parameters
@@ -84,7 +84,7 @@ def normalized_score(rms, rms_zero, rms_best_analytic, diverged_score: float = 0
     rms_zero : float or array_like
         RMS error of the zero input, broadcast against ``rms`` (one per task).
     rms_best_analytic : float or array_like
-        RMS error of the best analytic row, broadcast against ``rms``.
+        RMS error of the best closed-loop analytic row, broadcast against ``rms``.
     diverged_score : float, default 0.0
         Score of a diverged run: by default 0, "no better than the zero input". It is not
         ``-inf``, which would make a mean undefined and let one run decide a bootstrap
@@ -166,8 +166,9 @@ def score_matrix(per_task, tasks: Sequence[str] | None = None) -> np.ndarray:
     return m
 
 
-def _check_scores(score_dict: Mapping) -> dict:
-    """``score_dict`` as float ``(runs, tasks)`` arrays, checked: finite, same task count."""
+def _check_scores(score_dict: Mapping, same_tasks: bool = True) -> dict:
+    """``score_dict`` as float ``(runs, tasks)`` arrays, checked: finite, and (``same_tasks``)
+    the same task count."""
     if not score_dict:
         raise ValueError("score_dict is empty")
     out, n_tasks = {}, {}
@@ -179,7 +180,7 @@ def _check_scores(score_dict: Mapping) -> dict:
             raise ValueError(f"score_dict[{row!r}] has non-finite scores")
         out[row] = a
         n_tasks[row] = a.shape[1]
-    if len(set(n_tasks.values())) != 1:
+    if same_tasks and len(set(n_tasks.values())) != 1:
         raise ValueError(f"every row needs the same number of tasks (columns), got {n_tasks}")
     return out
 
@@ -339,7 +340,7 @@ def performance_profile(
     """
     from rliable import library
 
-    scores = _check_scores(score_dict)
+    scores = _check_scores(score_dict, same_tasks=False)  # each row's profile is its own
     taus = _default_taus(scores) if taus is None else np.asarray(taus, dtype=float).ravel()
     if taus.size == 0 or not np.all(np.isfinite(taus)):
         raise ValueError(f"taus must be finite and non-empty, got {taus.tolist()}")
@@ -390,7 +391,7 @@ def performance_profile_figure(
         taus,
         performance_profile_cis={row: (lo, hi) for row, (_, lo, hi) in profiles.items()},
         ax=ax,
-        xlabel=r"normalized score $\tau$ (0: zero input, 1: best analytic row)",
+        xlabel=r"normalized score $\tau$ (0: zero input, 1: best closed-loop analytic row)",
         ylabel=r"fraction of runs with score $> \tau$",
         labelsize="medium",
         ticklabelsize="medium",

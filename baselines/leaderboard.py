@@ -78,6 +78,14 @@ SET_BY_LEADERBOARD = ("name", "seed", "scenario", "n_copies", "total_timesteps",
 README_MARKERS = ("<!-- leaderboard: begin -->", "<!-- leaderboard: end -->")
 #: the two tracks, in the order of the documents
 TRACKS = ("same_rate", "best_rate")
+#: how a search that found no bounded candidate begins its reason (a failure, not a refusal)
+NO_STABLE_TUNING = "no stable tuning"
+#: the analytic rows' ids (lower case) at the default tracks; a learned label must differ
+ROW_IDS = frozenset(
+    {"zero input"}
+    | {f"{kind} ({p} s)" for p in ("0.01", "0.05") for kind in ("open loop", "pd consensus")}
+    | {"k-filter searched (0.05 s)", "k-filter practical (0.01 s)"}
+)
 #: the row that every normalized score is measured from
 ZERO = "zero input"
 
@@ -93,6 +101,9 @@ class LeaderboardConfig:
     heldout : list of int
         Seeds of the held-out scenarios (:func:`mas_quant_env.heldout.heldout_scenario`; the
         published split is :data:`mas_quant_env.heldout.HELDOUT_SEEDS`); ``[]`` for none.
+    heldout_tuned_on : str
+        The task whose analytic rows (their searched gains) run unchanged on the held-out split:
+        no row is tuned or trained on a held-out scenario.
     learned : dict
         ``label``, ``config`` (built-in name or path of a TrainConfig), ``seeds``,
         ``total_timesteps``, ``slots`` (``n_copies = slots // N``), ``overrides`` (TrainConfig
@@ -130,6 +141,7 @@ class LeaderboardConfig:
 
     tasks: list = field(default_factory=lambda: list(TASK_NAMES))
     heldout: list = field(default_factory=list)
+    heldout_tuned_on: str = "mixed"
     learned: dict = field(default_factory=dict)
     tracks: dict = field(default_factory=dict)
     pd_search: dict = field(default_factory=dict)
@@ -180,6 +192,8 @@ class LeaderboardConfig:
         self.tracks = {"same_rate": 5, "best_rate": 1, **self.tracks}
         for k in TRACK_KEYS:
             check_int(f"{w}.tracks", k, self.tracks[k], 1, 1000)
+        if self.tracks["same_rate"] == self.tracks["best_rate"]:
+            raise ConfigError(f"{w}.tracks.same_rate and best_rate must differ, both are {self.tracks['best_rate']}")
         pw = f"{w}.pd_search"
         self.pd_search = {
             "kp": [100.0],
@@ -202,17 +216,31 @@ class LeaderboardConfig:
         check_int(pw, "widen", self.pd_search["widen"], 0, 20)
         for key, default in (("tuning", "practical"),):
             self.kfilter = {key: default, **self.kfilter}
-        _check_tuning(f"{w}.kfilter.tuning", self.kfilter["tuning"])
+        _check_tuning(f"{w}.kfilter.tuning", self.kfilter["tuning"], TUNINGS)
         kw = f"{w}.kfilter_search"
         self.kfilter_search = {"start": "practical_v1", "samples": 30, "refine": 20, "seed": 0, **self.kfilter_search}
-        _check_tuning(f"{kw}.start", self.kfilter_search["start"])
+        _check_tuning(f"{kw}.start", self.kfilter_search["start"], SEARCH_STARTS)
         check_int(kw, "samples", self.kfilter_search["samples"], 0, 100_000)
         check_int(kw, "refine", self.kfilter_search["refine"], 0, 100_000)
         check_int(kw, "seed", self.kfilter_search["seed"], 0)
         try:
-            EvalConfig.from_dict(self.eval)
+            ev = EvalConfig.from_dict(self.eval)
         except ConfigError as exc:
             raise ConfigError(f"{w}.{exc}") from None
+        ps = self.pd_search
+        tuning, evaluation = (
+            range(ps["first_seed"], ps["first_seed"] + ps["n_seeds"]),
+            range(ev.first_seed, ev.first_seed + ev.n_seeds),
+        )
+        if set(tuning) & set(evaluation):
+            raise ConfigError(
+                f"{pw}.first_seed / n_seeds: the tuning seeds {tuning.start}-{tuning.stop - 1} must be "
+                f"disjoint from the evaluation seeds {evaluation.start}-{evaluation.stop - 1}"
+            )
+        if not isinstance(self.heldout_tuned_on, str) or (self.heldout and self.heldout_tuned_on not in self.tasks):
+            raise ConfigError(
+                f"{w}.heldout_tuned_on must be one of the leaderboard's tasks {self.tasks}, got {self.heldout_tuned_on!r}"
+            )
         self.stats = {"reps": 2000, "seed": 0, **self.stats}
         check_int(f"{w}.stats", "reps", self.stats["reps"], 100, 1_000_000)
         check_int(f"{w}.stats", "seed", self.stats["seed"], 0)
@@ -239,8 +267,12 @@ class LeaderboardConfig:
             "overrides": {},
             **self.learned,
         }
-        if not isinstance(self.learned["label"], str) or not self.learned["label"]:
-            raise ConfigError(f"{lw}.label must be a nonempty string, got {self.learned['label']!r}")
+        label = self.learned["label"]
+        if not isinstance(label, str) or not label or "," in label or label.lower() in ROW_IDS:
+            raise ConfigError(
+                f"{lw}.label must be a nonempty string without commas (marl-eval splits on them) and "
+                f"unlike the analytic rows' names {sorted(ROW_IDS)}, got {label!r}"
+            )
         seeds = self.learned["seeds"]
         if not isinstance(seeds, list) or not seeds or len(set(map(str, seeds))) != len(seeds):
             raise ConfigError(f"{lw}.seeds must be a nonempty list of distinct integers >= 0, got {seeds!r}")
@@ -309,15 +341,14 @@ class LeaderboardConfig:
         return out
 
 
-def _check_tuning(where: str, tuning) -> None:
-    if not (
-        isinstance(tuning, str)
-        and not tuning.startswith("_")
-        and isinstance(KFilterBackstepping.__dict__.get(tuning), classmethod)
-    ):
-        raise ConfigError(
-            f"{where} must name a KFilterBackstepping constructor ('practical', 'practical_v1', 'paper'), got {tuning!r}"
-        )
+#: the KFilterBackstepping constructors of a scenario alone (``kfilter.tuning``), and those of
+#: them with a table of gains that a search can start from (``kfilter_search.start``)
+TUNINGS, SEARCH_STARTS = ("practical", "practical_v1", "paper"), ("practical", "practical_v1")
+
+
+def _check_tuning(where: str, tuning, allowed: tuple) -> None:
+    if tuning not in allowed:
+        raise ConfigError(f"{where} must be one of {list(allowed)}, got {tuning!r}")
 
 
 def entry_scenario(name: str):
@@ -363,7 +394,7 @@ def period_text(repeat: int, dt: float = 0.01) -> str:
     return f"{repeat * dt:g} s"
 
 
-def analytic_rows(cfg: LeaderboardConfig, entry: str, pd: dict, kf: dict) -> list:
+def analytic_rows(cfg: LeaderboardConfig, pd: dict, kf: dict) -> list:
     """The analytic rows of one entry, each a dict: ``row`` (unique name), ``label`` (shown),
     ``kind``, ``action_repeat``, ``gains``, ``tracks`` and ``not_applicable`` (the reason a
     search found no row to run, else None). ``pd[track]`` / ``kf``: the searches' results."""
@@ -420,8 +451,9 @@ def _ok(r: dict) -> bool:
 
 
 def _edge(kp: list, kd: list, best: dict) -> bool:
-    """``best`` lies on an outer edge of the sorted grids (kd = 0 is a bound, not an edge)."""
-    return best["kp"] in (kp[0], kp[-1]) or best["kd"] == kd[-1] or (best["kd"] == kd[0] and kd[0] > 0)
+    """``best`` lies on an outer edge of the sorted grids (a gain of 0 is a bound, not an edge)."""
+    low = (best["kp"] == kp[0] and kp[0] > 0) or (best["kd"] == kd[0] and kd[0] > 0)
+    return low or best["kp"] == kp[-1] or best["kd"] == kd[-1]
 
 
 def _grow(kp: list, kd: list, best: dict) -> bool:
@@ -503,14 +535,14 @@ def kfilter_search_job(item: dict) -> dict:
     if isinstance(first[0], str):  # the design refuses the entry (errata E28)
         return {"entry": item["entry"], "not_applicable": first[0], "tried": 0, "bounded": 0}
     scored = first + run(cands[1:])
-    for _ in range(item["refine"]):  # local refinement around the current best three
+    for _ in range(item["refine"]):  # local refinement around the current best three, in turn
         ranked = sorted(scored, key=lambda r: -r["mean_reward"] if _ok(r) else math.inf)
-        scored += run([rounded(perturb(ranked[len(scored) % 3]["gains"], rng))])
+        scored += run([rounded(perturb(ranked[len(scored) % min(3, len(ranked))]["gains"], rng))])
     ok = [r for r in scored if _ok(r)]
     out = {"entry": item["entry"], "tried": len(scored), "bounded": len(ok), "candidates": scored}
     if not ok:
         out["not_applicable"] = (
-            f"no stable tuning at {period_text(k)}: none of the {len(scored)} candidates of the search "
+            f"{NO_STABLE_TUNING} at {period_text(k)}: none of the {len(scored)} candidates of the search "
             f"stayed bounded on the {len(item['seeds'])} tuning seeds"
         )
         return out
@@ -653,7 +685,9 @@ def usable_entries(entries: dict, track: str) -> tuple[dict, dict]:
     for entry, e in entries.items():
         ranked = ranked_analytic(track_rows(e, track))
         zero = _run_rms(e["per_seed"], ZERO)
-        if not ranked:
+        if not math.isfinite(zero):
+            left_out[entry] = "the zero input diverges"
+        elif not ranked:
             left_out[entry] = "no closed-loop analytic row ran without diverging"
         elif not min(r["summary"]["rms_error"]["mean"] for r in ranked) < zero:
             left_out[entry] = "no closed-loop analytic row tracks better than zero input"
@@ -662,28 +696,43 @@ def usable_entries(entries: dict, track: str) -> tuple[dict, dict]:
     return ok, left_out
 
 
+def _refused_by_design(row: dict) -> bool:
+    """A row the design refuses (the K-filter on a cyclic graph, errata E28), as opposed to one
+    whose search found no tuning that stays bounded (which counts as a failure)."""
+    reason = row.get("not_applicable")
+    return bool(reason) and not reason.startswith(NO_STABLE_TUNING)
+
+
 def score_table(entries: dict, track: str, learned: dict) -> dict:
     """Row -> its ``(runs, entries)`` normalized scores on ``entries`` (entry -> its output) in
     ``track``: the analytic rows (one run) and ``learned`` (row name -> entry -> its run names).
     See :func:`~.aggregate.normalized_score`: 0 is zero input, 1 the entry's best closed-loop
-    analytic row; a diverged run or a refused row scores 0."""
+    analytic row; a diverged run, or a row whose search found no stable tuning, scores 0; a row
+    the design refuses on an entry is NaN there (it has no score, see :func:`cross_task`)."""
     scores: dict = {}
     for k, (entry, e) in enumerate(entries.items()):
         rows = track_rows(e, track)
         zero = _run_rms(e["per_seed"], ZERO)
         best = min(r["summary"]["rms_error"]["mean"] for r in ranked_analytic(rows))
-        cols = {KIND_NAMES[r["kind"]]: [r["row"]] for r in rows if r["kind"] in KIND_NAMES}
-        cols.update({name: runs[entry] for name, runs in learned.items()})
-        for name, runs in cols.items():
-            rms = np.array([_run_rms(e["per_seed"], run) for run in runs])
-            scores.setdefault(name, np.zeros((len(runs), len(entries))))[:, k] = normalized_score(rms, zero, best)
+        cols = {KIND_NAMES[r["kind"]]: r for r in rows if r["kind"] in KIND_NAMES}
+        runs = {name: [r["row"]] for name, r in cols.items()}
+        runs.update({name: by_entry[entry] for name, by_entry in learned.items()})
+        for name, names in runs.items():
+            rms = np.array([_run_rms(e["per_seed"], run) for run in names])
+            col = normalized_score(rms, zero, best)
+            if name in cols and _refused_by_design(cols[name]):
+                col = np.full(len(names), np.nan)
+            scores.setdefault(name, np.zeros((len(names), len(entries))))[:, k] = col
     return scores
 
 
 def cross_task(cfg: LeaderboardConfig, out: dict) -> dict:
     """Per track, across the tasks, and on the held-out split: the IQM of each row's normalized
     score and the probability that each learned row improves on each analytic row, with 95 %
-    stratified-bootstrap intervals (:mod:`.aggregate`, rliable)."""
+    stratified-bootstrap intervals (:mod:`.aggregate`, rliable).
+
+    A row the design refuses on some entries is aggregated over the others, and compared with
+    the learned rows on those only (``entries_of``)."""
     lab, seeds, st = cfg.learned["label"], cfg.learned["seeds"], cfg.stats
     own = {lab: {t: [run_name(lab, t, s) for s in seeds] for t in cfg.tasks}}
     jobs = {track: (out["tasks"], track, own) for track in TRACKS}
@@ -700,18 +749,27 @@ def cross_task(cfg: LeaderboardConfig, out: dict) -> dict:
             result[key] = {"entries": [], "left_out": left_out}
             continue
         scores = score_table(entries, track, learned)
+        names = list(entries)
+        where = {n: np.flatnonzero(np.isfinite(v).all(axis=0)) for n, v in scores.items()}
+        iqm, imp = {}, {x: {} for x in learned}
+        for n, v in scores.items():
+            iqm[n] = list(iqm_interval({n: v[:, where[n]]}, st["reps"], st["seed"])[n])
         analytic = [n for n in scores if n not in learned]
-        pairs = [(x, a) for x in learned for a in analytic]
-        imp = probability_of_improvement(scores, pairs, st["reps"], st["seed"])
+        for a in analytic:
+            sub = {n: scores[n][:, where[a]] for n in (a, *learned)}
+            got = probability_of_improvement(sub, [(x, a) for x in learned], st["reps"], st["seed"])
+            for x in learned:
+                imp[x][a] = list(got[x, a])
         result[key] = {
-            "entries": list(entries),
+            "entries": names,
             "left_out": left_out,
+            "entries_of": {n: [names[i] for i in idx] for n, idx in where.items()},
             "reps": st["reps"],
             "analytic": analytic,
             "runs": {n: int(v.shape[0]) for n, v in scores.items()},
             "scores": {n: v.tolist() for n, v in scores.items()},
-            "iqm": {n: list(v) for n, v in iqm_interval(scores, st["reps"], st["seed"]).items()},
-            "improvement": {x: {a: list(imp[x, a]) for a in analytic} for x in learned},
+            "iqm": iqm,
+            "improvement": imp,
         }
     return result
 
@@ -776,16 +834,16 @@ def _search(cfg: LeaderboardConfig, fan: dict, backend: str) -> tuple[dict, dict
     }
     items = [
         {"entry": e, "track": t, "action_repeat": cfg.tracks[t], **{k: ps[k] for k in ("kp", "kd", "u_max", "widen")}}
-        for e in cfg.entries
+        for e in cfg.tasks
         for t in TRACKS
     ]
     items = [{**it, **tune} for it in items]
-    print(f"[leaderboard] PD search: {len(items)} (entry, track) pairs ({backend})", flush=True)
-    pd: dict = {e: {} for e in cfg.entries}
+    print(f"[leaderboard] PD search: {len(items)} (task, track) pairs ({backend})", flush=True)
+    pd: dict = {e: {} for e in cfg.tasks}
     for r in fan_out(pd_search_job, items, on_result=_progress("PD search", len(items)), **fan):
         pd[r["entry"]][r["track"]] = r
-    items = [{"entry": e, "action_repeat": cfg.tracks["same_rate"], **ks, **tune} for e in cfg.entries]
-    print(f"[leaderboard] K-filter search at {period_text(cfg.tracks['same_rate'])}: {len(items)} entries", flush=True)
+    items = [{"entry": e, "action_repeat": cfg.tracks["same_rate"], **ks, **tune} for e in cfg.tasks]
+    print(f"[leaderboard] K-filter search at {period_text(cfg.tracks['same_rate'])}: {len(items)} tasks", flush=True)
     kf = {
         r["entry"]: r
         for r in fan_out(kfilter_search_job, items, on_result=_progress("K-filter search", len(items)), **fan)
@@ -852,7 +910,8 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
         for tc, d in zip(tcs, run_dirs[t])
     }
     ev_table = {k: getattr(cfg.eval_config, k) for k in EVAL_KEYS}
-    rows = {e: analytic_rows(cfg, e, pd[e], kf[e]) for e in cfg.entries}
+    tuned_on = {e: e if e in cfg.tasks else cfg.heldout_tuned_on for e in cfg.entries}  # no row tunes on held-out
+    rows = {e: analytic_rows(cfg, pd[tuned_on[e]], kf[tuned_on[e]]) for e in cfg.entries}
     items = [{"entry": e, "eval": ev_table, "rows": rows[e], "learned": learned} for e in cfg.entries]
     print(
         f"[leaderboard] evaluating {len(learned)} runs and the analytic rows on {len(items)} entries ({backend})",
@@ -968,7 +1027,7 @@ def reproduce_row(recorded_path, task: str, row: str, out_dir) -> bool:
         elif spec["kind"] == "kfilter" and track == "same_rate":
             kf = kfilter_search_job({"action_repeat": k, **cfg.kfilter_search, **tune})
             same &= _check_search("K-filter search", kf.get("gains"), rec["kfilter_search"][task].get("gains"))
-        rows = [r for r in analytic_rows(cfg, task, pd, kf) if r["row"] == row]
+        rows = [r for r in analytic_rows(cfg, pd, kf) if r["row"] == row]
         r = eval_job({"entry": task, "eval": ev_table, "rows": rows, "learned": {}})
         runs = [row]
     for run in runs:

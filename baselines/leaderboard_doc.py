@@ -17,6 +17,7 @@ from mas_quant_env.tasks import get_task
 from .aggregate import marl_eval_json, performance_profile_figure
 from .errors import ConfigError
 from .leaderboard import (
+    NO_STABLE_TUNING,
     README_MARKERS,
     TRACKS,
     LeaderboardConfig,
@@ -83,7 +84,7 @@ def _protocol(cfg: LeaderboardConfig, out: dict) -> str:
         "along the reference (no measurement; errors come from the quantizer, the disturbance, the initial "
         f"state and the drawn parameters), clipped to ±{ps['u_max']:g}. **PD consensus**: u_i = −(kp z_i + kd "
         f"ż_i)/(d_i + h_i), clipped to ±{ps['u_max']:g}, with the (kp, kd) of the grid kp ∈ {ps['kp']}, kd ∈ "
-        f"{ps['kd']} (widened up to {ps['widen']} times past an edge) that has the best reward on the tuning "
+        f"{ps['kd']} (grown past an edge at most {ps['widen']} times, x2 or /2) that has the best reward on the tuning "
         f"seeds {ps['first_seed']}–{ps['first_seed'] + ps['n_seeds'] - 1} without divergence, searched at each "
         f"track's period. **K-filter**: the paper's controller, unsaturated; at the best rate with "
         f"`KFilterBackstepping.{cfg.kfilter['tuning']}` gains, at the same rate with the gains of the "
@@ -98,7 +99,7 @@ def _protocol(cfg: LeaderboardConfig, out: dict) -> str:
 def _summary_table(cfg: LeaderboardConfig, out: dict, track: str) -> list:
     lab, n = cfg.learned["label"], len(cfg.learned["seeds"])
     lines = [
-        f"| task | best analytic RMS | best analytic reward | {lab} RMS | {lab} reward "
+        f"| task | best closed-loop analytic RMS | best closed-loop analytic reward | {lab} RMS | {lab} reward "
         "| own runs beating every analytic row: RMS / reward / both | runs of any task beating every analytic row on both |",
         "|---|---|---|---|---|---|---|",
     ]
@@ -117,6 +118,11 @@ def _summary_table(cfg: LeaderboardConfig, out: dict, track: str) -> list:
     return lines
 
 
+def _entries_of(agg: dict, row: str) -> str:
+    """How many of the aggregate's entries a row is aggregated over."""
+    return str(len(agg.get("entries_of", {}).get(row, agg["entries"])))
+
+
 def _left_out(agg: dict) -> list:
     """A note naming the entries the cross-task statistics leave out, and why."""
     if not agg.get("left_out"):
@@ -130,17 +136,21 @@ def _aggregate_section(cfg: LeaderboardConfig, out: dict, track: str, figure: st
     if not agg or not agg["entries"]:
         return _left_out(agg or {})
     lines = [
-        f"Across the {len(cfg.tasks)} tasks, {TRACK_TITLES[track]}: interquartile mean (IQM) of the normalized "
-        "score (RMS_zero − RMS) / (RMS_zero − RMS_best), where RMS_zero is the task's zero-input row and "
-        "RMS_best its best closed-loop analytic row of the track (1: as good as it, above 1: better); a run "
-        "that diverges on some episode, or a refused row, scores 0. Intervals: 95 % stratified bootstrap over "
-        f"runs within tasks ({agg['reps']} resamples, rliable). P(row > analytic row): probability that a "
-        "run of the row has a lower RMS than the analytic row on a task drawn at random (ties count half).",
+        f"Across the {len(agg['entries'])} tasks, {TRACK_TITLES[track]}: interquartile mean (IQM) of the "
+        "normalized score (RMS_zero − RMS) / (RMS_zero − RMS_best), where RMS_zero is the task's zero-input row "
+        "and RMS_best its best closed-loop analytic row (PD or K-filter) of the track: 0 is no input, 1 as good "
+        "as the best closed-loop analytic row, above 1 better (the open loop can score above 1 where the "
+        "closed-loop rows track worse than it). A run that diverges on some episode, or a row whose search "
+        "found no stable tuning, scores 0; a row the design refuses on a task (the K-filter on a cyclic "
+        "graph) is aggregated over the other tasks and compared there only. Intervals: 95 % stratified "
+        f"bootstrap over runs within tasks ({agg['reps']} resamples, rliable); a deterministic analytic row "
+        "has one run, so its interval is its value. P(> row): probability that a run of the learned row has "
+        "a higher normalized score than the analytic row on a task drawn at random (ties count half).",
         "",
-        "| row | runs per task | IQM normalized score [95 % CI] | "
+        "| row | tasks | runs per task | IQM normalized score [95 % CI] | "
         + " | ".join(f"P(> {a})" for a in agg["analytic"])
         + " |",
-        "|---|---|---|" + "---|" * len(agg["analytic"]),
+        "|---|---|---|---|" + "---|" * len(agg["analytic"]),
     ]
     for row, v in agg["iqm"].items():
         cells = []
@@ -148,9 +158,8 @@ def _aggregate_section(cfg: LeaderboardConfig, out: dict, track: str, figure: st
             p = agg["improvement"].get(row, {}).get(a)
             cells.append("—" if p is None else f"{p[0]:.2f} [{p[1]:.2f}, {p[2]:.2f}]")
         lines.append(
-            f"| {row} | {agg['runs'][row]} | {fmt_value(v[0])} [{fmt_value(v[1])}, {fmt_value(v[2])}] | "
-            + " | ".join(cells)
-            + " |"
+            f"| {row} | {_entries_of(agg, row)} | {agg['runs'][row]} | "
+            f"{fmt_value(v[0])} [{fmt_value(v[1])}, {fmt_value(v[2])}] | " + " | ".join(cells) + " |"
         )
     lines += _left_out(agg)
     if figure:
@@ -164,9 +173,10 @@ def _entry_table(e: dict, tracks=TRACKS) -> list:
         "|" + "---|" * (len(TABLE_METRICS) + 3),
     ]
     for row in e["rows"]:
+        reason = row.get("not_applicable")
         cells = (
-            ["refused"] * len(TABLE_METRICS)
-            if row.get("not_applicable")
+            [("no stable tuning" if reason.startswith(NO_STABLE_TUNING) else "refused")] * len(TABLE_METRICS)
+            if reason
             else [fmt_cell(row["summary"][m], m) for m in TABLE_METRICS]
         )
         where = " + ".join(TRACK_TITLES[t] for t in tracks if t in row["tracks"])
@@ -186,7 +196,7 @@ def _entry_notes(out: dict, entry: str, e: dict) -> list:
             else "on the searched grid's edge after the allowed widening"
         )
         lines.append(
-            f"PD gains at the {TRACK_TITLES[track]} ({pd['kp']:g}, {pd['kd']:g}): {how} "
+            f"PD gains at the {TRACK_TITLES[track]}, (kp, kd) = ({pd['kp']:g}, {pd['kd']:g}): {how} "
             f"(kp ∈ {pd['kp_grid']}, kd ∈ {pd['kd_grid']})."
         )
     kf = out["kfilter_search"][entry]
@@ -196,12 +206,13 @@ def _entry_notes(out: dict, entry: str, e: dict) -> list:
             f"the tuning seeds; chosen: " + ", ".join(f"{k} = {v:.3g}" for k, v in kf["gains"].items()) + "."
         )
     for row in e["rows"]:
-        if row.get("not_applicable"):
+        reason = row.get("not_applicable")
+        if reason and reason.startswith(NO_STABLE_TUNING):
+            lines.append(f"{row['label']}: {reason}.")
+        elif reason:
             # the controller's message ends with an option for direct users; the config has none
-            reason = row["not_applicable"].split(": ", 1)[-1].split("; pass allow_cyclic")[0]
-            if reason.startswith("none of"):
-                reason = row["not_applicable"]
-            lines.append(f"{row['label']} at {row['period']:g} s is refused on this entry: {reason}.")
+            reason = reason.split(": ", 1)[-1].split("; pass allow_cyclic")[0]
+            lines.append(f"{row['label']} at {row['period']:g} s is refused on this task: {reason}.")
         elif row["summary"]["diverged"]["mean"] > 0:
             lines.append(
                 f"{row['label']} at {row['period']:g} s diverges on {row['summary']['diverged']['mean']:.0%} of "
@@ -219,14 +230,14 @@ def _heldout_section(cfg: LeaderboardConfig, out: dict) -> list:
     lines = [
         "## Held-out split",
         "",
-        f"{len(out['heldout'])} scenarios drawn by `mas_quant_env.heldout` (random acyclic graphs with N from 3 "
-        "to 12, mixed ship and manipulator agents, parameters, quantizer, disturbance and per-reset spreads "
-        "from stated ranges) that no row trains on. The analytic rows are searched on each scenario as on a "
-        f"task (same tuning seeds); every learned run is used as trained. Same rate, RMS error: the best "
-        f"closed-loop analytic row and {lab} trained on each task (mean over its training seeds [95 % "
-        "interval]; divergence rate when > 0).",
+        f"{len(out['heldout'])} scenario{'s' if len(out['heldout']) != 1 else ''} drawn by `mas_quant_env.heldout` "
+        "(random acyclic graphs with N from 3 to 12, mixed ship and manipulator agents, parameters, quantizer, "
+        "disturbance and per-reset spreads from stated ranges) on which no row trains or is tuned: the analytic "
+        f"rows are those of `{cfg.heldout_tuned_on}` (its searched gains) applied unchanged, every learned run "
+        f"is used as trained. Same rate, RMS error: the best closed-loop analytic row and {lab} trained on each "
+        "task (mean over its training seeds [95 % interval]; divergence rate when > 0).",
         "",
-        "| scenario | N | depth | ships / manipulators | best analytic RMS | "
+        "| scenario | N | depth | ships / manipulators | best closed-loop analytic RMS | "
         + " | ".join(f"trained on `{t}`" for t in cfg.tasks)
         + " |",
         "|---|---|---|---|---|" + "---|" * len(cfg.tasks),
@@ -248,13 +259,16 @@ def _heldout_section(cfg: LeaderboardConfig, out: dict) -> list:
         lines += [
             "",
             "Across the held-out scenarios (same rate): IQM of the normalized score [95 % stratified-bootstrap "
-            "interval] of each row.",
+            "interval] of each row, as across the tasks.",
             "",
-            "| row | runs per scenario | IQM normalized score [95 % CI] |",
-            "|---|---|---|",
+            "| row | scenarios | runs per scenario | IQM normalized score [95 % CI] |",
+            "|---|---|---|---|",
         ]
         for row, v in agg["iqm"].items():
-            lines.append(f"| {row} | {agg['runs'][row]} | {fmt_value(v[0])} [{fmt_value(v[1])}, {fmt_value(v[2])}] |")
+            lines.append(
+                f"| {row} | {_entries_of(agg, row)} | {agg['runs'][row]} | "
+                f"{fmt_value(v[0])} [{fmt_value(v[1])}, {fmt_value(v[2])}] |"
+            )
     return lines + _left_out(agg or {})
 
 
@@ -340,9 +354,13 @@ def leaderboard_markdown(cfg: LeaderboardConfig, out: dict, figures: dict | None
         "",
         "`leaderboard.json` beside this file records every run's resolved config and its SHA-256, seed, "
         "commit, package versions, CPU, wall time and agent-steps, the searches' every point, and every "
-        f"episode's metrics; `{MARL_EVAL}` holds the episodes in marl-eval's format. "
-        "`mas-quant-env leaderboard --only TASK:ROW` re-runs one row of one task (its search, or its "
-        "training on every seed) and compares its numbers with this recording.",
+        f"episode's metrics; `{MARL_EVAL}` holds the episodes in marl-eval's format (every row that runs "
+        "on every entry: marl-eval needs the same rows everywhere, so the K-filter rows, refused on cyclic "
+        "graphs, are not in it). `mas-quant-env leaderboard --only TASK:ROW` re-runs one row of one task "
+        "(its search, or its training on every seed) and compares its numbers with this recording, e.g. "
+        f'`mas-quant-env leaderboard --only "paper:{lab}"`. The rows\' ids: '
+        + ", ".join(f"`{r['row']}`" for r in out["tasks"][cfg.tasks[0]]["rows"])
+        + ".",
         "",
     ]
     return "\n".join(lines)
@@ -355,8 +373,8 @@ def leaderboard_readme(cfg: LeaderboardConfig, out: dict) -> str:
     lines = [
         f"<!-- written by `{out['command']}`; edit baselines/leaderboard_doc.py, not this block -->",
         "",
-        f"| task | N | what makes it hard | {lab} RMS [95 % CI] | best analytic RMS, same rate | "
-        f"runs beating every analytic row on both, same rate | best analytic RMS, best rate | "
+        f"| task | N | what makes it hard | {lab} RMS [95 % CI] | best closed-loop analytic RMS, same rate | "
+        f"runs beating every analytic row on both, same rate | best closed-loop analytic RMS, best rate | "
         f"runs beating every analytic row on both, best rate |",
         "|---|---|---|---|---|---|---|---|",
     ]
@@ -405,7 +423,10 @@ def marl_eval_export(cfg: LeaderboardConfig, out: dict) -> dict:
             rows[f"{lab} [trained on {src}]"] = runs
         per_entry[entry] = rows
     steps = {name: 0 for name in per_entry[next(iter(per_entry))]}
-    steps.update({name: cfg.learned["total_timesteps"] for name in steps if name.startswith(f"{lab} [")})
+    for src in cfg.tasks:  # the agent-steps each task's runs trained (whole rollouts, the same for every seed)
+        steps[f"{lab} [trained on {src}]"] = max(
+            out["runs"][f"{src}/seed{s}"]["agent_steps"] for s in cfg.learned["seeds"]
+        )
     return marl_eval_json(per_entry, steps)
 
 
@@ -423,6 +444,7 @@ def write_documents(cfg: LeaderboardConfig, out: dict) -> str:
         name = PROFILE.format(track=track)
         if agg and agg["entries"]:
             scores = {row: np.asarray(v) for row, v in agg["scores"].items()}
+            scores = {row: v[:, np.isfinite(v).all(axis=0)] for row, v in scores.items()}  # its own tasks
             performance_profile_figure(scores, out_dir / name, reps=agg["reps"], seed=cfg.stats["seed"])
             figures[track] = name
     text = leaderboard_markdown(cfg, out, figures)

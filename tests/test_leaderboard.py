@@ -88,6 +88,8 @@ def test_kfilter_search_picks_a_bounded_tuning_or_says_why_not():
     assert set(r["gains"]) >= {"tau", "g1", "g2", "k1", "k2", "gamma", "mu_hat0"}
     cyc = lbm.kfilter_search_job({"entry": "cyclic", **common})
     assert "E28" in cyc["not_applicable"] and cyc["tried"] == 0
+    few = lbm.kfilter_search_job({"entry": "paper", **common, "samples": 0, "refine": 2})  # refines fewer than 3
+    assert few["tried"] == 3
     deep = lbm.kfilter_search_job({"entry": "large", **common})  # the transient grows hop by hop (E27)
     assert deep["bounded"] == 0 and "no stable tuning at 0.05 s: none of the 4 candidates" in deep["not_applicable"]
 
@@ -96,7 +98,7 @@ def test_kfilter_search_picks_a_bounded_tuning_or_says_why_not():
 def test_analytic_rows_of_the_two_tracks():
     cfg = lbm.LeaderboardConfig.from_dict({"tasks": ["paper"]})
     pd = {t: {"kp": 50.0, "kd": 80.0} for t in lbm.TRACKS}
-    rows = lbm.analytic_rows(cfg, "paper", pd, {"gains": {"tau": 1.5}})
+    rows = lbm.analytic_rows(cfg, pd, {"gains": {"tau": 1.5}})
     names = [r["row"] for r in rows]
     assert len(set(names)) == len(names) == 7
     same = [r for r in rows if "same_rate" in r["tracks"]]
@@ -105,7 +107,7 @@ def test_analytic_rows_of_the_two_tracks():
     assert [r["kind"] for r in same] == [r["kind"] for r in best] == ["zero", "open", "pd", "kfilter"]
     kf = next(r for r in same if r["kind"] == "kfilter")
     assert kf["gains"] == {"tuning": "practical_v1", "tau": 1.5}
-    refused = lbm.analytic_rows(cfg, "cyclic", pd, {"not_applicable": "ill-posed (errata E28)"})
+    refused = lbm.analytic_rows(cfg, pd, {"not_applicable": "ill-posed (errata E28)"})
     assert next(r for r in refused if r["row"].startswith("K-filter searched"))["not_applicable"]
     pols = [lbm.make_policy(r) for r in rows]
     assert [p.name for p in pols] == names and [p.action_repeat for p in pols] == [r["action_repeat"] for r in rows]
@@ -158,3 +160,40 @@ def test_entries_without_a_defined_score_are_left_out_with_the_reason():
         "b": "no closed-loop analytic row tracks better than zero input",
         "c": "no closed-loop analytic row ran without diverging",
     }
+
+
+def test_a_row_the_design_refuses_is_aggregated_over_the_other_tasks():
+    """The K-filter refused on a cyclic graph has no score there (NaN), unlike a search that
+    found no stable tuning (0); its IQM and the learned rows' P(> K-filter) use the other tasks."""
+    from mas_quant_baselines.metrics import METRICS
+
+    def ep(rms):
+        return {**dict.fromkeys(METRICS, 0.0), "rms_error": rms, "mean_reward": -rms}
+
+    def entry(kf_reason):
+        per_seed = {
+            "zero input": [ep(1.0)],
+            "PD consensus (0.05 s)": [ep(0.2)],
+            "run 0": [ep(0.1)],
+            "run 1": [ep(0.3)],
+        }
+        specs = {"zero input": "zero", "PD consensus (0.05 s)": "pd", "K-filter searched (0.05 s)": "kfilter"}
+        rows = [
+            {
+                "row": n,
+                "kind": k,
+                "not_applicable": kf_reason if k == "kfilter" else None,
+                "summary": lbm.run_summary(per_seed, [n]),
+            }
+            for n, k in specs.items()
+        ]
+        return {"rows": rows, "tracks": {"same_rate": {"rows": list(specs)}}, "per_seed": per_seed}
+
+    entries = {
+        "a": entry("the graph has a directed cycle ... (errata E28)"),
+        "b": entry("no stable tuning at 0.05 s: none of the 4 candidates ..."),
+    }
+    learned = {"PPO": {"a": ["run 0", "run 1"], "b": ["run 0", "run 1"]}}
+    scores = lbm.score_table(entries, "same_rate", learned)
+    assert np.isnan(scores["K-filter"][0, 0]) and scores["K-filter"][0, 1] == 0.0
+    np.testing.assert_allclose(scores["PD consensus"], [[1.0, 1.0]])

@@ -201,6 +201,7 @@ def test_theorem1_sweep_is_the_same_in_processes():
 TINY = [
     'tasks=["paper","cyclic"]',
     "heldout=[7002]",
+    'heldout_tuned_on="paper"',
     "learned.seeds=[0,1]",
     "learned.total_timesteps=1024",
     "learned.slots=16",
@@ -298,7 +299,8 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
     assert set(me) == {"paper", "cyclic", "heldout-7002"}
     assert len({tuple(sorted(rows)) for rows in me.values()}) == 1
     run = me["paper"]["PPO (state) [trained on paper]"]["seed_0"]
-    assert len(run["absolute_metrics"]["rms_error"]) == 2 and run["step_0"]["step_count"] == 1024
+    assert len(run["absolute_metrics"]["rms_error"]) == 2
+    assert run["step_0"]["step_count"] == lb["runs"]["paper/seed0"]["agent_steps"] >= 1024  # whole rollouts
     for track in ("same_rate", "best_rate"):
         assert (out / "docs" / f"leaderboard_profile_{track}.png").stat().st_size > 1000
         agg = lb["aggregate"][track]
@@ -452,6 +454,13 @@ def test_leaderboard_bad_options_are_one_line(tmp_path, capsys):
         ('kfilter_search.start="nope"', "leaderboard.kfilter_search.start"),
         ("kfilter_search.samples=-1", "leaderboard.kfilter_search.samples"),
         ("stats.reps=5", "leaderboard.stats.reps"),
+        ("tracks.best_rate=5", "leaderboard.tracks.same_rate and best_rate must differ"),
+        ('learned.label="PPO, 5M"', "leaderboard.learned.label must be a nonempty string without commas"),
+        ('learned.label="Zero input"', "unlike the analytic rows' names"),
+        ('kfilter_search.start="paper"', "leaderboard.kfilter_search.start must be one of ['practical'"),
+        ('kfilter.tuning="for_env"', "leaderboard.kfilter.tuning must be one of"),
+        ("pd_search.first_seed=1000", "must be disjoint from the evaluation seeds 1000-1001"),
+        ('heldout_tuned_on="large"', "leaderboard.heldout_tuned_on must be one of the leaderboard's tasks"),
     ):
         # on top of the tiny budget: a check that missed would cost seconds, not a full run
         assert cli_main(["leaderboard", f"out_dir={tmp_path / 'lb'}", *TINY, bad]) == 2

@@ -694,11 +694,14 @@ def _scores_section(ctx: _Context, card: _Card) -> list:
     label = cfg.get("learned", {}).get("label", "")
     ev = cfg.get("eval", {})
     v0w = EnvOptions(**TASK_DEFAULTS["v0"])
+    pd = lb.get("pd_search", {}).get(card.name, {})
     table, shown = [], {}
     analytic, learned = [], None
     for row in rows["rows"]:
         s = row["summary"]
         name = row.get("label", row["row"])
+        if "label" not in row and name.startswith("PD consensus") and "kp" in pd:  # a recording without labels
+            name = f"PD consensus (kp {_g(pd['kp'])}, kd {_g(pd['kd'])})"
         shown[row["row"]] = name
         if row.get("not_applicable"):
             cells = ["refused"] * 4
@@ -714,12 +717,12 @@ def _scores_section(ctx: _Context, card: _Card) -> list:
             learned = row
         else:
             analytic.append(row)
+
+    def closed_loop(r) -> bool:  # PD or K-filter (a recording without kinds: by name)
+        return r.get("kind", "pd" if r["row"].startswith(("PD", "K-filter")) else "other") in ("pd", "kfilter")
+
     ok = [
-        r
-        for r in analytic
-        if r.get("kind", "pd") in ("pd", "kfilter")
-        and not r.get("not_applicable")
-        and r["summary"]["diverged"]["mean"] == 0
+        r for r in analytic if closed_loop(r) and not r.get("not_applicable") and r["summary"]["diverged"]["mean"] == 0
     ]
 
     def best(metric, pick):
