@@ -396,8 +396,9 @@ def leaderboard_readme(cfg: LeaderboardConfig, out: dict) -> str:
         f"`{cfg.learned['config']}` trained on the task ({cfg.learned['total_timesteps']:,} agent-steps per run, "
         f"{n} training seeds: mean and 95 % bootstrap interval), deciding every "
         f"{cfg.tracks['same_rate'] * 0.01:g} s; the analytic rows decide every {cfg.tracks['same_rate'] * 0.01:g} s "
-        f"(same rate) or {cfg.tracks['best_rate'] * 0.01:g} s (best rate); measured on {v['cpu']}, "
-        f"{v['cpu_count']} cores.",
+        f"(same rate) or {cfg.tracks['best_rate'] * 0.01:g} s (best rate); a run beats every analytic row "
+        "of a track when it never diverges and has a lower RMS error and a higher reward −(e² + 0.01 Q²) "
+        f"than its zero input, open loop, PD and K-filter; measured on {v['cpu']}, {v['cpu_count']} cores.",
     ]
     return "\n".join(lines)
 
@@ -437,7 +438,7 @@ def write_documents(cfg: LeaderboardConfig, out: dict) -> str:
     out_dir = Path(cfg.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "leaderboard.json", out, indent=1, default=float)
-    write_json(out_dir / MARL_EVAL, marl_eval_export(cfg, out), indent=1, default=float)
+    write_json(out_dir / MARL_EVAL, marl_eval_export(cfg, out), indent=None, default=float)  # a data file
     figures = {}
     for track in TRACKS:
         agg = out.get("aggregate", {}).get(track)
