@@ -751,10 +751,11 @@ def cross_task(cfg: LeaderboardConfig, out: dict) -> dict:
         scores = score_table(entries, track, learned)
         names = list(entries)
         where = {n: np.flatnonzero(np.isfinite(v).all(axis=0)) for n, v in scores.items()}
+        where = {n: idx for n, idx in where.items() if idx.size}  # a row refused everywhere has no score
         iqm, imp = {}, {x: {} for x in learned}
-        for n, v in scores.items():
-            iqm[n] = list(iqm_interval({n: v[:, where[n]]}, st["reps"], st["seed"])[n])
-        analytic = [n for n in scores if n not in learned]
+        for n, idx in where.items():
+            iqm[n] = list(iqm_interval({n: scores[n][:, idx]}, st["reps"], st["seed"])[n])
+        analytic = [n for n in where if n not in learned]
         for a in analytic:
             sub = {n: scores[n][:, where[a]] for n in (a, *learned)}
             got = probability_of_improvement(sub, [(x, a) for x in learned], st["reps"], st["seed"])
@@ -766,8 +767,8 @@ def cross_task(cfg: LeaderboardConfig, out: dict) -> dict:
             "entries_of": {n: [names[i] for i in idx] for n, idx in where.items()},
             "reps": st["reps"],
             "analytic": analytic,
-            "runs": {n: int(v.shape[0]) for n, v in scores.items()},
-            "scores": {n: v.tolist() for n, v in scores.items()},
+            "runs": {n: int(scores[n].shape[0]) for n in where},
+            "scores": {n: scores[n].tolist() for n in where},
             "iqm": iqm,
             "improvement": imp,
         }
@@ -992,7 +993,7 @@ def reproduce_row(recorded_path, task: str, row: str, out_dir) -> bool:
     lab = cfg.learned["label"]
     same = True
     if spec["kind"] == "learned":
-        cfg = dataclasses.replace(cfg, tasks=[task])
+        cfg = dataclasses.replace(cfg, tasks=[task], heldout=[])  # this task's runs only
         configs = cfg.train_configs()
         learned = {}
         for tc in configs[task]:

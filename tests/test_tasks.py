@@ -201,7 +201,7 @@ def test_theorem1_sweep_is_the_same_in_processes():
 TINY = [
     'tasks=["paper","cyclic"]',
     "heldout=[7002]",
-    'heldout_tuned_on="paper"',
+    'heldout_tuned_on="cyclic"',  # not the task of the learned row that --only re-runs below
     "learned.seeds=[0,1]",
     "learned.total_timesteps=1024",
     "learned.slots=16",
