@@ -4,8 +4,10 @@ Following Agarwal et al., "Deep RL at the edge of the statistical precipice" (Ne
 the ``rliable`` library), a learned row is summarized by its mean over training seeds with a
 95 % percentile-bootstrap interval (resampling the training seeds), and by the interquartile
 mean (IQM) of all its episodes (training seeds x evaluation seeds): the mean of the middle 50 %,
-robust to one lucky or unlucky run. Implemented here (numpy only) instead of depending on
-``rliable`` and its scipy/pandas/seaborn/arch stack.
+robust to one lucky or unlucky run. This per-task summary is numpy only (the results tables
+use it too; a test checks the interval against scipy's percentile bootstrap, the estimator
+rliable applies to one task); the cross-task statistics, which need rliable's stratified
+bootstrap, are :mod:`.aggregate`'s.
 """
 
 from __future__ import annotations

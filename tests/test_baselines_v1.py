@@ -45,6 +45,20 @@ def test_bootstrap_interval_edge_cases():
     assert s["n_runs"] == 2 and s["mean"] == pytest.approx(0.15) and s["iqm"] == pytest.approx(0.15)
 
 
+def test_bootstrap_interval_is_scipys_percentile_bootstrap():
+    """The per-task interval over training seeds is the percentile bootstrap of the mean that
+    scipy (and rliable, on one task) compute: the same estimator, other resampling draws."""
+    scipy_stats = pytest.importorskip("scipy.stats")
+    rng = np.random.default_rng(1)
+    for n in (5, 10, 20):
+        x = rng.normal(0.05, 0.01, n)
+        ref = scipy_stats.bootstrap((x,), np.mean, method="percentile", n_resamples=20_000, random_state=rng)
+        lo, hi = bootstrap_ci(x)
+        scale = ref.confidence_interval.high - ref.confidence_interval.low
+        assert abs(lo - ref.confidence_interval.low) < 0.05 * scale
+        assert abs(hi - ref.confidence_interval.high) < 0.05 * scale
+
+
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.floats(-1e6, 1e6), min_size=2, max_size=12))
 def test_bootstrap_interval_brackets_the_mean_within_the_range(values):
