@@ -783,7 +783,7 @@ def run_records(configs: dict, run_dirs: dict) -> dict:
         for tc, d in zip(tcs, run_dirs[task]):
             info = json.loads((d / "train_info.json").read_text())
             vers = json.loads((d / "versions.json").read_text())["versions"]
-            conf = {k: v for k, v in tc.to_dict().items() if k not in ("out_dir", "progress_bar")}
+            conf = run_identity(tc)
             out[f"{task}/seed{tc.seed}"] = {
                 "task": task,
                 "seed": tc.seed,
@@ -826,24 +826,43 @@ def _progress(what: str, total: int):
     return done
 
 
+def _tuning(cfg: LeaderboardConfig, entry: str) -> dict:
+    """What every search job of ``entry`` shares: the tuning seeds and the episode window."""
+    ps, ev = cfg.pd_search, cfg.eval_config
+    seeds = list(range(ps["first_seed"], ps["first_seed"] + ps["n_seeds"]))
+    return {"entry": entry, "seeds": seeds, "horizon": ev.horizon, "settle": ev.settle}
+
+
+def pd_search_item(cfg: LeaderboardConfig, entry: str, track: str) -> dict:
+    """The :func:`pd_search_job` of one entry and track."""
+    grid = {k: cfg.pd_search[k] for k in ("kp", "kd", "u_max", "widen")}
+    return {"track": track, "action_repeat": cfg.tracks[track], **grid, **_tuning(cfg, entry)}
+
+
+def kfilter_search_item(cfg: LeaderboardConfig, entry: str) -> dict:
+    """The :func:`kfilter_search_job` of one entry (at the same-rate period)."""
+    return {"action_repeat": cfg.tracks["same_rate"], **cfg.kfilter_search, **_tuning(cfg, entry)}
+
+
+def eval_table(cfg: LeaderboardConfig) -> dict:
+    """The evaluation protocol an :func:`eval_job` gets (the :class:`EvalConfig`, defaults filled)."""
+    ev = cfg.eval_config
+    return {k: getattr(ev, k) for k in EVAL_KEYS}
+
+
+def run_identity(tc: TrainConfig) -> dict:
+    """A run's resolved config without where it was written and how it reported progress: what
+    :func:`config_hash` identifies it by."""
+    return {k: v for k, v in tc.to_dict().items() if k not in ("out_dir", "progress_bar")}
+
+
 def _search(cfg: LeaderboardConfig, fan: dict, backend: str) -> tuple[dict, dict]:
-    ps, ks, ev = cfg.pd_search, cfg.kfilter_search, cfg.eval_config
-    tune = {
-        "seeds": list(range(ps["first_seed"], ps["first_seed"] + ps["n_seeds"])),
-        "horizon": ev.horizon,
-        "settle": ev.settle,
-    }
-    items = [
-        {"entry": e, "track": t, "action_repeat": cfg.tracks[t], **{k: ps[k] for k in ("kp", "kd", "u_max", "widen")}}
-        for e in cfg.tasks
-        for t in TRACKS
-    ]
-    items = [{**it, **tune} for it in items]
+    items = [pd_search_item(cfg, e, t) for e in cfg.tasks for t in TRACKS]
     print(f"[leaderboard] PD search: {len(items)} (task, track) pairs ({backend})", flush=True)
     pd: dict = {e: {} for e in cfg.tasks}
     for r in fan_out(pd_search_job, items, on_result=_progress("PD search", len(items)), **fan):
         pd[r["entry"]][r["track"]] = r
-    items = [{"entry": e, "action_repeat": cfg.tracks["same_rate"], **ks, **tune} for e in cfg.tasks]
+    items = [kfilter_search_item(cfg, e) for e in cfg.tasks]
     print(f"[leaderboard] K-filter search at {period_text(cfg.tracks['same_rate'])}: {len(items)} tasks", flush=True)
     kf = {
         r["entry"]: r
@@ -910,7 +929,7 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
         for t, tcs in configs.items()
         for tc, d in zip(tcs, run_dirs[t])
     }
-    ev_table = {k: getattr(cfg.eval_config, k) for k in EVAL_KEYS}
+    ev_table = eval_table(cfg)
     tuned_on = {e: e if e in cfg.tasks else cfg.heldout_tuned_on for e in cfg.entries}  # no row tunes on held-out
     rows = {e: analytic_rows(cfg, pd[tuned_on[e]], kf[tuned_on[e]]) for e in cfg.entries}
     items = [{"entry": e, "eval": ev_table, "rows": rows[e], "learned": learned} for e in cfg.entries]
@@ -982,14 +1001,7 @@ def reproduce_row(recorded_path, task: str, row: str, out_dir) -> bool:
     if row not in names:
         raise ConfigError(f"--only {task}:{row}: the recorded rows of {task!r} are {names}")
     spec = next(r for r in entry["rows"] if r["row"] == row)
-    ps, ev = cfg.pd_search, cfg.eval_config
-    tune = {
-        "entry": task,
-        "seeds": list(range(ps["first_seed"], ps["first_seed"] + ps["n_seeds"])),
-        "horizon": ev.horizon,
-        "settle": ev.settle,
-    }
-    ev_table = {k: getattr(ev, k) for k in EVAL_KEYS}
+    ev, ev_table = cfg.eval_config, eval_table(cfg)
     lab = cfg.learned["label"]
     same = True
     if spec["kind"] == "learned":
@@ -1003,10 +1015,7 @@ def reproduce_row(recorded_path, task: str, row: str, out_dir) -> bool:
             learned[run_name(lab, task, tc.seed)] = pack_dir(d, skip=("tb", checkpoint.FOLDER))
             info = json.loads((d / "train_info.json").read_text())
             was = rec["runs"][f"{task}/seed{tc.seed}"]
-            if (
-                config_hash({k: v for k, v in tc.to_dict().items() if k not in ("out_dir", "progress_bar")})
-                != was["config_sha256"]
-            ):
+            if config_hash(run_identity(tc)) != was["config_sha256"]:
                 print(f"[leaderboard] {task} seed {tc.seed}: the resolved config differs from the recording's")
                 same = False
             if not _same(info["probe"], was["probe"]):
@@ -1016,17 +1025,15 @@ def reproduce_row(recorded_path, task: str, row: str, out_dir) -> bool:
         runs = list(learned)
     else:
         track = spec["tracks"][0]
-        k = cfg.tracks[track]
         pd = {t: rec["pd_search"][task][t] for t in TRACKS}
         kf = rec["kfilter_search"][task]
         if spec["kind"] == "pd":
-            item = {"track": track, "action_repeat": k, **{x: ps[x] for x in ("kp", "kd", "u_max", "widen")}, **tune}
-            pd[track] = pd_search_job(item)
+            pd[track] = pd_search_job(pd_search_item(cfg, task, track))
             same &= _check_search(
                 "PD search", (pd[track]["kp"], pd[track]["kd"]), (spec["gains"]["kp"], spec["gains"]["kd"])
             )
         elif spec["kind"] == "kfilter" and track == "same_rate":
-            kf = kfilter_search_job({"action_repeat": k, **cfg.kfilter_search, **tune})
+            kf = kfilter_search_job(kfilter_search_item(cfg, task))
             same &= _check_search("K-filter search", kf.get("gains"), rec["kfilter_search"][task].get("gains"))
         rows = [r for r in analytic_rows(cfg, pd, kf) if r["row"] == row]
         r = eval_job({"entry": task, "eval": ev_table, "rows": rows, "learned": {}})

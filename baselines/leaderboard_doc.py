@@ -22,6 +22,7 @@ from .leaderboard import (
     TRACKS,
     LeaderboardConfig,
     entry_scenario,
+    period_text,
     ranked_analytic,
     run_name,
     track_rows,
@@ -370,6 +371,7 @@ def leaderboard_readme(cfg: LeaderboardConfig, out: dict) -> str:
     """The per-task summary table for a README: per track the best analytic row and the learned
     row of each task, with the command, machine and budget they come from."""
     lab, n, v, ev = cfg.learned["label"], len(cfg.learned["seeds"]), out["versions"], cfg.eval_config
+    same, best = period_text(cfg.tracks["same_rate"]), period_text(cfg.tracks["best_rate"])
     lines = [
         f"<!-- written by `{out['command']}`; edit baselines/leaderboard_doc.py, not this block -->",
         "",
@@ -395,8 +397,7 @@ def leaderboard_readme(cfg: LeaderboardConfig, out: dict) -> str:
         f"RMS tracking error over t ≥ {ev.settle:g} s, {ev.n_seeds} evaluation seeds; {lab} is "
         f"`{cfg.learned['config']}` trained on the task ({cfg.learned['total_timesteps']:,} agent-steps per run, "
         f"{n} training seeds: mean and 95 % bootstrap interval), deciding every "
-        f"{cfg.tracks['same_rate'] * 0.01:g} s; the analytic rows decide every {cfg.tracks['same_rate'] * 0.01:g} s "
-        f"(same rate) or {cfg.tracks['best_rate'] * 0.01:g} s (best rate); a run beats every analytic row "
+        f"{same}; the analytic rows decide every {same} (same rate) or {best} (best rate); a run beats every analytic row "
         "of a track when it never diverges and has a lower RMS error and a higher reward −(e² + 0.01 Q²) "
         f"than its zero input, open loop, PD and K-filter; measured on {v['cpu']}, {v['cpu_count']} cores.",
     ]
