@@ -116,7 +116,7 @@ def prepare_dir(path, force: bool = False, what: str = "output folder", hint: st
 
 
 #: the back ends that write run folders (:attr:`RunFolder.backend`)
-BACKENDS = ("sb3", "rllib")
+BACKENDS = ("sb3", "rllib", "benchmarl")
 
 
 class RunFolder:
