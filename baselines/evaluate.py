@@ -27,6 +27,7 @@ from mas_quant_env.options import EnvOptions
 
 from .config import EvalConfig
 from .errors import ConfigError
+from .exported import ExportedPolicy, is_exported_run
 from .metrics import METRICS, aggregate, episode_metrics, score_weights
 from .policies import ANALYTIC, Policy, analytic_policy, env_kwargs
 from .report import metrics_table, write_results
@@ -217,7 +218,8 @@ def build_policy(spec, eval_cfg=None) -> Policy:
 
     ``"zero"``, ``"pd"``, ``"kfilter"`` (practical tuning), ``"kfilter:<tuning>"``, the path
     of an SB3 run folder (with ``model.zip``) or of an RLlib run folder or checkpoint, or
-    ``"zoo:<config>/<task>/seed<k>"``, a policy of the leaderboard shipped with the package
+    a run folder with an exported network (``policy.npz``, :mod:`.exported`: the BenchMARL
+    runs), or ``"zoo:<config>/<task>/seed<k>"``, a policy of the leaderboard shipped with the package
     (:func:`shipped_policies`). An
     analytic name may end in ``@k``: a decision every k plant periods (``"pd@5"``), the row
     named with the suffix. Gains come from ``eval_cfg.pd`` / ``eval_cfg.kfilter``; a Policy
@@ -249,6 +251,8 @@ def build_policy(spec, eval_cfg=None) -> Policy:
         RunFolder(p).require_complete()
     if is_rllib_run(p):
         return RLlibPolicy(p, deterministic=det)
+    if is_exported_run(p):
+        return ExportedPolicy(p)
     if not p.exists():
         raise ConfigError(
             f"policy {s!r} must be one of {list(ANALYTIC)}, 'kfilter:<tuning>', or the "

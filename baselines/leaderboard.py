@@ -52,6 +52,7 @@ from .aggregate import iqm_interval, normalized_score, probability_of_improvemen
 from .config import EvalConfig, TrainConfig, check_bool, check_int, check_num, check_table, from_dict, slug
 from .errors import ConfigError
 from .evaluate import evaluate
+from .exported import POLICY_FILE, ExportedPolicy, is_exported_run
 from .policies import KFilterPolicy, OpenLoop, PDConsensus, ZeroInput
 from .runs import versions
 from .sb3 import SB3Policy
@@ -67,6 +68,7 @@ from .tomlio import deep_merge, dump_toml, read_toml
 
 COMMAND = "mas-quant-env leaderboard --config leaderboard"
 LEARNED_KEYS = ("label", "config", "seeds", "total_timesteps", "slots", "overrides")
+IMPORTED_KEYS = ("label", "runs", "tasks", "seeds")
 PD_KEYS = ("kp", "kd", "first_seed", "n_seeds", "u_max", "widen")
 KFILTER_SEARCH_KEYS = ("start", "samples", "refine", "seed")
 TRACK_KEYS = ("same_rate", "best_rate")
@@ -88,6 +90,8 @@ ROW_IDS = frozenset(
 )
 #: the row that every normalized score is measured from
 ZERO = "zero input"
+#: the kinds of learned rows: trained by the leaderboard, or imported (trained elsewhere)
+LEARNED_KINDS = ("learned", "imported")
 
 
 @dataclass
@@ -108,6 +112,11 @@ class LeaderboardConfig:
         ``label``, ``config`` (built-in name or path of a TrainConfig), ``seeds``,
         ``total_timesteps``, ``slots`` (``n_copies = slots // N``), ``overrides`` (TrainConfig
         fields on top of the config).
+    imported : list of dict
+        Learned rows trained outside the leaderboard (BenchMARL's MAPPO and IPPO, in their own
+        environment), each ``label``, ``runs`` (a folder of ``<task>/seed<k>`` run folders
+        holding ``policy.npz``, :mod:`.exported`), ``tasks`` (of ``tasks``) and ``seeds``:
+        evaluated on their own tasks with the same protocol as every row.
     tracks : dict
         ``same_rate`` and ``best_rate``: plant periods per decision of the analytic rows of
         each track (the same-rate period must be the learned rows' own).
@@ -143,6 +152,7 @@ class LeaderboardConfig:
     heldout: list = field(default_factory=list)
     heldout_tuned_on: str = "mixed"
     learned: dict = field(default_factory=dict)
+    imported: list = field(default_factory=list)
     tracks: dict = field(default_factory=dict)
     pd_search: dict = field(default_factory=dict)
     kfilter: dict = field(default_factory=lambda: {"tuning": "practical"})
@@ -189,6 +199,7 @@ class LeaderboardConfig:
             if unknown:
                 raise ConfigError(f"{w}.{table}: unknown key(s) {sorted(unknown)}; allowed: {list(keys)}")
         self._check_learned(f"{w}.learned")
+        self._check_imported(f"{w}.imported")
         self.tracks = {"same_rate": 5, "best_rate": 1, **self.tracks}
         for k in TRACK_KEYS:
             check_int(f"{w}.tracks", k, self.tracks[k], 1, 1000)
@@ -291,6 +302,60 @@ class LeaderboardConfig:
             raise ConfigError(
                 f"{lw}.config must be a built-in config name or a TOML path, got {self.learned['config']!r}"
             )
+
+    def _check_imported(self, iw: str) -> None:
+        if not isinstance(self.imported, list):
+            raise ConfigError(f"{iw} must be a list of tables ([[imported]]), got {self.imported!r}")
+        labels = [self.learned["label"].lower()]
+        for k, row in enumerate(self.imported):
+            w = f"{iw}[{k}]"
+            if not isinstance(row, dict):
+                raise ConfigError(f"{w} must be a table (label, runs, tasks, seeds), got {row!r}")
+            unknown = set(row) - set(IMPORTED_KEYS)
+            missing = set(IMPORTED_KEYS) - set(row)
+            if unknown or missing:
+                raise ConfigError(
+                    f"{w}: needs exactly the keys {list(IMPORTED_KEYS)}; unknown {sorted(unknown)}, missing {sorted(missing)}"
+                )
+            label = row["label"]
+            if not isinstance(label, str) or not label or "," in label or label.lower() in ROW_IDS | set(labels):
+                raise ConfigError(
+                    f"{w}.label must be a nonempty string without commas, unlike the analytic rows' names and "
+                    f"the other learned labels {labels}, got {label!r}"
+                )
+            labels.append(label.lower())
+            if not isinstance(row["runs"], str) or not row["runs"]:
+                raise ConfigError(
+                    f"{w}.runs must be the path of a folder of <task>/seed<k> run folders, got {row['runs']!r}"
+                )
+            tasks, seeds = row["tasks"], row["seeds"]
+            if (
+                not isinstance(tasks, list)
+                or not tasks
+                or len(set(map(str, tasks))) != len(tasks)
+                or set(tasks) - set(self.tasks)
+            ):
+                raise ConfigError(f"{w}.tasks must be a nonempty list of distinct tasks of {self.tasks}, got {tasks!r}")
+            if not isinstance(seeds, list) or not seeds or len(set(map(str, seeds))) != len(seeds):
+                raise ConfigError(f"{w}.seeds must be a nonempty list of distinct integers >= 0, got {seeds!r}")
+            for s in seeds:
+                check_int(w, "seeds[]", s, 0)
+
+    def imported_dirs(self) -> dict:
+        """Label -> task -> its run folders (one per seed); FileNotFoundError naming the first
+        that is missing or incomplete."""
+        out = {}
+        for row in self.imported:
+            out[row["label"]] = by_task = {}
+            for t in row["tasks"]:
+                by_task[t] = [Path(row["runs"]) / t / f"seed{s}" for s in row["seeds"]]
+                for d in by_task[t]:
+                    if not (is_exported_run(d) and (d / "train_info.json").is_file()):
+                        raise FileNotFoundError(
+                            f"leaderboard.imported ({row['label']}): {str(d)!r} is not a complete run folder with "
+                            f"{POLICY_FILE} (train it first: docs/integrations.md, BenchMARL)"
+                        )
+        return out
 
     @classmethod
     def from_dict(cls, data: dict) -> LeaderboardConfig:
@@ -574,13 +639,16 @@ def train_job(item: dict) -> tuple:
 
 def eval_job(item: dict) -> dict:
     """Every row of one entry on the evaluation seeds: its analytic rows (those with a reason
-    in ``not_applicable`` are not run) and the learned runs (packed folders) of every task.
+    in ``not_applicable`` are not run), the learned runs (packed folders) of every task and the
+    imported runs (packed folders) of this entry.
     Returns per-seed metrics, refusals and decision periods."""
     ev = item["eval"]
     pols = [make_policy(r) for r in item["rows"] if not r["not_applicable"]]
     with tempfile.TemporaryDirectory() as tmp:
         for k, (name, files) in enumerate(item["learned"].items()):
             pols.append(SB3Policy(unpack_dir(files, Path(tmp) / str(k)), name=name))
+        for k, (name, files) in enumerate(item.get("imported", {}).items()):
+            pols.append(ExportedPolicy(unpack_dir(files, Path(tmp) / f"imported{k}"), name=name))
         seeds = list(range(ev["first_seed"], ev["first_seed"] + ev["n_seeds"]))
         res = evaluate(pols, {"entry": entry_scenario(item["entry"])}, seeds, ev["horizon"], ev["settle"])
     st = res.settings
@@ -641,14 +709,41 @@ def entry_result(cfg: LeaderboardConfig, entry: str, rows: list, r: dict) -> dic
                 "summary": run_summary(r["per_seed"], own),
             }
         )
+    imported = {row["label"]: row["seeds"] for row in cfg.imported if entry in row["tasks"]}
+    for label, isd in imported.items():
+        runs = [run_name(label, entry, s) for s in isd]
+        out_rows.append(
+            {
+                "row": label,
+                "label": label,
+                "kind": "imported",
+                "tracks": list(TRACKS),
+                "gains": {},
+                "period": r["decision_period"][runs[0]],
+                "runs": runs,
+                "not_applicable": None,
+                "summary": run_summary(r["per_seed"], runs),
+            }
+        )
     tracks = {}
     for track in TRACKS:
-        analytic = [row["row"] for row in out_rows if track in row["tracks"] and row["kind"] != "learned"]
+        analytic = [row["row"] for row in out_rows if track in row["tracks"] and row["kind"] not in LEARNED_KINDS]
         counts = {c: sum(beats_every(r["per_seed"], run, analytic, ms) for run in own) for c, ms in CRITERIA.items()}
         counts["any_task"] = [
             (src, s) for src in cfg.tasks for s in seeds if beats_every(r["per_seed"], run_name(lab, src, s), analytic)
         ]
-        tracks[track] = {"rows": [row["row"] for row in out_rows if track in row["tracks"]], "beats_all": counts}
+        by_row = {
+            label: {
+                c: sum(beats_every(r["per_seed"], run_name(label, entry, s), analytic, ms) for s in isd)
+                for c, ms in CRITERIA.items()
+            }
+            for label, isd in imported.items()
+        }
+        tracks[track] = {
+            "rows": [row["row"] for row in out_rows if track in row["tracks"]],
+            "beats_all": counts,
+            "beats_all_imported": by_row,
+        }
     return {"rows": out_rows, "tracks": tracks, "per_seed": r["per_seed"]}
 
 
@@ -708,7 +803,8 @@ def score_table(entries: dict, track: str, learned: dict) -> dict:
     ``track``: the analytic rows (one run) and ``learned`` (row name -> entry -> its run names).
     See :func:`~.aggregate.normalized_score`: 0 is zero input, 1 the entry's best closed-loop
     analytic row; a diverged run, or a row whose search found no stable tuning, scores 0; a row
-    the design refuses on an entry is NaN there (it has no score, see :func:`cross_task`)."""
+    the design refuses on an entry, or a learned row has no runs on, is NaN there (it has no
+    score, see :func:`cross_task`)."""
     scores: dict = {}
     for k, (entry, e) in enumerate(entries.items()):
         rows = track_rows(e, track)
@@ -716,13 +812,13 @@ def score_table(entries: dict, track: str, learned: dict) -> dict:
         best = min(r["summary"]["rms_error"]["mean"] for r in ranked_analytic(rows))
         cols = {KIND_NAMES[r["kind"]]: r for r in rows if r["kind"] in KIND_NAMES}
         runs = {name: [r["row"]] for name, r in cols.items()}
-        runs.update({name: by_entry[entry] for name, by_entry in learned.items()})
+        runs.update({name: by_entry[entry] for name, by_entry in learned.items() if entry in by_entry})
         for name, names in runs.items():
             rms = np.array([_run_rms(e["per_seed"], run) for run in names])
             col = normalized_score(rms, zero, best)
             if name in cols and _refused_by_design(cols[name]):
                 col = np.full(len(names), np.nan)
-            scores.setdefault(name, np.zeros((len(names), len(entries))))[:, k] = col
+            scores.setdefault(name, np.full((len(names), len(entries)), np.nan))[:, k] = col
     return scores
 
 
@@ -731,10 +827,13 @@ def cross_task(cfg: LeaderboardConfig, out: dict) -> dict:
     score and the probability that each learned row improves on each analytic row, with 95 %
     stratified-bootstrap intervals (:mod:`.aggregate`, rliable).
 
-    A row the design refuses on some entries is aggregated over the others, and compared with
-    the learned rows on those only (``entries_of``)."""
+    A row the design refuses on some entries, or an imported row trained on some tasks only, is
+    aggregated over the others, and compared on the entries both rows have (``entries_of``);
+    each imported row is also compared with the leaderboard's own learned row."""
     lab, seeds, st = cfg.learned["label"], cfg.learned["seeds"], cfg.stats
     own = {lab: {t: [run_name(lab, t, s) for s in seeds] for t in cfg.tasks}}
+    for row in cfg.imported:  # on their own tasks only
+        own[row["label"]] = {t: [run_name(row["label"], t, s) for s in row["seeds"]] for t in row["tasks"]}
     jobs = {track: (out["tasks"], track, own) for track in TRACKS}
     if out["heldout"]:
         trained = {
@@ -756,11 +855,17 @@ def cross_task(cfg: LeaderboardConfig, out: dict) -> dict:
         for n, idx in where.items():
             iqm[n] = list(iqm_interval({n: scores[n][:, idx]}, st["reps"], st["seed"])[n])
         analytic = [n for n in where if n not in learned]
-        for a in analytic:
-            sub = {n: scores[n][:, where[a]] for n in (a, *learned)}
-            got = probability_of_improvement(sub, [(x, a) for x in learned], st["reps"], st["seed"])
-            for x in learned:
-                imp[x][a] = list(got[x, a])
+        others = [n for n in learned if n in where]
+        targets = [(a, others) for a in analytic] + [(lab, [x for x in others if x != lab])] * (lab in where)
+        for a, xs in targets:  # each x on the entries where both x and a have a score
+            groups: dict = {}
+            for x in xs:
+                groups.setdefault(tuple(np.intersect1d(where[x], where[a])), []).append(x)
+            for idx, group in groups.items():
+                sub = {n: scores[n][:, list(idx)] for n in (a, *group)}
+                got = probability_of_improvement(sub, [(x, a) for x in group], st["reps"], st["seed"])
+                for x in group:
+                    imp[x][a] = list(got[x, a])
         result[key] = {
             "entries": names,
             "left_out": left_out,
@@ -798,6 +903,49 @@ def run_records(configs: dict, run_dirs: dict) -> dict:
                 "agent_steps": info.get("agent_steps"),
                 "probe": info.get("probe"),
             }
+    return out
+
+
+def imported_runs(imported_dirs: dict, entry: str) -> dict:
+    """The packed run folders of the imported rows trained on ``entry``, by run name."""
+    return {
+        run_name(label, entry, int(d.name[len("seed") :])): pack_dir(d, skip=EXPORT_SKIP)
+        for label, by_task in imported_dirs.items()
+        for d in by_task.get(entry, [])
+    }
+
+
+#: what an imported run folder holds besides the exported policy and its records (BenchMARL's
+#: logs and checkpoints): not needed to evaluate it
+EXPORT_SKIP = ("benchmarl",)
+
+
+def imported_records(imported_dirs: dict) -> dict:
+    """Per imported row and run: its config and hash, seed, commit, versions, wall time,
+    agent-steps (from the run folder's own records)."""
+    out = {}
+    for label, by_task in imported_dirs.items():
+        out[label] = rec = {}
+        for task, dirs in by_task.items():
+            for d in dirs:
+                info = json.loads((d / "train_info.json").read_text())
+                vers = json.loads((d / "versions.json").read_text())
+                conf = read_toml(d / "config.toml")
+                rec[f"{task}/{d.name}"] = {
+                    "task": task,
+                    "seed": conf.get("seed"),
+                    "backend": (d / "backend.txt").read_text().strip(),
+                    "config": conf,
+                    "config_sha256": config_hash(conf),
+                    "policy_sha256": hashlib.sha256((d / POLICY_FILE).read_bytes()).hexdigest(),
+                    "commit": vers["versions"].get("git_commit"),
+                    "dirty": vers["versions"].get("git_dirty"),
+                    "versions": {k: v for k, v in vers.items() if k != "versions"} | vers["versions"],
+                    "cpu": info.get("cpu"),
+                    "wall_seconds": info.get("wall_seconds"),
+                    "agent_steps": info.get("agent_steps"),
+                    "frames": info.get("frames"),
+                }
     return out
 
 
@@ -885,6 +1033,7 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
     write_text(out_dir / "leaderboard_config.toml", dump_toml(dataclasses.asdict(cfg)))
     continuing = study_started(out_dir, dataclasses.asdict(cfg), "leaderboard")
     configs = cfg.train_configs()  # every run resolves before the first job starts
+    imported_dirs = cfg.imported_dirs()  # and every imported run is there
 
     t0 = time.perf_counter()
     pd, kf = _search(cfg, fan, backend)
@@ -932,7 +1081,10 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
     ev_table = eval_table(cfg)
     tuned_on = {e: e if e in cfg.tasks else cfg.heldout_tuned_on for e in cfg.entries}  # no row tunes on held-out
     rows = {e: analytic_rows(cfg, pd[tuned_on[e]], kf[tuned_on[e]]) for e in cfg.entries}
-    items = [{"entry": e, "eval": ev_table, "rows": rows[e], "learned": learned} for e in cfg.entries]
+    items = [
+        {"entry": e, "eval": ev_table, "rows": rows[e], "learned": learned, "imported": imported_runs(imported_dirs, e)}
+        for e in cfg.entries
+    ]
     print(
         f"[leaderboard] evaluating {len(learned)} runs and the analytic rows on {len(items)} entries ({backend})",
         flush=True,
@@ -964,6 +1116,7 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
             "train_runs": sum(i["wall_seconds"] for i in infos),
         },
         "runs": run_records(configs, run_dirs),
+        "imported": imported_records(imported_dirs),
         "pd_search": pd,
         "kfilter_search": kf,
         "tasks": {e: entries[e] for e in cfg.tasks},
@@ -985,6 +1138,7 @@ def _same(a, b) -> bool:
 def reproduce_row(recorded_path, task: str, row: str, out_dir) -> bool:
     """Re-run one row of one task of a recorded ``leaderboard.json`` with its recorded config
     and compare: a learned row trains every seed afresh in ``out_dir`` and is evaluated; an
+    imported row's recorded policies (same file hash) are evaluated again; an
     analytic row re-runs its search (PD, searched K-filter) and its evaluation. Prints what
     differs; True if every per-episode metric (and the search's choice) is the recording's."""
     try:
@@ -1004,7 +1158,17 @@ def reproduce_row(recorded_path, task: str, row: str, out_dir) -> bool:
     ev, ev_table = cfg.eval_config, eval_table(cfg)
     lab = cfg.learned["label"]
     same = True
-    if spec["kind"] == "learned":
+    if spec["kind"] == "imported":  # trained elsewhere: the recorded policies, evaluated again
+        dirs = cfg.imported_dirs()[row][task]
+        for d in dirs:
+            was = rec["imported"][row][f"{task}/{d.name}"]
+            if hashlib.sha256((d / POLICY_FILE).read_bytes()).hexdigest() != was["policy_sha256"]:
+                print(f"[leaderboard] {row} {task} {d.name}: {d / POLICY_FILE} differs from the recorded policy")
+                same = False
+        imported = imported_runs({row: {task: dirs}}, task)
+        r = eval_job({"entry": task, "eval": ev_table, "rows": [], "learned": {}, "imported": imported})
+        runs = list(imported)
+    elif spec["kind"] == "learned":
         cfg = dataclasses.replace(cfg, tasks=[task], heldout=[])  # this task's runs only
         configs = cfg.train_configs()
         learned = {}

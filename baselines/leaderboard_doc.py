@@ -17,6 +17,7 @@ from mas_quant_env.tasks import get_task
 from .aggregate import marl_eval_json, performance_profile_figure
 from .errors import ConfigError
 from .leaderboard import (
+    LEARNED_KINDS,
     NO_STABLE_TUNING,
     README_MARKERS,
     TRACKS,
@@ -222,6 +223,70 @@ def _entry_notes(out: dict, entry: str, e: dict) -> list:
     return [x for line in lines for x in ("", line)]
 
 
+def _imported_protocol(cfg: LeaderboardConfig, out: dict) -> str:
+    """One sentence per imported row: what trained it, on what budget and seeds."""
+    parts = []
+    for row in cfg.imported:
+        recs = list(out.get("imported", {}).get(row["label"], {}).values())
+        if not recs:
+            continue
+        c, v = recs[0]["config"], recs[0]["versions"]
+        steps = sorted({r["agent_steps"] for r in recs})
+        walls = [r["wall_seconds"] / 60 for r in recs]
+        parts.append(
+            f"**{row['label']}**: `{c.get('name')}` ({c.get('algorithm', '').upper()}, BenchMARL "
+            f"{v.get('benchmarl')}, torchrl {v.get('torchrl')}) trained outside this command in its own "
+            f"environment on {', '.join(f'`{t}`' for t in row['tasks'])}, training seeds {row['seeds']}, "
+            f"{' to '.join(f'{n:,}' for n in steps)} agent-steps per run ({min(walls):.1f} to {max(walls):.1f} min "
+            f"each), its shared actor exported and evaluated deterministically by the same protocol."
+        )
+    return " ".join(parts)
+
+
+def _imported_section(cfg: LeaderboardConfig, out: dict) -> list:
+    """The imported learned rows against the leaderboard's own learned row, per task and across tasks."""
+    if not cfg.imported:
+        return []
+    lab, n = cfg.learned["label"], len(cfg.learned["seeds"])
+    lines = [
+        "## Learned rows from BenchMARL",
+        "",
+        _imported_protocol(cfg, out),
+        "",
+        f"Per task, same rate: each row's mean over its training seeds [95 % interval], beside {lab} ({n} seeds), "
+        "and how many of its runs beat every analytic row of each track on RMS / reward / both.",
+        "",
+        "| task | row | runs | RMS | reward | beating every analytic row, same rate | beating every analytic row, best rate |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for task in cfg.tasks:
+        e = out["tasks"][task]
+        for r in e["rows"]:
+            if r["kind"] not in LEARNED_KINDS or not any(task in x["tasks"] for x in cfg.imported):
+                continue
+            k = len(r["runs"])
+            cells = []
+            for track in TRACKS:
+                t = e["tracks"][track]
+                b = t["beats_all"] if r["kind"] == "learned" else t["beats_all_imported"][r["row"]]
+                cells.append(f"{b['rms']}/{k} / {b['reward']}/{k} / {b['both']}/{k}")
+            s = r["summary"]
+            lines.append(
+                f"| `{task}` | {r['label']} | {k} | {fmt_cell(s['rms_error'], 'rms_error')} | "
+                f"{fmt_cell(s['mean_reward'], 'mean_reward')} | " + " | ".join(cells) + " |"
+            )
+    for track in TRACKS:
+        agg = out.get("aggregate", {}).get(track, {})
+        got = [
+            f"P({x['label']} > {lab}) = {p[0]:.2f} [{p[1]:.2f}, {p[2]:.2f}] on {_entries_of(agg, x['label'])} tasks"
+            for x in cfg.imported
+            if (p := agg.get("improvement", {}).get(x["label"], {}).get(lab))
+        ]
+        if got:
+            lines += ["", f"Across tasks, {TRACK_TITLES[track]} (normalized score, as above): " + "; ".join(got) + "."]
+    return lines
+
+
 def _heldout_section(cfg: LeaderboardConfig, out: dict) -> list:
     from mas_quant_env.heldout import describe
 
@@ -328,6 +393,7 @@ def leaderboard_markdown(cfg: LeaderboardConfig, out: dict, figures: dict | None
             *_entry_table(e),
             *_entry_notes(out, task, e),
         ]
+    lines += ["", *_imported_section(cfg, out)] if cfg.imported else []
     lines += ["", *_heldout_section(cfg, out)]
     lines += [
         "",
@@ -413,7 +479,7 @@ def marl_eval_export(cfg: LeaderboardConfig, out: dict) -> dict:
     lab = cfg.learned["label"]
     entries = {**out["tasks"], **out.get("heldout", {})}
     ran = [
-        {r["row"] for r in e["rows"] if r["kind"] != "learned" and not r.get("not_applicable")}
+        {r["row"] for r in e["rows"] if r["kind"] not in LEARNED_KINDS and not r.get("not_applicable")}
         for e in entries.values()
     ]
     common = set.intersection(*ran)

@@ -69,8 +69,9 @@ def import_graph(pkg_dir: Path, pkg: str) -> tuple[dict, list]:
 
 
 #: modules whose handlers import what they run, so that ``mas-quant-env --help`` loads no
-#: kernel: the commands (top of the stack) and the package's lazy exports (PEP 562)
-LAZY_IMPORTERS = {"baselines.cli", "baselines"}
+#: kernel: the commands (top of the stack; the BenchMARL trainer's, whose workers import torch)
+#: and the package's lazy exports (PEP 562)
+LAZY_IMPORTERS = {"baselines.cli", "baselines", "baselines.benchmarl.cli"}
 
 
 def test_baselines_imports_point_down_only():
@@ -98,6 +99,10 @@ def test_installs_under_another_name_from_a_zip(tmp_path, run_python):
     names = sorted(
         _module_name(p, PKG, "mas_quant_baselines") for p in PKG.rglob("*.py") if not p.name == "__main__.py"
     )
+    if importlib.util.find_spec("benchmarl") is None:  # its env, task family and trainer need it
+        names = [
+            m for m in names if m.rpartition(".")[2] not in ("env", "task", "run", "train") or ".benchmarl." not in m
+        ]
     code = f"""
 import importlib, sys
 sys.path.insert(0, {str(archive)!r})
@@ -117,6 +122,8 @@ print(builtin_configs())
     assert r.stdout.strip() == str(
         [
             "ablation_v1",
+            "benchmarl_ippo_v1",
+            "benchmarl_mappo_v1",
             "leaderboard",
             "ppo",
             "ppo_v1",

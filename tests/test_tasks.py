@@ -240,8 +240,22 @@ def _leaderboard(root, name, jobs, *extra):
 def tiny_leaderboard(tmp_path_factory):
     """One tiny leaderboard run (two tasks, one held-out scenario), shared by the tests below."""
     root = tmp_path_factory.mktemp("leaderboard")
-    out, lb = _leaderboard(root, "serial", 1, f'ship="{root / "zoo" / "ppo_v1"}"')
+    out, lb = _leaderboard(root, "serial", 1, f'ship="{root / "zoo" / "ppo_v1"}"', _imported(root / "imported"))
     return root, out, lb
+
+
+def _row(lb: dict, task: str, name: str) -> dict:
+    return next(r for r in lb["tasks"][task]["rows"] if r["row"] == name)
+
+
+def _imported(runs) -> str:
+    """Two exported runs on ``paper`` (as the BenchMARL trainer writes them), as an imported row."""
+    from test_exported import exported_run, random_layers
+
+    for s in (0, 1):
+        if not (runs / "paper" / f"seed{s}").exists():
+            exported_run(runs / "paper" / f"seed{s}", random_layers(np.random.default_rng(s), scale=0.2), seed=s)
+    return f'imported=[{{label="MAPPO (test)", runs="{runs}", tasks=["paper"], seeds=[0, 1]}}]'
 
 
 def test_leaderboard_command_end_to_end(tiny_leaderboard):
@@ -280,8 +294,11 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
     assert cyc["PD consensus (0.01 s)"]["period"] == pytest.approx(0.01)
     for track in ("same_rate", "best_rate"):
         rows = lb["tasks"]["paper"]["tracks"][track]["rows"]
-        assert rows[0] == "zero input" and rows[-1] == "PPO (state)" and len(rows) == 5
-        periods = {r["period"] for r in lb["tasks"]["paper"]["rows"] if r["row"] in rows[1:-1]}
+        assert rows[0] == "zero input" and rows[-2:] == ["PPO (state)", "MAPPO (test)"] and len(rows) == 6
+        assert lb["tasks"]["cyclic"]["tracks"][track]["rows"][-1] == "PPO (state)"
+        beats = lb["tasks"]["paper"]["tracks"][track]["beats_all_imported"]["MAPPO (test)"]
+        assert set(beats) == {"rms", "reward", "both"} and all(0 <= v <= 2 for v in beats.values())
+        periods = {r["period"] for r in lb["tasks"]["paper"]["rows"] if r["row"] in rows[1:-2]}
         assert periods == {0.05 if track == "same_rate" else 0.01}
         pd = lb["pd_search"]["paper"][track]
         assert pd["kp"] in (20.0, 100.0) and len(pd["grid"]) == 2
@@ -294,6 +311,14 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
             rec = lb["runs"][f"{task}/seed{s}"]
             assert rec["seed"] == s and rec["agent_steps"] >= 1024 and rec["wall_seconds"] > 0
             assert len(rec["config_sha256"]) == 64 and rec["versions"]["torch"] and rec["cpu"]
+    # the imported row: evaluated on its task only, with its runs' records
+    mappo = next(r for r in lb["tasks"]["paper"]["rows"] if r["row"] == "MAPPO (test)")
+    assert mappo["kind"] == "imported" and mappo["period"] == pytest.approx(0.05) and len(mappo["runs"]) == 2
+    assert "MAPPO (test) [paper] (seed 1)" in lb["tasks"]["paper"]["per_seed"]
+    assert not any("MAPPO" in run for run in lb["tasks"]["cyclic"]["per_seed"])
+    rec = lb["imported"]["MAPPO (test)"]["paper/seed1"]
+    assert rec["seed"] == 1 and rec["backend"] == "benchmarl" and len(rec["policy_sha256"]) == 64
+    assert "## Learned rows from BenchMARL" in md and "| `paper` | MAPPO (test) | 2 |" in md
     # the marl-eval export: every entry, the same rows, one list entry per evaluation episode
     me = json.loads((out / "docs" / "leaderboard_marl_eval.json").read_text())["mas_quant_env"]
     assert set(me) == {"paper", "cyclic", "heldout-7002"}
@@ -304,13 +329,15 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
     for track in ("same_rate", "best_rate"):
         assert (out / "docs" / f"leaderboard_profile_{track}.png").stat().st_size > 1000
         agg = lb["aggregate"][track]
-        assert set(agg["iqm"]) == {"open loop", "PD consensus", "K-filter", "PPO (state)"}
+        assert set(agg["iqm"]) == {"open loop", "PD consensus", "K-filter", "PPO (state)", "MAPPO (test)"}
+        assert agg["entries_of"]["MAPPO (test)"] == ["paper"] and agg["runs"]["MAPPO (test)"] == 2
+        assert set(agg["improvement"]["MAPPO (test)"]) == {"open loop", "PD consensus", "K-filter", "PPO (state)"}
         assert agg["runs"]["PPO (state)"] == 2 and agg["runs"]["PD consensus"] == 1
         lo, hi = agg["improvement"]["PPO (state)"]["PD consensus"][1:]
         assert 0 <= lo <= hi <= 1
     assert set(lb["aggregate"]["heldout"]["iqm"]) >= {"PPO (state) [trained on paper]", "PD consensus"}
     # two worker processes give the same numbers as one
-    _, lb2 = _leaderboard(root, "pool", 2)
+    _, lb2 = _leaderboard(root, "pool", 2, _imported(root / "imported"))
     assert same(lb2["pd_search"], lb["pd_search"]) and same(lb2["kfilter_search"], lb["kfilter_search"])
     for task in ("paper", "cyclic"):
         assert same(lb2["tasks"][task]["per_seed"], lb["tasks"][task]["per_seed"])
@@ -318,7 +345,14 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
 
 
 @pytest.mark.parametrize(
-    "row", ["paper:PPO (state)", "paper:PD consensus (0.05 s)", "paper:K-filter searched (0.05 s)", "cyclic:zero input"]
+    "row",
+    [
+        "paper:PPO (state)",
+        "paper:PD consensus (0.05 s)",
+        "paper:K-filter searched (0.05 s)",
+        "cyclic:zero input",
+        "paper:MAPPO (test)",
+    ],
 )
 def test_leaderboard_reruns_one_row_and_reproduces_it(tiny_leaderboard, tmp_path, capsys, row):
     """``--only TASK:ROW`` re-runs one row (its training on every seed, or its search) with the
@@ -327,6 +361,13 @@ def test_leaderboard_reruns_one_row_and_reproduces_it(tiny_leaderboard, tmp_path
     rec = out / "leaderboard.json"
     assert cli_main(["leaderboard", "--only", row, "--from-json", str(rec), f"out_dir={tmp_path}"]) == 0
     assert f"{row} reproduces" in capsys.readouterr().out
+    if row == "paper:MAPPO (test)":  # a policy file that is not the recorded one is reported
+        bad = json.loads(rec.read_text())
+        bad["imported"]["MAPPO (test)"]["paper/seed0"]["policy_sha256"] = "0" * 64
+        (tmp_path / "bad.json").write_text(json.dumps(bad))
+        argv = ["leaderboard", "--only", row, "--from-json", str(tmp_path / "bad.json"), f"out_dir={tmp_path}"]
+        assert cli_main(argv) == 1
+        assert "differs from the recorded policy" in capsys.readouterr().out
     if row != "paper:PPO (state)":
         return
     task, _, name = row.partition(":")
@@ -384,7 +425,7 @@ def test_leaderboard_writes_its_readme_block_and_rerenders_from_json(tiny_leader
     text = readme.read_text()
     assert text.startswith("# x\n\n<!-- leaderboard: begin -->\n<!-- written by `mas-quant-env leaderboard")
     assert text.endswith("<!-- leaderboard: end -->\n\nafter\n") and "old" not in text
-    own = {t: lb["tasks"][t]["rows"][-1]["summary"]["rms_error"]["mean"] for t in ("paper", "cyclic")}
+    own = {t: _row(lb, t, "PPO (state)")["summary"]["rms_error"]["mean"] for t in ("paper", "cyclic")}
     for task in ("paper", "cyclic"):
         row = next(line for line in text.splitlines() if line.startswith(f"| `{task}` |"))
         assert f"{own[task]:.3g}" in row, row

@@ -45,6 +45,7 @@ def build_experiment(cfg: BenchmarlConfig, save_folder, restore_file=None):
     from benchmarl.hydra_config import load_experiment_from_hydra
     from hydra import compose, initialize_config_dir
 
+    Path(save_folder).mkdir(parents=True, exist_ok=True)
     overrides = cfg.hydra_overrides(Path(save_folder).absolute())
     if restore_file is not None:
         overrides.append(f"experiment.restore_file={Path(restore_file).absolute()}")

@@ -9,3 +9,4 @@ on_policy_n_envs_per_worker: 60         # batched copies: 100 decisions each per
 evaluation_interval: 120_000            # frames (a multiple of on_policy_collected_frames_per_batch)
 evaluation_episodes: 10                 # copies of the evaluation env (one episode each)
 max_n_frames: 1_250_000                 # frames are env steps: x N agent-steps (5M on paper)
+exclude_buffer_from_checkpoint: true    # on-policy: the next batch is collected afresh on resume
