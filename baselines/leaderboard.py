@@ -115,8 +115,8 @@ class LeaderboardConfig:
     imported : list of dict
         Learned rows trained outside the leaderboard (BenchMARL's MAPPO and IPPO, in their own
         environment), each ``label``, ``runs`` (a folder of ``<task>/seed<k>`` run folders
-        holding ``policy.npz``, :mod:`.exported`), ``tasks`` (of ``tasks``) and ``seeds``:
-        evaluated on their own tasks with the same protocol as every row.
+        holding ``policy.npz``, :mod:`.exported`), ``tasks`` and ``seeds``: evaluated with
+        the same protocol as every row on those of its tasks that are in ``tasks``.
     tracks : dict
         ``same_rate`` and ``best_rate``: plant periods per decision of the analytic rows of
         each track (the same-rate period must be the learned rows' own).
@@ -333,17 +333,22 @@ class LeaderboardConfig:
                 not isinstance(tasks, list)
                 or not tasks
                 or len(set(map(str, tasks))) != len(tasks)
-                or set(tasks) - set(self.tasks)
+                or set(tasks) - set(TASK_NAMES)
             ):
-                raise ConfigError(f"{w}.tasks must be a nonempty list of distinct tasks of {self.tasks}, got {tasks!r}")
+                raise ConfigError(
+                    f"{w}.tasks must be a nonempty list of distinct names from {list(TASK_NAMES)}, got {tasks!r}"
+                )
             if not isinstance(seeds, list) or not seeds or len(set(map(str, seeds))) != len(seeds):
                 raise ConfigError(f"{w}.seeds must be a nonempty list of distinct integers >= 0, got {seeds!r}")
             for s in seeds:
                 check_int(w, "seeds[]", s, 0)
+        # a row is evaluated on the leaderboard's tasks among its own (none: no row)
+        rows = [{**row, "tasks": [t for t in row["tasks"] if t in self.tasks]} for row in self.imported]
+        self.imported = [row for row in rows if row["tasks"]]
 
     def imported_dirs(self) -> dict:
-        """Label -> task -> its run folders (one per seed); FileNotFoundError naming the first
-        that is missing or incomplete."""
+        """Label -> task -> its run folders (one per seed); ConfigError naming the first that is
+        missing or incomplete."""
         out = {}
         for row in self.imported:
             out[row["label"]] = by_task = {}
@@ -351,7 +356,7 @@ class LeaderboardConfig:
                 by_task[t] = [Path(row["runs"]) / t / f"seed{s}" for s in row["seeds"]]
                 for d in by_task[t]:
                     if not (is_exported_run(d) and (d / "train_info.json").is_file()):
-                        raise FileNotFoundError(
+                        raise ConfigError(
                             f"leaderboard.imported ({row['label']}): {str(d)!r} is not a complete run folder with "
                             f"{POLICY_FILE} (train it first: docs/integrations.md, BenchMARL)"
                         )

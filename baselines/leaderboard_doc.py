@@ -238,7 +238,8 @@ def _imported_protocol(cfg: LeaderboardConfig, out: dict) -> str:
             f"{v.get('benchmarl')}, torchrl {v.get('torchrl')}) trained outside this command in its own "
             f"environment on {', '.join(f'`{t}`' for t in row['tasks'])}, training seeds {row['seeds']}, "
             f"{' to '.join(f'{n:,}' for n in steps)} agent-steps per run ({min(walls):.1f} to {max(walls):.1f} min "
-            f"each), its shared actor exported and evaluated deterministically by the same protocol."
+            f"each), its shared actor exported and evaluated deterministically by the same protocol "
+            f"(BenchMARL's own marl-eval JSON of each run: `{row['runs']}/<task>/seed<k>/marl_eval.json`)."
         )
     return " ".join(parts)
 
@@ -467,6 +468,20 @@ def leaderboard_readme(cfg: LeaderboardConfig, out: dict) -> str:
         "of a track when it never diverges and has a lower RMS error and a higher reward −(e² + 0.01 Q²) "
         f"than its zero input, open loop, PD and K-filter; measured on {v['cpu']}, {v['cpu_count']} cores.",
     ]
+    for row in cfg.imported:
+        cells = []
+        for task in row["tasks"]:
+            r = next(x for x in out["tasks"][task]["rows"] if x["row"] == row["label"])
+            b = out["tasks"][task]["tracks"]["same_rate"]["beats_all_imported"][row["label"]]["both"]
+            cells.append(
+                f"`{task}` {fmt_cell(r['summary']['rms_error'], 'rms_error')} ({b}/{len(row['seeds'])} beating)"
+            )
+        lines += [
+            "",
+            f"{row['label']}, trained in BenchMARL on the same budget, {len(row['seeds'])} training seeds, same rate: "
+            + ", ".join(cells)
+            + ".",
+        ]
     return "\n".join(lines)
 
 

@@ -218,6 +218,7 @@ TINY = [
     "stats.reps=200",
     'readme=""',
     'ship=""',
+    "imported=[]",  # the built-in rows' runs are the repository's; the tiny run makes its own
 ]
 
 

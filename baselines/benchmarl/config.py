@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 from mas_quant_env.catalog import TASK_NAMES
 
+from ..config import check_int, check_num, check_table
 from ..errors import ConfigError
 
 #: the on-policy algorithms of BenchMARL this family is run with
@@ -70,42 +71,33 @@ class BenchmarlConfig:
     overrides: tuple = ()
 
     def __post_init__(self):
-        def bad(name, allowed):
-            raise ConfigError(f"benchmarl.{name} must be {allowed}, got {getattr(self, name)!r}")
-
+        w = "benchmarl"
         if self.algorithm not in ALGORITHMS:
-            bad("algorithm", f"one of {list(ALGORITHMS)}")
+            raise ConfigError(f"{w}.algorithm must be one of {list(ALGORITHMS)}, got {self.algorithm!r}")
         if self.task not in TASK_NAMES:
-            bad("task", f"one of {list(TASK_NAMES)}")
-        for name, low in (("seed", 0), ("total_timesteps", 1), ("slots", 1), ("n_steps", 1), ("minibatches", 1)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < low:
-                bad(name, f"an integer >= {low}")
-        for name, low in (("epochs", 1), ("evaluations", 1), ("threads", 1)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < low:
-                bad(name, f"an integer >= {low}")
-        for name, lo, hi in (
-            ("lr", 0, 1),
-            ("gamma", 0, 1),
-            ("lmbda", 0, 1),
-            ("clip_epsilon", 0, 1),
-            ("initial_scale", 0, 10),
-        ):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo < v <= hi:
-                bad(name, f"a number in ({lo}, {hi}]")
-        cells = tuple(self.num_cells)
-        if not cells or any(isinstance(c, bool) or not isinstance(c, int) or c < 1 for c in cells):
-            bad("num_cells", "a non-empty list of integers >= 1")
-        object.__setattr__(self, "num_cells", cells)
-        if not isinstance(self.env, dict) or {"task", "render_mode"} & set(self.env):
-            bad("env", "a table of env keywords without task or render_mode")
+            raise ConfigError(f"{w}.task must be one of {list(TASK_NAMES)}, got {self.task!r}")
+        check_int(w, "seed", self.seed, 0)
+        for name in ("total_timesteps", "slots", "n_steps", "minibatches", "epochs", "evaluations", "threads"):
+            check_int(w, name, getattr(self, name), 1)
+        for name in ("lr", "gamma", "lmbda", "clip_epsilon"):
+            check_num(w, name, getattr(self, name), 0, strict=True, hi=1)
+        check_num(w, "initial_scale", self.initial_scale, 0, strict=True, hi=10)
+        cells = self.num_cells
+        if not isinstance(cells, (list, tuple)) or not cells:
+            raise ConfigError(f"{w}.num_cells must be a non-empty list of integers >= 1, got {cells!r}")
+        for c in cells:
+            check_int(w, "num_cells[]", c, 1)
+        object.__setattr__(self, "num_cells", tuple(cells))
+        check_table(w, "env", self.env)
+        if {"task", "render_mode"} & set(self.env):
+            raise ConfigError(f"{w}.env must be a table of env keywords without task or render_mode, got {self.env!r}")
         if isinstance(self.overrides, str) or not all(isinstance(o, str) and "=" in o for o in self.overrides):
-            bad("overrides", 'a list of Hydra overrides "key=value"')
+            raise ConfigError(f'{w}.overrides must be a list of Hydra overrides "key=value", got {self.overrides!r}')
         object.__setattr__(self, "overrides", tuple(self.overrides))
         if self.frames_per_batch // self.minibatches < 1:
-            bad("minibatches", f"at most the frames per batch ({self.frames_per_batch})")
+            raise ConfigError(
+                f"{w}.minibatches must be at most the frames per batch ({self.frames_per_batch}), got {self.minibatches}"
+            )
 
     @classmethod
     def from_dict(cls, data: dict) -> BenchmarlConfig:
