@@ -292,7 +292,7 @@ def evaluate_config(cfg: EvalConfig, policy_specs: list, out_dir=None, title="Ev
     train_spec = dict(cfg.train_scenario)
     runs = [p for p in policies if not p.raw]
     if not train_spec and runs:
-        train_spec = dict(runs[0].config.scenario)
+        train_spec = runs[0].train_scenario
     specs = cfg.scenarios or default_eval_scenarios(train_spec)
     scenarios = {k: build_scenario(v) for k, v in specs.items()}
     env, (w_track, w_input) = cfg.split_env()

@@ -94,6 +94,11 @@ class ExportedPolicy(LearnedPolicy):
         self.env_options = self.pick_env_options({**TASK_DEFAULTS["v1"], **env})
         self.deterministic = True
 
+    @property
+    def train_scenario(self) -> dict:
+        """The task the run trained on, as a scenario spec."""
+        return {"task": self.config.get("env", {}).get("task", "paper")}
+
     def describe(self) -> dict:
         return {**super().describe(), "policy_file": str(self.run_dir / POLICY_FILE)}
 

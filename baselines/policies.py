@@ -118,6 +118,12 @@ class LearnedPolicy(Policy):
         """The input scale the policy acts through (the env default when its run left it out)."""
         return self.options.u_max
 
+    @property
+    def train_scenario(self) -> dict:
+        """The scenario spec of the run's training (:func:`~.scenarios.build_scenario`): the
+        evaluation's ``train`` column when none is configured."""
+        return dict(self.config.scenario)
+
     def describe(self) -> dict:
         return {
             **super().describe(),

@@ -82,3 +82,17 @@ def test_incomplete_run_and_bad_export_options_are_refused(tmp_path):
     with pytest.raises(ValueError, match="squash must be one of"):
         save_mlp(tmp_path / "p.npz", layers, "tanh", "sigmoid")
     assert not (tmp_path / "p.npz").exists()
+
+
+def test_evaluate_command_takes_an_exported_run(tmp_path):
+    """``mas-quant-env evaluate RUN``: the run's own task is the ``train`` column."""
+    pytest.importorskip("matplotlib")  # the results' figures
+    from mas_quant_env.cli import main as cli_main
+
+    run = exported_run(tmp_path / "run", random_layers(np.random.default_rng(4)), env={**ENV, "task": "cyclic"})
+    out = tmp_path / "ev"
+    argv = ["evaluate", str(run), "--baselines", "zero", "--set", "n_seeds=1", "--set", "horizon=1.0"]
+    assert cli_main([*argv, "--set", "settle=0.5", "--out", str(out)]) == 0
+    res = json.loads((out / "results.json").read_text())
+    assert res["settings"]["scenario_specs"]["train"] == {"task": "cyclic"}
+    assert set(res["per_seed"]) == {"mappo_v1", "zero input"}
