@@ -27,7 +27,7 @@ from mas_quant_env.options import EnvOptions
 
 from .config import EvalConfig
 from .errors import ConfigError
-from .exported import ExportedPolicy, is_exported_run
+from .exported import POLICY_FILE, ExportedPolicy, is_exported_run
 from .metrics import METRICS, aggregate, episode_metrics, score_weights
 from .policies import ANALYTIC, Policy, analytic_policy, env_kwargs
 from .report import metrics_table, write_results
@@ -199,14 +199,15 @@ ZOO_PREFIX = "zoo:"
 
 def shipped_policies() -> list:
     """The names of the shipped policies: ``<config>/<task>/seed<k>`` (e.g. ``ppo_v1/paper/seed0``)."""
-    return sorted(p.parent.relative_to(ZOO).as_posix() for p in ZOO.glob("*/*/*/model.zip"))
+    found = [*ZOO.glob("*/*/*/model.zip"), *ZOO.glob(f"*/*/*/{POLICY_FILE}")]  # SB3, or an exported actor
+    return sorted(p.parent.relative_to(ZOO).as_posix() for p in found)
 
 
 def shipped_policy(name: str) -> Path:
     """The run folder of the shipped policy ``name`` (:func:`shipped_policies`); ConfigError
     listing the names otherwise."""
     path = ZOO / name
-    if ".." in Path(name).parts or not (path / "model.zip").is_file():
+    if ".." in Path(name).parts or not ((path / "model.zip").is_file() or is_exported_run(path)):
         names = shipped_policies()
         shown = ", ".join(names[:8]) + (f", ... ({len(names)} in all)" if len(names) > 8 else "")
         raise ConfigError(f"policy '{ZOO_PREFIX}{name}': no shipped policy of that name; shipped: {shown or 'none'}")

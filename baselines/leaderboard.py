@@ -52,7 +52,7 @@ from .aggregate import iqm_interval, normalized_score, probability_of_improvemen
 from .config import EvalConfig, TrainConfig, check_bool, check_int, check_num, check_table, from_dict, slug
 from .errors import ConfigError
 from .evaluate import evaluate
-from .exported import POLICY_FILE, ExportedPolicy, is_exported_run
+from .exported import POLICY_FILE, ExportedPolicy
 from .policies import KFilterPolicy, OpenLoop, PDConsensus, ZeroInput
 from .runs import versions
 from .sb3 import SB3Policy
@@ -318,10 +318,11 @@ class LeaderboardConfig:
                     f"{w}: needs exactly the keys {list(IMPORTED_KEYS)}; unknown {sorted(unknown)}, missing {sorted(missing)}"
                 )
             label = row["label"]
-            if not isinstance(label, str) or not label or "," in label or label.lower() in ROW_IDS | set(labels):
+            taken = ROW_IDS | {n.lower() for n in KIND_NAMES.values()} | set(labels)
+            if not isinstance(label, str) or not label or "," in label or label.lower() in taken:
                 raise ConfigError(
                     f"{w}.label must be a nonempty string without commas, unlike the analytic rows' names and "
-                    f"the other learned labels {labels}, got {label!r}"
+                    f"the other learned labels {sorted(taken)}, got {label!r}"
                 )
             labels.append(label.lower())
             if not isinstance(row["runs"], str) or not row["runs"]:
@@ -332,6 +333,7 @@ class LeaderboardConfig:
             if (
                 not isinstance(tasks, list)
                 or not tasks
+                or not all(isinstance(t, str) for t in tasks)
                 or len(set(map(str, tasks))) != len(tasks)
                 or set(tasks) - set(TASK_NAMES)
             ):
@@ -355,11 +357,14 @@ class LeaderboardConfig:
             for t in row["tasks"]:
                 by_task[t] = [Path(row["runs"]) / t / f"seed{s}" for s in row["seeds"]]
                 for d in by_task[t]:
-                    if not (is_exported_run(d) and (d / "train_info.json").is_file()):
+                    try:  # everything the evaluation and the records read, before any work
+                        ExportedPolicy(d)
+                        imported_record(d, t)
+                    except (OSError, ValueError, KeyError, TypeError) as exc:
                         raise ConfigError(
                             f"leaderboard.imported ({row['label']}): {str(d)!r} is not a complete run folder with "
-                            f"{POLICY_FILE} (train it first: docs/integrations.md, BenchMARL)"
-                        )
+                            f"{POLICY_FILE} (train it first: docs/integrations.md, BenchMARL): {exc}"
+                        ) from None
         return out
 
     @classmethod
@@ -867,6 +872,8 @@ def cross_task(cfg: LeaderboardConfig, out: dict) -> dict:
             for x in xs:
                 groups.setdefault(tuple(np.intersect1d(where[x], where[a])), []).append(x)
             for idx, group in groups.items():
+                if not idx:  # no entry where both have a score: no comparison
+                    continue
                 sub = {n: scores[n][:, list(idx)] for n in (a, *group)}
                 got = probability_of_improvement(sub, [(x, a) for x in group], st["reps"], st["seed"])
                 for x in group:
@@ -925,33 +932,38 @@ def imported_runs(imported_dirs: dict, entry: str) -> dict:
 EXPORT_SKIP = ("benchmarl",)
 
 
+def imported_record(d: Path, task: str) -> dict:
+    """One imported run's record: its config and hash, policy hash, seed, commit, versions,
+    wall time, agent-steps (from the run folder's own files)."""
+    info = json.loads((d / "train_info.json").read_text())
+    vers = json.loads((d / "versions.json").read_text())
+    conf = read_toml(d / "config.toml")
+    for key in ("wall_seconds", "agent_steps"):
+        if not isinstance(info.get(key), (int, float)):
+            raise KeyError(f"train_info.json has no number {key!r}")
+    return {
+        "task": task,
+        "seed": conf.get("seed"),
+        "backend": (d / "backend.txt").read_text().strip(),
+        "config": conf,
+        "config_sha256": config_hash(conf),
+        "policy_sha256": hashlib.sha256((d / POLICY_FILE).read_bytes()).hexdigest(),
+        "commit": vers.get("versions", {}).get("git_commit"),
+        "dirty": vers.get("versions", {}).get("git_dirty"),
+        "versions": {k: v for k, v in vers.items() if k != "versions"} | vers.get("versions", {}),
+        "cpu": info.get("cpu"),
+        "wall_seconds": info["wall_seconds"],
+        "agent_steps": info["agent_steps"],
+        "frames": info.get("frames"),
+    }
+
+
 def imported_records(imported_dirs: dict) -> dict:
-    """Per imported row and run: its config and hash, seed, commit, versions, wall time,
-    agent-steps (from the run folder's own records)."""
-    out = {}
-    for label, by_task in imported_dirs.items():
-        out[label] = rec = {}
-        for task, dirs in by_task.items():
-            for d in dirs:
-                info = json.loads((d / "train_info.json").read_text())
-                vers = json.loads((d / "versions.json").read_text())
-                conf = read_toml(d / "config.toml")
-                rec[f"{task}/{d.name}"] = {
-                    "task": task,
-                    "seed": conf.get("seed"),
-                    "backend": (d / "backend.txt").read_text().strip(),
-                    "config": conf,
-                    "config_sha256": config_hash(conf),
-                    "policy_sha256": hashlib.sha256((d / POLICY_FILE).read_bytes()).hexdigest(),
-                    "commit": vers["versions"].get("git_commit"),
-                    "dirty": vers["versions"].get("git_dirty"),
-                    "versions": {k: v for k, v in vers.items() if k != "versions"} | vers["versions"],
-                    "cpu": info.get("cpu"),
-                    "wall_seconds": info.get("wall_seconds"),
-                    "agent_steps": info.get("agent_steps"),
-                    "frames": info.get("frames"),
-                }
-    return out
+    """Per imported row and run: :func:`imported_record`."""
+    return {
+        label: {f"{task}/{d.name}": imported_record(d, task) for task, dirs in by_task.items() for d in dirs}
+        for label, by_task in imported_dirs.items()
+    }
 
 
 def ship_runs(cfg: LeaderboardConfig, run_dirs: dict) -> None:

@@ -231,17 +231,22 @@ def _imported_protocol(cfg: LeaderboardConfig, out: dict) -> str:
         if not recs:
             continue
         c, v = recs[0]["config"], recs[0]["versions"]
-        steps = sorted({r["agent_steps"] for r in recs})
         walls = [r["wall_seconds"] / 60 for r in recs]
         parts.append(
             f"**{row['label']}**: `{c.get('name')}` ({c.get('algorithm', '').upper()}, BenchMARL "
             f"{v.get('benchmarl')}, torchrl {v.get('torchrl')}) trained outside this command in its own "
             f"environment on {', '.join(f'`{t}`' for t in row['tasks'])}, training seeds {row['seeds']}, "
-            f"{' to '.join(f'{n:,}' for n in steps)} agent-steps per run ({min(walls):.1f} to {max(walls):.1f} min "
+            f"{_budget(out, row['label'])} agent-steps per run ({min(walls):.1f} to {max(walls):.1f} min "
             f"each), its shared actor exported and evaluated deterministically by the same protocol "
             f"(BenchMARL's own marl-eval JSON of each run: `{row['runs']}/<task>/seed<k>/marl_eval.json`)."
         )
     return " ".join(parts)
+
+
+def _budget(out: dict, label: str) -> str:
+    """The agent-steps of an imported row's runs (a range if they differ)."""
+    steps = sorted({r["agent_steps"] for r in out.get("imported", {}).get(label, {}).values()})
+    return " to ".join(f"{n:,}" for n in steps) if steps else "?"
 
 
 def _imported_section(cfg: LeaderboardConfig, out: dict) -> list:
@@ -478,9 +483,8 @@ def leaderboard_readme(cfg: LeaderboardConfig, out: dict) -> str:
             )
         lines += [
             "",
-            f"{row['label']}, trained in BenchMARL on the same budget, {len(row['seeds'])} training seeds, same rate: "
-            + ", ".join(cells)
-            + ".",
+            f"{row['label']}, trained in BenchMARL ({_budget(out, row['label'])} agent-steps per run), "
+            f"{len(row['seeds'])} training seeds, same rate: " + ", ".join(cells) + ".",
         ]
     return "\n".join(lines)
 

@@ -208,8 +208,14 @@ def test_tiny_runs_export_and_evaluate_with_the_protocol(tiny_runs):
 def test_exported_actor_is_the_benchmarl_policy(tmp_path):
     _benchmarl()
     import torch
-    from mas_quant_baselines.benchmarl.train import actor_layers, build_experiment, deterministic_actions
-    from mas_quant_baselines.exported import ExportedPolicy, save_mlp
+    from mas_quant_baselines.benchmarl.train import (
+        actor_layers,
+        build_experiment,
+        check_exportable,
+        deterministic_actions,
+        export,
+    )
+    from mas_quant_baselines.exported import ExportedPolicy
     from test_exported import exported_run
 
     for algorithm in ("mappo", "ippo"):
@@ -218,12 +224,24 @@ def test_exported_actor_is_the_benchmarl_policy(tmp_path):
             for p in exp.policy.parameters():
                 p.add_(0.3 * torch.randn_like(p))
         obs = np.random.default_rng(0).normal(0, 2, (5, 4, 11)).astype(np.float32)
-        layers, act = actor_layers(exp)
-        pol = ExportedPolicy(exported_run(tmp_path / f"{algorithm}-run", layers, act))
+        layers, act, squash = actor_layers(exp)
+        assert squash == "tanh"
+        pol = ExportedPolicy(exported_run(tmp_path / f"{algorithm}-run", layers, act, squash))
         np.testing.assert_allclose(
             pol.forward(obs.reshape(-1, 11)).reshape(5, 4, 1), deterministic_actions(exp, obs), rtol=0, atol=1e-6
         )
-        save_mlp(tmp_path / "x.npz", layers, act, "tanh")
+        export(exp, tmp_path / f"{algorithm}.npz")  # checks itself against BenchMARL's actions
+        with np.load(tmp_path / f"{algorithm}.npz") as f:
+            np.testing.assert_array_equal(f["weight_0"], layers[0][0])
+    # a Gaussian actor without the tanh squash exports as "clip" and still matches
+    cfg = BenchmarlConfig(total_timesteps=1, overrides=("algorithm.use_tanh_normal=false",), **TINY)
+    exp = build_experiment(cfg, tmp_path / "normal")
+    assert actor_layers(exp)[2] == "clip"
+    export(exp, tmp_path / "normal.npz")
+    # an actor this cannot export is refused before training
+    cfg = BenchmarlConfig(total_timesteps=1, overrides=("experiment.share_policy_params=false",), **TINY)
+    with pytest.raises(ValueError, match="shared parameters"):
+        check_exportable(build_experiment(cfg, tmp_path / "unshared"))
 
 
 def test_an_interrupted_run_resumes_from_its_checkpoint(tmp_path):
@@ -232,14 +250,18 @@ def test_an_interrupted_run_resumes_from_its_checkpoint(tmp_path):
     _benchmarl()
     from mas_quant_baselines.benchmarl.train import train
 
-    cfg = BenchmarlConfig(total_timesteps=1024, **TINY)
+    cfg = BenchmarlConfig(total_timesteps=2048, **TINY)  # 4 batches, a checkpoint after each
     run = train(cfg, tmp_path / "run").path
     assert json.loads((run / "train_info.json").read_text())["resumed_from"] is None
     (run / "train_info.json").unlink()
+    ckpts = sorted(run.glob("benchmarl/*/checkpoints/checkpoint_*.pt"), key=lambda p: int(p.stem.split("_")[-1]))
+    ckpts[-1].unlink()  # killed before the last checkpoint: the last batch is trained again
+    ckpts[-2].write_bytes(ckpts[-2].read_bytes()[:100])  # and while writing this one: truncated, skipped
     info = json.loads((train(cfg, run).path / "train_info.json").read_text())
-    assert info["resumed_from"].startswith("benchmarl/") and info["frames"] == cfg.frames
+    assert info["resumed_from"] == ckpts[-3].relative_to(run).as_posix()
+    assert info["frames"] == cfg.frames and info["iterations"] == cfg.iterations
     with pytest.raises(ConfigError, match="run_dir .* is not empty"):
-        train(BenchmarlConfig(total_timesteps=2048, **TINY), run)
+        train(BenchmarlConfig(total_timesteps=4096, **TINY), run)
 
 
 def test_hydra_entry_point_runs_a_task(tmp_path):

@@ -96,3 +96,13 @@ def test_evaluate_command_takes_an_exported_run(tmp_path):
     res = json.loads((out / "results.json").read_text())
     assert res["settings"]["scenario_specs"]["train"] == {"task": "cyclic"}
     assert set(res["per_seed"]) == {"mappo_v1", "zero input"}
+
+
+def test_a_shipped_exported_run_evaluates_by_name(tmp_path, monkeypatch):
+    """``zoo:<config>/<task>/seed<k>`` names an exported run as it names an SB3 one."""
+    from mas_quant_baselines import evaluate as ev
+
+    exported_run(tmp_path / "zoo" / "mappo_v1" / "paper" / "seed0", random_layers(np.random.default_rng(5)))
+    monkeypatch.setattr(ev, "ZOO", tmp_path / "zoo")
+    assert ev.shipped_policies() == ["mappo_v1/paper/seed0"]
+    assert isinstance(ev.build_policy("zoo:mappo_v1/paper/seed0"), ExportedPolicy)

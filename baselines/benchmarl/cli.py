@@ -50,11 +50,14 @@ def ship(run_dir: Path, target: Path) -> None:
 
     RunFolder(run_dir).require_complete()
     target.parent.mkdir(parents=True, exist_ok=True)
-    if target.exists():
-        shutil.rmtree(target)
-    with atomic_dir(target) as tmp:
+    new = target.with_name(target.name + ".new")
+    shutil.rmtree(new, ignore_errors=True)
+    with atomic_dir(new) as tmp:  # the whole copy first, then the swap
         skip = lambda d, names: [EXPERIMENT_DIR] if Path(d) == run_dir else []  # noqa: E731
         shutil.copytree(run_dir, tmp, ignore=skip, dirs_exist_ok=True)
+    if target.exists():
+        shutil.rmtree(target)
+    new.rename(target)
 
 
 def configs(args) -> list:

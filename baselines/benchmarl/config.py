@@ -22,8 +22,14 @@ here                   ppo_v1 (SB3)        BenchMARL option
 
 Frames are env steps of BenchMARL: one frame is a decision of all N agents of a copy, so a
 budget of ``total_timesteps`` agent-steps is ``total_timesteps / N`` frames, rounded up to
-whole batches. SB3's observation and reward normalization (``VecNormalize``) has no BenchMARL
-counterpart and is not used.
+whole batches.
+
+What stays BenchMARL's own: its gradient clipping (``clip_grad_val = 5``; SB3 clips the norm at
+0.5), Adam's ``adam_eps = 1e-6`` (SB3 1e-5), ``critic_coef = 1`` (SB3's ``vf_coef`` 0.5),
+advantages not normalized (SB3 normalizes per minibatch), and a state-dependent Gaussian scale
+before the tanh squash (SB3: a state-independent log standard deviation, no squash, the env
+clips); SB3's observation and reward normalization (``VecNormalize``) has no BenchMARL
+counterpart. ``overrides`` sets any of them (``"experiment.clip_grad_val=0.5"``).
 """
 
 from __future__ import annotations
@@ -39,6 +45,22 @@ from ..errors import ConfigError
 
 #: the on-policy algorithms of BenchMARL this family is run with
 ALGORITHMS = ("mappo", "ippo")
+
+
+def hydra_value(v) -> str:
+    """``v`` as a Hydra override value: ``null``, ``true``/``false``, numbers, lists, and
+    strings quoted (so that a path or a number-like string keeps its type and characters)."""
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ",".join(hydra_value(x) for x in v) + "]"
+    if isinstance(v, str):
+        return "'" + v.replace("\\", "\\\\").replace("'", "\\'") + "'"
+    raise ConfigError(f"benchmarl.env: {v!r} has no Hydra override form (use numbers, strings, booleans, lists)")
 
 
 @dataclass(frozen=True)
@@ -156,12 +178,12 @@ class BenchmarlConfig:
             f"experiment.lr={self.lr}",
             f"experiment.gamma={self.gamma}",
             f"experiment.evaluation_interval={fpb * math.ceil(self.iterations / self.evaluations)}",
-            f"experiment.save_folder={save_folder}",
+            f"experiment.save_folder={hydra_value(str(save_folder))}",
             f"algorithm.lmbda={self.lmbda}",
             f"algorithm.clip_epsilon={self.clip_epsilon}",
             f"algorithm.scale_mapping=biased_softplus_{self.initial_scale}",
             f"model.num_cells={cells}",
             f"critic_model.num_cells={cells}",
         ]
-        out += [f"++task.{k}={v}" for k, v in self.env.items()]
+        out += [f"++task.{k}={hydra_value(v)}" for k, v in self.env.items()]
         return out + list(self.overrides)

@@ -58,7 +58,8 @@ class ConsensusTorchRLEnv(EnvBase):
     device : str or torch.device
     **kwargs
         The keywords of :func:`mas_quant_env.consensus_tracking_v1.parallel_env` (``task``,
-        ``max_cycles``, ``u_max``, ``observation``, ...); ``render_mode`` must be None.
+        ``max_cycles``, ``u_max``, ``observation``, ...); ``render_mode`` must be None and
+        ``u_max`` a number (actions are bounded).
 
     Attributes
     ----------
@@ -77,6 +78,8 @@ class ConsensusTorchRLEnv(EnvBase):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         self._view = view = _Batch(kwargs, int(num_envs))
+        if view.options.u_max is None:  # TanhNormal policies need finite bounds, [-1, 1] x u_max
+            raise ValueError("ConsensusTorchRLEnv needs u_max > 0 (actions in [-1, 1] scaled by it), got None")
         super().__init__(device=device, batch_size=torch.Size([int(num_envs)]))
         self.n_agents = n = view.n_agents
         self.max_cycles = view.max_cycles

@@ -8,9 +8,10 @@ state ``"state"`` offered to centralized critics (MAPPO, MASAC). The evaluation 
 ``max_cycles`` decisions long, the training episodes' length.
 
 BenchMARL 1.5.2 finds its tasks in ``benchmarl.environments.task_config_registry``;
-:func:`register` (run on import of this module) adds the family there and its YAML schema to
-Hydra's ConfigStore, so ``MasQuantTask.PAPER.get_from_yaml()`` works from Python and
-``task=mas_quant/paper`` from :mod:`.run`'s Hydra entry point.
+:func:`register` (run on import of this module) adds the family there, so
+``MasQuantTask.PAPER.get_from_yaml()`` works from Python and ``task=mas_quant/paper`` from
+:mod:`.run`'s Hydra entry point. The YAMLs have no typed schema (BenchMARL warns "TaskConfig
+python dataclass not found"): the env checks every keyword when it is built.
 """
 
 from __future__ import annotations

@@ -27,44 +27,87 @@ from ..errors import ConfigError
 from ..exported import POLICY_FILE, save_mlp
 from ..runs import RunFolder, cpu_name, prepare_dir, versions
 from ..tomlio import read_toml
-from .config import BenchmarlConfig
-from .task import CONF_DIR, MasQuantTask
+from .config import BenchmarlConfig, hydra_value
+from .task import CONF_DIR
 
 #: BenchMARL's folder inside the run folder
 EXPERIMENT_DIR = "benchmarl"
 
 
+def compose(cfg: BenchmarlConfig, save_folder, restore_file=None):
+    """The Hydra config of ``cfg`` (this family's ``config.yaml`` with
+    :meth:`~.config.BenchmarlConfig.hydra_overrides`), as :mod:`.run` composes it."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    overrides = cfg.hydra_overrides(Path(save_folder).absolute())
+    if restore_file is not None:
+        overrides.append(f"experiment.restore_file={hydra_value(str(Path(restore_file).absolute()))}")
+    with initialize_config_dir(str(CONF_DIR), version_base=None):
+        return hydra_compose("config", overrides=overrides)
+
+
 def task_env(cfg: BenchmarlConfig) -> dict:
-    """The env keywords of the run: the task's YAML, then ``cfg.env``."""
-    return {**MasQuantTask[cfg.task.upper()].get_from_yaml().config, **cfg.env}
+    """The env keywords the run trains with: the task's YAML under ``cfg.env`` and any
+    ``task.*`` override, read from the composed config."""
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(compose(cfg, ".").task, resolve=True)
 
 
 def build_experiment(cfg: BenchmarlConfig, save_folder, restore_file=None):
-    """The BenchMARL ``Experiment`` of ``cfg`` (composed from this family's Hydra configs, as
-    :mod:`.run` composes them), writing under ``save_folder``."""
+    """The BenchMARL ``Experiment`` of ``cfg``, writing under ``save_folder``."""
     from benchmarl.hydra_config import load_experiment_from_hydra
-    from hydra import compose, initialize_config_dir
 
     Path(save_folder).mkdir(parents=True, exist_ok=True)
-    overrides = cfg.hydra_overrides(Path(save_folder).absolute())
-    if restore_file is not None:
-        overrides.append(f"experiment.restore_file={Path(restore_file).absolute()}")
-    with initialize_config_dir(str(CONF_DIR), version_base=None):
-        hcfg = compose("config", overrides=overrides)
-    return load_experiment_from_hydra(hcfg, task_name=f"mas_quant/{cfg.task}")
+    return load_experiment_from_hydra(compose(cfg, save_folder, restore_file), task_name=f"mas_quant/{cfg.task}")
 
 
-def actor_layers(experiment) -> tuple[list, str]:
-    """(layers, activation) of the experiment's shared actor MLP: (weight, bias) numpy arrays."""
+def actor_layers(experiment) -> tuple[list, str, str]:
+    """(layers, activation, squash) of the experiment's shared actor: its MLP's (weight, bias)
+    numpy arrays, and how the output's location becomes the deterministic action (TanhNormal:
+    ``"tanh"``; Normal: ``"clip"``, the env clips). ValueError for an actor this cannot export."""
     model = experiment.policy[0].module[0].module[0]  # ProbabilisticActor -> TensorDictSequential -> Mlp
-    mlp = model.mlp
-    if not mlp.share_params or mlp.centralized:
-        raise ValueError("only a decentralized actor with shared parameters can be exported")
+    mlp = getattr(model, "mlp", None)
+    if mlp is None or not mlp.share_params or mlp.centralized:
+        raise ValueError("only a decentralized MLP actor with shared parameters can be exported")
+    acts = {torch.nn.Tanh: "tanh", torch.nn.ReLU: "relu"}
+    if mlp.activation_class not in acts:
+        raise ValueError(f"the actor's activation must be one of {list(acts)}, got {mlp.activation_class}")
     params = dict(mlp.params.flatten_keys(".").items())
     ks = sorted({int(k.split(".")[0]) for k in params})
+    if set(params) != {f"{k}.{p}" for k in ks for p in ("weight", "bias")}:
+        raise ValueError(f"the actor must be Linear layers and activations only, got parameters {sorted(params)}")
     layers = [(params[f"{k}.weight"].detach().numpy(), params[f"{k}.bias"].detach().numpy()) for k in ks]
-    act = {torch.nn.Tanh: "tanh", torch.nn.ReLU: "relu"}[mlp.activation_class]
-    return layers, act
+    squash = "tanh" if experiment.algorithm_config.use_tanh_normal else "clip"
+    return layers, acts[mlp.activation_class], squash
+
+
+def check_exportable(experiment) -> None:
+    """Refuse, before training, a run whose actor cannot be exported or that writes no marl-eval JSON."""
+    actor_layers(experiment)
+    if not (experiment.config.evaluation and experiment.config.create_json):
+        raise ConfigError("benchmarl: experiment.evaluation and experiment.create_json must stay true (marl-eval JSON)")
+
+
+def export(experiment, path: Path) -> None:
+    """Write the experiment's actor to ``path`` (``policy.npz``) and check, on random
+    observations, that :class:`~mas_quant_baselines.exported.ExportedPolicy`'s forward pass
+    gives BenchMARL's deterministic actions (ValueError otherwise; nothing is written)."""
+    from ..exported import ACTIVATIONS
+
+    layers, activation, squash = actor_layers(experiment)
+    n, d = experiment.test_env.n_agents, experiment.observation_spec["agents", "observation"].shape[-1]
+    obs = np.random.default_rng(0).normal(0.0, 2.0, (64, n, d)).astype(np.float32)
+    h = obs.reshape(-1, d)
+    for k, (w, b) in enumerate(layers):
+        h = h @ w.T + b
+        h = ACTIVATIONS[activation](h) if k < len(layers) - 1 else h
+    ours = np.tanh(h[:, :1]) if squash == "tanh" else np.clip(h[:, :1], -1, 1)
+    theirs = np.clip(deterministic_actions(experiment, obs).reshape(-1, 1), -1, 1)
+    if not np.allclose(ours, theirs, rtol=0, atol=1e-5):
+        raise ValueError(f"the exported actor differs from BenchMARL's by {np.abs(ours - theirs).max():.3g}")
+    save_mlp(path, layers, activation, squash)
 
 
 def _interrupted(run_dir: Path, config: dict) -> bool:
@@ -78,10 +121,18 @@ def _interrupted(run_dir: Path, config: dict) -> bool:
 
 
 def _latest_checkpoint(run_dir: Path):
+    """The newest of the run's BenchMARL checkpoints that loads (a run killed while saving one
+    leaves a truncated file), or None."""
     found = sorted(
         run_dir.glob(f"{EXPERIMENT_DIR}/*/checkpoints/checkpoint_*.pt"), key=lambda p: int(p.stem.split("_")[-1])
     )
-    return found[-1] if found else None
+    for path in reversed(found):
+        try:
+            torch.load(path, map_location="cpu", weights_only=False)
+            return path
+        except Exception as exc:  # any unreadable checkpoint is skipped
+            print(f"[benchmarl] skipping the unreadable checkpoint {path}: {type(exc).__name__}", flush=True)
+    return None
 
 
 def train(cfg: BenchmarlConfig, run_dir) -> RunFolder:
@@ -105,6 +156,7 @@ def train(cfg: BenchmarlConfig, run_dir) -> RunFolder:
         run_dir / EXPERIMENT_DIR,
         restore,
     )
+    check_exportable(exp)
     import benchmarl
     import tensordict
     import torchrl
@@ -120,17 +172,18 @@ def train(cfg: BenchmarlConfig, run_dir) -> RunFolder:
     )
     t0 = time.perf_counter()
     exp.run()
-    wall = time.perf_counter() - t0
-    layers, activation = actor_layers(exp)
-    save_mlp(run_dir / POLICY_FILE, layers, activation, squash="tanh")
+    session = time.perf_counter() - t0
+    export(exp, run_dir / POLICY_FILE)
     folder = Path(exp.folder_name)
     copy_file(folder / f"{folder.name}.json", run_dir / "marl_eval.json")
+    wall = float(exp.total_time) if restore is not None else session  # BenchMARL's sum over the sessions
     run.write_train_info(
         {
             "frames": int(exp.total_frames),
             "agent_steps": int(exp.total_frames) * cfg.n_agents,
             "iterations": int(exp.n_iters_performed),
             "wall_seconds": wall,
+            "session_seconds": session,
             "agent_steps_per_second": int(exp.total_frames) * cfg.n_agents / wall,
             "resumed_from": None if restore is None else str(restore.relative_to(run_dir)),
             "cpu": cpu_name(),
