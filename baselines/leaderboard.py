@@ -878,9 +878,15 @@ def cross_task(cfg: LeaderboardConfig, out: dict) -> dict:
                 got = probability_of_improvement(sub, [(x, a) for x in group], st["reps"], st["seed"])
                 for x in group:
                     imp[x][a] = list(got[x, a])
+        same_entries = {  # each imported row's IQM beside the leaderboard's learned row's on the same entries
+            x: list(iqm_interval({lab: scores[lab][:, where[x]]}, st["reps"], st["seed"])[lab])
+            for x in others
+            if x != lab and lab in where
+        }
         result[key] = {
             "entries": names,
             "left_out": left_out,
+            "learned_iqm_on_entries_of": same_entries,
             "entries_of": {n: [names[i] for i in idx] for n, idx in where.items()},
             "reps": st["reps"],
             "analytic": analytic,

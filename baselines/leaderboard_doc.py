@@ -281,16 +281,30 @@ def _imported_section(cfg: LeaderboardConfig, out: dict) -> list:
                 f"| `{task}` | {r['label']} | {k} | {fmt_cell(s['rms_error'], 'rms_error')} | "
                 f"{fmt_cell(s['mean_reward'], 'mean_reward')} | " + " | ".join(cells) + " |"
             )
-    for track in TRACKS:
-        agg = out.get("aggregate", {}).get(track, {})
-        got = [
-            f"P({x['label']} > {lab}) = {p[0]:.2f} [{p[1]:.2f}, {p[2]:.2f}] on {_entries_of(agg, x['label'])} tasks"
-            for x in cfg.imported
-            if (p := agg.get("improvement", {}).get(x["label"], {}).get(lab))
+    agg = out.get("aggregate", {}).get("same_rate", {})
+    got = []
+    for x in cfg.imported:
+        p = agg.get("improvement", {}).get(x["label"], {}).get(lab)
+        mine, theirs = agg.get("iqm", {}).get(x["label"]), agg.get("learned_iqm_on_entries_of", {}).get(x["label"])
+        if p and mine and theirs:
+            got.append(
+                f"{x['label']} {_interval(mine)} against {lab} {_interval(theirs)} on the same "
+                f"{_entries_of(agg, x['label'])} tasks, P({x['label']} > {lab}) = {_interval(p, '.2f')}"
+            )
+    if got:
+        lines += [
+            "",
+            "Across tasks, same rate: IQM of the normalized score [95 % stratified-bootstrap interval] and the "
+            f"probability of improvement, as above (both rows decide every {period_text(cfg.tracks['same_rate'])}, "
+            "so the comparison is the same on the best-rate track): " + "; ".join(got) + ".",
         ]
-        if got:
-            lines += ["", f"Across tasks, {TRACK_TITLES[track]} (normalized score, as above): " + "; ".join(got) + "."]
     return lines
+
+
+def _interval(v: list, fmt: str = "") -> str:
+    """``value [low, high]``."""
+    f = (lambda x: format(x, fmt)) if fmt else fmt_value
+    return f"{f(v[0])} [{f(v[1])}, {f(v[2])}]"
 
 
 def _heldout_section(cfg: LeaderboardConfig, out: dict) -> list:
