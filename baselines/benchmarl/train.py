@@ -24,7 +24,7 @@ import torch
 from mas_quant_env.files import copy_file
 
 from ..errors import ConfigError
-from ..exported import POLICY_FILE, save_mlp
+from ..exported import ACTIVATIONS, POLICY_FILE, save_mlp
 from ..runs import RunFolder, cpu_name, prepare_dir, versions
 from ..tomlio import read_toml
 from .config import BenchmarlConfig, hydra_value
@@ -94,8 +94,6 @@ def export(experiment, path: Path) -> None:
     """Write the experiment's actor to ``path`` (``policy.npz``) and check, on random
     observations, that :class:`~mas_quant_baselines.exported.ExportedPolicy`'s forward pass
     gives BenchMARL's deterministic actions (ValueError otherwise; nothing is written)."""
-    from ..exported import ACTIVATIONS
-
     layers, activation, squash = actor_layers(experiment)
     n, d = experiment.test_env.n_agents, experiment.observation_spec["agents", "observation"].shape[-1]
     obs = np.random.default_rng(0).normal(0.0, 2.0, (64, n, d)).astype(np.float32)
