@@ -178,14 +178,19 @@ class RunFolder:
     def require_complete(self) -> None:
         """ConfigError unless the run is :attr:`complete`: an interrupted run is not a policy yet."""
         if not self.complete:
+            how = (
+                "run its python -m mas_quant_baselines.benchmarl command again"
+                if (self.path / "backend.txt").is_file()
+                and (self.path / "backend.txt").read_text().strip() == "benchmarl"
+                else f"mas-quant-env train --resume {self.path}"
+            )
             raise ConfigError(
-                f"{self.path} is not a finished run (no train_info.json, which training writes last): "
-                f"continue it with mas-quant-env train --resume {self.path}"
+                f"{self.path} is not a finished run (no train_info.json, which training writes last): continue it with {how}"
             )
 
     @property
     def backend(self) -> str:
-        """``"sb3"`` or ``"rllib"``: ``backend.txt``; for a folder without it (written before it
+        """``"sb3"``, ``"rllib"`` or ``"benchmarl"``: ``backend.txt``; for a folder without it (written before it
         existed, or killed between ``config.toml`` and it), the configuration says: RLlib's has
         ``iterations``, SB3's does not (an unreadable one: ``"sb3"``, whose loader names the problem)."""
         try:

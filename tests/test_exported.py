@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from mas_quant_baselines.errors import ConfigError
 from mas_quant_baselines.evaluate import build_policy, evaluate
 from mas_quant_baselines.exported import POLICY_FILE, ExportedPolicy, save_mlp
 from mas_quant_baselines.policies import ZeroInput
@@ -74,7 +75,7 @@ def test_random_network_is_evaluated_with_finite_metrics(tmp_path):
 def test_incomplete_run_and_bad_export_options_are_refused(tmp_path):
     run = exported_run(tmp_path / "run", random_layers(np.random.default_rng(3)))
     (run / "train_info.json").unlink()
-    with pytest.raises(Exception, match="train_info"):
+    with pytest.raises(ConfigError, match="train_info.json.*run its python -m mas_quant_baselines.benchmarl command"):
         ExportedPolicy(run)
     layers = random_layers(np.random.default_rng(3))
     with pytest.raises(ValueError, match="activation must be one of"):
