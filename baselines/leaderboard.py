@@ -704,37 +704,26 @@ def entry_result(cfg: LeaderboardConfig, entry: str, rows: list, r: dict) -> dic
                 "summary": run_summary(r["per_seed"], [name]),
             }
         )
+
+    def learned_row(label: str, kind: str, runs: list) -> dict:
+        return {
+            "row": label,
+            "label": label,
+            "kind": kind,
+            "tracks": list(TRACKS),
+            "gains": {},
+            "period": r["decision_period"][runs[0]],
+            "runs": runs,
+            "not_applicable": None,
+            "summary": run_summary(r["per_seed"], runs),
+        }
+
     own = [run_name(lab, entry, s) for s in seeds] if entry in cfg.tasks else []
     if own:
-        out_rows.append(
-            {
-                "row": lab,
-                "label": lab,
-                "kind": "learned",
-                "tracks": list(TRACKS),
-                "gains": {},
-                "period": r["decision_period"][own[0]],
-                "runs": own,
-                "not_applicable": None,
-                "summary": run_summary(r["per_seed"], own),
-            }
-        )
+        out_rows.append(learned_row(lab, "learned", own))
     imported = {row["label"]: row["seeds"] for row in cfg.imported if entry in row["tasks"]}
     for label, isd in imported.items():
-        runs = [run_name(label, entry, s) for s in isd]
-        out_rows.append(
-            {
-                "row": label,
-                "label": label,
-                "kind": "imported",
-                "tracks": list(TRACKS),
-                "gains": {},
-                "period": r["decision_period"][runs[0]],
-                "runs": runs,
-                "not_applicable": None,
-                "summary": run_summary(r["per_seed"], runs),
-            }
-        )
+        out_rows.append(learned_row(label, "imported", [run_name(label, entry, s) for s in isd]))
     tracks = {}
     for track in TRACKS:
         analytic = [row["row"] for row in out_rows if track in row["tracks"] and row["kind"] not in LEARNED_KINDS]
