@@ -56,6 +56,19 @@ def save_mlp(path, layers: list, activation: str, squash: str, action_dim: int =
         np.savez(fh, activation=activation, squash=squash, action_dim=action_dim, **arrays)
 
 
+def mlp_actions(layers: list, activation: str, squash: str, obs, action_dim: int = 1) -> np.ndarray:
+    """(M, action_dim) actions in [-1, 1] of the network ``layers`` ((in, out) weight, bias) for
+    (M, D) observations, computed in float32 (format in the module docstring)."""
+    h = np.asarray(obs, dtype=np.float32)
+    act, last = ACTIVATIONS[activation], len(layers) - 1
+    for k, (w, b) in enumerate(layers):
+        h = h @ w + b
+        if k < last:
+            h = act(h)
+    loc = h[:, :action_dim]
+    return np.tanh(loc) if squash == "tanh" else np.clip(loc, -1.0, 1.0)
+
+
 def is_exported_run(path) -> bool:
     """True if ``path`` is a run folder holding ``policy.npz``."""
     return (Path(path) / POLICY_FILE).is_file()
@@ -76,6 +89,8 @@ class ExportedPolicy(LearnedPolicy):
     config : dict
         The run's ``config.toml``.
     layers : list of (weight, bias)
+        Weights (in, out), as :func:`mlp_actions` takes them.
+    activation, squash : str
     """
 
     def __init__(self, run_dir, name: str | None = None):
@@ -85,7 +100,7 @@ class ExportedPolicy(LearnedPolicy):
         with np.load(self.run_dir / POLICY_FILE) as f:
             n = sum(1 for k in f.files if k.startswith("weight_"))
             self.layers = [(f[f"weight_{k}"].T.copy(), f[f"bias_{k}"]) for k in range(n)]
-            self._act = ACTIVATIONS[str(f["activation"])]
+            self.activation = str(f["activation"])
             self.squash = str(f["squash"])
             self.action_dim = int(f["action_dim"])
         self.algo = self.config.get("algorithm", "exported")
@@ -103,15 +118,8 @@ class ExportedPolicy(LearnedPolicy):
         return {**super().describe(), "policy_file": str(self.run_dir / POLICY_FILE)}
 
     def forward(self, obs: np.ndarray) -> np.ndarray:
-        """(M, action_dim) actions in [-1, 1] for (M, D) observations."""
-        h = np.asarray(obs, dtype=np.float32)
-        last = len(self.layers) - 1
-        for k, (w, b) in enumerate(self.layers):
-            h = h @ w + b
-            if k < last:
-                h = self._act(h)
-        loc = h[:, : self.action_dim]
-        return np.tanh(loc) if self.squash == "tanh" else np.clip(loc, -1.0, 1.0)
+        """(M, action_dim) actions in [-1, 1] for (M, D) observations (:func:`mlp_actions`)."""
+        return mlp_actions(self.layers, self.activation, self.squash, obs, self.action_dim)
 
     def act(self, obs, meas):
         """(B, N) normalized actions from the VecEnv observations (B*N, D) (evaluation interface)."""

@@ -688,6 +688,11 @@ def beats_every(per_seed: dict, run: str, analytic: list, metrics=CRITERIA["both
     return beats(run_summary(per_seed, [run]), refs, metrics)
 
 
+def beating(per_seed: dict, runs: list, analytic: list) -> dict:
+    """Criterion -> how many of ``runs`` beat every analytic row (:func:`beats_every`)."""
+    return {c: sum(beats_every(per_seed, run, analytic, ms) for run in runs) for c, ms in CRITERIA.items()}
+
+
 def entry_result(cfg: LeaderboardConfig, entry: str, rows: list, r: dict) -> dict:
     """One entry's rows (summaries over runs) and, per track, its rows and how many learned
     runs beat every analytic row of the track (own runs on each criterion, any task's on both)."""
@@ -727,15 +732,12 @@ def entry_result(cfg: LeaderboardConfig, entry: str, rows: list, r: dict) -> dic
     tracks = {}
     for track in TRACKS:
         analytic = [row["row"] for row in out_rows if track in row["tracks"] and row["kind"] not in LEARNED_KINDS]
-        counts = {c: sum(beats_every(r["per_seed"], run, analytic, ms) for run in own) for c, ms in CRITERIA.items()}
+        counts = beating(r["per_seed"], own, analytic)
         counts["any_task"] = [
             (src, s) for src in cfg.tasks for s in seeds if beats_every(r["per_seed"], run_name(lab, src, s), analytic)
         ]
         by_row = {
-            label: {
-                c: sum(beats_every(r["per_seed"], run_name(label, entry, s), analytic, ms) for s in isd)
-                for c, ms in CRITERIA.items()
-            }
+            label: beating(r["per_seed"], [run_name(label, entry, s) for s in isd], analytic)
             for label, isd in imported.items()
         }
         tracks[track] = {

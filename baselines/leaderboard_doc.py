@@ -158,10 +158,9 @@ def _aggregate_section(cfg: LeaderboardConfig, out: dict, track: str, figure: st
         cells = []
         for a in agg["analytic"]:
             p = agg["improvement"].get(row, {}).get(a)
-            cells.append("—" if p is None else f"{p[0]:.2f} [{p[1]:.2f}, {p[2]:.2f}]")
+            cells.append("—" if p is None else _interval(p, ".2f"))
         lines.append(
-            f"| {row} | {_entries_of(agg, row)} | {agg['runs'][row]} | "
-            f"{fmt_value(v[0])} [{fmt_value(v[1])}, {fmt_value(v[2])}] | " + " | ".join(cells) + " |"
+            f"| {row} | {_entries_of(agg, row)} | {agg['runs'][row]} | {_interval(v)} | " + " | ".join(cells) + " |"
         )
     lines += _left_out(agg)
     if figure:
@@ -351,10 +350,7 @@ def _heldout_section(cfg: LeaderboardConfig, out: dict) -> list:
             "|---|---|---|---|",
         ]
         for row, v in agg["iqm"].items():
-            lines.append(
-                f"| {row} | {_entries_of(agg, row)} | {agg['runs'][row]} | "
-                f"{fmt_value(v[0])} [{fmt_value(v[1])}, {fmt_value(v[2])}] |"
-            )
+            lines.append(f"| {row} | {_entries_of(agg, row)} | {agg['runs'][row]} | {_interval(v)} |")
     return lines + _left_out(agg or {})
 
 

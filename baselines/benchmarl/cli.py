@@ -95,9 +95,13 @@ def main(argv=None) -> int:
         cfgs = configs(args)
     except ConfigError as exc:
         p.error(str(exc))
+
+    def where(root, cfg) -> Path:
+        return Path(root) / cfg.task / f"seed{cfg.seed}"
+
     todo = []
     for cfg in cfgs:
-        d = Path(args.out_dir) / cfg.task / f"seed{cfg.seed}"
+        d = where(args.out_dir, cfg)
         if RunFolder(d).complete and _trained_with(d, cfg):
             print(f"[benchmarl] keeping the complete run {d}", flush=True)
             continue
@@ -112,7 +116,7 @@ def main(argv=None) -> int:
     )
     if args.ship:
         for cfg in cfgs:
-            ship(Path(args.out_dir) / cfg.task / f"seed{cfg.seed}", Path(args.ship) / cfg.task / f"seed{cfg.seed}")
+            ship(where(args.out_dir, cfg), where(args.ship, cfg))
         print(f"[benchmarl] shipped {len(cfgs)} runs to {args.ship}", flush=True)
     return 0
 

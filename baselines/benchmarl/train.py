@@ -24,7 +24,7 @@ import torch
 from mas_quant_env.files import copy_file
 
 from ..errors import ConfigError
-from ..exported import ACTIVATIONS, POLICY_FILE, save_mlp
+from ..exported import POLICY_FILE, mlp_actions, save_mlp
 from ..runs import RunFolder, cpu_name, prepare_dir, versions
 from ..tomlio import read_toml
 from .config import BenchmarlConfig, hydra_value
@@ -97,11 +97,7 @@ def export(experiment, path: Path) -> None:
     layers, activation, squash = actor_layers(experiment)
     n, d = experiment.test_env.n_agents, experiment.observation_spec["agents", "observation"].shape[-1]
     obs = np.random.default_rng(0).normal(0.0, 2.0, (64, n, d)).astype(np.float32)
-    h = obs.reshape(-1, d)
-    for k, (w, b) in enumerate(layers):
-        h = h @ w.T + b
-        h = ACTIVATIONS[activation](h) if k < len(layers) - 1 else h
-    ours = np.tanh(h[:, :1]) if squash == "tanh" else np.clip(h[:, :1], -1, 1)
+    ours = mlp_actions([(w.T, b) for w, b in layers], activation, squash, obs.reshape(-1, d))
     theirs = np.clip(deterministic_actions(experiment, obs).reshape(-1, 1), -1, 1)
     if not np.allclose(ours, theirs, rtol=0, atol=1e-5):
         raise ValueError(f"the exported actor differs from BenchMARL's by {np.abs(ours - theirs).max():.3g}")
@@ -144,7 +140,6 @@ def train(cfg: BenchmarlConfig, run_dir) -> RunFolder:
     if restore is None:
         d = prepare_dir(run_dir, force=interrupted, what="run_dir", hint="choose another folder, or finish its run")
         run = RunFolder.create("benchmarl", config, cfg.seed, path=d)
-        (run_dir / EXPERIMENT_DIR).mkdir()
     else:
         run = RunFolder(run_dir)
         print(f"[benchmarl] {cfg.name} {cfg.task} seed {cfg.seed} resumes from {restore}", flush=True)
