@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from numba import njit
 
@@ -202,9 +202,15 @@ def reference_hysteresis(u, prev, rho, eps):
 
 @settings(max_examples=500, deadline=None)
 @given(params.flatmap(lambda p: st.tuples(st.just(p), st.floats(-1e3, 1e3), level(*p))))
+@example(((1.0, 0.2), 15.0, 0.0))  # u on the edge q_2/(1-delta) = 15, which the reference rounds up
 def test_matches_independent_transcription_of_e1(args):
     (rho, eps), u, prev = args
-    assert q_once(u, prev, rho, eps) == pytest.approx(reference_hysteresis(u, prev, rho, eps), rel=1e-12, abs=0)
+    out = q_once(u, prev, rho, eps)
+    # Within rounding of a branch edge the two transcriptions may round the edge differently: there the
+    # output must be the reference's value on one side of the edge or the other.
+    below, above = (reference_hysteresis(u * (1 + k * 1e-13), prev, rho, eps) for k in (-1, 1))
+    allowed = [reference_hysteresis(u, prev, rho, eps)] + ([below, above] if below != above else [])
+    assert any(out == pytest.approx(ref, rel=1e-12, abs=0) for ref in allowed), (out, allowed)
 
 
 @pytest.mark.parametrize("u", [1.7e308, -1.7976931348623157e308, 1e300])
