@@ -26,7 +26,7 @@ with 1 substep, 3.7e-11 and 2.2e-9 with 4), below the float32 resolution of the 
 | Agents | `agents = ["agent_0", ..., "agent_{N-1}"]` (N = 4 by default) |
 | Action shape | (1,) |
 | Action values | Box(-1, 1, (1,), float32), scaled to [-u_max, u_max]; `u_max=None`: Box(-inf, inf), the raw input u_i |
-| Observation shape | (7,) by default; (9,) with `observation="state"`; + k with `history=k` |
+| Observation shape | (7,) by default; (9,) with `observation="state"`; + k with `history=k`, + 1 with `integral=True`, + k with `preview=k` |
 | Observation values | float32 Box, bounds below |
 | State shape | (3N + 4,) |
 | State values | float32 Box: x_i1, x_i2 in [-state_bound, state_bound], Q_i^-, y_r, y_r', y_r'', t in [0, max_cycles dt] |
@@ -45,6 +45,8 @@ with 1 substep, 3.7e-11 and 2.2e-9 with 4), below the float32 resolution of the 
 | 7 | `x2` | (`observation="state"` only) own unmeasured state x_i2 | +-state_bound |
 | 8 | `neighbor_x2_error` | (`observation="state"` only) sum_j a_ij (x_i2 - x_j2) | +-2 d_max state_bound |
 | 7+ or 9+ | `y_prev_1 ... y_prev_k` | (`history=k`) own outputs y_i(t - dt), ..., y_i(t - k dt); y_i(0) before t = 0 | +-state_bound |
+| next | `z1_integral` | (`integral=True`) I_i, the integral of z_i1 over the episode at the decision instants, saturated: I_i = clip(I_i + T z_i1, +-integral_bound) after each decision (T = dt action_repeat), I_i = 0 at reset | +-integral_bound |
+| last k | `h_yr_next_1 ... h_yr_next_k` | (`preview=k`) h_i y_r(t + T), ..., h_i y_r(t + k T): the reference at the next k decision instants (0 for unpinned agents) | h_max max abs(y_r) |
 
 Bounds of the reference entries use the analytic bounds of the built-in references (paper:
 1, 3, 9; at least 1); a custom reference is bounded by ``state_bound``, and a value of it
@@ -103,6 +105,11 @@ since reset), ``diverged`` (bool). Deterministic: no timings.
 * ``history=0``: number k of past values appended, one per decision;
 * ``history_signal="y"``: what the history holds: own past outputs ``"y"``, or own past local
   consensus errors ``"z1"`` (entries named ``z1_prev_1 ...``, bounded like entry 1);
+* ``integral=False``: append ``z1_integral``, the saturated integral of z_i1 (integral action,
+  as a PI or PID controller has it); ``integral_bound=10.0`` (> 0) is its saturation and bound;
+* ``preview=0``: number k of future reference values appended, h_i y_r at the next k decision
+  instants (a preview of the reference, as tracking controllers with a known reference use);
+  needs a built-in reference (a custom one raises ValueError at construction);
 * ``tracking_weight=1.0``, ``input_weight=0.01``: reward weights (with u_max = 10 a
   saturated input costs about as much as a unit tracking error);
 * ``reward="tracking"``: the reward's error is y_i - y_r; ``"consensus"`` uses the local

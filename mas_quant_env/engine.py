@@ -85,8 +85,19 @@ class TrackingBatch:
         self.batch_size = b = self.system.batch_size
         self.n_agents = n = scenario.n_agents
         self.layout = ObservationLayout.build(
-            scenario, options.observation, options.history, options.u_max, options.history_signal
+            scenario,
+            options.observation,
+            options.history,
+            options.u_max,
+            options.history_signal,
+            options.integral_bound if options.integral else None,
+            options.preview,
         )
+        if options.preview and scenario.reference.kind == "custom":
+            raise ValueError(
+                f"preview={options.preview} needs a built-in reference (paper, sinusoid, constant, "
+                "smooth_step): a custom reference is sampled only at the current time"
+            )
         check_memory(
             f"{b} copies of {n} observations of {self.layout.dim} entries",
             b * n * (4.0 * self.layout.dim + 8.0 * (options.history + 5)),
@@ -136,6 +147,9 @@ class TrackingBatch:
         #: KernelArgs of (episode, plant, observed, lanes) and the step kernel's entry point for
         #: them, built on first use (and again when an argument group changes)
         self._kernel_args = self._kernel = None
+        #: the integral entry's state I_i (B, N), or None without ``integral``
+        self._integral = np.zeros((b, n)) if options.integral else None
+        self._preview_steps = np.arange(1, options.preview + 1) * self.decision_period
         o = self._observed
         self.obs, self.err, self.z1, self.reward, self.ref, self.hist = o.obs, o.err, o.z1, o.reward, o.ref, o.hist
 
@@ -184,6 +198,9 @@ class TrackingBatch:
         else:  # pad the past with y(0)
             self.hist[rows] = self.system.x[rows, None, :, 0]
         self._evaluate(rows)
+        if self._integral is not None:
+            self._integral[rows] = 0.0
+        self._observe_appended(rows)
 
     def step(self, actions: np.ndarray, copy: bool = True):
         """Advance every copy one decision (``action_repeat`` control periods) with actions
@@ -218,6 +235,10 @@ class TrackingBatch:
                 self.ref[:] = ref_now  # a rejected step changes nothing
             b, i = divmod(bad, self.n_agents)
             raise NonFiniteActionError(f"non-finite action {a[b, i]} (copy {b}, agent_{i})", b, i, float(a[b, i]))
+        if self._integral is not None:
+            bound = self.options.integral_bound
+            np.clip(self._integral + self.decision_period * self.z1, -bound, bound, out=self._integral)
+        self._observe_appended(slice(None))
         if copy:
             return self.diverged.copy(), self._episode.truncated.copy()
         return self.diverged, self._episode.truncated
@@ -237,6 +258,18 @@ class TrackingBatch:
                 f"state_bound = {bound:g}"
             )
         self.ref[:] = r
+
+    def _observe_appended(self, rows) -> None:
+        """Write the entries the compiled kernels do not build, for copies ``rows``: the
+        integral I_i of z_i1 (``integral``) and h_i y_r at the next ``preview`` decision
+        instants. Nothing without these options."""
+        lay = self.layout
+        if lay.integral:
+            self.obs[rows, :, lay.integral_index] = self._integral[rows]
+        if lay.preview:
+            t = self.system.t[rows, None] + self._preview_steps  # (rows, k)
+            y_r = self.scenario.reference.evaluate(t)[0]
+            self.obs[rows, :, lay.preview_index :] = self.graph.pinning[None, :, None] * y_r[:, None, :]
 
     def _evaluate(self, rows) -> None:
         sysm = self.system

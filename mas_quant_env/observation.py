@@ -1,8 +1,9 @@
 """Observation layout, bounds and the compiled kernel shared by every environment view.
 
 Each agent i observes only what the distributed output-feedback setting of Section 2 gives it
-(entries 0-6); ``observation="state"`` appends unmeasured states (7-8) and ``history=k`` appends
-the last k outputs. One kernel, :func:`evaluate`, builds the observations (float32), the
+(entries 0-6); ``observation="state"`` appends unmeasured states (7-8), ``history=k`` the last
+k outputs (or z_i1 values), ``integral=True`` the saturated integral of z_i1 and ``preview=k``
+h_i y_r at the next k decision instants. One kernel, :func:`evaluate`, builds the observations (float32), the
 tracking errors, the consensus errors z_i1 (eq. 11) and the rewards of B copies x N agents,
 with no Python loop. It runs over the CSR in-neighbour lists of the graph, so its cost is
 O(B (N + |E|)) for any N.
@@ -26,6 +27,7 @@ from .scenario import Scenario
 
 OUTPUT_FIELDS = ("y", "z1", "h_yr", "h_yr_dot", "h_yr_ddot", "pinned", "q_prev")
 STATE_FIELDS = ("x2", "neighbor_x2_error")
+INTEGRAL_FIELD = "z1_integral"
 OBSERVATION_MODES = ("output", "state")
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 COST_MAX = 1e300  # per-agent cost cap: sums over many agents stay finite
@@ -74,6 +76,10 @@ class ObservationLayout:
     history_signal : {"y", "z1"}
         What they are: the agent's own past outputs y_i, or its past local consensus errors
         z_i1 (eq. 11), one per decision.
+    integral : bool
+        Whether ``z1_integral`` follows the history.
+    preview : int
+        Number of future reference values ``h_yr_next_1 ...`` at the end.
     """
 
     names: tuple
@@ -82,10 +88,22 @@ class ObservationLayout:
     mode: str
     history: int
     history_signal: str = "y"
+    integral: bool = False
+    preview: int = 0
 
     @property
     def dim(self) -> int:
         return len(self.names)
+
+    @property
+    def integral_index(self) -> int:
+        """Index of ``z1_integral`` (meaningful only with ``integral``)."""
+        return self.dim - self.preview - 1
+
+    @property
+    def preview_index(self) -> int:
+        """Index of ``h_yr_next_1``, the first preview entry (the others follow)."""
+        return self.dim - self.preview
 
     @property
     def history_bound(self) -> float:
@@ -93,7 +111,17 @@ class ObservationLayout:
         return float(self.high[1]) if self.history_signal == "z1" else float(self.high[0])
 
     @classmethod
-    def build(cls, scenario: Scenario, mode: str, history: int, u_max: float | None, history_signal: str = "y"):
+    def build(
+        cls,
+        scenario: Scenario,
+        mode: str,
+        history: int,
+        u_max: float | None,
+        history_signal: str = "y",
+        integral_bound: float | None = None,
+        preview: int = 0,
+    ):
+        """The layout of the options given (``integral_bound`` None: no integral entry)."""
         g = scenario.graph
         bound = scenario.state_bound
         ref = reference_limits(scenario)
@@ -117,6 +145,13 @@ class ObservationLayout:
         names += [f"{history_signal}_prev_{k}" for k in range(1, history + 1)]
         hi += [past] * history
         lo += [-past] * history
+        if integral_bound is not None:  # saturated there (EnvOptions.integral)
+            names.append(INTEGRAL_FIELD)
+            hi.append(float(integral_bound))
+            lo.append(-float(integral_bound))
+        names += [f"h_yr_next_{k}" for k in range(1, preview + 1)]  # bounded as h_yr
+        hi += [hmax * ref[0]] * preview
+        lo += [-hmax * ref[0]] * preview
         _check_float32(names, hi, scenario, u_max)
         for arr in (lo, hi):  # entries that are identically 0 still get a nonempty interval
             for k, v in enumerate(arr):
@@ -129,6 +164,8 @@ class ObservationLayout:
             mode,
             int(history),
             history_signal,
+            integral_bound is not None,
+            int(preview),
         )
 
 

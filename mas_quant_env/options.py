@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import choice, did_you_mean, integer, real
+from ._checks import boolean, choice, did_you_mean, integer, real
 from .catalog import TASK_DEFAULTS as TASK_DEFAULTS  # re-exported: the versions' defaults
 from .observation import OBSERVATION_MODES
 from .scenario import Scenario
@@ -24,6 +24,8 @@ MAX_ACTION_REPEAT = 1000
 SCENARIO_FIELDS = tuple(f.name for f in dataclasses.fields(Scenario))
 MAX_CYCLES = 10**12  # steps are counted in int64; 10^12 periods of 1e-9 s is still 1000 s
 MAX_HISTORY = 10_000
+MAX_PREVIEW = 10_000
+MAX_INTEGRAL_BOUND = 1e15  # as state_bound's limit: the entry stays far inside float32
 MAX_U = 1e15  # as Scenario's state_bound limit: Q(u_max) stays far inside float32
 MAX_WEIGHT = 1e12
 
@@ -62,6 +64,17 @@ class EnvOptions:
     history_signal : {"y", "z1"}
         What the history holds: the agent's own past outputs y_i, or its past local consensus
         errors z_i1 (eq. 11), the signal a distributed output-feedback controller has.
+    integral : bool
+        Append the integral of the agent's local consensus error z_i1 over the episode,
+        I_i = clip(I_i + T z_i1, -integral_bound, integral_bound) after each decision (T the
+        decision period, I_i = 0 at reset): the integral action of a PID, saturated against
+        wind-up.
+    integral_bound : float
+        Saturation and observation bound of the integral (> 0, in the unit of y times s).
+    preview : int
+        Number k of future reference values appended (>= 0): h_i y_r at the next k decision
+        instants (0 for unpinned agents, as the other reference entries). Needs a built-in
+        reference (a custom one is known only at the current time).
     tracking_weight, input_weight : float
         Reward weights (finite, >= 0): r_i = -(tracking_weight e_i^2 + input_weight Q_i^2).
     reward : {"tracking", "consensus"}
@@ -81,6 +94,9 @@ class EnvOptions:
     observation: str = "output"
     history: int = 0
     history_signal: str = "y"
+    integral: bool = False
+    integral_bound: float = 10.0
+    preview: int = 0
     tracking_weight: float = 1.0
     input_weight: float = 0.01
     reward: str = "tracking"
@@ -103,6 +119,13 @@ class EnvOptions:
         choice(self.observation, "observation", OBSERVATION_MODES)
         set_(self, "history", integer(self.history, "history (past values appended)", 0, MAX_HISTORY))
         choice(self.history_signal, "history_signal", HISTORY_SIGNALS)
+        set_(self, "integral", boolean(self.integral, "integral (append the integral of z_i1)"))
+        set_(
+            self,
+            "integral_bound",
+            real(self.integral_bound, "integral_bound (saturation of the integral)", 0.0, MAX_INTEGRAL_BOUND, low_open=True),
+        )
+        set_(self, "preview", integer(self.preview, "preview (future reference values appended)", 0, MAX_PREVIEW))
         choice(self.reward, "reward", REWARDS)
         set_(
             self,

@@ -48,9 +48,10 @@ def test_shapes_spaces_and_reset_semantics():
     assert not d.any() and all(i == {} for i in infos)
 
 
-def test_matches_parallel_env_across_auto_resets():
+@pytest.mark.parametrize("appended", [{}, {"integral": True, "integral_bound": 0.05, "preview": 3}])
+def test_matches_parallel_env_across_auto_resets(appended):
     b, n, steps, seed = 3, 4, 45, 11
-    kw = dict(max_cycles=20, observation="state", history=2, **RANDOM)
+    kw = dict(max_cycles=20, observation="state", history=2, **RANDOM, **appended)
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1.2, 1.2, (steps, b, n))
     v = ConsensusVecEnv(batch_size=b, **kw)
