@@ -128,13 +128,31 @@ def check_algo_kwargs(algo: str, kwargs: dict) -> None:
             check_num(where, name, v, lo, strict, hi)
 
 
-def check_residual(spec: dict) -> None:
-    """``train.residual``: ``base`` an analytic controller other than zero input, ``gains`` a table."""
-    unknown = set(spec) - {"base", "gains"}
+RESIDUAL_KEYS = ("base", "gains", "zero_init", "critic_warmup")
+#: algorithms whose actor's last layer :func:`~.sb3.zero_residual` can zero
+ZERO_INIT_ALGOS = ("ppo", "recurrent_ppo")
+
+
+def check_residual(spec: dict, algo: str = "ppo") -> None:
+    """``train.residual``: ``base`` an analytic controller other than zero input, ``gains`` a
+    table, ``zero_init`` a bool (PPO and RecurrentPPO only), ``critic_warmup`` agent-steps >= 0
+    (needs ``zero_init``: the warm-up's transitions are the base's own)."""
+    unknown = set(spec) - set(RESIDUAL_KEYS)
     if unknown:
-        raise ConfigError(f"train.residual: unknown key(s) {sorted(unknown)}; allowed: ['base', 'gains']")
+        raise ConfigError(f"train.residual: unknown key(s) {sorted(unknown)}; allowed: {list(RESIDUAL_KEYS)}")
     base, gains = spec.get("base"), spec.get("gains", {})
     check_table("train.residual", "gains", gains)
+    check_bool("train.residual", "zero_init", spec.get("zero_init", False))
+    check_int("train.residual", "critic_warmup", spec.get("critic_warmup", 0), 0)
+    if spec.get("zero_init") and algo not in ZERO_INIT_ALGOS:
+        raise ConfigError(f"train.residual.zero_init needs algo in {list(ZERO_INIT_ALGOS)}, got {algo!r}")
+    if spec.get("critic_warmup") and algo != "ppo":
+        raise ConfigError(f"train.residual.critic_warmup needs algo 'ppo', got {algo!r}")
+    if spec.get("critic_warmup") and not spec.get("zero_init"):
+        raise ConfigError(
+            "train.residual.critic_warmup needs zero_init = true (the warm-up fits the critic to the "
+            "returns of the base controller alone, which is the policy only when the residual starts at zero)"
+        )
     if not isinstance(base, str) or base == "zero":
         raise ConfigError(f"train.residual.base must be 'pd', 'kfilter' or 'kfilter:<tuning>', got {base!r}")
     try:
@@ -196,7 +214,10 @@ class TrainConfig:
     residual : dict
         Empty, or ``{base = "pd" | "kfilter" | "kfilter:<tuning>", gains = {...}}``: learn a
         correction on top of that analytic controller (:mod:`mas_quant_baselines.residual`; ``u_max``
-        then scales the correction).
+        then scales the correction). ``zero_init = true`` zeroes the actor's last layer, so that
+        the deterministic policy starts as the base controller exactly; ``critic_warmup = n``
+        then first fits the critic alone to the returns of n agent-steps of the base
+        controller (:func:`~.sb3.warm_up_critic`), on top of the training budget.
     checkpoint_every : int
         Agent-steps between the checkpoints that ``train --resume`` continues from (taken at the
         first rollout boundary past each multiple); 0: a tenth of ``total_timesteps``. The
@@ -250,7 +271,7 @@ class TrainConfig:
         check_algo_kwargs(self.algo, self.algo_kwargs)
         check_table(w, "residual", self.residual)
         if self.residual:
-            check_residual(self.residual)
+            check_residual(self.residual, self.algo)
         if self.device not in ("cpu", "cuda", "auto"):
             raise ConfigError(f"train.device must be cpu, cuda or auto, got {self.device!r}")
         EvalConfig.from_dict(self.eval)  # validate early

@@ -28,7 +28,7 @@ def policy_options(policy: Policy, env_options: dict | None = None) -> EnvOption
     observation."""
     opts = {**(env_options or {}), **policy.env_options}
     if policy.raw:
-        for k in ("observation", "history", "history_signal"):
+        for k in ("observation", "history", "history_signal", "integral", "integral_bound", "preview"):
             opts.pop(k, None)
         return dataclasses.replace(EnvOptions(**opts), u_max=None)
     return EnvOptions(**opts)

@@ -218,6 +218,101 @@ def build_model(config: TrainConfig, venv, tb_dir=None):
         raise ConfigError(f"train.algo_kwargs for {config.algo}: {exc}") from exc
 
 
+def zero_residual(model) -> None:
+    """Zero the last layer of an actor-critic's actor (``action_net``, weights and bias): its
+    deterministic action is then exactly 0, so that a residual policy starts as its base
+    controller (Silver et al. 2018, residual policy learning). The critic and the action
+    spread are unchanged."""
+    torch = require("torch", "train", "the residual's zero initialization")
+    with torch.no_grad():
+        for p in model.policy.action_net.parameters():
+            p.zero_()
+
+
+def start_residual(config: TrainConfig, model, env) -> dict | None:
+    """A new model's residual start: ``zero_init`` (:func:`zero_residual`), then
+    ``critic_warmup`` (:func:`warm_up_critic`). Returns the warm-up's record for
+    ``train_info.json`` (``{"agent_steps", "seconds"}``), or None without a warm-up."""
+    if config.residual.get("zero_init"):
+        zero_residual(model)
+    if not config.residual.get("critic_warmup"):
+        return None
+    t0 = time.perf_counter()
+    steps, losses = warm_up_critic(model, env, int(config.residual["critic_warmup"]))
+    return {
+        "agent_steps": steps,
+        "seconds": round(time.perf_counter() - t0, 2),
+        "value_loss_first_epoch": losses[0],
+        "value_loss_last_epoch": losses[-1],
+    }
+
+
+def warm_up_critic(model, env, agent_steps: int) -> tuple[int, list]:
+    """Fit a PPO model's critic alone to the returns of the zero action on ``env``; returns the
+    agent-steps collected (``agent_steps`` rounded up to whole rollouts, 0 for none) and the
+    mean value loss of every epoch, in order.
+
+    With a zero-initialized residual the zero action is the deterministic policy, so the
+    transitions are the base controller's own. Each rollout has PPO's shape (``n_steps`` per
+    slot) and returns (GAE with the model's gamma and lambda, truncated episodes bootstrapped
+    from their last observation as SB3's rollouts do); the value network, and nothing else, is
+    fitted for ``n_epochs`` passes of ``batch_size`` minibatches with Adam at the model's
+    initial learning rate and its gradient-norm clip. The policy's own optimizer is untouched.
+    The env's statistics (VecNormalize) update as in training.
+    """
+    if agent_steps <= 0:
+        return 0, []
+    torch = require("torch", "train", "the critic warm-up")
+    buffers = require("stable_baselines3.common.buffers", "train", "the critic warm-up")
+    policy, n_envs, n_steps = model.policy, env.num_envs, model.n_steps
+    buf = buffers.RolloutBuffer(
+        n_steps,
+        env.observation_space,
+        env.action_space,
+        device=model.device,
+        gamma=model.gamma,
+        gae_lambda=model.gae_lambda,
+        n_envs=n_envs,
+    )
+    params = [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
+    opt = torch.optim.Adam(params, lr=model.lr_schedule(1.0))
+    zero = np.zeros((n_envs, *env.action_space.shape), dtype=np.float32)
+    no_log_prob = torch.zeros(n_envs)
+
+    def values(obs):
+        return policy.predict_values(policy.obs_to_tensor(obs)[0])
+
+    obs, starts = env.reset(), np.ones(n_envs, dtype=bool)
+    done, losses = 0, []
+    policy.set_training_mode(False)
+    while done < agent_steps:
+        buf.reset()
+        for _ in range(n_steps):
+            with torch.no_grad():
+                v = values(obs)
+            new_obs, rewards, dones, infos = env.step(zero)
+            for i in np.flatnonzero(dones):  # bootstrap time-limit ends, as collect_rollouts does
+                if infos[i].get("TimeLimit.truncated", False) and "terminal_observation" in infos[i]:
+                    with torch.no_grad():
+                        rewards[i] += model.gamma * values(infos[i]["terminal_observation"][None])[0, 0].item()
+            buf.add(obs, zero, rewards, starts, v, no_log_prob)
+            obs, starts = new_obs, dones
+        done += n_steps * n_envs
+        with torch.no_grad():
+            buf.compute_returns_and_advantage(last_values=values(obs), dones=starts)
+        for _ in range(model.n_epochs):
+            epoch = []
+            for batch in buf.get(model.batch_size):
+                loss = torch.nn.functional.mse_loss(batch.returns, values(batch.observations).flatten())
+                opt.zero_grad()
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(params, model.max_grad_norm)
+                opt.step()
+                epoch.append(loss.item())
+            losses.append(float(np.mean(epoch)))
+    return done, losses
+
+
 def _normalizer_of(env) -> ObsNormalizer:
     """A frozen copy of a (VecNormalize-wrapped) training env's observation statistics."""
     rms = getattr(env, "obs_rms", None)
@@ -356,7 +451,8 @@ def train(config: TrainConfig, run_dir=None, verbose: bool = True) -> Path:
     env = training_env(config, venv)
     model = build_model(config, env)
     run = RunFolder.create("sb3", config.to_dict(), config.seed, out_dir=config.out_dir, name=config.name, path=run_dir)
-    return _learn(config, run.path, model, venv, env, verbose=verbose)
+    warmup = start_residual(config, model, env)
+    return _learn(config, run.path, model, venv, env, verbose=verbose, extra=_new_run_state(warmup))
 
 
 def resume(run_dir, verbose: bool = True) -> Path:
@@ -381,7 +477,9 @@ def resume(run_dir, verbose: bool = True) -> Path:
         np.random.seed(config.seed)  # noqa: NPY002  # the global generator SB3 draws from
         venv = make_vec_env(config)
         env = training_env(config, venv)
-        return _learn(config, run_dir, build_model(config, env), venv, env, verbose=verbose)
+        model = build_model(config, env)
+        warmup = start_residual(config, model, env)
+        return _learn(config, run_dir, model, venv, env, verbose=verbose, extra=_new_run_state(warmup))
     model, venv, env, extra = checkpoint.load(ckpt, algo_class(config.algo), config, lambda v: training_env(config, v))
     print(f"[train] resuming {run_dir} from its checkpoint at {model.num_timesteps:,} agent-steps", flush=True)
     return _learn(config, run_dir, model, venv, env, verbose=verbose, extra=extra)
@@ -413,11 +511,20 @@ def checkpoint_callback(config: TrainConfig, run_dir: Path, env, extra, stop: di
     return Checkpoints()
 
 
-def _learn(config: TrainConfig, run_dir: Path, model, venv, env, verbose: bool, extra: dict | None = None) -> Path:
+def _new_run_state(warmup: dict | None) -> dict:
+    """What a run's checkpoints keep beside the model before it trains: no time spent but the
+    critic warm-up's (``warmup``, :func:`start_residual`), no resumption, no curve."""
+    state = {"seconds": 0.0, "resumed_from": [], "curve": None}
+    if warmup is not None:
+        state.update(seconds=warmup["seconds"], critic_warmup=warmup)
+    return state
+
+
+def _learn(config: TrainConfig, run_dir: Path, model, venv, env, verbose: bool, extra: dict) -> Path:
     """Train ``model`` to the budget (from where it stands), checkpointing, then write the rest
-    of the run folder, ``train_info.json`` last (its presence marks the run complete)."""
+    of the run folder, ``train_info.json`` last (its presence marks the run complete).
+    ``extra``: :func:`_new_run_state`, or the state a checkpoint kept."""
     torch = require("torch", "train", "SB3 training")
-    extra = extra or {"seconds": 0.0, "resumed_from": [], "curve": None}
     resumed = model.num_timesteps > 0
     run = RunFolder(run_dir)
     run.write_versions({"versions": versions(), "torch_threads": torch.get_num_threads()})
@@ -432,6 +539,7 @@ def _learn(config: TrainConfig, run_dir: Path, model, venv, env, verbose: bool, 
 
     def state():
         return {
+            **extra,
             "seconds": extra["seconds"] + time.perf_counter() - t0,
             "resumed_from": resumed_from,
             "curve": None if curve is None else curve.state(),
@@ -483,6 +591,7 @@ def _learn(config: TrainConfig, run_dir: Path, model, venv, env, verbose: bool, 
         "cpu": cpu_name(),
         "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "resumed_from": resumed_from,
+        **({"critic_warmup": extra["critic_warmup"]} if "critic_warmup" in extra else {}),
         "probe": {
             "seed": PROBE_SEED,
             "n_copies": 2,

@@ -309,3 +309,79 @@ def test_rollout_stops_at_the_diverging_period_for_any_decision_period(k):
     assert tr.diverged and 0 < len(tr.t) < 200
     assert np.isfinite(tr.y).all() and np.abs(tr.y).max() <= 50.0 and np.isfinite(tr.q).all()
     assert len(tr.reward) == -(-len(tr.t) // k)
+
+
+# ---------------------------------------------------------------------------- residual start
+def _residual_config(base, **residual):
+    return TrainConfig.from_dict(
+        {
+            "algo": "ppo",
+            "version": "v1",
+            "total_timesteps": 64,
+            "n_copies": 2,
+            "progress_bar": False,
+            "env": {"max_cycles": 20, "u_max": 10.0, "observation": "output"},
+            "algo_kwargs": {"n_steps": 8, "batch_size": 16, "n_epochs": 3},
+            "residual": {"base": base, **({"gains": {"max_substep": 0.01}} if base == "kfilter" else {}), **residual},
+        }
+    )
+
+
+@pytest.mark.parametrize("base", ["pd", "kfilter"])
+def test_zero_initialized_residual_reproduces_its_base_exactly(base):
+    """Before any update, the deterministic zero-initialized residual is its base controller:
+    every plant period's output and input, hence every metric, are the base row's (and without
+    zero_init they are not)."""
+    from mas_quant_baselines.sb3 import SB3Policy, _normalizer_of, build_model, make_vec_env, start_residual, training_env
+
+    rows = {}
+    for zero in (True, False):
+        cfg = _residual_config(base, zero_init=zero)
+        env = training_env(cfg, make_vec_env(cfg))
+        model = build_model(cfg, env)
+        assert start_residual(cfg, model, env) is None  # no warm-up asked for
+        rows[zero] = SB3Policy.from_model(cfg, model, _normalizer_of(env), name=f"residual {zero}")
+    gains = {"max_substep": 0.01} if base == "kfilter" else None
+    res = evaluate([rows[True], rows[False], analytic_policy(base, gains)], {"train": SCENARIO}, [0, 1, 2], 2.0, 1.0)
+    ref_name = res.policies[2]
+    for mine, ref in zip(res.trajectories["residual True"]["train"], res.trajectories[ref_name]["train"]):
+        np.testing.assert_array_equal(mine.y, ref.y)
+        np.testing.assert_array_equal(mine.q, ref.q)
+    for metric in ("rms_error", "max_error", "mean_reward"):
+        assert res.summary["residual True"]["train"][metric] == res.summary[ref_name]["train"][metric]
+    assert res.summary["residual False"]["train"]["rms_error"] != res.summary[ref_name]["train"]["rms_error"]
+
+
+def test_critic_warmup_fits_the_critic_alone_and_is_recorded(tmp_path):
+    import json
+
+    import torch
+
+    from mas_quant_baselines.sb3 import build_model, make_vec_env, start_residual, train, training_env
+
+    cfg = _residual_config("pd", zero_init=True, critic_warmup=100)
+    env = training_env(cfg, make_vec_env(cfg))
+    model = build_model(cfg, env)
+    before = {k: v.clone() for k, v in model.policy.state_dict().items()}
+    record = start_residual(cfg, model, env)
+    after = model.policy.state_dict()
+    value_keys = {k for k in before if k.startswith(("mlp_extractor.value_net", "value_net"))}
+    assert value_keys and all(not torch.equal(before[k], after[k]) for k in value_keys)
+    assert all(torch.equal(before[k], after[k]) for k in before if k not in value_keys and k != "action_net.weight")
+    assert not after["action_net.weight"].any() and not after["action_net.bias"].any()
+    assert record["agent_steps"] == 128  # 100 rounded up to two rollouts of 8 steps x 8 slots
+    assert record["value_loss_last_epoch"] < record["value_loss_first_epoch"]
+    run = train(cfg, run_dir=tmp_path / "run")
+    info = json.loads((run / "train_info.json").read_text())
+    assert info["critic_warmup"]["agent_steps"] == 128 and info["agent_steps"] == 64
+
+
+def test_residual_start_options_are_checked():
+    with pytest.raises(ConfigError, match="zero_init must be true or false"):
+        _residual_config("pd", zero_init=1)
+    with pytest.raises(ConfigError, match="critic_warmup must be an integer >= 0"):
+        _residual_config("pd", zero_init=True, critic_warmup=-1)
+    with pytest.raises(ConfigError, match="critic_warmup needs zero_init"):
+        _residual_config("pd", critic_warmup=10)
+    with pytest.raises(ConfigError, match="zero_init needs algo in"):
+        TrainConfig.from_dict({"algo": "sac", "residual": {"base": "pd", "zero_init": True}})
