@@ -17,6 +17,8 @@ Needs stable-baselines3 (the ``train`` extra) to be built.
 
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 from gymnasium import spaces
 
@@ -104,6 +106,16 @@ class _Residual:
         self._obs = None  # the observation returned last (the start of the coming decision)
         self._record = False
         self._period = {"y": np.full((b, k, n), np.nan), "q": np.full((b, k, n), np.nan)}
+
+    def __getstate__(self):
+        # SB3's VecEnvWrapper keeps inspect.getmembers(its class), which does not pickle (as
+        # VecNormalize, rebuilt on unpickling): a checkpoint pickles the whole env
+        return {k: v for k, v in self.__dict__.items() if k != "class_attributes"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        if hasattr(type(self), "getattr_recursive"):  # on SB3's VecEnvWrapper
+            self.class_attributes = dict(inspect.getmembers(type(self)))
 
     # ------------------------------------------------------------------ VecEnv API
     @property

@@ -201,10 +201,10 @@ def test_resume_refuses_a_config_and_a_folder_that_is_not_a_run(tmp_path, capsys
 
 
 @pytest.mark.parametrize(
-    "algo,kw",
+    "config,kw",
     [
         (
-            "recurrent_ppo",
+            "recurrent_ppo_v1",
             [
                 "algo_kwargs.n_steps=16",
                 "algo_kwargs.batch_size=32",
@@ -213,7 +213,7 @@ def test_resume_refuses_a_config_and_a_folder_that_is_not_a_run(tmp_path, capsys
             ],
         ),
         (
-            "sac",
+            "sac_v1",
             [
                 "algo_kwargs.learning_starts=64",
                 "algo_kwargs.buffer_size=2000",
@@ -222,18 +222,26 @@ def test_resume_refuses_a_config_and_a_folder_that_is_not_a_run(tmp_path, capsys
                 "algo_kwargs.policy_kwargs={net_arch=[16]}",
             ],
         ),
+        (  # the residual VecEnv in the checkpoint, and the critic warm-up's record kept
+            "residual_pd_v1",
+            [
+                "algo_kwargs.n_steps=16",
+                "algo_kwargs.batch_size=32",
+                "algo_kwargs.n_epochs=1",
+                "residual.zero_init=true",
+                "residual.critic_warmup=64",
+            ],
+        ),
     ],
 )
-def test_resume_is_exact_for_recurrent_and_off_policy_algorithms(tmp_path, algo, kw, monkeypatch):
+def test_resume_is_exact_for_recurrent_off_policy_and_residual_runs(tmp_path, config, kw, monkeypatch):
     """In process: the run stops right after its second checkpoint (as a kill there would)."""
     from mas_quant_baselines import sb3
     from mas_quant_baselines.config import TrainConfig, load_config
 
     kw = [k if not k.startswith("policy_kwargs") else "algo_kwargs." + k for k in kw]
     cfg = load_config(
-        TrainConfig,
-        "recurrent_ppo_v1" if algo == "recurrent_ppo" else "sac_v1",
-        ["total_timesteps=640", "n_copies=2", "checkpoint_every=128", "progress_bar=false", *kw],
+        TrainConfig, config, ["total_timesteps=640", "n_copies=2", "checkpoint_every=128", "progress_bar=false", *kw]
     )
     ref = sb3.train(cfg, run_dir=tmp_path / "ref", verbose=False)
     real, saved = checkpoint.save, []
@@ -251,6 +259,10 @@ def test_resume_is_exact_for_recurrent_and_off_policy_algorithms(tmp_path, algo,
     assert checkpoint.latest(tmp_path / "cut") == saved[-1]
     sb3.resume(tmp_path / "cut", verbose=False)
     assert _final(tmp_path / "cut") == _final(ref)
+    if cfg.residual:
+        infos = [json.loads((d / "train_info.json").read_text()) for d in (ref, tmp_path / "cut")]
+        assert infos[0]["critic_warmup"]["agent_steps"] == 128  # one rollout of 16 steps x 8 slots
+        assert infos[1]["critic_warmup"] == infos[0]["critic_warmup"] | {"seconds": infos[1]["critic_warmup"]["seconds"]}
 
 
 def test_killed_between_the_model_and_train_info_the_run_is_unfinished_and_resumes(reference, tmp_path, monkeypatch):
