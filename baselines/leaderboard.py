@@ -113,10 +113,12 @@ class LeaderboardConfig:
         ``total_timesteps``, ``slots`` (``n_copies = slots // N``), ``overrides`` (TrainConfig
         fields on top of the config).
     imported : list of dict
-        Learned rows trained outside the leaderboard (BenchMARL's MAPPO and IPPO, in their own
-        environment), each ``label``, ``runs`` (a folder of ``<task>/seed<k>`` run folders
-        holding ``policy.npz``, :mod:`.exported`), ``tasks`` and ``seeds``: evaluated with
-        the same protocol as every row on those of its tasks that are in ``tasks``.
+        Learned rows trained outside the leaderboard command (BenchMARL's MAPPO and IPPO in
+        their own environment, or ``mas-quant-env train`` runs of any config, such as the
+        residual rows), each ``label``, ``runs`` (a folder of ``<task>/seed<k>`` run folders:
+        SB3 runs with ``model.zip``, or exported networks with ``policy.npz``,
+        :mod:`.exported`), ``tasks`` and ``seeds``: evaluated with the same protocol as every
+        row on those of its tasks that are in ``tasks``.
     tracks : dict
         ``same_rate`` and ``best_rate``: plant periods per decision of the analytic rows of
         each track (the same-rate period must be the learned rows' own).
@@ -358,12 +360,13 @@ class LeaderboardConfig:
                 by_task[t] = [Path(row["runs"]) / t / f"seed{s}" for s in row["seeds"]]
                 for d in by_task[t]:
                     try:  # everything the evaluation and the records read, before any work
-                        ExportedPolicy(d)
+                        imported_policy(d)
                         imported_record(d, t)
                     except (OSError, ValueError, KeyError, TypeError) as exc:
                         raise ConfigError(
                             f"leaderboard.imported ({row['label']}): {str(d)!r} is not a complete run folder with "
-                            f"{POLICY_FILE} (train it first: docs/integrations.md, BenchMARL): {exc}"
+                            f"{POLICY_FILE} or {SB3_POLICY_FILE} (train it first: the command in the "
+                            f"leaderboard config's comment): {exc}"
                         ) from None
         return out
 
@@ -658,7 +661,7 @@ def eval_job(item: dict) -> dict:
         for k, (name, files) in enumerate(item["learned"].items()):
             pols.append(SB3Policy(unpack_dir(files, Path(tmp) / str(k)), name=name))
         for k, (name, files) in enumerate(item.get("imported", {}).items()):
-            pols.append(ExportedPolicy(unpack_dir(files, Path(tmp) / f"imported{k}"), name=name))
+            pols.append(imported_policy(unpack_dir(files, Path(tmp) / f"imported{k}"), name=name))
         seeds = list(range(ev["first_seed"], ev["first_seed"] + ev["n_seeds"]))
         res = evaluate(pols, {"entry": entry_scenario(item["entry"])}, seeds, ev["horizon"], ev["settle"])
     st = res.settings
@@ -924,9 +927,24 @@ def imported_runs(imported_dirs: dict, entry: str) -> dict:
     }
 
 
-#: what an imported run folder holds besides the exported policy and its records (BenchMARL's
-#: logs and checkpoints): not needed to evaluate it
-EXPORT_SKIP = ("benchmarl",)
+#: what an imported run folder holds besides the policy and its records (BenchMARL's logs and
+#: checkpoints, TensorBoard's events, SB3 checkpoints): not needed to evaluate it
+EXPORT_SKIP = ("benchmarl", "tb", checkpoint.FOLDER)
+#: the policy file of an imported SB3 run (its VecNormalize statistics beside it)
+SB3_POLICY_FILE = "model.zip"
+
+
+def imported_policy(d: Path, name: str | None = None):
+    """The policy of an imported run folder: an SB3 run (``model.zip``) or an exported network
+    (``policy.npz``)."""
+    if (Path(d) / SB3_POLICY_FILE).is_file():
+        return SB3Policy(d, name=name)
+    return ExportedPolicy(d, name=name)
+
+
+def imported_policy_file(d: Path) -> Path:
+    """The file an imported run's policy hash is taken of: ``model.zip`` or ``policy.npz``."""
+    return Path(d) / (SB3_POLICY_FILE if (Path(d) / SB3_POLICY_FILE).is_file() else POLICY_FILE)
 
 
 def imported_record(d: Path, task: str) -> dict:
@@ -944,7 +962,7 @@ def imported_record(d: Path, task: str) -> dict:
         "backend": (d / "backend.txt").read_text().strip(),
         "config": conf,
         "config_sha256": config_hash(conf),
-        "policy_sha256": hashlib.sha256((d / POLICY_FILE).read_bytes()).hexdigest(),
+        "policy_sha256": hashlib.sha256(imported_policy_file(d).read_bytes()).hexdigest(),
         "commit": vers.get("versions", {}).get("git_commit"),
         "dirty": vers.get("versions", {}).get("git_dirty"),
         "versions": {k: v for k, v in vers.items() if k != "versions"} | vers.get("versions", {}),
@@ -952,6 +970,7 @@ def imported_record(d: Path, task: str) -> dict:
         "wall_seconds": info["wall_seconds"],
         "agent_steps": info["agent_steps"],
         "frames": info.get("frames"),
+        "critic_warmup": info.get("critic_warmup"),
     }
 
 
@@ -1176,8 +1195,8 @@ def reproduce_row(recorded_path, task: str, row: str, out_dir) -> bool:
         dirs = cfg.imported_dirs()[row][task]
         for d in dirs:
             was = rec["imported"][row][f"{task}/{d.name}"]
-            if hashlib.sha256((d / POLICY_FILE).read_bytes()).hexdigest() != was["policy_sha256"]:
-                print(f"[leaderboard] {row} {task} {d.name}: {d / POLICY_FILE} differs from the recorded policy")
+            if hashlib.sha256(imported_policy_file(d).read_bytes()).hexdigest() != was["policy_sha256"]:
+                print(f"[leaderboard] {row} {task} {d.name}: {imported_policy_file(d)} differs from the recorded policy")
                 same = False
         imported = imported_runs({row: {task: dirs}}, task)
         r = eval_job({"entry": task, "eval": ev_table, "rows": [], "learned": {}, "imported": imported})

@@ -231,13 +231,29 @@ def _imported_protocol(cfg: LeaderboardConfig, out: dict) -> str:
             continue
         c, v = recs[0]["config"], recs[0]["versions"]
         walls = [r["wall_seconds"] / 60 for r in recs]
+        trained = (
+            f"on {', '.join(f'`{t}`' for t in row['tasks'])}, training seeds {row['seeds']}, "
+            f"{_budget(out, row['label'])} agent-steps per run ({min(walls):.1f} to {max(walls):.1f} min each)"
+        )
+        if recs[0]["backend"] == "benchmarl":
+            parts.append(
+                f"**{row['label']}**: `{c.get('name')}` ({c.get('algorithm', '').upper()}, BenchMARL "
+                f"{v.get('benchmarl')}, torchrl {v.get('torchrl')}) trained outside this command in its own "
+                f"environment {trained}, its shared actor exported and evaluated deterministically by the same "
+                f"protocol (BenchMARL's own marl-eval JSON of each run: "
+                f"`{row['runs']}/<task>/seed<k>/marl_eval.json`)."
+            )
+            continue
+        res = c.get("residual") or {}
+        what = f", a residual on `{res['base']}`" if res else ""
+        warm = [r.get("critic_warmup") for r in recs if r.get("critic_warmup")]
+        if res.get("zero_init"):
+            what += " starting at exactly zero"
+        if warm:
+            what += f", its critic first fitted on {warm[0]['agent_steps']:,} agent-steps of the base alone"
         parts.append(
-            f"**{row['label']}**: `{c.get('name')}` ({c.get('algorithm', '').upper()}, BenchMARL "
-            f"{v.get('benchmarl')}, torchrl {v.get('torchrl')}) trained outside this command in its own "
-            f"environment on {', '.join(f'`{t}`' for t in row['tasks'])}, training seeds {row['seeds']}, "
-            f"{_budget(out, row['label'])} agent-steps per run ({min(walls):.1f} to {max(walls):.1f} min "
-            f"each), its shared actor exported and evaluated deterministically by the same protocol "
-            f"(BenchMARL's own marl-eval JSON of each run: `{row['runs']}/<task>/seed<k>/marl_eval.json`)."
+            f"**{row['label']}**: `{c.get('name')}` (SB3 {str(c.get('algo', '')).upper()}{what}) trained by "
+            f"`mas-quant-env train` {trained}, evaluated deterministically by the same protocol."
         )
     return " ".join(parts)
 
@@ -254,7 +270,7 @@ def _imported_section(cfg: LeaderboardConfig, out: dict) -> list:
         return []
     lab, n = cfg.learned["label"], len(cfg.learned["seeds"])
     lines = [
-        "## Learned rows from BenchMARL",
+        "## Learned rows trained outside this command",
         "",
         _imported_protocol(cfg, out),
         "",
@@ -493,7 +509,7 @@ def leaderboard_readme(cfg: LeaderboardConfig, out: dict) -> str:
             )
         lines += [
             "",
-            f"{row['label']}, trained in BenchMARL ({_budget(out, row['label'])} agent-steps per run), "
+            f"{row['label']}, trained outside this command ({_budget(out, row['label'])} agent-steps per run), "
             f"{len(row['seeds'])} training seeds, same rate: " + ", ".join(cells) + ".",
         ]
     return "\n".join(lines)

@@ -241,12 +241,17 @@ def _leaderboard(root, name, jobs, *extra):
 def tiny_leaderboard(tmp_path_factory):
     """One tiny leaderboard run (two tasks, one held-out scenario), shared by the tests below."""
     root = tmp_path_factory.mktemp("leaderboard")
-    out, lb = _leaderboard(root, "serial", 1, f'ship="{root / "zoo" / "ppo_v1"}"', _imported(root / "imported"))
+    out, lb = _leaderboard(root, "serial", 1, f'ship="{root / "zoo" / "ppo_v1"}"', _imported_rows(root))
     return root, out, lb
 
 
 def _row(lb: dict, task: str, name: str) -> dict:
     return next(r for r in lb["tasks"][task]["rows"] if r["row"] == name)
+
+
+def _imported_rows(root) -> str:
+    """The tiny leaderboard's imported rows: exported networks and an SB3 run."""
+    return f"imported=[{_imported(root / 'imported')}, {_imported_sb3(root / 'residual')}]"
 
 
 def _imported(runs) -> str:
@@ -256,7 +261,22 @@ def _imported(runs) -> str:
     for s in (0, 1):
         if not (runs / "paper" / f"seed{s}").exists():
             exported_run(runs / "paper" / f"seed{s}", random_layers(np.random.default_rng(s), scale=0.2), seed=s)
-    return f'imported=[{{label="MAPPO (test)", runs="{runs}", tasks=["paper"], seeds=[0, 1]}}]'
+    return f'{{label="MAPPO (test)", runs="{runs}", tasks=["paper"], seeds=[0, 1]}}'
+
+
+def _imported_sb3(runs) -> str:
+    """One tiny SB3 residual run on ``cyclic`` (as ``mas-quant-env train --task cyclic`` writes it),
+    as an imported row."""
+    from mas_quant_baselines.config import TrainConfig, load_config
+    from mas_quant_baselines.sb3 import train
+
+    d = runs / "cyclic" / "seed0"
+    if not d.exists():
+        overrides = ["total_timesteps=64", "n_copies=2", "progress_bar=false", "algo_kwargs.n_steps=8"]
+        overrides += ["algo_kwargs.batch_size=16", "residual.zero_init=true", "residual.critic_warmup=64"]
+        cfg = load_config(TrainConfig, "residual_pd_v1", [*overrides, 'scenario={task = "cyclic"}'])
+        train(cfg, run_dir=d, verbose=False)
+    return f'{{label="residual (test)", runs="{runs}", tasks=["cyclic"], seeds=[0]}}'
 
 
 def test_leaderboard_command_end_to_end(tiny_leaderboard):
@@ -296,7 +316,7 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
     for track in ("same_rate", "best_rate"):
         rows = lb["tasks"]["paper"]["tracks"][track]["rows"]
         assert rows[0] == "zero input" and rows[-2:] == ["PPO (state)", "MAPPO (test)"] and len(rows) == 6
-        assert lb["tasks"]["cyclic"]["tracks"][track]["rows"][-1] == "PPO (state)"
+        assert lb["tasks"]["cyclic"]["tracks"][track]["rows"][-2:] == ["PPO (state)", "residual (test)"]
         beats = lb["tasks"]["paper"]["tracks"][track]["beats_all_imported"]["MAPPO (test)"]
         assert set(beats) == {"rms", "reward", "both"} and all(0 <= v <= 2 for v in beats.values())
         periods = {r["period"] for r in lb["tasks"]["paper"]["rows"] if r["row"] in rows[1:-2]}
@@ -319,7 +339,15 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
     assert not any("MAPPO" in run for run in lb["tasks"]["cyclic"]["per_seed"])
     rec = lb["imported"]["MAPPO (test)"]["paper/seed1"]
     assert rec["seed"] == 1 and rec["backend"] == "benchmarl" and len(rec["policy_sha256"]) == 64
-    assert "## Learned rows from BenchMARL" in md and "| `paper` | MAPPO (test) | 2 |" in md
+    # an SB3 run folder as an imported row: its model.zip is the policy, its warm-up recorded
+    res = lb["imported"]["residual (test)"]["cyclic/seed0"]
+    assert res["backend"] == "sb3" and res["critic_warmup"]["agent_steps"] == 96  # a rollout of 8 x 12 slots
+    model = root / "residual" / "cyclic" / "seed0" / "model.zip"
+    assert res["policy_sha256"] == hashlib.sha256(model.read_bytes()).hexdigest()
+    assert _row(lb, "cyclic", "residual (test)")["kind"] == "imported"
+    assert "residual (test)" not in {r["row"] for r in lb["tasks"]["paper"]["rows"]}
+    assert "a residual on `pd` starting at exactly zero" in md
+    assert "## Learned rows trained outside this command" in md and "| `paper` | MAPPO (test) | 2 |" in md
     # the marl-eval export: every entry, the same rows, one list entry per evaluation episode
     me = json.loads((out / "docs" / "leaderboard_marl_eval.json").read_text())["mas_quant_env"]
     assert set(me) == {"paper", "cyclic", "heldout-7002"}
@@ -330,7 +358,7 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
     for track in ("same_rate", "best_rate"):
         assert (out / "docs" / f"leaderboard_profile_{track}.png").stat().st_size > 1000
         agg = lb["aggregate"][track]
-        assert set(agg["iqm"]) == {"open loop", "PD consensus", "K-filter", "PPO (state)", "MAPPO (test)"}
+        assert set(agg["iqm"]) == {"open loop", "PD consensus", "K-filter", "PPO (state)", "MAPPO (test)", "residual (test)"}
         assert agg["entries_of"]["MAPPO (test)"] == ["paper"] and agg["runs"]["MAPPO (test)"] == 2
         assert set(agg["improvement"]["MAPPO (test)"]) == {"open loop", "PD consensus", "K-filter", "PPO (state)"}
         assert agg["runs"]["PPO (state)"] == 2 and agg["runs"]["PD consensus"] == 1
@@ -338,7 +366,7 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
         assert 0 <= lo <= hi <= 1
     assert set(lb["aggregate"]["heldout"]["iqm"]) >= {"PPO (state) [trained on paper]", "PD consensus"}
     # two worker processes give the same numbers as one
-    _, lb2 = _leaderboard(root, "pool", 2, _imported(root / "imported"))
+    _, lb2 = _leaderboard(root, "pool", 2, _imported_rows(root))
     assert same(lb2["pd_search"], lb["pd_search"]) and same(lb2["kfilter_search"], lb["kfilter_search"])
     for task in ("paper", "cyclic"):
         assert same(lb2["tasks"][task]["per_seed"], lb["tasks"][task]["per_seed"])
@@ -353,6 +381,7 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
         "paper:K-filter searched (0.05 s)",
         "cyclic:zero input",
         "paper:MAPPO (test)",
+        "cyclic:residual (test)",
     ],
 )
 def test_leaderboard_reruns_one_row_and_reproduces_it(tiny_leaderboard, tmp_path, capsys, row):
