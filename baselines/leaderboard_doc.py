@@ -274,7 +274,7 @@ def _imported_section(cfg: LeaderboardConfig, out: dict) -> list:
         "",
         _imported_protocol(cfg, out),
         "",
-        f"Per task, same rate: each row's mean over its training seeds [95 % interval], beside {lab} ({n} seeds), "
+        f"Per task: each row's mean over its training seeds [95 % interval], beside {lab} ({n} seeds), "
         "and how many of its runs beat every analytic row of each track on RMS / reward / both.",
         "",
         "| task | row | runs | RMS | reward | beating every analytic row, same rate | beating every analytic row, best rate |",
@@ -302,16 +302,17 @@ def _imported_section(cfg: LeaderboardConfig, out: dict) -> list:
         p = agg.get("improvement", {}).get(x["label"], {}).get(lab)
         mine, theirs = agg.get("iqm", {}).get(x["label"]), agg.get("learned_iqm_on_entries_of", {}).get(x["label"])
         if p and mine and theirs:
+            period = next(r for r in out["tasks"][x["tasks"][0]]["rows"] if r["row"] == x["label"])["period"]
             got.append(
-                f"{x['label']} {_interval(mine)} against {lab} {_interval(theirs)} on the same "
-                f"{_entries_of(agg, x['label'])} tasks, P({x['label']} > {lab}) = {_interval(p, '.2f')}"
+                f"{x['label']} (deciding every {period:g} s) {_interval(mine)} against {lab} {_interval(theirs)} "
+                f"on the same {_entries_of(agg, x['label'])} tasks, P({x['label']} > {lab}) = {_interval(p, '.2f')}"
             )
     if got:
         lines += [
             "",
-            "Across tasks, same rate: IQM of the normalized score [95 % stratified-bootstrap interval] and the "
-            f"probability of improvement, as above (both rows decide every {period_text(cfg.tracks['same_rate'])}, "
-            "so the comparison is the same on the best-rate track): " + "; ".join(got) + ".",
+            "Across tasks: IQM of the normalized score of the same-rate track [95 % stratified-bootstrap interval] "
+            f"and the probability of improvement over {lab} (deciding every "
+            f"{period_text(cfg.tracks['same_rate'])}), as above: " + "; ".join(got) + ".",
         ]
     return lines
 
@@ -503,16 +504,27 @@ def leaderboard_readme(cfg: LeaderboardConfig, out: dict) -> str:
         cells = []
         for task in row["tasks"]:
             r = next(x for x in out["tasks"][task]["rows"] if x["row"] == row["label"])
-            b = out["tasks"][task]["tracks"]["same_rate"]["beats_all_imported"][row["label"]]["both"]
+            track = own_track(cfg, r["period"])
+            b = out["tasks"][task]["tracks"][track]["beats_all_imported"][row["label"]]["both"]
             cells.append(
-                f"`{task}` {fmt_cell(r['summary']['rms_error'], 'rms_error')} ({b}/{len(row['seeds'])} beating)"
+                f"`{task}` {fmt_cell(r['summary']['rms_error'], 'rms_error')} ({b}/{len(row['seeds'])} beating "
+                f"every analytic row of the {track.replace('_', ' ')} track)"
             )
         lines += [
             "",
             f"{row['label']}, trained outside this command ({_budget(out, row['label'])} agent-steps per run), "
-            f"{len(row['seeds'])} training seeds, same rate: " + ", ".join(cells) + ".",
+            f"{len(row['seeds'])} training seeds, deciding every {r['period']:g} s: " + ", ".join(cells) + ".",
         ]
     return "\n".join(lines)
+
+
+def own_track(cfg: LeaderboardConfig, period: float) -> str:
+    """The track whose analytic rows decide at ``period`` (s): a learned row's like-for-like
+    comparison (the same-rate track when neither does)."""
+    for track in ("best_rate", "same_rate"):
+        if abs(period - cfg.tracks[track] * 0.01) < 1e-9:
+            return track
+    return "same_rate"
 
 
 def marl_eval_export(cfg: LeaderboardConfig, out: dict) -> dict:
