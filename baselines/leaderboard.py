@@ -1196,7 +1196,9 @@ def reproduce_row(recorded_path, task: str, row: str, out_dir) -> bool:
         for d in dirs:
             was = rec["imported"][row][f"{task}/{d.name}"]
             if hashlib.sha256(imported_policy_file(d).read_bytes()).hexdigest() != was["policy_sha256"]:
-                print(f"[leaderboard] {row} {task} {d.name}: {imported_policy_file(d)} differs from the recorded policy")
+                print(
+                    f"[leaderboard] {row} {task} {d.name}: {imported_policy_file(d)} differs from the recorded policy"
+                )
                 same = False
         imported = imported_runs({row: {task: dirs}}, task)
         r = eval_job({"entry": task, "eval": ev_table, "rows": [], "learned": {}, "imported": imported})

@@ -34,6 +34,9 @@ it, so only load run folders you trust.
   the progress bar shows), ``torch_threads``, ``cpu``, ``finished_utc``; ``resumed_from``: the
   agent-steps at which the run was resumed (empty for a run trained in one go), ``wall_seconds``
   then summing the sessions up to their last checkpoints and the last session;
+- ``critic_warmup`` (residual runs with ``train.residual.critic_warmup`` only): the warm-up's
+  ``agent_steps`` (not in ``agent_steps``), ``seconds`` (in ``wall_seconds``) and the mean value
+  loss of its first and last epochs (:func:`warm_up_critic`);
 - ``probe``: a reload check, not a result: the deterministic actions of the trained model
   (with its VecNormalize statistics) on the first observations of 2 copies seeded
   :data:`PROBE_SEED`, recorded in the training process; a reloaded run folder must reproduce
@@ -232,7 +235,8 @@ def zero_residual(model) -> None:
 def start_residual(config: TrainConfig, model, env) -> dict | None:
     """A new model's residual start: ``zero_init`` (:func:`zero_residual`), then
     ``critic_warmup`` (:func:`warm_up_critic`). Returns the warm-up's record for
-    ``train_info.json`` (``{"agent_steps", "seconds"}``), or None without a warm-up."""
+    ``train_info.json`` (``agent_steps``, ``seconds``, ``value_loss_first_epoch``,
+    ``value_loss_last_epoch``), or None without a warm-up."""
     if config.residual.get("zero_init"):
         zero_residual(model)
     if not config.residual.get("critic_warmup"):

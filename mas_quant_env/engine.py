@@ -264,7 +264,7 @@ class TrackingBatch:
         integral I_i of z_i1 (``integral``) and h_i y_r at the next ``preview`` decision
         instants. Nothing without these options."""
         lay = self.layout
-        if lay.integral:
+        if self._integral is not None:
             self.obs[rows, :, lay.integral_index] = self._integral[rows]
         if lay.preview:
             t = self.system.t[rows, None] + self._preview_steps  # (rows, k)

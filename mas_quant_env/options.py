@@ -123,7 +123,13 @@ class EnvOptions:
         set_(
             self,
             "integral_bound",
-            real(self.integral_bound, "integral_bound (saturation of the integral)", 0.0, MAX_INTEGRAL_BOUND, low_open=True),
+            real(
+                self.integral_bound,
+                "integral_bound (saturation of the integral)",
+                0.0,
+                MAX_INTEGRAL_BOUND,
+                low_open=True,
+            ),
         )
         set_(self, "preview", integer(self.preview, "preview (future reference values appended)", 0, MAX_PREVIEW))
         choice(self.reward, "reward", REWARDS)

@@ -332,7 +332,14 @@ def test_zero_initialized_residual_reproduces_its_base_exactly(base):
     """Before any update, the deterministic zero-initialized residual is its base controller:
     every plant period's output and input, hence every metric, are the base row's (and without
     zero_init they are not)."""
-    from mas_quant_baselines.sb3 import SB3Policy, _normalizer_of, build_model, make_vec_env, start_residual, training_env
+    from mas_quant_baselines.sb3 import (
+        SB3Policy,
+        _normalizer_of,
+        build_model,
+        make_vec_env,
+        start_residual,
+        training_env,
+    )
 
     rows = {}
     for zero in (True, False):
@@ -356,7 +363,6 @@ def test_critic_warmup_fits_the_critic_alone_and_is_recorded(tmp_path):
     import json
 
     import torch
-
     from mas_quant_baselines.sb3 import build_model, make_vec_env, start_residual, train, training_env
 
     cfg = _residual_config("pd", zero_init=True, critic_warmup=100)

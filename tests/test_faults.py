@@ -262,7 +262,9 @@ def test_resume_is_exact_for_recurrent_off_policy_and_residual_runs(tmp_path, co
     if cfg.residual:
         infos = [json.loads((d / "train_info.json").read_text()) for d in (ref, tmp_path / "cut")]
         assert infos[0]["critic_warmup"]["agent_steps"] == 128  # one rollout of 16 steps x 8 slots
-        assert infos[1]["critic_warmup"] == infos[0]["critic_warmup"] | {"seconds": infos[1]["critic_warmup"]["seconds"]}
+        assert infos[1]["critic_warmup"] == infos[0]["critic_warmup"] | {
+            "seconds": infos[1]["critic_warmup"]["seconds"]
+        }
 
 
 def test_killed_between_the_model_and_train_info_the_run_is_unfinished_and_resumes(reference, tmp_path, monkeypatch):

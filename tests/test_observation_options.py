@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, state_test
 
 from mas_quant_env import Graph, Reference, consensus_tracking_v0, consensus_tracking_v1
-from mas_quant_env.gym_vector_env import ConsensusTrackingVectorEnv
 from mas_quant_env.catalog import TASK_NAMES
+from mas_quant_env.gym_vector_env import ConsensusTrackingVectorEnv
 
 APPENDED = dict(integral=True, integral_bound=0.2, preview=4)
 

@@ -358,7 +358,14 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
     for track in ("same_rate", "best_rate"):
         assert (out / "docs" / f"leaderboard_profile_{track}.png").stat().st_size > 1000
         agg = lb["aggregate"][track]
-        assert set(agg["iqm"]) == {"open loop", "PD consensus", "K-filter", "PPO (state)", "MAPPO (test)", "residual (test)"}
+        assert set(agg["iqm"]) == {
+            "open loop",
+            "PD consensus",
+            "K-filter",
+            "PPO (state)",
+            "MAPPO (test)",
+            "residual (test)",
+        }
         assert agg["entries_of"]["MAPPO (test)"] == ["paper"] and agg["runs"]["MAPPO (test)"] == 2
         assert set(agg["improvement"]["MAPPO (test)"]) == {"open loop", "PD consensus", "K-filter", "PPO (state)"}
         assert agg["runs"]["PPO (state)"] == 2 and agg["runs"]["PD consensus"] == 1
