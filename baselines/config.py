@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mas_quant_env.catalog import TASK_NAMES
 from mas_quant_env.options import TASK_DEFAULTS, EnvOptions
 
 from .errors import ConfigError
@@ -161,6 +162,26 @@ def check_residual(spec: dict, algo: str = "ppo") -> None:
         raise ConfigError(f"train.residual ({base!r} with gains {gains}): {exc}") from exc
 
 
+def check_mixture(spec: dict) -> None:
+    """``train.mixture``: ``tasks`` two or more distinct task names, ``slots`` an integer >= 1."""
+    unknown, missing = set(spec) - {"tasks", "slots"}, {"tasks", "slots"} - set(spec)
+    if unknown or missing:
+        raise ConfigError(
+            f"train.mixture needs exactly the keys ['slots', 'tasks']; unknown {sorted(unknown)}, missing {sorted(missing)}"
+        )
+    tasks = spec["tasks"]
+    if (
+        not isinstance(tasks, list)
+        or len(tasks) < 2
+        or not all(isinstance(t, str) and t in TASK_NAMES for t in tasks)
+        or len(set(tasks)) != len(tasks)
+    ):
+        raise ConfigError(
+            f"train.mixture.tasks must be two or more distinct names from {list(TASK_NAMES)}, got {tasks!r}"
+        )
+    check_int("train.mixture", "slots", spec["slots"], 1, MAX_COPIES)
+
+
 @dataclass
 class TrainConfig:
     """One training run.
@@ -218,6 +239,11 @@ class TrainConfig:
         the deterministic policy starts as the base controller exactly; ``critic_warmup = n``
         then first fits the critic alone to the returns of n agent-steps of the base
         controller (:func:`~.sb3.warm_up_critic`), on top of the training budget.
+    mixture : dict
+        Empty, or ``{tasks = [...], slots = S}``: train on a mixture of tasks of the suite
+        (:mod:`mas_quant_baselines.mixture`), about S slots in all, split equally between the
+        tasks; ``n_copies`` and ``scenario`` are then not used for training (the learning
+        curves still evaluate on ``scenario``).
     checkpoint_every : int
         Agent-steps between the checkpoints that ``train --resume`` continues from (taken at the
         first rollout boundary past each multiple); 0: a tenth of ``total_timesteps``. The
@@ -245,6 +271,7 @@ class TrainConfig:
     curve_points: int = 0
     residual: dict = field(default_factory=dict)
     checkpoint_every: int = 0
+    mixture: dict = field(default_factory=dict)
 
     def __post_init__(self):
         w = "train"
@@ -272,6 +299,9 @@ class TrainConfig:
         check_table(w, "residual", self.residual)
         if self.residual:
             check_residual(self.residual, self.algo)
+        check_table(w, "mixture", self.mixture)
+        if self.mixture:
+            check_mixture(self.mixture)
         if self.device not in ("cpu", "cuda", "auto"):
             raise ConfigError(f"train.device must be cpu, cuda or auto, got {self.device!r}")
         EvalConfig.from_dict(self.eval)  # validate early

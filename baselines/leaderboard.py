@@ -69,6 +69,8 @@ from .tomlio import deep_merge, dump_toml, read_toml
 COMMAND = "mas-quant-env leaderboard --config leaderboard"
 LEARNED_KEYS = ("label", "config", "seeds", "total_timesteps", "slots", "overrides")
 IMPORTED_KEYS = ("label", "runs", "tasks", "seeds")
+#: optional keys of an imported row: ``shared`` (one run per seed for every task)
+IMPORTED_OPTIONAL = ("shared",)
 PD_KEYS = ("kp", "kd", "first_seed", "n_seeds", "u_max", "widen")
 KFILTER_SEARCH_KEYS = ("start", "samples", "refine", "seed")
 TRACK_KEYS = ("same_rate", "best_rate")
@@ -118,7 +120,9 @@ class LeaderboardConfig:
         residual rows), each ``label``, ``runs`` (a folder of ``<task>/seed<k>`` run folders:
         SB3 runs with ``model.zip``, or exported networks with ``policy.npz``,
         :mod:`.exported`), ``tasks`` and ``seeds``: evaluated with the same protocol as every
-        row on those of its tasks that are in ``tasks``.
+        row on those of its tasks that are in ``tasks``. With ``shared = true`` the row is one
+        policy per seed for every task (trained on a mixture of tasks), in ``<runs>/seed<k>``,
+        and is also evaluated on the held-out split.
     tracks : dict
         ``same_rate`` and ``best_rate``: plant periods per decision of the analytic rows of
         each track (the same-rate period must be the learned rows' own).
@@ -313,12 +317,14 @@ class LeaderboardConfig:
             w = f"{iw}[{k}]"
             if not isinstance(row, dict):
                 raise ConfigError(f"{w} must be a table (label, runs, tasks, seeds), got {row!r}")
-            unknown = set(row) - set(IMPORTED_KEYS)
+            unknown = set(row) - set(IMPORTED_KEYS) - set(IMPORTED_OPTIONAL)
             missing = set(IMPORTED_KEYS) - set(row)
             if unknown or missing:
                 raise ConfigError(
-                    f"{w}: needs exactly the keys {list(IMPORTED_KEYS)}; unknown {sorted(unknown)}, missing {sorted(missing)}"
+                    f"{w}: needs the keys {list(IMPORTED_KEYS)} (and may have {list(IMPORTED_OPTIONAL)}); "
+                    f"unknown {sorted(unknown)}, missing {sorted(missing)}"
                 )
+            check_bool(w, "shared", row.get("shared", False))
             label = row["label"]
             taken = ROW_IDS | {n.lower() for n in KIND_NAMES.values()} | set(labels)
             if not isinstance(label, str) or not label or "," in label or label.lower() in taken:
@@ -350,14 +356,20 @@ class LeaderboardConfig:
         rows = [{**row, "tasks": [t for t in row["tasks"] if t in self.tasks]} for row in self.imported]
         self.imported = [row for row in rows if row["tasks"]]
 
+    def imported_entries(self, row: dict) -> list:
+        """The entries an imported row is evaluated on: its tasks, and the held-out split for a
+        ``shared`` row (a policy for every task)."""
+        return [*row["tasks"], *(heldout_name(h) for h in self.heldout if row.get("shared"))]
+
     def imported_dirs(self) -> dict:
-        """Label -> task -> its run folders (one per seed); ConfigError naming the first that is
-        missing or incomplete."""
+        """Label -> entry -> its run folders (one per seed; a ``shared`` row's are the same on
+        every entry); ConfigError naming the first that is missing or incomplete."""
         out = {}
         for row in self.imported:
             out[row["label"]] = by_task = {}
-            for t in row["tasks"]:
-                by_task[t] = [Path(row["runs"]) / t / f"seed{s}" for s in row["seeds"]]
+            for t in self.imported_entries(row):
+                root = Path(row["runs"]) if row.get("shared") else Path(row["runs"]) / t
+                by_task[t] = [root / f"seed{s}" for s in row["seeds"]]
                 for d in by_task[t]:
                     try:  # everything the evaluation and the records read, before any work
                         imported_policy(d)
@@ -729,7 +741,7 @@ def entry_result(cfg: LeaderboardConfig, entry: str, rows: list, r: dict) -> dic
     own = [run_name(lab, entry, s) for s in seeds] if entry in cfg.tasks else []
     if own:
         out_rows.append(learned_row(lab, "learned", own))
-    imported = {row["label"]: row["seeds"] for row in cfg.imported if entry in row["tasks"]}
+    imported = {row["label"]: row["seeds"] for row in cfg.imported if entry in cfg.imported_entries(row)}
     for label, isd in imported.items():
         out_rows.append(learned_row(label, "imported", [run_name(label, entry, s) for s in isd]))
     tracks = {}
@@ -844,6 +856,11 @@ def cross_task(cfg: LeaderboardConfig, out: dict) -> dict:
             f"{lab} [trained on {src}]": {h: [run_name(lab, src, s) for s in seeds] for h in out["heldout"]}
             for src in cfg.tasks
         }
+        for row in cfg.imported:  # a policy for every task: scored on the held-out split as is
+            if row.get("shared"):
+                trained[row["label"]] = {
+                    h: [run_name(row["label"], h, s) for s in row["seeds"]] for h in out["heldout"]
+                }
         jobs["heldout"] = (out["heldout"], "same_rate", trained)
     result = {}
     for key, (all_entries, track, learned) in jobs.items():
@@ -974,12 +991,23 @@ def imported_record(d: Path, task: str) -> dict:
     }
 
 
-def imported_records(imported_dirs: dict) -> dict:
-    """Per imported row and run: :func:`imported_record`."""
-    return {
-        label: {f"{task}/{d.name}": imported_record(d, task) for task, dirs in by_task.items() for d in dirs}
-        for label, by_task in imported_dirs.items()
-    }
+def imported_records(cfg: LeaderboardConfig, imported_dirs: dict) -> dict:
+    """Per imported row and run: :func:`imported_record`, under :func:`imported_key`."""
+    out: dict = {}
+    for row in cfg.imported:
+        label = row["label"]
+        out[label] = {
+            imported_key(row, task, d): imported_record(d, task)
+            for task, dirs in imported_dirs[label].items()
+            for d in dirs
+        }
+    return out
+
+
+def imported_key(row: dict, task: str, d: Path) -> str:
+    """Where an imported run's record is kept: ``<task>/seed<k>``, or ``seed<k>`` for a
+    ``shared`` row (one run for every entry)."""
+    return d.name if row.get("shared") else f"{task}/{d.name}"
 
 
 def ship_runs(cfg: LeaderboardConfig, run_dirs: dict) -> None:
@@ -1149,7 +1177,7 @@ def run_leaderboard(cfg: LeaderboardConfig, config_name: str = "leaderboard") ->
             "train_runs": sum(i["wall_seconds"] for i in infos),
         },
         "runs": run_records(configs, run_dirs),
-        "imported": imported_records(imported_dirs),
+        "imported": imported_records(cfg, imported_dirs),
         "pd_search": pd,
         "kfilter_search": kf,
         "tasks": {e: entries[e] for e in cfg.tasks},
@@ -1194,7 +1222,8 @@ def reproduce_row(recorded_path, task: str, row: str, out_dir) -> bool:
     if spec["kind"] == "imported":  # trained elsewhere: the recorded policies, evaluated again
         dirs = cfg.imported_dirs()[row][task]
         for d in dirs:
-            was = rec["imported"][row][f"{task}/{d.name}"]
+            spec_row = next(x for x in cfg.imported if x["label"] == row)
+            was = rec["imported"][row][imported_key(spec_row, task, d)]
             if hashlib.sha256(imported_policy_file(d).read_bytes()).hexdigest() != was["policy_sha256"]:
                 print(
                     f"[leaderboard] {row} {task} {d.name}: {imported_policy_file(d)} differs from the recorded policy"

@@ -246,6 +246,12 @@ def _imported_protocol(cfg: LeaderboardConfig, out: dict) -> str:
             continue
         res = c.get("residual") or {}
         what = f", a residual on `{res['base']}`" if res else ""
+        if c.get("mixture"):
+            what += (
+                f", one policy trained on a mixture of {', '.join(f'`{t}`' for t in c['mixture']['tasks'])} "
+                f"({c['mixture']['slots']} slots split equally) and evaluated on every task"
+                + (" and the held-out split" if out.get("heldout") else "")
+            )
         warm = [r.get("critic_warmup") for r in recs if r.get("critic_warmup")]
         if res.get("zero_init"):
             what += " starting at exactly zero"
@@ -329,6 +335,7 @@ def _heldout_section(cfg: LeaderboardConfig, out: dict) -> list:
     if not out.get("heldout"):
         return []
     lab = cfg.learned["label"]
+    shared = [row["label"] for row in cfg.imported if row.get("shared")]  # a policy for every task
     lines = [
         "## Held-out split",
         "",
@@ -337,19 +344,22 @@ def _heldout_section(cfg: LeaderboardConfig, out: dict) -> list:
         "disturbance and per-reset spreads from stated ranges) on which no row trains or is tuned: the analytic "
         f"rows are those of `{cfg.heldout_tuned_on}` (its searched gains) applied unchanged, every learned run "
         f"is used as trained. Same rate, RMS error: the best closed-loop analytic row and {lab} trained on each "
-        "task (mean over its training seeds [95 % interval]; divergence rate when > 0).",
+        "task"
+        + "".join(f", and {label}" for label in shared)
+        + " (mean over its training seeds [95 % interval]; divergence rate when > 0).",
         "",
         "| scenario | N | depth | ships / manipulators | best closed-loop analytic RMS | "
-        + " | ".join(f"trained on `{t}`" for t in cfg.tasks)
+        + " | ".join([*(f"trained on `{t}`" for t in cfg.tasks), *shared])
         + " |",
-        "|---|---|---|---|---|" + "---|" * len(cfg.tasks),
+        "|---|---|---|---|---|" + "---|" * (len(cfg.tasks) + len(shared)),
     ]
     for entry, e in out["heldout"].items():
         d = describe(entry_scenario(entry))
         ok = ranked_analytic(track_rows(e, "same_rate"))
+        summaries = [out["generalization"][src][entry] for src in cfg.tasks]
+        summaries += [next(r for r in e["rows"] if r["row"] == label)["summary"] for label in shared]
         cells = []
-        for src in cfg.tasks:
-            s = out["generalization"][src][entry]
+        for s in summaries:
             c = fmt_cell(s["rms_error"], "rms_error")
             cells.append(c + (f" ({s['diverged']['mean']:.0%} div.)" if s["diverged"]["mean"] > 0 else ""))
         lines.append(
@@ -448,6 +458,17 @@ def leaderboard_markdown(cfg: LeaderboardConfig, out: dict, figures: dict | None
                 c += f" ({s['diverged']['mean']:.0%} div.)"
             cells.append(c)
         lines.append(f"| `{src}` | " + " | ".join(cells) + " |")
+    for row in cfg.imported:  # one policy for every task (trained on a mixture): a row of its own
+        if row.get("shared"):
+            cells = []
+            for dst in cfg.tasks:
+                r = next((x for x in out["tasks"][dst]["rows"] if x["row"] == row["label"]), None)
+                if r is None:
+                    cells.append("")
+                    continue
+                s, c = r["summary"], fmt_cell(r["summary"]["rms_error"], "rms_error")
+                cells.append(c + (f" ({s['diverged']['mean']:.0%} div.)" if s["diverged"]["mean"] > 0 else ""))
+            lines.append(f"| {row['label']} | " + " | ".join(cells) + " |")
     lines += [
         "",
         "## Reproducing a row",

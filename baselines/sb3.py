@@ -53,11 +53,13 @@ from pathlib import Path
 import numpy as np
 
 from mas_quant_env.files import atomic_path, write_json
+from mas_quant_env.tasks import get_task
 
-from . import checkpoint, residual
+from . import checkpoint, mixture, residual
 from .config import EvalConfig, TrainConfig
 from .errors import ConfigError, require
 from .metrics import METRICS, aggregate, episode_metrics
+from .mixture import mixture_copies
 from .policies import LearnedPolicy, analytic_policy
 from .rollout import rollout
 from .runs import RunFolder, cpu_name, versions
@@ -94,11 +96,24 @@ def task_env(config: TrainConfig, batch_size: int, scenario, **options):
 
 
 def make_vec_env(config: TrainConfig, scenario=None, n_copies=None, **env_overrides):
-    """The batched training VecEnv of a config (one slot per agent per copy), seeded."""
-    sc = build_scenario(config.scenario) if scenario is None else scenario
+    """The batched training VecEnv of a config (one slot per agent per copy), seeded: with
+    ``config.mixture`` (and no ``scenario``) a :class:`~.mixture.MixtureVecEnv` of its tasks,
+    ``n_copies`` copies of each when given."""
     kw = {**config.env_options, **env_overrides}
     try:
-        venv = task_env(config, n_copies or config.n_copies, sc, **kw)
+        if config.mixture and scenario is None:
+            tasks = config.mixture["tasks"]
+            scenarios = [get_task(t).scenario for t in tasks]
+            copies = (
+                [n_copies] * len(tasks)
+                if n_copies
+                else mixture_copies([sc.n_agents for sc in scenarios], config.mixture["slots"])
+            )
+            envs = [task_env(config, c, sc, **kw) for c, sc in zip(copies, scenarios)]
+            venv = mixture.MixtureVecEnv(envs, tasks)
+        else:
+            sc = build_scenario(config.scenario) if scenario is None else scenario
+            venv = task_env(config, n_copies or config.n_copies, sc, **kw)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"train.env {kw}: {exc}") from exc
     venv.seed(config.seed)

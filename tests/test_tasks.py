@@ -251,7 +251,23 @@ def _row(lb: dict, task: str, name: str) -> dict:
 
 def _imported_rows(root) -> str:
     """The tiny leaderboard's imported rows: exported networks and an SB3 run."""
-    return f"imported=[{_imported(root / 'imported')}, {_imported_sb3(root / 'residual')}]"
+    rows = [_imported(root / "imported"), _imported_sb3(root / "residual"), _imported_mixture(root / "mixture")]
+    return f"imported=[{', '.join(rows)}]"
+
+
+def _imported_mixture(runs) -> str:
+    """Two tiny SB3 runs on a mixture of ``paper`` and ``cyclic``, as a shared imported row (one
+    policy per seed for every task, also evaluated on the held-out split)."""
+    from mas_quant_baselines.config import TrainConfig, load_config
+    from mas_quant_baselines.sb3 import train
+
+    for s in (0, 1):
+        d = runs / f"seed{s}"
+        if not d.exists():
+            overrides = ["total_timesteps=64", "progress_bar=false", "algo_kwargs.n_steps=4", f"seed={s}"]
+            overrides += ["algo_kwargs.batch_size=16", 'mixture={tasks = ["paper", "cyclic"], slots = 16}']
+            train(load_config(TrainConfig, "ppo_mixture_v1", overrides), run_dir=d, verbose=False)
+    return f'{{label="PPO mixture (test)", runs="{runs}", tasks=["paper", "cyclic"], seeds=[0, 1], shared=true}}'
 
 
 def _imported(runs) -> str:
@@ -315,11 +331,13 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
     assert cyc["PD consensus (0.01 s)"]["period"] == pytest.approx(0.01)
     for track in ("same_rate", "best_rate"):
         rows = lb["tasks"]["paper"]["tracks"][track]["rows"]
-        assert rows[0] == "zero input" and rows[-2:] == ["PPO (state)", "MAPPO (test)"] and len(rows) == 6
-        assert lb["tasks"]["cyclic"]["tracks"][track]["rows"][-2:] == ["PPO (state)", "residual (test)"]
+        assert rows[0] == "zero input" and rows[-3:] == ["PPO (state)", "MAPPO (test)", "PPO mixture (test)"]
+        assert len(rows) == 7
+        cyclic = lb["tasks"]["cyclic"]["tracks"][track]["rows"]
+        assert cyclic[-3:] == ["PPO (state)", "residual (test)", "PPO mixture (test)"]
         beats = lb["tasks"]["paper"]["tracks"][track]["beats_all_imported"]["MAPPO (test)"]
         assert set(beats) == {"rms", "reward", "both"} and all(0 <= v <= 2 for v in beats.values())
-        periods = {r["period"] for r in lb["tasks"]["paper"]["rows"] if r["row"] in rows[1:-2]}
+        periods = {r["period"] for r in lb["tasks"]["paper"]["rows"] if r["row"] in rows[1:-3]}
         assert periods == {0.05 if track == "same_rate" else 0.01}
         pd = lb["pd_search"]["paper"][track]
         assert pd["kp"] in (20.0, 100.0) and len(pd["grid"]) == 2
@@ -347,6 +365,15 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
     assert _row(lb, "cyclic", "residual (test)")["kind"] == "imported"
     assert "residual (test)" not in {r["row"] for r in lb["tasks"]["paper"]["rows"]}
     assert "a residual on `pd` starting at exactly zero" in md
+    # a shared row: one policy per seed on every task and on the held-out split
+    for entry in ("paper", "cyclic", "heldout-7002"):
+        runs = [f"PPO mixture (test) [{entry}] (seed {s})" for s in (0, 1)]
+        rows = (lb["tasks"] if entry in lb["tasks"] else lb["heldout"])[entry]["rows"]
+        assert next(r for r in rows if r["row"] == "PPO mixture (test)")["runs"] == runs
+    assert set(lb["imported"]["PPO mixture (test)"]) == {"seed0", "seed1"}
+    assert "PPO mixture (test)" in lb["aggregate"]["heldout"]["iqm"]
+    assert "| PPO mixture (test) | " in md.split("## Generalization")[1]
+    assert "and PPO mixture (test) (mean over" in md and "one policy trained on a mixture of `paper`, `cyclic`" in md
     assert "## Learned rows trained outside this command" in md and "| `paper` | MAPPO (test) | 2 |" in md
     # the marl-eval export: every entry, the same rows, one list entry per evaluation episode
     me = json.loads((out / "docs" / "leaderboard_marl_eval.json").read_text())["mas_quant_env"]
@@ -365,6 +392,7 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
             "PPO (state)",
             "MAPPO (test)",
             "residual (test)",
+            "PPO mixture (test)",
         }
         assert agg["entries_of"]["MAPPO (test)"] == ["paper"] and agg["runs"]["MAPPO (test)"] == 2
         assert set(agg["improvement"]["MAPPO (test)"]) == {"open loop", "PD consensus", "K-filter", "PPO (state)"}
@@ -389,6 +417,7 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
         "cyclic:zero input",
         "paper:MAPPO (test)",
         "cyclic:residual (test)",
+        "cyclic:PPO mixture (test)",
     ],
 )
 def test_leaderboard_reruns_one_row_and_reproduces_it(tiny_leaderboard, tmp_path, capsys, row):
