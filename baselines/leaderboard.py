@@ -364,13 +364,16 @@ class LeaderboardConfig:
     def imported_dirs(self) -> dict:
         """Label -> entry -> its run folders (one per seed; a ``shared`` row's are the same on
         every entry); ConfigError naming the first that is missing or incomplete."""
-        out = {}
+        out, checked = {}, set()
         for row in self.imported:
             out[row["label"]] = by_task = {}
             for t in self.imported_entries(row):
                 root = Path(row["runs"]) if row.get("shared") else Path(row["runs"]) / t
                 by_task[t] = [root / f"seed{s}" for s in row["seeds"]]
                 for d in by_task[t]:
+                    if d in checked:  # a shared row's run, checked on its first entry
+                        continue
+                    checked.add(d)
                     try:  # everything the evaluation and the records read, before any work
                         imported_policy(d)
                         imported_record(d, t)
@@ -995,12 +998,12 @@ def imported_records(cfg: LeaderboardConfig, imported_dirs: dict) -> dict:
     """Per imported row and run: :func:`imported_record`, under :func:`imported_key`."""
     out: dict = {}
     for row in cfg.imported:
-        label = row["label"]
-        out[label] = {
-            imported_key(row, task, d): imported_record(d, task)
-            for task, dirs in imported_dirs[label].items()
-            for d in dirs
-        }
+        out[row["label"]] = recs = {}
+        for task, dirs in imported_dirs[row["label"]].items():
+            for d in dirs:
+                key = imported_key(row, task, d)
+                if key not in recs:  # a shared row's run once, under its first entry's task
+                    recs[key] = imported_record(d, task)
     return out
 
 

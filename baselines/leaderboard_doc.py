@@ -521,27 +521,38 @@ def leaderboard_readme(cfg: LeaderboardConfig, out: dict) -> str:
         "of a track when it never diverges and has a lower RMS error and a higher reward −(e² + 0.01 Q²) "
         f"than its zero input, open loop, PD and K-filter; measured on {v['cpu']}, {v['cpu_count']} cores.",
     ]
+    if cfg.imported:
+        lines += [
+            "",
+            "| other learned row (trained outside this command) | decides every | agent-steps per run | "
+            "RMS per task (runs beating every analytic row of the track at its rate, on both; residual "
+            "rows: the best-rate track, their base acting every plant period) |",
+            "|---|---|---|---|",
+        ]
     for row in cfg.imported:
         cells = []
         for task in row["tasks"]:
             r = next(x for x in out["tasks"][task]["rows"] if x["row"] == row["label"])
-            track = own_track(cfg, r["period"])
+            track = own_track(cfg, r["period"], _residual(out, row["label"]))
             b = out["tasks"][task]["tracks"][track]["beats_all_imported"][row["label"]]["both"]
-            cells.append(
-                f"`{task}` {fmt_cell(r['summary']['rms_error'], 'rms_error')} ({b}/{len(row['seeds'])} beating "
-                f"every analytic row of the {track.replace('_', ' ')} track)"
-            )
-        lines += [
-            "",
-            f"{row['label']}, trained outside this command ({_budget(out, row['label'])} agent-steps per run), "
-            f"{len(row['seeds'])} training seeds, deciding every {r['period']:g} s: " + ", ".join(cells) + ".",
-        ]
+            cells.append(f"`{task}` {fmt_value(r['summary']['rms_error']['mean'])} ({b}/{len(row['seeds'])})")
+        lines.append(
+            f"| {row['label']} | {r['period']:g} s | {_budget(out, row['label'])} | " + ", ".join(cells) + " |"
+        )
     return "\n".join(lines)
 
 
-def own_track(cfg: LeaderboardConfig, period: float) -> str:
+def _residual(out: dict, label: str) -> bool:
+    """Whether imported row ``label`` is a residual on an analytic controller (from its records)."""
+    return any((r.get("config") or {}).get("residual") for r in out.get("imported", {}).get(label, {}).values())
+
+
+def own_track(cfg: LeaderboardConfig, period: float, residual: bool = False) -> str:
     """The track whose analytic rows decide at ``period`` (s): a learned row's like-for-like
-    comparison (the same-rate track when neither does)."""
+    comparison (the same-rate track when neither does). A residual row's input changes every
+    plant period, where its base acts: the best-rate track."""
+    if residual:
+        return "best_rate"
     for track in ("best_rate", "same_rate"):
         if abs(period - cfg.tracks[track] * 0.01) < 1e-9:
             return track
