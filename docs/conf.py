@@ -29,7 +29,7 @@ myst_heading_anchors = 3
 source_suffix = {".md": "markdown"}
 root_doc = "index"
 # generated tables shown through {include} on a page of their own, or not shown at all
-exclude_patterns = ["_build", "results.md", "stability_boundary.md", "ablation_v1", "figures"]
+exclude_patterns = ["_build", "results.md", "stability_boundary.md", "ablation_v1", "observation_v1", "figures"]
 
 autodoc_default_options = {"members": True, "undoc-members": False, "show-inheritance": True}
 autodoc_member_order = "bysource"
