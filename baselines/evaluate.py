@@ -198,8 +198,10 @@ ZOO_PREFIX = "zoo:"
 
 
 def shipped_policies() -> list:
-    """The names of the shipped policies: ``<config>/<task>/seed<k>`` (e.g. ``ppo_v1/paper/seed0``)."""
+    """The names of the shipped policies: ``<config>/<task>/seed<k>`` (e.g. ``ppo_v1/paper/seed0``),
+    or ``<config>/seed<k>`` for a policy of every task (``ppo_mixture_v1/seed0``)."""
     found = [*ZOO.glob("*/*/*/model.zip"), *ZOO.glob(f"*/*/*/{POLICY_FILE}")]  # SB3, or an exported actor
+    found += ZOO.glob("*/seed*/model.zip")
     return sorted(p.parent.relative_to(ZOO).as_posix() for p in found)
 
 
