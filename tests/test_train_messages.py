@@ -171,10 +171,11 @@ def test_simulated_seconds_count_decision_periods_on_v1(ppo_v1_run):
 )
 def test_decision_period_of_every_builtin_training_env(name):
     """dt x the config's action_repeat, residual envs included (their inner env steps every
-    plant period)."""
+    plant period) and task mixtures (every task's env decides at that period)."""
     cfg = load_config(TrainConfig, name, ["n_copies=1"])
-    venv = sb3.make_vec_env(cfg)
-    assert sb3.venv_decision_period(venv) == pytest.approx(venv.scenario.dt * cfg.options.action_repeat)
+    venv = sb3.make_vec_env(cfg, n_copies=1)
+    for env in getattr(venv, "envs", [venv]):
+        assert sb3.venv_decision_period(venv) == pytest.approx(env.scenario.dt * cfg.options.action_repeat)
 
 
 # ---------------------------------------------------------------------------- 4. and 6. the summary
