@@ -46,3 +46,24 @@ def require(module: str, extra: str, what: str):
             f"{what} needs {module.split('.')[0]}, which is not installed ({exc}); "
             f"install the {extra!r} extra: {install_hint(extra)}"
         ) from exc
+
+
+def sb3_vec_env_getattr(name: str, mixin: type, base: str, namespace: dict):
+    """A module ``__getattr__`` that builds the class ``name`` on first use and keeps it in the
+    module's ``namespace``: ``mixin`` on SB3's ``stable_baselines3.common.vec_env.<base>``
+    (``VecEnv`` or ``VecEnvWrapper``), so that importing the module does not import SB3 and
+    torch. Without SB3 (the ``train`` extra) the class exists on ``object``; building one asks
+    for the extra."""
+    module = namespace["__name__"]
+
+    def __getattr__(attr: str):
+        if attr != name:
+            raise AttributeError(f"module {module!r} has no attribute {attr!r}")
+        try:
+            parent = getattr(importlib.import_module("stable_baselines3.common.vec_env"), base)
+        except ImportError:
+            parent = object
+        cls = namespace[name] = type(name, (mixin, parent), {"__module__": module, "__doc__": mixin.__doc__})
+        return cls
+
+    return __getattr__

@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
+from .errors import sb3_vec_env_getattr
+
 
 def mixture_copies(n_agents: list, slots: int) -> list:
     """Copies per task for about ``slots`` slots in all, split equally between the tasks
@@ -126,15 +128,5 @@ class _Mixture:
         raise NotImplementedError("a task mixture does not render; render one task's ParallelEnv")
 
 
-def __getattr__(name):
-    """``MixtureVecEnv``: :class:`_Mixture` on SB3's ``VecEnv`` (the ``train`` extra), made on
-    first use and kept."""
-    if name != "MixtureVecEnv":
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    try:
-        from stable_baselines3.common.vec_env import VecEnv
-    except ImportError:  # without the extra the class exists; building one asks for the extra
-        VecEnv = object
-    cls = type("MixtureVecEnv", (_Mixture, VecEnv), {"__module__": __name__, "__doc__": _Mixture.__doc__})
-    globals()["MixtureVecEnv"] = cls
-    return cls
+#: ``MixtureVecEnv``: :class:`_Mixture` on SB3's ``VecEnv`` (the ``train`` extra), made on first use
+__getattr__ = sb3_vec_env_getattr("MixtureVecEnv", _Mixture, "VecEnv", globals())

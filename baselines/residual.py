@@ -24,7 +24,7 @@ from gymnasium import spaces
 
 from mas_quant_env.options import EnvOptions
 
-from .errors import require
+from .errors import require, sb3_vec_env_getattr
 from .policies import Policy
 
 #: bound of the observed base input u_base / u_max
@@ -233,15 +233,5 @@ class _Residual:
         return {key: v.copy() for key, v in self._period.items()}
 
 
-def __getattr__(name):
-    """``ResidualVecEnv``: :class:`_Residual` on SB3's ``VecEnvWrapper`` (the ``train`` extra),
-    made on first use and kept."""
-    if name != "ResidualVecEnv":
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    try:
-        from stable_baselines3.common.vec_env import VecEnvWrapper
-    except ImportError:  # without the extra the class exists; building one asks for the extra
-        VecEnvWrapper = object
-    cls = type("ResidualVecEnv", (_Residual, VecEnvWrapper), {"__module__": __name__, "__doc__": _Residual.__doc__})
-    globals()["ResidualVecEnv"] = cls
-    return cls
+#: ``ResidualVecEnv``: :class:`_Residual` on SB3's ``VecEnvWrapper`` (the ``train`` extra), made on first use
+__getattr__ = sb3_vec_env_getattr("ResidualVecEnv", _Residual, "VecEnvWrapper", globals())
