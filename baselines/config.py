@@ -169,17 +169,22 @@ def check_mixture(spec: dict) -> None:
         raise ConfigError(
             f"train.mixture needs exactly the keys ['slots', 'tasks']; unknown {sorted(unknown)}, missing {sorted(missing)}"
         )
-    tasks = spec["tasks"]
+    check_task_names("train.mixture.tasks", spec["tasks"], at_least=2)
+    check_int("train.mixture", "slots", spec["slots"], 1, MAX_COPIES)
+
+
+def check_task_names(where: str, tasks, at_least: int = 1) -> None:
+    """``where`` must be a list of ``at_least`` or more distinct task names of the suite."""
     if (
         not isinstance(tasks, list)
-        or len(tasks) < 2
+        or len(tasks) < at_least
         or not all(isinstance(t, str) and t in TASK_NAMES for t in tasks)
         or len(set(tasks)) != len(tasks)
     ):
-        raise ConfigError(
-            f"train.mixture.tasks must be two or more distinct names from {list(TASK_NAMES)}, got {tasks!r}"
+        what = {1: "a nonempty list of distinct names", 2: "two or more distinct names"}.get(
+            at_least, f"{at_least} or more distinct names"
         )
-    check_int("train.mixture", "slots", spec["slots"], 1, MAX_COPIES)
+        raise ConfigError(f"{where} must be {what} from {list(TASK_NAMES)}, got {tasks!r}")
 
 
 @dataclass

@@ -49,7 +49,17 @@ from mas_quant_env.tasks import SUITE_VERSION, TASK_NAMES, get_task
 
 from . import checkpoint, sb3
 from .aggregate import iqm_interval, normalized_score, probability_of_improvement
-from .config import EvalConfig, TrainConfig, check_bool, check_int, check_num, check_table, from_dict, slug
+from .config import (
+    EvalConfig,
+    TrainConfig,
+    check_bool,
+    check_int,
+    check_num,
+    check_table,
+    check_task_names,
+    from_dict,
+    slug,
+)
 from .errors import ConfigError
 from .evaluate import evaluate
 from .exported import POLICY_FILE, ExportedPolicy
@@ -175,15 +185,7 @@ class LeaderboardConfig:
 
     def __post_init__(self):
         w = "leaderboard"
-        if (
-            not isinstance(self.tasks, list)
-            or not self.tasks
-            or len(set(map(str, self.tasks))) != len(self.tasks)
-            or any(t not in TASK_NAMES for t in self.tasks)
-        ):
-            raise ConfigError(
-                f"{w}.tasks must be a nonempty list of distinct names from {list(TASK_NAMES)}, got {self.tasks!r}"
-            )
+        check_task_names(f"{w}.tasks", self.tasks)
         if not isinstance(self.heldout, list) or len(set(map(str, self.heldout))) != len(self.heldout):
             raise ConfigError(f"{w}.heldout must be a list of distinct integer seeds >= 0, got {self.heldout!r}")
         for s in self.heldout:
@@ -338,16 +340,7 @@ class LeaderboardConfig:
                     f"{w}.runs must be the path of a folder of <task>/seed<k> run folders, got {row['runs']!r}"
                 )
             tasks, seeds = row["tasks"], row["seeds"]
-            if (
-                not isinstance(tasks, list)
-                or not tasks
-                or not all(isinstance(t, str) for t in tasks)
-                or len(set(map(str, tasks))) != len(tasks)
-                or set(tasks) - set(TASK_NAMES)
-            ):
-                raise ConfigError(
-                    f"{w}.tasks must be a nonempty list of distinct names from {list(TASK_NAMES)}, got {tasks!r}"
-                )
+            check_task_names(f"{w}.tasks", tasks)
             if not isinstance(seeds, list) or not seeds or len(set(map(str, seeds))) != len(seeds):
                 raise ConfigError(f"{w}.seeds must be a nonempty list of distinct integers >= 0, got {seeds!r}")
             for s in seeds:
@@ -1224,8 +1217,8 @@ def reproduce_row(recorded_path, task: str, row: str, out_dir) -> bool:
     same = True
     if spec["kind"] == "imported":  # trained elsewhere: the recorded policies, evaluated again
         dirs = cfg.imported_dirs()[row][task]
+        spec_row = next(x for x in cfg.imported if x["label"] == row)
         for d in dirs:
-            spec_row = next(x for x in cfg.imported if x["label"] == row)
             was = rec["imported"][row][imported_key(spec_row, task, d)]
             if hashlib.sha256(imported_policy_file(d).read_bytes()).hexdigest() != was["policy_sha256"]:
                 print(

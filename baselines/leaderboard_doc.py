@@ -308,7 +308,7 @@ def _imported_section(cfg: LeaderboardConfig, out: dict) -> list:
         p = agg.get("improvement", {}).get(x["label"], {}).get(lab)
         mine, theirs = agg.get("iqm", {}).get(x["label"]), agg.get("learned_iqm_on_entries_of", {}).get(x["label"])
         if p and mine and theirs:
-            period = next(r for r in out["tasks"][x["tasks"][0]]["rows"] if r["row"] == x["label"])["period"]
+            period = _row_of(out["tasks"][x["tasks"][0]], x["label"])["period"]
             got.append(
                 f"{x['label']} (deciding every {period:g} s) {_interval(mine)} against {lab} {_interval(theirs)} "
                 f"on the same {_entries_of(agg, x['label'])} tasks, P({x['label']} > {lab}) = {_interval(p, '.2f')}"
@@ -321,6 +321,17 @@ def _imported_section(cfg: LeaderboardConfig, out: dict) -> list:
             f"{period_text(cfg.tracks['same_rate'])}), as above: " + "; ".join(got) + ".",
         ]
     return lines
+
+
+def _row_of(entry_out: dict, row: str) -> dict | None:
+    """The row named ``row`` of an entry's results (None if the entry has no such row)."""
+    return next((r for r in entry_out["rows"] if r["row"] == row), None)
+
+
+def _rms_cell(summary: dict) -> str:
+    """The RMS cell of a row's summary, with its divergence rate when > 0."""
+    d = summary["diverged"]["mean"]
+    return fmt_cell(summary["rms_error"], "rms_error") + (f" ({d:.0%} div.)" if d > 0 else "")
 
 
 def _interval(v: list, fmt: str = "") -> str:
@@ -357,11 +368,8 @@ def _heldout_section(cfg: LeaderboardConfig, out: dict) -> list:
         d = describe(entry_scenario(entry))
         ok = ranked_analytic(track_rows(e, "same_rate"))
         summaries = [out["generalization"][src][entry] for src in cfg.tasks]
-        summaries += [next(r for r in e["rows"] if r["row"] == label)["summary"] for label in shared]
-        cells = []
-        for s in summaries:
-            c = fmt_cell(s["rms_error"], "rms_error")
-            cells.append(c + (f" ({s['diverged']['mean']:.0%} div.)" if s["diverged"]["mean"] > 0 else ""))
+        summaries += [_row_of(e, label)["summary"] for label in shared]
+        cells = [_rms_cell(s) for s in summaries]
         lines.append(
             f"| `{entry}` | {d['n_agents']} | {d['graph_depth']} | {d['n_ships']} / {d['n_manipulators']} | "
             f"{_best(ok, 'rms_error', min)} | " + " | ".join(cells) + " |"
@@ -450,24 +458,13 @@ def leaderboard_markdown(cfg: LeaderboardConfig, out: dict, figures: dict | None
         "|" + "---|" * (len(cfg.tasks) + 1),
     ]
     for src in cfg.tasks:
-        cells = []
-        for dst in cfg.tasks:
-            s = out["generalization"][src][dst]
-            c = fmt_cell(s["rms_error"], "rms_error")
-            if s["diverged"]["mean"] > 0:
-                c += f" ({s['diverged']['mean']:.0%} div.)"
-            cells.append(c)
-        lines.append(f"| `{src}` | " + " | ".join(cells) + " |")
+        lines.append(
+            f"| `{src}` | " + " | ".join(_rms_cell(out["generalization"][src][dst]) for dst in cfg.tasks) + " |"
+        )
     for row in cfg.imported:  # one policy for every task (trained on a mixture): a row of its own
         if row.get("shared"):
-            cells = []
-            for dst in cfg.tasks:
-                r = next((x for x in out["tasks"][dst]["rows"] if x["row"] == row["label"]), None)
-                if r is None:
-                    cells.append("")
-                    continue
-                s, c = r["summary"], fmt_cell(r["summary"]["rms_error"], "rms_error")
-                cells.append(c + (f" ({s['diverged']['mean']:.0%} div.)" if s["diverged"]["mean"] > 0 else ""))
+            rows = [_row_of(out["tasks"][dst], row["label"]) for dst in cfg.tasks]
+            cells = ["" if r is None else _rms_cell(r["summary"]) for r in rows]
             lines.append(f"| {row['label']} | " + " | ".join(cells) + " |")
     lines += [
         "",
@@ -532,7 +529,7 @@ def leaderboard_readme(cfg: LeaderboardConfig, out: dict) -> str:
     for row in cfg.imported:
         cells = []
         for task in row["tasks"]:
-            r = next(x for x in out["tasks"][task]["rows"] if x["row"] == row["label"])
+            r = _row_of(out["tasks"][task], row["label"])
             track = own_track(cfg, r["period"], _residual(out, row["label"]))
             b = out["tasks"][task]["tracks"][track]["beats_all_imported"][row["label"]]["both"]
             cells.append(f"`{task}` {fmt_value(r['summary']['rms_error']['mean'])} ({b}/{len(row['seeds'])})")

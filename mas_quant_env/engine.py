@@ -150,6 +150,8 @@ class TrackingBatch:
         #: the integral entry's state I_i (B, N), or None without ``integral``
         self._integral = np.zeros((b, n)) if options.integral else None
         self._preview_steps = np.arange(1, options.preview + 1) * self.decision_period
+        #: whether the observations have entries :meth:`_observe_appended` writes
+        self._appended = options.integral or options.preview > 0
         o = self._observed
         self.obs, self.err, self.z1, self.reward, self.ref, self.hist = o.obs, o.err, o.z1, o.reward, o.ref, o.hist
 
@@ -198,9 +200,10 @@ class TrackingBatch:
         else:  # pad the past with y(0)
             self.hist[rows] = self.system.x[rows, None, :, 0]
         self._evaluate(rows)
-        if self._integral is not None:
-            self._integral[rows] = 0.0
-        self._observe_appended(rows)
+        if self._appended:
+            if self._integral is not None:
+                self._integral[rows] = 0.0
+            self._observe_appended(rows)
 
     def step(self, actions: np.ndarray, copy: bool = True):
         """Advance every copy one decision (``action_repeat`` control periods) with actions
@@ -235,10 +238,11 @@ class TrackingBatch:
                 self.ref[:] = ref_now  # a rejected step changes nothing
             b, i = divmod(bad, self.n_agents)
             raise NonFiniteActionError(f"non-finite action {a[b, i]} (copy {b}, agent_{i})", b, i, float(a[b, i]))
-        if self._integral is not None:
-            bound = self.options.integral_bound
-            np.clip(self._integral + self.decision_period * self.z1, -bound, bound, out=self._integral)
-        self._observe_appended(slice(None))
+        if self._appended:  # off the default step path
+            if self._integral is not None:
+                bound = self.options.integral_bound
+                np.clip(self._integral + self.decision_period * self.z1, -bound, bound, out=self._integral)
+            self._observe_appended(slice(None))
         if copy:
             return self.diverged.copy(), self._episode.truncated.copy()
         return self.diverged, self._episode.truncated
@@ -262,7 +266,7 @@ class TrackingBatch:
     def _observe_appended(self, rows) -> None:
         """Write the entries the compiled kernels do not build, for copies ``rows``: the
         integral I_i of z_i1 (``integral``) and h_i y_r at the next ``preview`` decision
-        instants. Nothing without these options."""
+        instants (called only with one of these options)."""
         lay = self.layout
         if self._integral is not None:
             self.obs[rows, :, lay.integral_index] = self._integral[rows]
