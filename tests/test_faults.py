@@ -232,9 +232,18 @@ def test_resume_refuses_a_config_and_a_folder_that_is_not_a_run(tmp_path, capsys
                 "residual.critic_warmup=64",
             ],
         ),
+        (  # a mixture of tasks in the checkpoint
+            "ppo_mixture_v1",
+            [
+                "algo_kwargs.n_steps=8",
+                "algo_kwargs.batch_size=16",
+                "algo_kwargs.n_epochs=1",
+                'mixture={tasks = ["paper", "cyclic"], slots = 8}',
+            ],
+        ),
     ],
 )
-def test_resume_is_exact_for_recurrent_off_policy_and_residual_runs(tmp_path, config, kw, monkeypatch):
+def test_resume_is_exact_for_recurrent_off_policy_residual_and_mixture_runs(tmp_path, config, kw, monkeypatch):
     """In process: the run stops right after its second checkpoint (as a kill there would)."""
     from mas_quant_baselines import sb3
     from mas_quant_baselines.config import TrainConfig, load_config
