@@ -19,6 +19,7 @@ from mas_quant_env.catalog import TASK_NAMES
 from mas_quant_env.options import TASK_DEFAULTS, EnvOptions
 
 from .errors import ConfigError
+from .imitation import IMITATION_DEFAULTS
 from .metrics import score_weights
 from .policies import analytic_policy
 from .tomlio import apply_overrides, deep_merge, dump_toml, parse_value, read_toml, resolve_config_path
@@ -162,6 +163,39 @@ def check_residual(spec: dict, algo: str = "ppo") -> None:
         raise ConfigError(f"train.residual ({base!r} with gains {gains}): {exc}") from exc
 
 
+def check_imitation(spec: dict, config) -> None:
+    """``train.imitation`` (:mod:`mas_quant_baselines.imitation`): ``expert`` an analytic controller
+    other than zero input, ``gains`` a table, integers ``rounds`` in [1, 1000],
+    ``steps_per_round`` (decisions per slot), ``epochs`` and ``batch_size`` >= 1,
+    ``critic_warmup`` >= 0, ``beta_decay`` in [0, 1], ``learning_rate`` > 0; PPO only, on one
+    task (no residual, no mixture), with ``env.u_max`` set (the labels are u / u_max)."""
+    w = "train.imitation"
+    unknown = set(spec) - {"expert", *IMITATION_DEFAULTS}
+    if unknown:
+        raise ConfigError(f"{w}: unknown key(s) {sorted(unknown)}; allowed: {['expert', *IMITATION_DEFAULTS]}")
+    spec = {**IMITATION_DEFAULTS, **spec}
+    check_table(w, "gains", spec["gains"])
+    check_int(w, "rounds", spec["rounds"], 1, 1000)
+    for key in ("steps_per_round", "epochs", "batch_size"):
+        check_int(w, key, spec[key], 1)
+    check_int(w, "critic_warmup", spec["critic_warmup"], 0)
+    check_num(w, "beta_decay", spec["beta_decay"], 0, hi=1)
+    check_num(w, "learning_rate", spec["learning_rate"], 0, strict=True)
+    expert = spec.get("expert")
+    if not isinstance(expert, str) or expert == "zero":
+        raise ConfigError(f"{w}.expert must be 'pd', 'kfilter' or 'kfilter:<tuning>', got {expert!r}")
+    try:
+        analytic_policy(expert, spec["gains"])
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{w} ({expert!r} with gains {spec['gains']}): {exc}") from exc
+    if config.algo != "ppo":
+        raise ConfigError(f"{w} needs algo 'ppo', got {config.algo!r}")
+    if config.residual or config.mixture:
+        raise ConfigError(f"{w} cannot be combined with train.residual or train.mixture")
+    if config.options.u_max is None:
+        raise ConfigError(f"{w} needs train.env.u_max, a number > 0 (the expert's labels are u / u_max), got None")
+
+
 def check_mixture(spec: dict) -> None:
     """``train.mixture``: ``tasks`` two or more distinct task names, ``slots`` an integer >= 1."""
     unknown, missing = set(spec) - {"tasks", "slots"}, {"tasks", "slots"} - set(spec)
@@ -249,6 +283,12 @@ class TrainConfig:
         (:mod:`mas_quant_baselines.mixture`), about S slots in all, split equally between the
         tasks; ``n_copies`` and ``scenario`` are then not used for training (the learning
         curves still evaluate on ``scenario``).
+    imitation : dict
+        Empty, or ``{expert = "pd" | "kfilter" | "kfilter:<tuning>", gains = {...}, ...}``: start
+        PPO from a DAgger clone of that analytic controller, deciding at the env's period, and
+        optionally a critic fitted to the clone's rollouts (:mod:`mas_quant_baselines.imitation`:
+        the keys, their defaults and the records in ``train_info.json``), on top of the training
+        budget.
     checkpoint_every : int
         Agent-steps between the checkpoints that ``train --resume`` continues from (taken at the
         first rollout boundary past each multiple); 0: a tenth of ``total_timesteps``. The
@@ -277,6 +317,7 @@ class TrainConfig:
     residual: dict = field(default_factory=dict)
     checkpoint_every: int = 0
     mixture: dict = field(default_factory=dict)
+    imitation: dict = field(default_factory=dict)
 
     def __post_init__(self):
         w = "train"
@@ -307,6 +348,9 @@ class TrainConfig:
         check_table(w, "mixture", self.mixture)
         if self.mixture:
             check_mixture(self.mixture)
+        check_table(w, "imitation", self.imitation)
+        if self.imitation:
+            check_imitation(self.imitation, self)
         if self.device not in ("cpu", "cuda", "auto"):
             raise ConfigError(f"train.device must be cpu, cuda or auto, got {self.device!r}")
         EvalConfig.from_dict(self.eval)  # validate early

@@ -984,6 +984,7 @@ def imported_record(d: Path, task: str) -> dict:
         "agent_steps": info["agent_steps"],
         "frames": info.get("frames"),
         "critic_warmup": info.get("critic_warmup"),
+        "imitation": info.get("imitation"),
     }
 
 

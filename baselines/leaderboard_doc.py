@@ -253,15 +253,27 @@ def _imported_protocol(cfg: LeaderboardConfig, out: dict) -> str:
                 + (" and the held-out split" if out.get("heldout") else "")
             )
         warm = [r.get("critic_warmup") for r in recs if r.get("critic_warmup")]
+        clone = [r.get("imitation") for r in recs if r.get("imitation")]
         if res.get("zero_init"):
             what += " starting at exactly zero"
+        if clone:
+            what += (
+                f", starting from a DAgger clone of `{c['imitation']['expert']}` ({_gains(clone[0]['expert'])}; "
+                f"{len(clone[0]['rounds'])} rounds, {clone[0]['agent_steps']:,} agent-steps)"
+            )
         if warm:
-            what += f", its critic first fitted on {warm[0]['agent_steps']:,} agent-steps of the base alone"
+            of = "the clone" if clone else "the base alone"
+            what += f", its critic first fitted on {warm[0]['agent_steps']:,} agent-steps of {of}"
         parts.append(
             f"**{row['label']}**: `{c.get('name')}` (SB3 {str(c.get('algo', '')).upper()}{what}) trained by "
             f"`mas-quant-env train` {trained}, evaluated deterministically by the same protocol."
         )
     return " ".join(parts)
+
+
+def _gains(expert: dict) -> str:
+    """An expert's gains from its description (PD: kp and kd; the K-filter: its tuning)."""
+    return f"kp {expert['kp']:g}, kd {expert['kd']:g}" if "kp" in expert else f"tuning {expert.get('tuning')}"
 
 
 def _budget(out: dict, label: str) -> str:

@@ -34,9 +34,11 @@ it, so only load run folders you trust.
   the progress bar shows), ``torch_threads``, ``cpu``, ``finished_utc``; ``resumed_from``: the
   agent-steps at which the run was resumed (empty for a run trained in one go), ``wall_seconds``
   then summing the sessions up to their last checkpoints and the last session;
-- ``critic_warmup`` (residual runs with ``train.residual.critic_warmup`` only): the warm-up's
-  ``agent_steps`` (not in ``agent_steps``), ``seconds`` (in ``wall_seconds``) and the mean value
-  loss of its first and last epochs (:func:`warm_up_critic`);
+- ``imitation`` (runs with ``train.imitation`` only): the DAgger warm start's expert,
+  ``agent_steps`` and ``seconds`` (counted as below) and its rounds (:func:`~.imitation.dagger`);
+- ``critic_warmup`` (with ``train.residual.critic_warmup`` or ``train.imitation.critic_warmup``):
+  the warm-up's ``agent_steps`` (not in ``agent_steps``), ``seconds`` (in ``wall_seconds``) and
+  the mean value loss of its first and last epochs (:func:`warm_up_critic`);
 - ``probe``: a reload check, not a result: the deterministic actions of the trained model
   (with its VecNormalize statistics) on the first observations of 2 copies seeded
   :data:`PROBE_SEED`, recorded in the training process; a reloaded run folder must reproduce
@@ -55,7 +57,7 @@ import numpy as np
 from mas_quant_env.files import atomic_path, write_json
 from mas_quant_env.tasks import get_task
 
-from . import checkpoint, mixture, residual
+from . import checkpoint, imitation, mixture, residual
 from .config import EvalConfig, TrainConfig
 from .errors import ConfigError, require
 from .metrics import METRICS, aggregate, episode_metrics
@@ -256,8 +258,13 @@ def start_residual(config: TrainConfig, model, env) -> dict | None:
         zero_residual(model)
     if not config.residual.get("critic_warmup"):
         return None
+    return critic_warmup_record(model, env, int(config.residual["critic_warmup"]))
+
+
+def critic_warmup_record(model, env, agent_steps: int) -> dict:
+    """:func:`warm_up_critic`, timed: its record for ``train_info.json``."""
     t0 = time.perf_counter()
-    steps, losses = warm_up_critic(model, env, int(config.residual["critic_warmup"]))
+    steps, losses = warm_up_critic(model, env, agent_steps)
     return {
         "agent_steps": steps,
         "seconds": round(time.perf_counter() - t0, 2),
@@ -266,13 +273,36 @@ def start_residual(config: TrainConfig, model, env) -> dict | None:
     }
 
 
-def warm_up_critic(model, env, agent_steps: int) -> tuple[int, list]:
-    """Fit a PPO model's critic alone to the returns of the zero action on ``env``; returns the
-    agent-steps collected (``agent_steps`` rounded up to whole rollouts, 0 for none) and the
-    mean value loss of every epoch, in order.
+def start_imitation(config: TrainConfig, model, venv, env) -> dict:
+    """A new model's imitation warm start (``train.imitation``): DAgger of the expert into the
+    actor (:func:`~.imitation.dagger`), then, with ``critic_warmup``, the critic fitted to the
+    clone's own rollouts (:func:`warm_up_critic`). Returns the records for ``train_info.json``:
+    ``imitation``, and ``critic_warmup`` when there is one."""
+    spec = {**imitation.IMITATION_DEFAULTS, **config.imitation}
+    records = {"imitation": imitation.dagger(model, venv, env, spec, config.options, config.seed)}
+    if spec["critic_warmup"]:
+        records["critic_warmup"] = critic_warmup_record(model, env, int(spec["critic_warmup"]))
+    return records
 
-    With a zero-initialized residual the zero action is the deterministic policy, so the
-    transitions are the base controller's own. Each rollout has PPO's shape (``n_steps`` per
+
+def warm_start(config: TrainConfig, model, venv, env) -> dict:
+    """What a new model does before PPO trains: the residual's start (:func:`start_residual`)
+    or the imitation warm start (:func:`start_imitation`). Returns their records, keyed
+    ``critic_warmup`` and ``imitation`` (empty when neither is asked for)."""
+    if config.imitation:
+        return start_imitation(config, model, venv, env)
+    warmup = start_residual(config, model, env)
+    return {} if warmup is None else {"critic_warmup": warmup}
+
+
+def warm_up_critic(model, env, agent_steps: int) -> tuple[int, list]:
+    """Fit a PPO model's critic alone to the returns of its deterministic policy on ``env``;
+    returns the agent-steps collected (``agent_steps`` rounded up to whole rollouts, 0 for none)
+    and the mean value loss of every epoch, in order.
+
+    With a zero-initialized residual the deterministic action is exactly 0, so the transitions
+    are the base controller's own; after an imitation warm start they are the clone's. Each
+    rollout has PPO's shape (``n_steps`` per
     slot) and returns (GAE with the model's gamma and lambda, truncated episodes bootstrapped
     from their last observation as SB3's rollouts do); the value network, and nothing else, is
     fitted for ``n_epochs`` passes of ``batch_size`` minibatches with Adam at the model's
@@ -295,7 +325,6 @@ def warm_up_critic(model, env, agent_steps: int) -> tuple[int, list]:
     )
     params = [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
     opt = torch.optim.Adam(params, lr=model.lr_schedule(1.0))
-    zero = np.zeros((n_envs, *env.action_space.shape), dtype=np.float32)
     no_log_prob = torch.zeros(n_envs)
 
     def values(obs):
@@ -309,12 +338,13 @@ def warm_up_critic(model, env, agent_steps: int) -> tuple[int, list]:
         for _ in range(n_steps):
             with torch.no_grad():
                 v = values(obs)
-            new_obs, rewards, dones, infos = env.step(zero)
+            actions, _ = model.predict(obs, deterministic=True)
+            new_obs, rewards, dones, infos = env.step(actions)
             for i in np.flatnonzero(dones):  # bootstrap time-limit ends, as collect_rollouts does
                 if infos[i].get("TimeLimit.truncated", False) and "terminal_observation" in infos[i]:
                     with torch.no_grad():
                         rewards[i] += model.gamma * values(infos[i]["terminal_observation"][None])[0, 0].item()
-            buf.add(obs, zero, rewards, starts, v, no_log_prob)
+            buf.add(obs, actions, rewards, starts, v, no_log_prob)
             obs, starts = new_obs, dones
         done += n_steps * n_envs
         with torch.no_grad():
@@ -470,8 +500,8 @@ def train(config: TrainConfig, run_dir=None, verbose: bool = True) -> Path:
     env = training_env(config, venv)
     model = build_model(config, env)
     run = RunFolder.create("sb3", config.to_dict(), config.seed, out_dir=config.out_dir, name=config.name, path=run_dir)
-    warmup = start_residual(config, model, env)
-    return _learn(config, run.path, model, venv, env, verbose=verbose, extra=_new_run_state(warmup))
+    start = warm_start(config, model, venv, env)
+    return _learn(config, run.path, model, venv, env, verbose=verbose, extra=_new_run_state(start))
 
 
 def resume(run_dir, verbose: bool = True) -> Path:
@@ -497,8 +527,8 @@ def resume(run_dir, verbose: bool = True) -> Path:
         venv = make_vec_env(config)
         env = training_env(config, venv)
         model = build_model(config, env)
-        warmup = start_residual(config, model, env)
-        return _learn(config, run_dir, model, venv, env, verbose=verbose, extra=_new_run_state(warmup))
+        start = warm_start(config, model, venv, env)
+        return _learn(config, run_dir, model, venv, env, verbose=verbose, extra=_new_run_state(start))
     model, venv, env, extra = checkpoint.load(ckpt, algo_class(config.algo), config, lambda v: training_env(config, v))
     print(f"[train] resuming {run_dir} from its checkpoint at {model.num_timesteps:,} agent-steps", flush=True)
     return _learn(config, run_dir, model, venv, env, verbose=verbose, extra=extra)
@@ -530,13 +560,10 @@ def checkpoint_callback(config: TrainConfig, run_dir: Path, env, extra, stop: di
     return Checkpoints()
 
 
-def _new_run_state(warmup: dict | None) -> dict:
-    """What a run's checkpoints keep beside the model before it trains: no time spent but the
-    critic warm-up's (``warmup``, :func:`start_residual`), no resumption, no curve."""
-    state = {"seconds": 0.0, "resumed_from": [], "curve": None}
-    if warmup is not None:
-        state.update(seconds=warmup["seconds"], critic_warmup=warmup)
-    return state
+def _new_run_state(start: dict) -> dict:
+    """What a run's checkpoints keep beside the model before it trains: the records of its warm
+    start (:func:`warm_start`) and the time they took, no resumption, no curve."""
+    return {"seconds": sum(r["seconds"] for r in start.values()), "resumed_from": [], "curve": None, **start}
 
 
 def _learn(config: TrainConfig, run_dir: Path, model, venv, env, verbose: bool, extra: dict) -> Path:
@@ -610,7 +637,7 @@ def _learn(config: TrainConfig, run_dir: Path, model, venv, env, verbose: bool, 
         "cpu": cpu_name(),
         "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "resumed_from": resumed_from,
-        **({"critic_warmup": extra["critic_warmup"]} if "critic_warmup" in extra else {}),
+        **{key: extra[key] for key in ("imitation", "critic_warmup") if key in extra},
         "probe": {
             "seed": PROBE_SEED,
             "n_copies": 2,

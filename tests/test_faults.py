@@ -232,6 +232,15 @@ def test_resume_refuses_a_config_and_a_folder_that_is_not_a_run(tmp_path, capsys
                 "residual.critic_warmup=64",
             ],
         ),
+        (  # an imitation warm start before the first checkpoint: its records kept
+            "ppo_v1",
+            [
+                "algo_kwargs.n_steps=16",
+                "algo_kwargs.batch_size=32",
+                "algo_kwargs.n_epochs=1",
+                'imitation={expert = "pd", rounds = 2, steps_per_round = 8, epochs = 1, critic_warmup = 64}',
+            ],
+        ),
         (  # a mixture of tasks in the checkpoint
             "ppo_mixture_v1",
             [
@@ -243,7 +252,9 @@ def test_resume_refuses_a_config_and_a_folder_that_is_not_a_run(tmp_path, capsys
         ),
     ],
 )
-def test_resume_is_exact_for_recurrent_off_policy_residual_and_mixture_runs(tmp_path, config, kw, monkeypatch):
+def test_resume_is_exact_for_recurrent_off_policy_residual_imitation_and_mixture_runs(
+    tmp_path, config, kw, monkeypatch
+):
     """In process: the run stops right after its second checkpoint (as a kill there would)."""
     from mas_quant_baselines import sb3
     from mas_quant_baselines.config import TrainConfig, load_config
@@ -268,12 +279,13 @@ def test_resume_is_exact_for_recurrent_off_policy_residual_and_mixture_runs(tmp_
     assert checkpoint.latest(tmp_path / "cut") == saved[-1]
     sb3.resume(tmp_path / "cut", verbose=False)
     assert _final(tmp_path / "cut") == _final(ref)
-    if cfg.residual:
-        infos = [json.loads((d / "train_info.json").read_text()) for d in (ref, tmp_path / "cut")]
+    infos = [json.loads((d / "train_info.json").read_text()) for d in (ref, tmp_path / "cut")]
+    for key in ("critic_warmup", "imitation"):
+        assert (key in infos[0]) == (key in infos[1])
+        if key in infos[0]:
+            assert infos[1][key] == infos[0][key] | {"seconds": infos[1][key]["seconds"]}
+    if cfg.residual or cfg.imitation:
         assert infos[0]["critic_warmup"]["agent_steps"] == 128  # one rollout of 16 steps x 8 slots
-        assert infos[1]["critic_warmup"] == infos[0]["critic_warmup"] | {
-            "seconds": infos[1]["critic_warmup"]["seconds"]
-        }
 
 
 def test_killed_between_the_model_and_train_info_the_run_is_unfinished_and_resumes(reference, tmp_path, monkeypatch):
