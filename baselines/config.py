@@ -130,7 +130,7 @@ def check_algo_kwargs(algo: str, kwargs: dict) -> None:
             check_num(where, name, v, lo, strict, hi)
 
 
-RESIDUAL_KEYS = ("base", "gains", "zero_init", "critic_warmup")
+RESIDUAL_KEYS = ("base", "gains", "zero_init", "critic_warmup", "base_at_decisions")
 #: algorithms whose actor's last layer :func:`~.sb3.zero_residual` can zero
 ZERO_INIT_ALGOS = ("ppo", "recurrent_ppo")
 
@@ -138,13 +138,15 @@ ZERO_INIT_ALGOS = ("ppo", "recurrent_ppo")
 def check_residual(spec: dict, algo: str = "ppo") -> None:
     """``train.residual``: ``base`` an analytic controller other than zero input, ``gains`` a
     table, ``zero_init`` a bool (PPO and RecurrentPPO only), ``critic_warmup`` agent-steps >= 0
-    (needs ``zero_init``: the warm-up's transitions are the base's own)."""
+    (needs ``zero_init``: the warm-up's transitions are the base's own), ``base_at_decisions`` a
+    bool (the base decides with the learner instead of every plant period)."""
     unknown = set(spec) - set(RESIDUAL_KEYS)
     if unknown:
         raise ConfigError(f"train.residual: unknown key(s) {sorted(unknown)}; allowed: {list(RESIDUAL_KEYS)}")
     base, gains = spec.get("base"), spec.get("gains", {})
     check_table("train.residual", "gains", gains)
     check_bool("train.residual", "zero_init", spec.get("zero_init", False))
+    check_bool("train.residual", "base_at_decisions", spec.get("base_at_decisions", False))
     check_int("train.residual", "critic_warmup", spec.get("critic_warmup", 0), 0)
     if spec.get("zero_init") and algo not in ZERO_INIT_ALGOS:
         raise ConfigError(f"train.residual.zero_init needs algo in {list(ZERO_INIT_ALGOS)}, got {algo!r}")
@@ -278,6 +280,8 @@ class TrainConfig:
         the deterministic policy starts as the base controller exactly; ``critic_warmup = n``
         then first fits the critic alone to the returns of n agent-steps of the base
         controller (:func:`~.sb3.warm_up_critic`), on top of the training budget.
+        ``base_at_decisions = true`` makes the base decide with the learner (every
+        ``env.action_repeat`` plant periods, its input held) instead of every plant period.
     mixture : dict
         Empty, or ``{tasks = [...], slots = S}``: train on a mixture of tasks of the suite
         (:mod:`mas_quant_baselines.mixture`), about S slots in all, split equally between the

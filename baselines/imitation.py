@@ -1,6 +1,6 @@
 """Imitation warm start: DAgger of an analytic controller into a PPO actor, before PPO trains.
 
-``train.imitation = {expert = "kfilter", ...}`` makes :func:`mas_quant_baselines.sb3.train`
+``train.imitation = {expert = "pd", gains = {...}, ...}`` makes :func:`mas_quant_baselines.sb3.train`
 start from a clone instead of a random actor:
 
 1. **DAgger** (Ross, Gordon and Bagnell 2011) on the batched training VecEnv. Round r rolls
@@ -14,9 +14,9 @@ start from a clone instead of a random actor:
 2. **Critic warm-up** (``critic_warmup`` agent-steps, :func:`~.sb3.warm_up_critic`): the value
    network alone is fitted to the returns of the clone's own deterministic rollouts, so that
    PPO's first advantages are not a cold critic's noise.
-3. **PPO** then trains as usual. Its action spread starts at ``log_std_init`` of the policy
-   (set small in the config: a clone with PPO's default spread of 1 is lost within its first
-   rollouts).
+3. **PPO** then trains as usual, its action spread starting at the policy's ``log_std_init``
+   (the config sets it small, and the learning rate low, so that PPO's first updates keep the
+   clone: ``docs/baselines.md``, "Imitation warm start", has the measurements).
 
 The expert is an analytic policy (:func:`~.policies.analytic_policy`) deciding at the
 learner's own period (the env's ``action_repeat``) from the VecEnv's measurements; one that

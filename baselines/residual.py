@@ -7,8 +7,10 @@ is held, so the plant input is
 
     u_i = u_base,i + u_max * a_i.
 
-The base runs at the plant period whatever the decision period, so a residual on the
-K-filter's practical tuning keeps the rate at which that tuning is stable. Observations are
+The base runs at the plant period whatever the decision period (so a residual on the
+K-filter's practical tuning keeps the rate at which that tuning is stable), or, built with the
+learner's ``action_repeat`` (``train.residual.base_at_decisions``), decides with the learner and
+holds its input over the decision, as the analytic rows of the same-rate track do. Observations are
 those of the inner env (entries 0-6, or 0-8 for ``"state"``), then the last ``history``
 values of z_i1 (or y_i) at previous decisions, then u_base,i / u_max (clipped to
 [-BASE_CLIP, BASE_CLIP]). The reward is the inner env's, averaged over the decision's periods.
@@ -59,15 +61,16 @@ class _Residual:
     """
 
     def __init__(self, batch_size: int, base: Policy, **kwargs):
-        if not base.raw or base.action_repeat != 1:
-            raise ValueError(
-                f"train.residual.base must be an analytic policy (pd, kfilter, kfilter:<tuning>) "
-                f"acting every plant period (action_repeat 1), got {base.name!r} "
-                f"(raw input: {base.raw}, action_repeat: {base.action_repeat})"
-            )
         kw = dict(kwargs)
         own = {key: kw.pop(key) for key in ("action_repeat", "u_max", "history", "history_signal") if key in kw}
         opts = EnvOptions(**own)  # checks each value, naming the option and its range
+        if not base.raw or base.action_repeat not in (1, opts.action_repeat):
+            raise ValueError(
+                f"train.residual.base must be an analytic policy (pd, kfilter, kfilter:<tuning>) "
+                f"acting every plant period (action_repeat 1) or at the learner's decisions "
+                f"(action_repeat {opts.action_repeat}), got {base.name!r} "
+                f"(raw input: {base.raw}, action_repeat: {base.action_repeat})"
+            )
         if opts.u_max is None:
             raise ValueError("u_max (the scale of the residual correction) must be a number > 0, got None")
         self.repeat, self.u_max, self.history, self.history_signal = (
@@ -90,6 +93,7 @@ class _Residual:
         if max_cycles is None:
             inner.max_cycles = max(inner.max_cycles // k, 1) * k
         self.base = base
+        self._base_holds = base.action_repeat > 1  # u_base computed at the decision, held over it
         self.scenario, self.batch_size, self.n_agents = inner.scenario, inner.batch_size, inner.n_agents
         lay = inner._batch.layout
         self._past = past = float(lay.high[1]) if self.history_signal == "z1" else float(lay.high[0])
@@ -170,7 +174,7 @@ class _Residual:
                 v[:] = np.nan
         obs = self._inner_obs
         for j in range(k):
-            if j:  # the first period's u_base was computed at the end of the previous decision
+            if j and not self._base_holds:  # the first period's u_base was computed at the end of the previous decision
                 self._base_input()
             failed = ~ended & ~np.isfinite(self._u_base).all(axis=1)
             for c in np.flatnonzero(failed):  # the base diverged: the episode ends before this period

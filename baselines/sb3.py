@@ -91,7 +91,12 @@ def task_env(config: TrainConfig, batch_size: int, scenario, **options):
     """The env a config's policy acts in: a ConsensusVecEnv, or a ResidualVecEnv over it when
     ``config.residual`` names a base controller."""
     if config.residual:
-        base = analytic_policy(config.residual["base"], config.residual.get("gains"))
+        at = (
+            options.get("action_repeat", config.options.action_repeat)
+            if config.residual.get("base_at_decisions")
+            else None
+        )
+        base = analytic_policy(config.residual["base"], config.residual.get("gains"), action_repeat=at)
         return residual.ResidualVecEnv(batch_size, base, scenario=scenario, **options)
     vec_env = require("mas_quant_env.vec_env", "train", "the batched VecEnv")
     return vec_env.ConsensusVecEnv(batch_size, scenario=scenario, **options)

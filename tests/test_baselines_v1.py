@@ -327,11 +327,13 @@ def _residual_config(base, **residual):
     )
 
 
-@pytest.mark.parametrize("base", ["pd", "kfilter"])
-def test_zero_initialized_residual_reproduces_its_base_exactly(base):
+@pytest.mark.parametrize(
+    "base,at_decisions", [("pd", False), ("kfilter", False), ("pd", True), ("kfilter:practical_v1", True)]
+)
+def test_zero_initialized_residual_reproduces_its_base_exactly(base, at_decisions):
     """Before any update, the deterministic zero-initialized residual is its base controller:
     every plant period's output and input, hence every metric, are the base row's (and without
-    zero_init they are not)."""
+    zero_init they are not), the base deciding every plant period or with the learner."""
     from mas_quant_baselines.sb3 import (
         SB3Policy,
         _normalizer_of,
@@ -343,13 +345,15 @@ def test_zero_initialized_residual_reproduces_its_base_exactly(base):
 
     rows = {}
     for zero in (True, False):
-        cfg = _residual_config(base, zero_init=zero)
+        cfg = _residual_config(base, zero_init=zero, base_at_decisions=at_decisions)
         env = training_env(cfg, make_vec_env(cfg))
         model = build_model(cfg, env)
         assert start_residual(cfg, model, env) is None  # no warm-up asked for
         rows[zero] = SB3Policy.from_model(cfg, model, _normalizer_of(env), name=f"residual {zero}")
     gains = {"max_substep": 0.01} if base == "kfilter" else None
-    res = evaluate([rows[True], rows[False], analytic_policy(base, gains)], {"train": SCENARIO}, [0, 1, 2], 2.0, 1.0)
+    ref = analytic_policy(base, gains, action_repeat=cfg.options.action_repeat if at_decisions else None)
+    assert ref.action_repeat == (5 if at_decisions else 1)
+    res = evaluate([rows[True], rows[False], ref], {"train": SCENARIO}, [0, 1, 2], 2.0, 1.0)
     ref_name = res.policies[2]
     for mine, ref in zip(res.trajectories["residual True"]["train"], res.trajectories[ref_name]["train"]):
         np.testing.assert_array_equal(mine.y, ref.y)
