@@ -19,6 +19,8 @@ is relative (it can be installed under another top-level name) and points down t
 ``stats``           bootstrap intervals and the interquartile mean over training seeds
 ``rollout``         one policy on a batch of seeds, recorded at the plant period
 ``residual``        ResidualVecEnv: a learned correction on top of an analytic policy
+``mixture``         MixtureVecEnv: the batched VecEnvs of several tasks side by side
+``imitation``       DAgger of an analytic policy into a PPO actor (the imitation warm start)
 ``sb3``             SB3 training (learning curves included) and SB3Policy
 ``rllib/``          RLlib: config, env, cluster, train, policy, cli
 ``report``          Markdown tables, results files, plots
@@ -26,7 +28,8 @@ is relative (it can be installed under another top-level name) and points down t
 ``study``           what the results run and the leaderboard share: planning runs, summaries, "beats"
 ``run_results``     the results run (``docs/results.md``)
 ``leaderboard``     the task-suite leaderboard (PD search, training, evaluation per task)
-``cli``             the train / evaluate / results / leaderboard commands, train then evaluate
+``search``          the Optuna search over PPO settings (train and score each trial)
+``cli``             the train / evaluate / results / leaderboard / search commands, train then evaluate
 ==================  ===========================================================================
 
 Entry points
@@ -41,6 +44,8 @@ Entry points
   analytic controllers.
 - :func:`mas_quant_baselines.leaderboard.run_leaderboard` (``mas-quant-env leaderboard``): every task of
   the v1 suite, ``docs/leaderboard.md``.
+- :func:`mas_quant_baselines.search.run_search` (``mas-quant-env search``): a seeded Optuna search
+  over PPO settings, ``docs/search.md``.
 """
 
 __all__ = ["EvalConfig", "ResultsConfig", "TrainConfig", "load_config"]

@@ -1,8 +1,8 @@
-"""The ``train``, ``evaluate``, ``results`` and ``leaderboard`` commands, and "train, then evaluate".
+"""The ``train``, ``evaluate``, ``results``, ``leaderboard`` and ``search`` commands, and "train, then evaluate".
 
-:func:`add_commands` registers the four commands on an argparse subparsers object (the one
+:func:`add_commands` registers the five commands on an argparse subparsers object (the one
 function ``mas-quant-env`` calls); :func:`rllib_main` is ``python -m mas_quant_baselines.rllib``. The
-modules imported here keep torch, SB3, Ray and the environment's kernels out until a command
+modules imported here keep torch, SB3, Ray, Optuna and the environment's kernels out until a command
 runs (each handler imports what it needs; the residual VecEnv's class is built on first use,
 :mod:`.residual`), so ``mas-quant-env --help`` imports none of them.
 
@@ -64,8 +64,14 @@ def cli_errors(fn):
 
 
 def add_commands(subparsers) -> None:
-    """Register ``train``, ``evaluate``, ``results`` and ``leaderboard`` on an argparse subparsers object."""
-    for add in (add_train_command, add_evaluate_command, add_results_command, add_leaderboard_command):
+    """Register ``train``, ``evaluate``, ``results``, ``leaderboard`` and ``search`` on an argparse subparsers object."""
+    for add in (
+        add_train_command,
+        add_evaluate_command,
+        add_results_command,
+        add_leaderboard_command,
+        add_search_command,
+    ):
         p = add(subparsers)
         p.set_defaults(prog=p.prog)  # errors name the command as its usage errors do
 
@@ -75,6 +81,7 @@ def add_commands(subparsers) -> None:
 EVALUATE_NEEDS = (("torch", "train"), ("stable_baselines3", "train"), ("matplotlib", "plot"))
 SB3_NEEDS = (("torch", "train"), ("stable_baselines3", "train"), ("tensorboard", "train"))
 RLLIB_NEEDS = (("torch", "rllib"), ("ray.rllib", "rllib"), ("tensorboardX", "rllib"))
+SEARCH_NEEDS = (*SB3_NEEDS, ("optuna", "search"))
 
 
 def require_all(needs, what: str) -> None:
@@ -662,4 +669,52 @@ def _cmd_leaderboard(args) -> int:
         "mas-quant-env leaderboard",
     )
     publish(cfg, run_leaderboard(cfg, config_name=args.config))
+    return 0
+
+
+# ---------------------------------------------------------------------------- search
+def add_search_command(subparsers):
+    """Register ``search``: ``mas-quant-env search [--config ppo_search_v1] [key=value ...]``."""
+    description = (
+        "Search PPO settings with Optuna (a seeded TPE sampler, as the SB3 RL Zoo): every trial "
+        "trains the base config with a sampled setting on each tuning training seed and is scored "
+        "by the RMS tracking error of its deterministic policy on the tuning episodes. Writes "
+        "<out_dir>/search.json (every trial) and <out_dir>/best_config.toml (the base config with "
+        "the best setting). Run again with the same settings, a stopped search continues where it "
+        "stopped (only n_trials and out_dir may change)."
+    )
+    p = subparsers.add_parser(
+        "search",
+        help="search PPO settings with Optuna (docs/search.md)",
+        description=textwrap.fill(description, width=HELP_WIDTH),
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument("--config", default="ppo_search_v1", help="TOML file or built-in name (default ppo_search_v1)")
+    p.add_argument(
+        "overrides",
+        nargs="*",
+        metavar="key=value",
+        help="e.g. n_trials=20 out_dir=/tmp/search overrides.n_copies=64 space.n_epochs={choices=[5,10]}",
+    )
+    p.set_defaults(func=_cmd_search)
+    return p
+
+
+@cli_errors
+def _cmd_search(args) -> int:
+    from .config import load_config
+    from .search import BEST_FILE, RESULTS_FILE, SearchConfig, command_line, results_table, run_search
+
+    cfg = load_config(SearchConfig, args.config, args.overrides)
+    check_folder_path(cfg.out_dir, "search.out_dir")
+    require_all(SEARCH_NEEDS, "mas-quant-env search")
+    res = run_search(cfg, command=command_line(args.config, args.overrides))
+    out = Path(cfg.out_dir)
+    print(results_table(res))
+    best = res["best"]
+    print(f"best: trial {best['number']}, objective {best['objective']:.4g}; written to {out / RESULTS_FILE}")
+    print(
+        f"next: mas-quant-env train --config {shlex.quote(str(out / BEST_FILE))} --task {cfg.task}",
+        flush=True,
+    )
     return 0
