@@ -23,8 +23,9 @@ learner's own period (the env's ``action_repeat``) from the VecEnv's measurement
 keeps state (the K-filter's filters, PD's previous error) keeps it along the rollout whoever
 acts, as it would if it were in the loop. The observations are stored unnormalized and
 normalized with the training env's VecNormalize statistics (which DAgger's rollouts update)
-when the actor is fitted, so every round fits in the statistics PPO then starts with. Needs
-torch and stable-baselines3 (the ``train`` extra).
+when the actor is fitted, so every round fits in the statistics of the states visited so far.
+A critic warm-up after it updates them further, on the clone's own states, before PPO starts.
+Needs torch and stable-baselines3 (the ``train`` extra).
 """
 
 from __future__ import annotations

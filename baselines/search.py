@@ -20,9 +20,11 @@ pruning (every trial trains its whole budget):
   loss);
 - the trial's objective, minimized, is the mean of those values over the training seeds.
 
-The tuning seeds are disjoint from the leaderboard's training and evaluation seeds
-(``baselines/configs/leaderboard.toml``), so that a tuned config is not tuned on the episodes
-it is later ranked on. The base config's own setting is the first trial (``enqueue_base``),
+The tuning seeds are kept apart from the leaderboard's (``baselines/configs/leaderboard.toml``),
+so that a tuned config is not tuned on the episodes it is later ranked on: the training seeds
+differ from the leaderboard's, the tuning episodes from its evaluation episodes, and no copy
+of a tuning run (copy b of a run with seed s trains on the episodes of seed s + b) trains on
+an evaluation episode of either. The base config's own setting is the first trial (``enqueue_base``),
 so the best setting is never worse than the base on the search's own objective.
 
 Faults: the study is an Optuna journal (``<out_dir>/study.log``, opened with
@@ -30,7 +32,7 @@ Faults: the study is an Optuna journal (``<out_dir>/study.log``, opened with
 same command runs again: finished trials are kept, and the trial that was running is marked
 failed and run again with the same setting, its runs reused when complete and resumed from
 their checkpoints otherwise (:func:`mas_quant_baselines.sb3.resume`). ``n_trials`` counts completed
-trials and is the one setting that may change between sessions (another one is refused).
+trials and, with ``out_dir``, is a setting that may change between sessions (another one is refused).
 Each trial is sampled by a TPE sampler seeded from ``sampler_seed`` and the number of completed
 trials, which is the whole history TPE reads, so a resumed search proposes what the
 uninterrupted one would have. Results are written to a temporary name and renamed:
@@ -54,12 +56,13 @@ from pathlib import Path
 import numpy as np
 
 from mas_quant_env.catalog import TASK_NAMES
-from mas_quant_env.files import write_json, write_text
+from mas_quant_env.files import pid_alive, write_json, write_text
 from mas_quant_env.tasks import get_task
 
 from .checkpoint import Interrupted
 from .config import TrainConfig, check_bool, check_int, check_num, check_table, from_dict
 from .errors import ConfigError, require
+from .leaderboard import LeaderboardConfig
 from .metrics import episode_metrics
 from .rollout import rollout
 from .runs import check_folder_path, cpu_name
@@ -116,10 +119,9 @@ RESUMABLE_CHANGES = ("n_trials", "out_dir")
 def leaderboard_seeds() -> tuple[list, list]:
     """(training seeds, evaluation seeds) of the built-in leaderboard config, which a search
     must not tune on."""
-    lb = read_toml("leaderboard")
-    ev = lb.get("eval", {})
-    first, n = int(ev.get("first_seed", 1000)), int(ev.get("n_seeds", 20))
-    return [int(s) for s in lb.get("learned", {}).get("seeds", [])], list(range(first, first + n))
+    lb = LeaderboardConfig.from_dict(read_toml("leaderboard"))
+    ev = lb.eval_config
+    return [int(s) for s in lb.learned["seeds"]], list(range(ev.first_seed, ev.first_seed + ev.n_seeds))
 
 
 def net_arch_text(arch) -> str:
@@ -258,7 +260,8 @@ class SearchConfig:
     agent_steps : int
         Training budget of each run (``total_timesteps``).
     train_seeds : list of int
-        Tuning training seeds: one run per seed per trial; disjoint from the leaderboard's.
+        Tuning training seeds: one run per seed per trial; not the leaderboard's, and no copy's
+        episodes (seed s + b for copy b) among the evaluation episodes.
     eval : dict
         The tuning episodes: ``first_seed``, ``n_seeds`` (consecutive seeds, disjoint from the
         leaderboard's evaluation seeds), ``horizon`` and ``settle`` (seconds).
@@ -374,6 +377,7 @@ class SearchConfig:
             if "batch_size" in self.space
             else base.algo_kwargs.get("batch_size", PPO_DEFAULTS["batch_size"])
         )
+        self._check_copy_seeds(base.n_copies)
         slots = base.n_copies * get_task(self.task).scenario.n_agents
         if batch > rollout_steps * slots:
             raise ConfigError(
@@ -388,6 +392,21 @@ class SearchConfig:
                     raise ConfigError(
                         f"search.space.{name}: the base config's value {v!r} lies outside {shown}; "
                         "widen the space or set enqueue_base = false"
+                    )
+
+    def _check_copy_seeds(self, n_copies: int) -> None:
+        """A run with seed s trains copy b on the episodes of seed s + b: none of them may be an
+        evaluation episode, the search's or the leaderboard's."""
+        _, lb_eval = leaderboard_seeds()
+        for s in self.train_seeds:
+            for what, ev in (("search.eval", self.eval_seeds), ("the leaderboard's evaluation", lb_eval)):
+                both = sorted(set(range(s, s + n_copies)) & set(ev))
+                if both:
+                    raise ConfigError(
+                        f"search.train_seeds: a run with seed {s} trains its {n_copies} copies on the episodes "
+                        f"of seeds {s}-{s + n_copies - 1}, which include {what} seeds {both[0]}"
+                        f"{'' if len(both) == 1 else f'-{both[-1]}'}; choose training seeds whose copies "
+                        f"miss {ev[0]}-{ev[-1]}"
                     )
 
     @property
@@ -554,23 +573,30 @@ class SearchInterrupted(Interrupted):
 
 @contextlib.contextmanager
 def search_lock(out_dir: Path):
-    """One search at a time per ``out_dir``: ``search.lock`` holds the pid of the one running
-    (a lock whose process is gone, left by a kill, is taken over)."""
+    """One search at a time per ``out_dir``: ``search.lock``, created exclusively, holds the pid
+    of the one running (a lock whose process is gone, left by a kill, is taken over)."""
     path = out_dir / LOCK_FILE
-    try:
-        pid = int(path.read_text().strip() or 0)
-    except (OSError, ValueError):
-        pid = 0
-    if pid and pid != os.getpid():
+    for _ in range(2):
         try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            pass
-        except OSError:
-            raise ConfigError(f"another search (pid {pid}) is running in {str(out_dir)!r}") from None
-        else:
-            raise ConfigError(f"another search (pid {pid}) is running in {str(out_dir)!r}")
-    write_text(path, f"{os.getpid()}\n")
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                pid = int(path.read_text().strip() or 0)
+            except (OSError, ValueError):
+                pid = 0
+            if pid and pid != os.getpid() and pid_alive(pid):
+                raise ConfigError(
+                    f"another search (pid {pid}) is running in {str(out_dir)!r} (if it is not a search, "
+                    f"delete {str(path)!r})"
+                ) from None
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()  # stale: its process is gone
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(f"{os.getpid()}\n")
+        break
+    else:
+        raise ConfigError(f"another search took {str(path)!r} while this one started; run it again")
     try:
         yield
     finally:
@@ -595,11 +621,13 @@ def open_study(cfg: SearchConfig, command: str):
     identity = cfg.identity()
     recorded = study.user_attrs.get("search")
     if recorded is None:
-        study.set_user_attr("search", identity)
-        study.set_user_attr("command", command)
-        if cfg.enqueue_base:
+        # the base is enqueued before the study is marked as set up, so that a kill between the
+        # two leaves a study that is set up again (the base enqueued once: only in a study without trials)
+        if cfg.enqueue_base and not study.get_trials(deepcopy=False):
             base = cfg.trial_config({}, cfg.train_seeds[0])
             study.enqueue_trial(base_params(base.algo_kwargs, cfg.space), user_attrs={"base": True})
+        study.set_user_attr("command", command)
+        study.set_user_attr("search", identity)
     elif recorded != identity:
         changed = sorted(k for k in set(recorded) | set(identity) if recorded.get(k) != identity.get(k))
         raise ConfigError(
@@ -689,9 +717,9 @@ def run_search(cfg: SearchConfig, command: str = "", log=print) -> dict:
                 f"best {best.value:.4g} (trial {best.number}); {len(completed(study))}/{cfg.n_trials} done"
             )
             write_json(out / RESULTS_FILE, results(cfg, study, command, finished=False))
-    res = results(cfg, study, command, finished=True)
-    write_json(out / RESULTS_FILE, res)
-    write_text(out / BEST_FILE, best_config_text(cfg, res))
+        res = results(cfg, study, command, finished=True)
+        write_json(out / RESULTS_FILE, res)
+        write_text(out / BEST_FILE, best_config_text(cfg, res))
     return res
 
 

@@ -332,6 +332,7 @@ TINY_STUDY = [
     "stats.reps=200",
     'readme=""',
     'ship=""',
+    "imported=[]",  # the shipped rows are evaluated by the full leaderboard, not by this fault test
     "jobs=1",
 ]
 

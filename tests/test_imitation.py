@@ -104,9 +104,18 @@ def test_the_critic_warm_up_fits_the_value_network_on_the_clones_rollouts_and_th
         ({**PD, "beta_decay": 1.5}, {}, "imitation.beta_decay must be a finite number >= 0 and <= 1"),
         ({**PD, "learning_rate": 0}, {}, "imitation.learning_rate must be a finite number > 0"),
         ({**PD, "critic_warmup": -1}, {}, "imitation.critic_warmup must be an integer >= 0"),
+        ({**PD, "steps_per_round": 0}, {}, "imitation.steps_per_round must be an integer >= 1"),
+        ({**PD, "epochs": 0}, {}, "imitation.epochs must be an integer >= 1"),
+        ({**PD, "batch_size": 0}, {}, "imitation.batch_size must be an integer >= 1"),
+        ({**PD, "gains": 5}, {}, "imitation.gains must be a table"),
         ({**PD, "epoch": 3}, {}, r"unknown key\(s\) \['epoch'\]"),
         (PD, {"algo": "sac"}, "imitation needs algo 'ppo'"),
         (PD, {"residual": {"base": "pd"}}, "cannot be combined with train.residual"),
+        (
+            PD,
+            {"mixture": {"tasks": ["paper", "mixed"], "slots": 16}},
+            "cannot be combined with train.residual or train.mixture",
+        ),
     ],
 )
 def test_imitation_options_are_checked_by_name(imitation, kw, match):

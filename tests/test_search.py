@@ -14,6 +14,7 @@ import importlib.util
 import io
 import json
 import math
+import os
 from pathlib import Path
 
 import pytest
@@ -150,6 +151,9 @@ def test_bad_values_are_refused_by_name(tmp_path, override, words):
         ("eval.first_seed=1000", ["search.eval seeds [1000, 1009]", "evaluation seeds [1000, 1019]"]),
         ("eval.first_seed=995", ["search.eval seeds", "shared: 1000 ... 1004"]),  # with eval.n_seeds=10 below
         ("eval.first_seed=1019", ["search.eval", "shared: 1019"]),
+        # copy b of a run with seed s trains on the episodes of seed s + b (2 copies here)
+        ("train_seeds=[999]", ["search.train_seeds", "seed 999", "999-1000", "leaderboard's evaluation seeds 1000"]),
+        ("train_seeds=[2999]", ["search.train_seeds", "2999-3000", "search.eval seeds 3000", "miss 3000-3009"]),
     ],
 )
 def test_tuning_seeds_that_overlap_the_leaderboards_are_refused(tmp_path, override, words):
@@ -158,7 +162,7 @@ def test_tuning_seeds_that_overlap_the_leaderboards_are_refused(tmp_path, overri
         _config(tmp_path, "eval.n_seeds=10", override)
     for w in words:
         assert w in str(e.value), (override, w, str(e.value))
-    _config(tmp_path, "train_seeds=[5, 999]", "eval.first_seed=1020")  # next to them: fine
+    _config(tmp_path, "train_seeds=[5, 998]", "eval.first_seed=1020")  # next to them: fine
 
 
 def test_bad_options_exit_2_with_one_line_and_write_nothing(tmp_path):
@@ -307,6 +311,20 @@ def test_a_search_with_other_settings_is_not_continued(tmp_path, monkeypatch):
         search.run_search(_config(tmp_path, "n_trials=2", "agent_steps=4096", "space.n_epochs={choices=[1]}"))
 
 
+def test_a_study_cut_off_while_it_was_set_up_enqueues_its_base_once(tmp_path):
+    """The base trial goes in before the study's record: a search killed between the two sets
+    the study up again when continued, without a second base trial."""
+    pytest.importorskip("optuna")
+    cfg = _config(tmp_path)
+    Path(cfg.out_dir).mkdir(parents=True)
+    study = search.open_study(cfg, "first")
+    study.set_user_attr("search", None)  # as if killed before the record was written
+    study = search.open_study(cfg, "second")
+    trials = study.get_trials(deepcopy=False)
+    assert len(trials) == 1 and trials[0].user_attrs == {"base": True}
+    assert study.user_attrs["search"] == json.loads(json.dumps(cfg.identity()))
+
+
 def test_one_search_at_a_time_per_folder(tmp_path):
     out = tmp_path / "s"
     out.mkdir()
@@ -316,7 +334,12 @@ def test_one_search_at_a_time_per_folder(tmp_path):
             pass
     (out / search.LOCK_FILE).write_text("999999999\n")  # a process that is gone: its lock is taken over
     with search.search_lock(out):
-        assert (out / search.LOCK_FILE).read_text().strip() != "999999999"
+        assert (out / search.LOCK_FILE).read_text().strip() == str(os.getpid())
+        (out / search.LOCK_FILE).write_text("1\n")  # taken by another search meanwhile: not removed twice
+        with pytest.raises(ConfigError, match="another search"):
+            with search.search_lock(out):
+                pass
+        (out / search.LOCK_FILE).write_text(f"{os.getpid()}\n")
     assert not (out / search.LOCK_FILE).exists()
 
 
