@@ -246,6 +246,8 @@ def _imported_protocol(cfg: LeaderboardConfig, out: dict) -> str:
             continue
         res = c.get("residual") or {}
         what = f", a residual on `{res['base']}`" if res else ""
+        if res.get("base_at_decisions"):
+            what += " deciding with the learner"
         if c.get("mixture"):
             what += (
                 f", one policy trained on a mixture of {', '.join(f'`{t}`' for t in c['mixture']['tasks'])} "
@@ -534,15 +536,15 @@ def leaderboard_readme(cfg: LeaderboardConfig, out: dict) -> str:
         lines += [
             "",
             "| other learned row (trained outside this command) | decides every | agent-steps per run | "
-            "RMS per task (runs beating every analytic row of the track at its rate, on both; residual "
-            "rows: the best-rate track, their base acting every plant period) |",
+            "RMS per task (runs beating every analytic row of the track at its rate, on both; a residual "
+            "row whose base acts every plant period: the best-rate track) |",
             "|---|---|---|---|",
         ]
     for row in cfg.imported:
         cells = []
         for task in row["tasks"]:
             r = _row_of(out["tasks"][task], row["label"])
-            track = own_track(cfg, r["period"], _residual(out, row["label"]))
+            track = own_track(cfg, r["period"], _base_every_plant_period(out, row["label"]))
             b = out["tasks"][task]["tracks"][track]["beats_all_imported"][row["label"]]["both"]
             cells.append(f"`{task}` {fmt_value(r['summary']['rms_error']['mean'])} ({b}/{len(row['seeds'])})")
         lines.append(
@@ -551,16 +553,20 @@ def leaderboard_readme(cfg: LeaderboardConfig, out: dict) -> str:
     return "\n".join(lines)
 
 
-def _residual(out: dict, label: str) -> bool:
-    """Whether imported row ``label`` is a residual on an analytic controller (from its records)."""
-    return any((r.get("config") or {}).get("residual") for r in out.get("imported", {}).get(label, {}).values())
+def _base_every_plant_period(out: dict, label: str) -> bool:
+    """Whether imported row ``label`` is a residual whose analytic base acts every plant period
+    (not only at the learner's decisions, ``base_at_decisions``), from its records."""
+    return any(
+        (res := (r.get("config") or {}).get("residual")) and not res.get("base_at_decisions")
+        for r in out.get("imported", {}).get(label, {}).values()
+    )
 
 
-def own_track(cfg: LeaderboardConfig, period: float, residual: bool = False) -> str:
+def own_track(cfg: LeaderboardConfig, period: float, base_every_plant_period: bool = False) -> str:
     """The track whose analytic rows decide at ``period`` (s): a learned row's like-for-like
-    comparison (the same-rate track when neither does). A residual row's input changes every
-    plant period, where its base acts: the best-rate track."""
-    if residual:
+    comparison (the same-rate track when neither does). A residual row whose base acts every
+    plant period changes its input there: the best-rate track."""
+    if base_every_plant_period:
         return "best_rate"
     for track in ("best_rate", "same_rate"):
         if abs(period - cfg.tracks[track] * 0.01) < 1e-9:

@@ -113,6 +113,22 @@ def test_analytic_rows_of_the_two_tracks():
     assert [p.name for p in pols] == names and [p.action_repeat for p in pols] == [r["action_repeat"] for r in rows]
 
 
+def test_an_imported_row_is_read_against_the_track_where_its_input_changes():
+    from mas_quant_baselines.leaderboard_doc import _base_every_plant_period, own_track
+
+    cfg = lbm.LeaderboardConfig.from_dict({"tasks": ["paper"]})
+    assert own_track(cfg, 0.05) == "same_rate" and own_track(cfg, 0.01) == "best_rate"
+    assert own_track(cfg, 0.02) == "same_rate"  # neither track's period
+    assert own_track(cfg, 0.05, base_every_plant_period=True) == "best_rate"
+
+    def out(residual):
+        return {"imported": {"row": {"paper/seed0": {"config": {"name": "c", "residual": residual}}}}}
+
+    assert _base_every_plant_period(out({"base": "pd"}), "row")
+    assert not _base_every_plant_period(out({"base": "pd", "base_at_decisions": True}), "row")
+    assert not _base_every_plant_period(out(None), "row") and not _base_every_plant_period(out(None), "other")
+
+
 def test_scores_are_zero_at_the_zero_input_and_one_at_the_best_analytic_row():
     from mas_quant_baselines.metrics import METRICS
 
