@@ -37,6 +37,10 @@ import numpy as np
 from .errors import require
 from .policies import analytic_policy
 
+#: the second word of the seed of DAgger's expert-or-clone draws (the training seed is the first),
+#: so that they are not the stream of any copy's episode draws (copy b: ``default_rng(seed + b)``)
+DAGGER_STREAM = 0xDA66E2
+
 #: keys of ``train.imitation`` and their defaults (``expert`` has none)
 IMITATION_DEFAULTS = {
     "gains": {},
@@ -99,7 +103,7 @@ def dagger(model, venv, env, spec: dict, options, seed: int) -> dict:
     expert.reset(venv.scenario, b)
     params = [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters()]
     opt = torch.optim.Adam(params, lr=spec["learning_rate"])
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng([seed, DAGGER_STREAM])  # not copy 0's stream, default_rng(seed)
     gen = torch.Generator().manual_seed(seed)
 
     def normalized(raw):
