@@ -288,6 +288,43 @@ def test_resume_is_exact_for_recurrent_off_policy_residual_imitation_and_mixture
         assert infos[0]["critic_warmup"]["agent_steps"] == 128  # one rollout of 16 steps x 8 slots
 
 
+def test_an_imitation_run_killed_in_its_warm_start_resumes_from_the_start(tmp_path, monkeypatch):
+    """Killed after DAgger, before the critic warm-up and any checkpoint: resuming trains the
+    run from the start, to the uninterrupted run's model and records."""
+    from mas_quant_baselines import sb3
+    from mas_quant_baselines.config import TrainConfig, load_config
+
+    cfg = load_config(
+        TrainConfig,
+        "ppo_v1",
+        [
+            "total_timesteps=256",
+            "n_copies=2",
+            "checkpoint_every=128",
+            "progress_bar=false",
+            "algo_kwargs.n_steps=16",
+            "algo_kwargs.batch_size=32",
+            "algo_kwargs.n_epochs=1",
+            'imitation={expert = "pd", rounds = 2, steps_per_round = 8, epochs = 1, critic_warmup = 64}',
+        ],
+    )
+    ref = sb3.train(cfg, run_dir=tmp_path / "ref", verbose=False)
+
+    def killed(*a, **k):
+        raise SystemExit("killed")
+
+    with monkeypatch.context() as m:
+        m.setattr(sb3, "critic_warmup_record", killed)
+        with pytest.raises(SystemExit):
+            sb3.train(cfg, run_dir=tmp_path / "cut", verbose=False)
+    assert checkpoint.latest(tmp_path / "cut") is None and not sb3.run_complete(tmp_path / "cut")
+    sb3.resume(tmp_path / "cut", verbose=False)
+    assert _final(tmp_path / "cut") == _final(ref)
+    infos = [json.loads((d / "train_info.json").read_text()) for d in (ref, tmp_path / "cut")]
+    for key in ("critic_warmup", "imitation"):
+        assert infos[1][key] == infos[0][key] | {"seconds": infos[1][key]["seconds"]}
+
+
 def test_killed_between_the_model_and_train_info_the_run_is_unfinished_and_resumes(reference, tmp_path, monkeypatch):
     """The window a kill rarely hits (the model is saved, ``train_info.json`` not yet): the
     folder is not a finished run, and resuming redoes the rollouts after the last checkpoint."""
