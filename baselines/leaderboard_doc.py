@@ -245,9 +245,11 @@ def _imported_protocol(cfg: LeaderboardConfig, out: dict) -> str:
             )
             continue
         res = c.get("residual") or {}
-        what = f", a residual on `{res['base']}`" if res else ""
+        what = f", a residual on `{res['base']}`{_base_gains(res.get('gains') or {})}" if res else ""
         if res.get("base_at_decisions"):
             what += " deciding with the learner"
+        if res.get("zero_init"):
+            what += ", starting at exactly zero"
         if c.get("mixture"):
             what += (
                 f", one policy trained on a mixture of {', '.join(f'`{t}`' for t in c['mixture']['tasks'])} "
@@ -256,8 +258,6 @@ def _imported_protocol(cfg: LeaderboardConfig, out: dict) -> str:
             )
         warm = [r.get("critic_warmup") for r in recs if r.get("critic_warmup")]
         clone = [r.get("imitation") for r in recs if r.get("imitation")]
-        if res.get("zero_init"):
-            what += " starting at exactly zero"
         if clone:
             what += (
                 f", starting from a DAgger clone of `{c['imitation']['expert']}` ({_gains(clone[0]['expert'])}; "
@@ -276,6 +276,14 @@ def _imported_protocol(cfg: LeaderboardConfig, out: dict) -> str:
 def _gains(expert: dict) -> str:
     """An expert's gains from its description (PD: kp and kd; the K-filter: its tuning)."""
     return f"kp {expert['kp']:g}, kd {expert['kd']:g}" if "kp" in expert else f"tuning {expert.get('tuning')}"
+
+
+def _base_gains(gains: dict) -> str:
+    """A residual's base gains as the config gives them (PD: kp and kd; the K-filter's: set in
+    the config, named in its file)."""
+    if "kp" in gains:
+        return f" (kp {gains['kp']:g}, kd {gains['kd']:g})"
+    return " (with gains set in its config)" if set(gains) - {"max_substep"} else ""
 
 
 def _budget(out: dict, label: str) -> str:

@@ -32,7 +32,7 @@ Faults: the study is an Optuna journal (``<out_dir>/study.log``, opened with
 same command runs again: finished trials are kept, and the trial that was running is marked
 failed and run again with the same setting, its runs reused when complete and resumed from
 their checkpoints otherwise (:func:`mas_quant_baselines.sb3.resume`). ``n_trials`` counts completed
-trials and, with ``out_dir``, is a setting that may change between sessions (another one is refused).
+trials and, with ``out_dir``, is a setting that may change between sessions (any other change is refused).
 Each trial is sampled by a TPE sampler seeded from ``sampler_seed`` and the number of completed
 trials, which is the whole history TPE reads, so a resumed search proposes what the
 uninterrupted one would have. Results are written to a temporary name and renamed:
@@ -56,7 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from mas_quant_env.catalog import TASK_NAMES
-from mas_quant_env.files import pid_alive, write_json, write_text
+from mas_quant_env.files import write_json, write_text
 from mas_quant_env.tasks import get_task
 
 from .checkpoint import Interrupted
@@ -571,37 +571,40 @@ class SearchInterrupted(Interrupted):
         )
 
 
+def _lock_exclusive(fd: int) -> None:
+    """The operating system's exclusive lock on the open file ``fd``, without waiting (OSError
+    when another open file holds it); it goes with the file's closing or its process's end."""
+    try:
+        import fcntl
+    except ImportError:  # Windows
+        import msvcrt
+
+        msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+    else:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
 @contextlib.contextmanager
 def search_lock(out_dir: Path):
-    """One search at a time per ``out_dir``: ``search.lock``, created exclusively, holds the pid
-    of the one running (a lock whose process is gone, left by a kill, is taken over)."""
+    """One search at a time per ``out_dir``: the search holds the operating system's exclusive
+    lock on ``search.lock`` (released when it ends, by a kill too, so no lock is ever stale)
+    and writes its pid there for the message another search gets. The file stays."""
     path = out_dir / LOCK_FILE
-    for _ in range(2):
-        try:
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            try:
-                pid = int(path.read_text().strip() or 0)
-            except (OSError, ValueError):
-                pid = 0
-            if pid and pid != os.getpid() and pid_alive(pid):
-                raise ConfigError(
-                    f"another search (pid {pid}) is running in {str(out_dir)!r} (if it is not a search, "
-                    f"delete {str(path)!r})"
-                ) from None
-            with contextlib.suppress(FileNotFoundError):
-                path.unlink()  # stale: its process is gone
-            continue
-        with os.fdopen(fd, "w") as f:
-            f.write(f"{os.getpid()}\n")
-        break
-    else:
-        raise ConfigError(f"another search took {str(path)!r} while this one started; run it again")
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
+        try:
+            _lock_exclusive(fd)
+        except OSError:
+            try:
+                pid = os.read(fd, 32).decode(errors="replace").strip() or "unknown"
+            except OSError:
+                pid = "unknown"
+            raise ConfigError(f"another search (pid {pid}) is running in {str(out_dir)!r}") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
         yield
     finally:
-        with contextlib.suppress(OSError):
-            path.unlink()
+        os.close(fd)
 
 
 def open_study(cfg: SearchConfig, command: str):
@@ -618,24 +621,34 @@ def open_study(cfg: SearchConfig, command: str):
         load_if_exists=True,
         sampler=make_sampler(cfg, 0),
     )
-    identity = cfg.identity()
+    identity = json.loads(json.dumps(cfg.identity()))  # as the journal gives it back
     recorded = study.user_attrs.get("search")
     if recorded is None:
-        # the base is enqueued before the study is marked as set up, so that a kill between the
-        # two leaves a study that is set up again (the base enqueued once: only in a study without trials)
+        # Set up in three steps, each safe to repeat after a kill: the settings being set up,
+        # the base trial (only into a study without trials), then the settings as set up.
+        pending = study.user_attrs.get("search_pending")
+        if pending is None:
+            study.set_user_attr("search_pending", identity)
+        else:
+            _same_search(cfg, pending, identity)
         if cfg.enqueue_base and not study.get_trials(deepcopy=False):
             base = cfg.trial_config({}, cfg.train_seeds[0])
             study.enqueue_trial(base_params(base.algo_kwargs, cfg.space), user_attrs={"base": True})
         study.set_user_attr("command", command)
         study.set_user_attr("search", identity)
-    elif recorded != identity:
+    else:
+        _same_search(cfg, recorded, identity)
+    return study
+
+
+def _same_search(cfg: SearchConfig, recorded: dict, identity: dict) -> None:
+    if recorded != identity:
         changed = sorted(k for k in set(recorded) | set(identity) if recorded.get(k) != identity.get(k))
         raise ConfigError(
             f"search.out_dir {cfg.out_dir!r} holds a search with other settings (they differ in: "
             f"{', '.join(changed)}); only {' and '.join(RESUMABLE_CHANGES)} may change when a search "
             "continues: choose another out_dir"
         )
-    return study
 
 
 def recover_interrupted(study, log=print) -> None:

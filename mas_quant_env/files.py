@@ -53,7 +53,7 @@ def temp_files(target) -> list:
     return sorted(p for p in target.parent.iterdir() if p.name.startswith(prefix) and p.name.endswith(target.suffix))
 
 
-def pid_alive(pid: int) -> bool:
+def _pid_alive(pid: int) -> bool:
     """Whether a process ``pid`` runs (one of another user counts as running)."""
     try:
         os.kill(pid, 0)
@@ -69,7 +69,7 @@ def _remove_stale(target: Path) -> None:
     prefix = _temp_prefix(target)
     for p in temp_files(target):
         pid = p.name[len(prefix) :].split("-", 1)[0]
-        if pid.isdigit() and int(pid) != os.getpid() and not pid_alive(int(pid)):
+        if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
             try:
                 shutil.rmtree(p) if p.is_dir() else p.unlink()
             except OSError:

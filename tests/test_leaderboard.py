@@ -113,8 +113,8 @@ def test_analytic_rows_of_the_two_tracks():
     assert [p.name for p in pols] == names and [p.action_repeat for p in pols] == [r["action_repeat"] for r in rows]
 
 
-def test_an_imported_row_is_read_against_the_track_where_its_input_changes():
-    from mas_quant_baselines.leaderboard_doc import _base_every_plant_period, own_track
+def test_an_imported_row_is_read_against_the_track_where_its_input_changes_and_names_its_base():
+    from mas_quant_baselines.leaderboard_doc import _base_every_plant_period, _base_gains, own_track
 
     cfg = lbm.LeaderboardConfig.from_dict({"tasks": ["paper"]})
     assert own_track(cfg, 0.05) == "same_rate" and own_track(cfg, 0.01) == "best_rate"
@@ -127,6 +127,10 @@ def test_an_imported_row_is_read_against_the_track_where_its_input_changes():
     assert _base_every_plant_period(out({"base": "pd"}), "row")
     assert not _base_every_plant_period(out({"base": "pd", "base_at_decisions": True}), "row")
     assert not _base_every_plant_period(out(None), "row") and not _base_every_plant_period(out(None), "other")
+    # and the base's gains in the protocol text
+    assert _base_gains({"kp": 10.0, "kd": 40.0, "u_max": 10.0}) == " (kp 10, kd 40)"
+    assert _base_gains({"tau": 1.0, "k1": 1.4}) == " (with gains set in its config)"
+    assert _base_gains({}) == _base_gains({"max_substep": 0.01}) == ""
 
 
 def test_scores_are_zero_at_the_zero_input_and_one_at_the_best_analytic_row():

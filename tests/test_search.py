@@ -15,6 +15,8 @@ import io
 import json
 import math
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -274,7 +276,8 @@ def test_an_interrupted_trial_runs_again_with_its_setting(tmp_path, monkeypatch)
     cfg = _config(tmp_path / "cut", *common)
     with pytest.raises(search.SearchInterrupted, match="interrupted in trial 2.*continue with: mas-quant-env search"):
         search.run_search(cfg, command="mas-quant-env search ...", **quiet)
-    assert not (Path(cfg.out_dir) / search.LOCK_FILE).exists()
+    with search.search_lock(Path(cfg.out_dir)):  # released on the way out
+        pass
     res = search.run_search(cfg, **quiet)
     assert [t["state"] for t in res["trials"]] == ["COMPLETE", "COMPLETE", "FAIL", "COMPLETE", "COMPLETE", "COMPLETE"]
     assert res["trials"][3]["rerun_of"] == 2 and calls[3] == ("trial002", calls[2][1])
@@ -311,36 +314,59 @@ def test_a_search_with_other_settings_is_not_continued(tmp_path, monkeypatch):
         search.run_search(_config(tmp_path, "n_trials=2", "agent_steps=4096", "space.n_epochs={choices=[1]}"))
 
 
-def test_a_study_cut_off_while_it_was_set_up_enqueues_its_base_once(tmp_path):
-    """The base trial goes in before the study's record: a search killed between the two sets
-    the study up again when continued, without a second base trial."""
-    pytest.importorskip("optuna")
+@pytest.mark.parametrize("step", ["enqueue_trial", "set_user_attr"])
+def test_a_search_killed_while_its_study_is_set_up_continues_with_one_base_trial(tmp_path, monkeypatch, step):
+    """Killed at the base trial's enqueueing or at the settings' record: run again, the study is
+    set up with exactly one base trial; run again with other settings, it is refused."""
+    optuna = pytest.importorskip("optuna")
     cfg = _config(tmp_path)
     Path(cfg.out_dir).mkdir(parents=True)
-    study = search.open_study(cfg, "first")
-    study.set_user_attr("search", None)  # as if killed before the record was written
+    real = getattr(optuna.study.Study, step)
+
+    def killed(self, *a, **k):
+        if step == "enqueue_trial" or a[0] == "search":
+            raise SystemExit("killed")
+        return real(self, *a, **k)
+
+    with monkeypatch.context() as m:
+        m.setattr(optuna.study.Study, step, killed)
+        with pytest.raises(SystemExit):
+            search.open_study(cfg, "first")
+    with pytest.raises(ConfigError, match=r"holds a search with other settings \(they differ in: agent_steps\)"):
+        search.open_study(_config(tmp_path, "agent_steps=4096"), "other")
     study = search.open_study(cfg, "second")
     trials = study.get_trials(deepcopy=False)
     assert len(trials) == 1 and trials[0].user_attrs == {"base": True}
     assert study.user_attrs["search"] == json.loads(json.dumps(cfg.identity()))
+    assert len(search.open_study(cfg, "third").get_trials(deepcopy=False)) == 1
 
 
 def test_one_search_at_a_time_per_folder(tmp_path):
+    """The lock is the operating system's: held while a search runs (here in another process),
+    gone with its process when that is killed; a pid left in the file holds nothing."""
     out = tmp_path / "s"
     out.mkdir()
-    (out / search.LOCK_FILE).write_text("1\n")  # pid 1 runs
-    with pytest.raises(ConfigError, match=r"another search \(pid 1\) is running"):
-        with search.search_lock(out):
-            pass
-    (out / search.LOCK_FILE).write_text("999999999\n")  # a process that is gone: its lock is taken over
-    with search.search_lock(out):
-        assert (out / search.LOCK_FILE).read_text().strip() == str(os.getpid())
-        (out / search.LOCK_FILE).write_text("1\n")  # taken by another search meanwhile: not removed twice
-        with pytest.raises(ConfigError, match="another search"):
+    code = (
+        "import sys, time\nfrom pathlib import Path\nfrom mas_quant_baselines import search\n"
+        "with search.search_lock(Path(sys.argv[1])):\n    print('held', flush=True)\n    time.sleep(120)\n"
+    )
+    holder = subprocess.Popen([sys.executable, "-c", code, str(out)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(ConfigError, match=rf"another search \(pid {holder.pid}\) is running"):
             with search.search_lock(out):
                 pass
-        (out / search.LOCK_FILE).write_text(f"{os.getpid()}\n")
-    assert not (out / search.LOCK_FILE).exists()
+        assert (out / search.LOCK_FILE).read_text().strip() == str(holder.pid)  # the refused one wrote nothing
+    finally:
+        holder.kill()
+        holder.wait()
+    with search.search_lock(out):  # its lock went with the killed process
+        assert (out / search.LOCK_FILE).read_text().strip() == str(os.getpid())
+        with pytest.raises(ConfigError, match=rf"pid {os.getpid()}\)"):  # not twice, in one process either
+            with search.search_lock(out):
+                pass
+    with search.search_lock(out):  # released when the search ends
+        pass
 
 
 # ---------------------------------------------------------------------------- a tiny search, trained

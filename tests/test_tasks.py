@@ -364,7 +364,7 @@ def test_leaderboard_command_end_to_end(tiny_leaderboard):
     assert res["policy_sha256"] == hashlib.sha256(model.read_bytes()).hexdigest()
     assert _row(lb, "cyclic", "residual (test)")["kind"] == "imported"
     assert "residual (test)" not in {r["row"] for r in lb["tasks"]["paper"]["rows"]}
-    assert "a residual on `pd` starting at exactly zero" in md
+    assert "a residual on `pd`, starting at exactly zero" in md
     # a shared row: one policy per seed on every task and on the held-out split
     for entry in ("paper", "cyclic", "heldout-7002"):
         runs = [f"PPO mixture (test) [{entry}] (seed {s})" for s in (0, 1)]
