@@ -564,6 +564,13 @@ def check_video_args(path, every) -> None:
             raise ConfigError(f"--video: {exc}") from None
 
 
+def add_config_arguments(p, default: str, example: str) -> None:
+    """A study command's ``--config`` (a TOML file or built-in name, ``default``) and its
+    ``key=value`` overrides (``example`` as their help)."""
+    p.add_argument("--config", default=default, help=f"TOML file or built-in name (default {default})")
+    p.add_argument("overrides", nargs="*", metavar="key=value", help=example)
+
+
 # ---------------------------------------------------------------------------- results
 def add_results_command(subparsers):
     """Register ``results``: ``mas-quant-env results [--config results] [key=value ...]``."""
@@ -574,10 +581,7 @@ def add_results_command(subparsers):
         "K-filter, PD and zero-input baselines on the same seeds, and write the "
         "results section (docs/results.md), tables and plots.",
     )
-    p.add_argument("--config", default="results", help="TOML file or built-in name (default results)")
-    p.add_argument(
-        "overrides", nargs="*", metavar="key=value", help="e.g. train.ppo.total_timesteps=50000 eval.n_seeds=3"
-    )
+    add_config_arguments(p, "results", "e.g. train.ppo.total_timesteps=50000 eval.n_seeds=3")
     p.set_defaults(func=_cmd_results)
     return p
 
@@ -610,7 +614,7 @@ def add_leaderboard_command(subparsers):
         "every seed, evaluate zero input, PD, the K-filter and every task's learned runs "
         "on every task, and write the leaderboard.",
     )
-    p.add_argument("--config", default="leaderboard", help="TOML file or built-in name (default leaderboard)")
+    add_config_arguments(p, "leaderboard", 'e.g. learned.total_timesteps=50000 tasks=["paper","cyclic"]')
     p.add_argument(
         "--ray",
         action="store_true",
@@ -631,9 +635,6 @@ def add_leaderboard_command(subparsers):
         help="re-run one row of one task with the recording's config (its search, or its training on "
         "every seed) in <out_dir>/only and compare its numbers with the recording; exit 1 if they "
         'differ (e.g. --only "paper:PPO (state)")',
-    )
-    p.add_argument(
-        "overrides", nargs="*", metavar="key=value", help='e.g. learned.total_timesteps=50000 tasks=["paper","cyclic"]'
     )
     p.set_defaults(func=_cmd_leaderboard)
     return p
@@ -689,12 +690,8 @@ def add_search_command(subparsers):
         description=textwrap.fill(description, width=HELP_WIDTH),
         formatter_class=HelpFormatter,
     )
-    p.add_argument("--config", default="ppo_search_v1", help="TOML file or built-in name (default ppo_search_v1)")
-    p.add_argument(
-        "overrides",
-        nargs="*",
-        metavar="key=value",
-        help="e.g. n_trials=20 out_dir=/tmp/search overrides.n_copies=64 space.n_epochs={choices=[5,10]}",
+    add_config_arguments(
+        p, "ppo_search_v1", "e.g. n_trials=20 out_dir=/tmp/search overrides.n_copies=64 space.n_epochs={choices=[5,10]}"
     )
     p.set_defaults(func=_cmd_search)
     return p

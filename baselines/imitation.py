@@ -60,9 +60,9 @@ def expert_policy(spec: dict, action_repeat: int):
 
 
 def _actor(policy, obs):
-    """The actor's mean action (the deterministic action before the clip to [-1, 1])."""
-    features = policy.extract_features(obs, policy.pi_features_extractor)
-    return policy.action_net(policy.mlp_extractor.forward_actor(features))
+    """The actor's mean action (the deterministic action before the clip to [-1, 1]), through
+    SB3's own distribution, as ``predict_values`` is the critic's."""
+    return policy.get_distribution(obs).distribution.mean
 
 
 def dagger(model, venv, env, spec: dict, options, seed: int) -> dict:

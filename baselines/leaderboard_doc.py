@@ -274,7 +274,8 @@ def _imported_protocol(cfg: LeaderboardConfig, out: dict) -> str:
 
 
 def _gains(expert: dict) -> str:
-    """An expert's gains from its description (PD: kp and kd; the K-filter: its tuning)."""
+    """A controller's gains from its description or its config's gains (PD: kp and kd; the
+    K-filter: its tuning)."""
     return f"kp {expert['kp']:g}, kd {expert['kd']:g}" if "kp" in expert else f"tuning {expert.get('tuning')}"
 
 
@@ -282,7 +283,7 @@ def _base_gains(gains: dict) -> str:
     """A residual's base gains as the config gives them (PD: kp and kd; the K-filter's: set in
     the config, named in its file)."""
     if "kp" in gains:
-        return f" (kp {gains['kp']:g}, kd {gains['kd']:g})"
+        return f" ({_gains(gains)})"
     return " (with gains set in its config)" if set(gains) - {"max_substep"} else ""
 
 
