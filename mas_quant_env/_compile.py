@@ -8,13 +8,39 @@ they are in place before any kernel is defined, whichever module a program impor
 
 from __future__ import annotations
 
-from numba import njit, typeof
+from numba import njit as _numba_njit
+from numba import typeof
 from numba import types as nb_types
 from numba.experimental import structref
 
 from . import _numba_cache
 
 _numba_cache.install()  # on the first import of any kernel module, before its decorators run
+
+
+def njit(*args, borrow: bool = False, **options):
+    """numba's ``njit``; with ``borrow=True``, compiled without numba's reference counting.
+
+    numba's runtime counts the references to every array a compiled function handles: an
+    atomic increment and decrement for each array passed on, viewed, or taken from a tuple. In
+    the hot loops of the closed loop and of a single copy's step these pairs were most of the
+    time (the two atomic instructions held 68 % of the faithful closed loop's samples under
+    ``perf`` on a 2-vCPU AMD EPYC). A borrowing function holds its arrays on loan from its
+    caller, which keeps them alive for the call, so it counts nothing. The rules:
+
+    * it allocates nothing (numba refuses to compile an allocation there: "NRT required but
+      not enabled");
+    * it returns no array, view or tuple holding one (its caller would release a reference
+      that was never taken);
+    * a function it calls that is not inlined is compiled, the first time, with the caller's
+      setting (numba passes it down), so it follows the same rules.
+
+    ``tests/test_borrowing.py`` checks the second rule for every compiled overload of the
+    package, and that the steps and the closed loop leave numba's allocation counts balanced.
+    """
+    if borrow:
+        options["_nrt"] = False
+    return _numba_njit(*args, **options)
 
 
 def entry_point(dispatcher, *args):

@@ -208,7 +208,7 @@ def rk4_lanes(code, i, m, h, n_steps, x1s, x2s, u2s, th, w):
             x2s[i, lane] = x2 + h / 6.0 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def advance_block(u, p, ln, first, m):
     """One control period of the copies b = first + lane, lane < m, with ``ln.running[lane]``,
     in place: Q = quantize(u, Q^-) (eq. 2) per agent, then eq. (1) over [t, t + dt] with Q
@@ -218,7 +218,7 @@ def advance_block(u, p, ln, first, m):
     (``p.w_shared``) and the running ones are at the same time (every copy of a deterministic
     disturbance, stepped in lockstep), the stage values are evaluated once for the block.
     """
-    # every field read once per block (a field read costs reference counting)
+    # every field read once per block
     steps, x, family, theta, w_shared, phi = p.steps, p.x, p.family, p.theta, p.w_shared, p.phi
     q_mem, switches, levels, q_code, q_p0, q_p1 = p.q, p.switches, p.levels, p.q_code, p.q_p0, p.q_p1
     q_start, q_top, q_raised, q_shift, q_first, q_dead = p.q_start, p.q_top, p.q_raised, p.q_shift, p.q_first, p.q_dead
@@ -295,7 +295,7 @@ def advance_block(u, p, ln, first, m):
             steps[first + lane] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def advance_copies(u, active, plant, ln, first, stop):
     """:func:`advance_block` for the active copies b in [first, stop), with scratch ``ln``."""
     running = ln.running
@@ -347,7 +347,7 @@ def check_memory(what: str, n_bytes: float) -> None:
         )
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def copy_diverged(x, b, bound):
     """True if a state of copy b is beyond ``bound`` or non-finite."""
     for i in range(x.shape[1]):
@@ -440,7 +440,7 @@ class BatchedSystem:
         self.plant_args = tuple(self.plant_arrays)  # what the kernels receive (see PlantArrays)
         #: scratch of the serial kernels (threaded chunks allocate their own)
         # the plain Python function (numpy), so that only the threaded kernels compile it
-        self.lanes = tuple(make_lanes.py_func(self.plant_arrays))  # ty: ignore[too-many-positional-arguments]
+        self.lanes = tuple(make_lanes.py_func(self.plant_arrays))
         self._step_args = None  # KernelArgs of step(), built on first use
 
     def __getstate__(self):

@@ -276,7 +276,7 @@ def observe_unpacked(
     reward,
 ):
     """:func:`observe_copy` with the fields of :class:`ObservationArrays` as arguments, for loops
-    over copies that read them once (a field read costs reference counting)."""
+    over copies that read them once (where references are counted, each field read costs a count)."""
     n = x.shape[1]
     k = hist.shape[1]
     off = 9 if state_mode else 7

@@ -100,7 +100,7 @@ def _hysteresis(u, prev, rho, eps, levels):
     return su * min(max(m, lo), hi)
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def quantize_tabled(code, u, prev, p0, p1, levels):
     """:func:`quantize` with the hysteresis levels read from ``levels`` (a :func:`level_table`;
     empty: computed), the same results bit for bit. The simulation core's hot path."""
@@ -189,7 +189,7 @@ def bracket_table(code: int, rho: float, eps: float, levels: np.ndarray) -> Brac
     return empty
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def hysteresis_bracketed(u, prev, rho, levels, start, top, raised, shift, first, dead):
     """(Q, exact): eq. (2) in the closed form of errata E1 (:func:`_hysteresis`), with the level
     bracket read from a :class:`BracketTable` (``start`` ... ``dead``) and the branches as
@@ -214,7 +214,7 @@ def hysteresis_bracketed(u, prev, rho, levels, start, top, raised, shift, first,
 _NO_LEVELS = np.zeros(0)
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def quantize(code, u, prev, p0, p1):
     """Quantize scalar u given the previous output ``prev``.
 

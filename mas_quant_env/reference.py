@@ -33,7 +33,7 @@ _PARAMS = {
 MAX_REFERENCE = 1e15
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def reference_eval(kind, params, t):
     """(y_r, y_r', y_r'') at scalar time t for a built-in kind."""
     if kind == PAPER:

@@ -49,7 +49,7 @@ class EpisodeArrays(NamedTuple):
     period_q: np.ndarray
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def step_copies(actions, e, plant, o, lanes, first, stop):
     """The decision of copies b in [first, stop) (see :func:`env_step`): ``e.repeat`` plant
     periods with the action held, each quantized (eq. 2), integrated (eq. 1) and observed;
@@ -60,7 +60,7 @@ def step_copies(actions, e, plant, o, lanes, first, stop):
     in the scratch ``lanes`` (:class:`~mas_quant_env.core.Lanes`);
     a copy that diverges stops at that period while the others of its block go on. Copies in
     the chunk share one evaluation of y_r when they are at the same time."""
-    # every field read once, outside the loops (a field read inside a loop costs reference counting)
+    # every field read once, outside the loops
     u, lim, scale, k, ref_code, ref_params, ref_seq = (
         e.u,
         e.action_bound,
@@ -206,7 +206,7 @@ def env_step_parallel(actions, args, n_chunks):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def first_non_finite(actions):
     """-1, or the flat index b * N + i of the first non-finite action of (B, N) ``actions``."""
     nb, n = actions.shape

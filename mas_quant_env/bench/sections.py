@@ -203,8 +203,7 @@ def bench_limit(repeats, b=4096, agent_steps=2e6):
 def bench_parts(repeats, b=4096, steps=2000):
     """The parts of the ParallelEnv step (N = 4), of the VecEnv step (B = 4096) and one
     controller right-hand side, each timed alone (the sum need not equal the whole)."""
-    from numba import njit
-
+    from .._compile import njit
     from ..consensus_tracking_v0 import parallel_env
     from ..controller import KFilterBackstepping
     from ..controller.backstepping import controller_rhs
@@ -281,18 +280,20 @@ def bench_parts(repeats, b=4096, steps=2000):
     dC, info = np.zeros_like(C), np.zeros((4, 7))
     n_rhs = 20000
 
-    @njit
-    def rhs_loop(n, y, q, C, ref, ca, dC, info):
-        cs = controller_scratch(y.shape[0], ca.gam.shape[1])
+    @njit(borrow=True)  # as the closed loop runs it
+    def rhs_loop(n, y, q, C, ref, ca, cs, dC, info):
         for _ in range(n):
             controller_rhs(y, q, C, ref, ca, cs, dC, info)
 
-    rhs_loop(1, y, qs, C, ref, ctrl.arrays, dC, info)  # compile
+    cs = controller_scratch(4, ctrl.arrays.gam.shape[1])
+    rhs_loop(1, y, qs, C, ref, ctrl.arrays, cs, dC, info)  # compile
     rows.append(
         {
             "bench": "parts",
             "path": "controller right-hand side (Section 4, N=4, tau=10)",
-            "evaluation_us": us_per_call(lambda: rhs_loop(n_rhs, y, qs, C, ref, ctrl.arrays, dC, info), n_rhs, repeats),
+            "evaluation_us": us_per_call(
+                lambda: rhs_loop(n_rhs, y, qs, C, ref, ctrl.arrays, cs, dC, info), n_rhs, repeats
+            ),
         }
     )
     return rows

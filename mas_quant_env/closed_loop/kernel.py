@@ -6,12 +6,15 @@ hold). At each sampling instant the control law (32) is evaluated, quantized wit
 ``|mu_hat_i| (1 + delta) |d alpha_i2 / d eta_i2|`` (errata E26): ``h = tol / gain``, limited
 by ``h_max`` and by a growth factor per step.
 
-:func:`closed_loop_kernel` reads as one sampling period per pass, each step an inlined helper:
+:func:`run_copies` reads as one sampling period per pass, each step an inlined helper:
 :func:`sample_instant`, :func:`record`, :func:`adaptive_period`, :func:`rk4_stage` with
 :func:`loop_rhs`, :func:`rk4_combine`. Its
 arguments are grouped in named tuples (:class:`LoopPlant`, :class:`LoopSettings`,
 :class:`Trace`, :class:`Outcome`, and the controller's
 :class:`~mas_quant_env.controller.layout.ControllerArrays`), each built in one place.
+:func:`closed_loop_kernel`, the entry point, allocates the work arrays (:class:`LoopScratch`)
+and hands them to :func:`run_copies`, which borrows them: its hot loop counts no references
+(see :func:`mas_quant_env._compile.njit`).
 """
 
 from __future__ import annotations
@@ -103,7 +106,7 @@ def copy_plant(plant, b):
     )
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def reference_rows(ref_kind, ref_params, t, prm, N, ref):
     """Reference rows: (y_r, y_r', y_r'') for pinned agents (h_i > 0), zeros otherwise."""
     r, rd, rdd = reference_eval(ref_kind, ref_params, t)
@@ -167,7 +170,7 @@ def loop_rhs(
     disturbance and its time (:func:`time_rows`), the fields of the
     :class:`~mas_quant_env.controller.layout.ControllerArrays` (``gains`` is its ``phi``) and of
     the controller's scratch (msg, w1, v): locals read once per run, not fields of a tuple read
-    per stage (which costs reference counting). y, ref, info_s are scratch."""
+    per stage. y, ref, info_s are scratch."""
     N = x.shape[0]
     for i in range(N):
         y[i] = x[i, 0]
@@ -334,15 +337,71 @@ def controller_out_of_bounds(C, bound):
     return False
 
 
+class LoopScratch(NamedTuple):
+    """The work arrays of :func:`run_copies` for N agents and nc controller states, allocated
+    by :func:`closed_loop_kernel` (a borrowing function allocates nothing)."""
+
+    msg: np.ndarray  # the controller's scratch (ControllerScratch)
+    w1: np.ndarray
+    v: np.ndarray
+    y: np.ndarray  # (N,) outputs
+    u: np.ndarray  # (N,) control law (32)
+    qm: np.ndarray  # (N,) Q held, Q^- at the next instant
+    umax: np.ndarray  # (N,) |u|, |Q| maxima since the last grid row
+    qmax: np.ndarray
+    q_before: np.ndarray  # (N,) Q before the instant
+    ref: np.ndarray  # (N, 3) reference rows
+    info: np.ndarray  # (N, 7) at the sampling instant; info_s at an RK4 stage
+    info_s: np.ndarray
+    dC0: np.ndarray  # (nc,) controller slope at the instant
+    Cs: np.ndarray  # (nc,) controller state at an RK4 stage
+    kx: np.ndarray  # (4, N, 2) RK4 slopes of the plant, kC (4, nc) of the controller
+    kC: np.ndarray
+    xs: np.ndarray  # (N, 2) plant state at an RK4 stage
+    w: np.ndarray  # (N, 2) the disturbance at the time seen[0] (time_rows)
+    seen: np.ndarray
+
+
 @njit(cache=True)
 def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
     """Run B closed loops (:class:`LoopPlant` ``plant``, controller states ``C_all`` (B, nc),
-    :class:`~mas_quant_env.controller.layout.ControllerArrays` ``ca``) to ``cfg.horizon``.
+    :class:`~mas_quant_env.controller.layout.ControllerArrays` ``ca``) to ``cfg.horizon``:
+    :func:`run_copies` with work arrays allocated here, once per call."""
+    N, S, nc = plant.x.shape[1], plant.theta.shape[2], C_all.shape[1]
+    cs = controller_scratch(N, S)
+    scratch = LoopScratch(
+        cs.msg,
+        cs.w1,
+        cs.v,
+        np.empty(N),
+        np.empty(N),
+        np.empty(N),
+        np.empty(N),
+        np.empty(N),
+        np.empty(N),
+        np.empty((N, 3)),
+        np.empty((N, 7)),
+        np.empty((N, 7)),
+        np.empty(nc),
+        np.empty(nc),
+        np.empty((4, N, 2)),
+        np.empty((4, nc)),
+        np.empty((N, 2)),
+        np.empty((N, 2)),
+        np.empty(1),
+    )
+    run_copies(plant, C_all, ca, cfg, trace, out, scratch)
+
+
+@njit(cache=True, borrow=True)
+def run_copies(plant, C_all, ca, cfg, trace, out, scratch):
+    """The closed loops of :func:`closed_loop_kernel`, with its :class:`LoopScratch`.
 
     ``cfg.fixed_dt > 0`` selects the fixed sampling period; otherwise the adaptive one. The
     :class:`Trace` is filled at the output grid (every ``out_dt`` in adaptive mode, every
     ``stride = max(1, round(out_dt / fixed_dt))`` samples in fixed mode); :class:`Outcome`
-    gets the totals.
+    gets the totals. Borrowing (see :func:`~mas_quant_env._compile.njit`): its hot loop
+    counts no references.
     """
     plant_x = plant.x
     B, N = plant_x.shape[0], plant_x.shape[1]
@@ -351,17 +410,14 @@ def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
     S = plant.theta.shape[2]
     nc = C_all.shape[1]
     n_out = trace.y.shape[1]
-    # scratch, allocated once per call; the hot loop below passes arrays, not tuples
-    # (extracting arrays from a tuple inside the loop costs reference counting)
-    cs = controller_scratch(N, S)
     ref_kind, ref_params = cfg.ref_kind, cfg.ref_params
     prm, gains, gam, gamE, indptr, indices, weights = ca.prm, ca.phi, ca.gam, ca.gamE, ca.indptr, ca.indices, ca.weights
-    c_family, msg, w1, v = ca.family, cs.msg, cs.w1, cs.v
-    y, u, qm, umax, qmax, q_before = np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N)
-    ref, info, info_s = np.empty((N, 3)), np.empty((N, 7)), np.empty((N, 7))
-    dC0, Cs = np.empty(nc), np.empty(nc)
-    kx, kC, xs = np.empty((4, N, 2)), np.empty((4, nc)), np.empty((N, 2))
-    w, seen = np.empty((N, 2)), np.empty(1)  # the disturbance at the time seen[0] (time_rows)
+    c_family, msg, w1, v = ca.family, scratch.msg, scratch.w1, scratch.v
+    y, u, qm, umax, qmax, q_before = scratch.y, scratch.u, scratch.qm, scratch.umax, scratch.qmax, scratch.q_before
+    ref, info, info_s = scratch.ref, scratch.info, scratch.info_s
+    dC0, Cs = scratch.dC0, scratch.Cs
+    kx, kC, xs = scratch.kx, scratch.kC, scratch.xs
+    w, seen = scratch.w, scratch.seen
     mu0 = MU(N, S, ca.weights.shape[0])
     fixed = fixed_dt > 0.0
     stride = 1

@@ -269,8 +269,8 @@ def controller_rhs(y, q, C, ref, ca, scratch, dC, info):
 @njit(cache=True, inline="always")
 def rhs_unpacked(y, q, C, ref, prm, family, phi, gam, gamE, indptr, indices, weights, msg, w1, v, dC, info):
     """:func:`controller_rhs` with the fields of :class:`~.layout.ControllerArrays` and
-    :class:`~.layout.ControllerScratch` as arguments, for loops that read them once (a field
-    read in a loop costs reference counting)."""
+    :class:`~.layout.ControllerScratch` as arguments, for loops that read them once (where
+    references are counted, each field read costs a count)."""
     N, S = prm.shape[0], gam.shape[1]
     pack_all(y, q, C, prm, family, phi, S, N, msg)  # one message per agent
     for i in range(N):

@@ -1,6 +1,7 @@
 """The compiled policy kernel: the controller alone, one control period, for B copies.
 
-:func:`policy_kernel` integrates the controller's own states over the last control period
+:func:`policy_kernel` (its loop :func:`policy_copies`, which borrows the work arrays the
+kernel allocates) integrates the controller's own states over the last control period
 from the sampled outputs (linear interpolation between the two samples, the applied quantized
 input held) and then evaluates the control law (32), using the per-agent terms of
 :mod:`.backstepping`. Messages (errata E8) are re-packed from every agent's own data at every
@@ -58,19 +59,22 @@ def policy_kernel(C_all, smp, n_sub, ca, diverged, u_out, info_out):
     or state become non-finite is marked. ``u_out[b]`` is zero for every marked copy, so the
     kernel never outputs a non-finite input.
     """
+    N, nc = smp.y_now.shape[1], C_all.shape[1]
+    scratch = controller_scratch(N, ca.gam.shape[1])
+    work = (np.empty((N, 7)), np.empty(N), np.empty((N, 3)), np.empty((4, nc)), np.empty(nc), np.empty(nc), np.empty(N))
+    policy_copies(C_all, smp, n_sub, ca, diverged, u_out, info_out, scratch, work)
+
+
+@njit(cache=True, borrow=True)
+def policy_copies(C_all, smp, n_sub, ca, diverged, u_out, info_out, scratch, work):
+    """:func:`policy_kernel` with its work arrays: the controller's ``scratch`` and ``work`` =
+    (info (N, 7), ys (N,), ref (N, 3), kC (4, nc), Cs (nc,), dC (nc,), u (N,)). Borrowing
+    (see :func:`~mas_quant_env._compile.njit`): it counts no references."""
     y_prev, y_now, ref_prev, ref_now = smp.y_prev, smp.y_now, smp.ref_prev, smp.ref_now
     q, spans = smp.q, smp.span
     B, N = y_now.shape[0], y_now.shape[1]
-    S = ca.gam.shape[1]
     nc = C_all.shape[1]
-    scratch = controller_scratch(N, S)
-    info = np.empty((N, 7))
-    ys = np.empty(N)
-    ref = np.empty((N, 3))
-    kC = np.empty((4, nc))
-    Cs = np.empty(nc)
-    dC = np.empty(nc)
-    u = np.empty(N)
+    info, ys, ref, kC, Cs, dC, u = work
     for b in range(B):
         if diverged[b]:
             for i in range(N):

@@ -1,0 +1,139 @@
+"""The borrowing kernels (``njit(borrow=True)``: compiled without numba's reference counting)
+keep the rules of :func:`mas_quant_env._compile.njit`: none returns an array, the hot loops
+are compiled that way, and every path leaves numba's allocation counts balanced."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from numba.core.runtime import _nrt_python, rtsys
+
+from mas_quant_env import KFilterBackstepping, Scenario
+from mas_quant_env.closed_loop import simulate
+from mas_quant_env.consensus_tracking_v0 import parallel_env
+from mas_quant_env.vec_env import ConsensusVecEnv
+
+# the paths with a borrowing kernel: the serial step (whose borrowing part the threaded one
+# calls) and the core's step; the faithful closed loop and the K-filter as a policy (each
+# compiles for about half a minute: opt-in)
+PATHS = {
+    "steps": """
+from mas_quant_env.consensus_tracking_v1 import parallel_env
+from mas_quant_env.core import BatchedSystem
+env = parallel_env()
+env.reset(seed=0)
+env.step({a: env.action_space(a).sample() for a in env.agents})
+BatchedSystem(env.scenario, 2).step(np.zeros((2, env.scenario.n_agents)))
+""",
+    "controllers": """
+from mas_quant_env import KFilterBackstepping, Scenario
+from mas_quant_env.closed_loop import simulate
+from mas_quant_env.vec_env import ConsensusVecEnv
+venv = ConsensusVecEnv(batch_size=2, u_max=None)
+venv.reset()
+KFilterBackstepping.practical(venv.scenario).act(venv)
+sc = Scenario.paper()
+simulate(sc, KFilterBackstepping.paper(sc, tau=6.0), horizon=0.01)
+""",
+}
+#: the loops that must count no references, and the entry points above them (which allocate)
+HOT_LOOPS = {
+    "steps": ({"step_copies", "advance_block", "advance_copies"}, {"env_step", "batch_step"}),
+    "controllers": ({"run_copies", "policy_copies"}, {"closed_loop_kernel", "policy_kernel"}),
+}
+# then every overload the run compiled: (name, counts references, return type, returns an array)
+REPORT = """
+from numba import types
+from numba.core.registry import CPUDispatcher
+
+def holds_array(t):
+    if isinstance(t, types.Array):
+        return True
+    return isinstance(t, types.BaseTuple) and any(holds_array(m) for m in t.types)
+
+rows = []
+for name, mod in sorted(sys.modules.items()):
+    if name.startswith("mas_quant_env"):
+        for attr, d in sorted(vars(mod).items()):
+            if isinstance(d, CPUDispatcher) and d.py_func.__module__ == name:
+                for cres in d.overloads.values():
+                    rt = cres.signature.return_type
+                    rows.append([attr, cres.target_context.enable_nrt, str(rt), holds_array(rt)])
+print(json.dumps(rows))
+"""
+
+
+@pytest.fixture(scope="module", params=["steps", pytest.param("controllers", marks=pytest.mark.slow)])
+def compiled(request, tmp_path_factory):
+    """(paths, overloads) of a fresh run of ``PATHS[paths]``: with an empty cache, numba
+    compiles each callee for its first caller, with that caller's setting."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path_factory.mktemp("numba-cache"))}
+    code = "import json, sys\nimport numpy as np\n" + PATHS[request.param] + REPORT
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return request.param, json.loads(r.stdout.splitlines()[-1])
+
+
+def test_no_borrowing_function_returns_an_array(compiled):
+    _, overloads = compiled
+    assert [row for row in overloads if not row[1] and row[3]] == []
+    assert any(row[3] for row in overloads if row[1])  # the check sees arrays where they are
+
+
+def test_the_hot_loops_count_no_references(compiled):
+    paths, overloads = compiled
+    loops, entries = HOT_LOOPS[paths]
+    assert loops <= {name for name, nrt, _, _ in overloads if not nrt}
+    assert entries <= {name for name, nrt, _, _ in overloads if nrt}
+
+
+def _balanced(run) -> None:
+    """``run()`` twice (the first compiles or loads); the second allocates and frees as many
+    blocks and meminfos through numba's runtime."""
+    _nrt_python.memsys_enable_stats()
+    try:
+        run()
+        before = rtsys.get_allocation_stats()
+        run()
+        after = rtsys.get_allocation_stats()
+    finally:
+        _nrt_python.memsys_disable_stats()
+    alloc, free = after.alloc - before.alloc, after.free - before.free
+    mi_alloc, mi_free = after.mi_alloc - before.mi_alloc, after.mi_free - before.mi_free
+    assert alloc > 0  # the path goes through numba's runtime
+    assert (alloc, mi_alloc) == (free, mi_free)
+
+
+def test_the_single_copy_step_frees_what_it_allocates():
+    env = parallel_env()
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+
+    def run():
+        for _ in range(200):
+            env.step({a: rng.uniform(-1, 1, 1).astype(np.float32) for a in env.agents})
+
+    _balanced(run)
+
+
+@pytest.mark.parametrize("batch_size", [4, 256])  # the serial and the threaded kernel
+def test_the_batched_step_and_the_policy_free_what_they_allocate(batch_size):
+    venv = ConsensusVecEnv(batch_size=batch_size, u_max=None)
+    venv.reset()
+    ctrl = KFilterBackstepping.practical(venv.scenario)
+
+    def run():
+        for _ in range(20):
+            venv.step(ctrl.act(venv))
+
+    _balanced(run)
+
+
+def test_the_closed_loop_frees_what_it_allocates():
+    sc = Scenario.paper()
+    _balanced(lambda: simulate(sc, KFilterBackstepping.paper(sc, tau=6.0), horizon=0.05, batch_size=2))
