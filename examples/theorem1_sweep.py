@@ -14,7 +14,7 @@ Usage::
 One scenario per job (:func:`mas_quant_env.fanout.fan_out`): ``--jobs`` local processes (default:
 the available cores), or Ray with ``--ray`` or ``$RAY_ADDRESS`` (``pip install
 "mas_quant_env[rllib]"``); every back end prints the same table. Run time on 2 cores at the
-defaults: about 13 s in one process, 9 s with ``--jobs 2`` (warm numba cache).
+defaults: about 5 s, in one process (``--jobs 1``) or two (warm numba cache).
 """
 
 from __future__ import annotations
