@@ -28,15 +28,20 @@ def njit(*args, borrow: bool = False, **options):
     ``perf`` on a 2-vCPU AMD EPYC). A borrowing function holds its arrays on loan from its
     caller, which keeps them alive for the call, so it counts nothing. The rules:
 
-    * it allocates nothing (numba refuses to compile an allocation there: "NRT required but
-      not enabled");
-    * it returns no array, view or tuple holding one (its caller would release a reference
-      that was never taken);
-    * a function it calls that is not inlined is compiled, the first time, with the caller's
-      setting (numba passes it down), so it follows the same rules.
+    * it allocates nothing (numba refuses to compile an allocation in the function itself);
+    * it returns nothing that holds a reference: no array, view, or tuple holding one (its
+      caller would release a reference that was never taken);
+    * a function it calls that is not inlined is compiled with the caller's setting if this
+      call compiles it first (numba passes the setting down), but is reused as it is if it was
+      compiled or cached before, with either setting: so a borrowing function calls only
+      functions that return no array (an array returned to it would never be released), and
+      the package marks each such callee ``borrow=True`` itself, so that how it is compiled does
+      not depend on which caller came first.
 
-    ``tests/test_borrowing.py`` checks the second rule for every compiled overload of the
-    package, and that the steps and the closed loop leave numba's allocation counts balanced.
+    ``tests/test_borrowing.py`` compiles the borrowing paths afresh and checks the second rule
+    for every compiled overload of the package, that every overload of a borrowing function
+    borrows, and that each path frees through numba's runtime what it allocates (which finds a
+    leaked reference; a reference released twice is what the return-type check prevents).
     """
     if borrow:
         options["_nrt"] = False

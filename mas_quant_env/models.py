@@ -54,13 +54,13 @@ def regressors_into(code, y, phi_gain, out, r, f1, f2, df1, s):
     return phi_gain
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def ship_drift(y, theta0, theta1, theta2):
     """(f1(y) theta, f2(y) theta) of the ship, eq. (41)."""
     return -y * theta0, -y * y * y * theta1 - y * theta2
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def manipulator_drift(y, theta0, theta1):
     """(f1(y) theta, f2(y) theta) of the single-link manipulator."""
     return -y * theta0, -np.sin(y) * theta1

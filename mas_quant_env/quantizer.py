@@ -38,7 +38,7 @@ STEP_RANGE = (1e-12, 1e12)
 EPSILON_RANGE = (0.0, 1.0 - 1e-9)
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def _q(l, rho, eps):
     p = eps ** float(1 - l)  # eq. (2): q_l = rho eps^(1-l); a float power overflows to inf
     if p <= 1.7e308:
@@ -46,7 +46,7 @@ def _q(l, rho, eps):
     return np.exp(np.log(rho) + (1 - l) * np.log(eps))  # eps^(1-l) alone overflows
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def _level(v, rho, eps):
     """(l, q_l) with q_l <= v < q_{l+1}, for v >= rho."""
     l = 1 + int(np.floor((np.log(v) - np.log(rho)) / -np.log(eps)))  # no overflow near 1e308

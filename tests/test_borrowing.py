@@ -1,9 +1,10 @@
 """The borrowing kernels (``njit(borrow=True)``: compiled without numba's reference counting)
-keep the rules of :func:`mas_quant_env._compile.njit`: none returns an array, the hot loops
-are compiled that way, and every path leaves numba's allocation counts balanced."""
+keep the rules of :func:`mas_quant_env._compile.njit`: none returns a reference, borrowing is
+always marked, the hot loops borrow, and every path leaves numba's allocation counts balanced."""
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import subprocess
@@ -19,8 +20,7 @@ from mas_quant_env.consensus_tracking_v0 import parallel_env
 from mas_quant_env.vec_env import ConsensusVecEnv
 
 # the paths with a borrowing kernel: the serial step (whose borrowing part the threaded one
-# calls) and the core's step; the faithful closed loop and the K-filter as a policy (each
-# compiles for about half a minute: opt-in)
+# calls) and the core's step; the faithful closed loop and the K-filter as a policy
 PATHS = {
     "steps": """
 from mas_quant_env.consensus_tracking_v1 import parallel_env
@@ -46,15 +46,11 @@ HOT_LOOPS = {
     "steps": ({"step_copies", "advance_block", "advance_copies"}, {"env_step", "batch_step"}),
     "controllers": ({"run_copies", "policy_copies"}, {"closed_loop_kernel", "policy_kernel"}),
 }
-# then every overload the run compiled: (name, counts references, return type, returns an array)
+# then every overload the run compiled: name, whether it counts references, its return type,
+# whether that holds a reference (an array, a view, a tuple or an optional holding one), and
+# whether the function is marked borrow=True
 REPORT = """
-from numba import types
 from numba.core.registry import CPUDispatcher
-
-def holds_array(t):
-    if isinstance(t, types.Array):
-        return True
-    return isinstance(t, types.BaseTuple) and any(holds_array(m) for m in t.types)
 
 rows = []
 for name, mod in sorted(sys.modules.items()):
@@ -63,15 +59,17 @@ for name, mod in sorted(sys.modules.items()):
             if isinstance(d, CPUDispatcher) and d.py_func.__module__ == name:
                 for cres in d.overloads.values():
                     rt = cres.signature.return_type
-                    rows.append([attr, cres.target_context.enable_nrt, str(rt), holds_array(rt)])
+                    holds = cres.target_context.data_model_manager[rt].contains_nrt_meminfo()
+                    marked = d.targetoptions.get("_nrt") is False
+                    rows.append([attr, cres.target_context.enable_nrt, str(rt), holds, marked])
 print(json.dumps(rows))
 """
 
 
-@pytest.fixture(scope="module", params=["steps", pytest.param("controllers", marks=pytest.mark.slow)])
+@pytest.fixture(scope="module", params=list(PATHS))
 def compiled(request, tmp_path_factory):
-    """(paths, overloads) of a fresh run of ``PATHS[paths]``: with an empty cache, numba
-    compiles each callee for its first caller, with that caller's setting."""
+    """(paths, overloads) of a fresh run of ``PATHS[paths]`` (about 15 s for the steps, 50 s for
+    the controllers): with an empty cache, numba compiles each callee for its first caller."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path_factory.mktemp("numba-cache"))}
     code = "import json, sys\nimport numpy as np\n" + PATHS[request.param] + REPORT
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
@@ -79,30 +77,45 @@ def compiled(request, tmp_path_factory):
     return request.param, json.loads(r.stdout.splitlines()[-1])
 
 
-def test_no_borrowing_function_returns_an_array(compiled):
+def test_no_borrowing_function_returns_a_reference(compiled):
     _, overloads = compiled
     assert [row for row in overloads if not row[1] and row[3]] == []
-    assert any(row[3] for row in overloads if row[1])  # the check sees arrays where they are
+    assert any(row[3] for row in overloads if row[1])  # the check sees references where they are
+
+
+def test_borrowing_is_marked_never_inherited(compiled):
+    """Every overload of a ``borrow=True`` function borrows, and every borrowing overload is of
+    one: none borrows only because its first caller did."""
+    _, overloads = compiled
+    assert [row for row in overloads if row[4] and row[1]] == []
+    assert [row for row in overloads if not row[1] and not row[4]] == []
 
 
 def test_the_hot_loops_count_no_references(compiled):
     paths, overloads = compiled
     loops, entries = HOT_LOOPS[paths]
-    assert loops <= {name for name, nrt, _, _ in overloads if not nrt}
-    assert entries <= {name for name, nrt, _, _ in overloads if nrt}
+    assert loops <= {name for name, nrt, *_ in overloads if not nrt}
+    assert entries <= {name for name, nrt, *_ in overloads if nrt}
 
 
 def _balanced(run) -> None:
     """``run()`` twice (the first compiles or loads); the second allocates and frees as many
-    blocks and meminfos through numba's runtime."""
+    blocks and meminfos through numba's runtime. This finds a leaked reference (a block never
+    freed); a reference released twice frees early and still balances, which the return-type
+    check above prevents."""
+    was_on = _nrt_python.memsys_stats_enabled()
     _nrt_python.memsys_enable_stats()
+    gc.collect()
+    gc.disable()  # no collection of earlier garbage inside the window
     try:
         run()
         before = rtsys.get_allocation_stats()
         run()
         after = rtsys.get_allocation_stats()
     finally:
-        _nrt_python.memsys_disable_stats()
+        gc.enable()
+        if not was_on:
+            _nrt_python.memsys_disable_stats()
     alloc, free = after.alloc - before.alloc, after.free - before.free
     mi_alloc, mi_free = after.mi_alloc - before.mi_alloc, after.mi_free - before.mi_free
     assert alloc > 0  # the path goes through numba's runtime

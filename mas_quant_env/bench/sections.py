@@ -280,12 +280,12 @@ def bench_parts(repeats, b=4096, steps=2000):
     dC, info = np.zeros_like(C), np.zeros((4, 7))
     n_rhs = 20000
 
-    @njit(borrow=True)  # as the closed loop runs it
+    @njit(borrow=True)  # in a borrowing loop, as the policy kernel runs it
     def rhs_loop(n, y, q, C, ref, ca, cs, dC, info):
         for _ in range(n):
             controller_rhs(y, q, C, ref, ca, cs, dC, info)
 
-    cs = controller_scratch(4, ctrl.arrays.gam.shape[1])
+    cs = controller_scratch(y.shape[0], ctrl.arrays.gam.shape[1])
     rhs_loop(1, y, qs, C, ref, ctrl.arrays, cs, dC, info)  # compile
     rows.append(
         {

@@ -10,7 +10,7 @@ by ``h_max`` and by a growth factor per step.
 :func:`sample_instant`, :func:`record`, :func:`adaptive_period`, :func:`rk4_stage` with
 :func:`loop_rhs`, :func:`rk4_combine`. Its
 arguments are grouped in named tuples (:class:`LoopPlant`, :class:`LoopSettings`,
-:class:`Trace`, :class:`Outcome`, and the controller's
+:class:`Trace`, :class:`Outcome`, :class:`LoopScratch` and the controller's
 :class:`~mas_quant_env.controller.layout.ControllerArrays`), each built in one place.
 :func:`closed_loop_kernel`, the entry point, allocates the work arrays (:class:`LoopScratch`)
 and hands them to :func:`run_copies`, which borrows them: its hot loop counts no references
@@ -362,35 +362,39 @@ class LoopScratch(NamedTuple):
     seen: np.ndarray
 
 
+@njit(cache=True, inline="always")
+def loop_scratch(N, S, nc):
+    """A fresh :class:`LoopScratch` for N agents with S parameters each and nc controller states."""
+    cs = controller_scratch(N, S)
+    return LoopScratch(
+        cs.msg,
+        cs.w1,
+        cs.v,
+        np.empty(N),  # y
+        np.empty(N),  # u
+        np.empty(N),  # qm
+        np.empty(N),  # umax
+        np.empty(N),  # qmax
+        np.empty(N),  # q_before
+        np.empty((N, 3)),  # ref
+        np.empty((N, 7)),  # info
+        np.empty((N, 7)),  # info_s
+        np.empty(nc),  # dC0
+        np.empty(nc),  # Cs
+        np.empty((4, N, 2)),  # kx
+        np.empty((4, nc)),  # kC
+        np.empty((N, 2)),  # xs
+        np.empty((N, 2)),  # w
+        np.empty(1),  # seen
+    )
+
+
 @njit(cache=True)
 def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
     """Run B closed loops (:class:`LoopPlant` ``plant``, controller states ``C_all`` (B, nc),
     :class:`~mas_quant_env.controller.layout.ControllerArrays` ``ca``) to ``cfg.horizon``:
     :func:`run_copies` with work arrays allocated here, once per call."""
-    N, S, nc = plant.x.shape[1], plant.theta.shape[2], C_all.shape[1]
-    cs = controller_scratch(N, S)
-    scratch = LoopScratch(
-        cs.msg,
-        cs.w1,
-        cs.v,
-        np.empty(N),
-        np.empty(N),
-        np.empty(N),
-        np.empty(N),
-        np.empty(N),
-        np.empty(N),
-        np.empty((N, 3)),
-        np.empty((N, 7)),
-        np.empty((N, 7)),
-        np.empty(nc),
-        np.empty(nc),
-        np.empty((4, N, 2)),
-        np.empty((4, nc)),
-        np.empty((N, 2)),
-        np.empty((N, 2)),
-        np.empty(1),
-    )
-    run_copies(plant, C_all, ca, cfg, trace, out, scratch)
+    run_copies(plant, C_all, ca, cfg, trace, out, loop_scratch(plant.x.shape[1], plant.theta.shape[2], C_all.shape[1]))
 
 
 @njit(cache=True, borrow=True)
