@@ -23,10 +23,10 @@ def njit(*args, borrow: bool = False, **options):
 
     numba's runtime counts the references to every array a compiled function handles: an
     atomic increment and decrement for each array passed on, viewed, or taken from a tuple. In
-    the hot loops of the closed loop and of a single copy's step these pairs were most of the
-    time (the two atomic instructions held 68 % of the faithful closed loop's samples under
-    ``perf`` on a 2-vCPU AMD EPYC). A borrowing function holds its arrays on loan from its
-    caller, which keeps them alive for the call, so it counts nothing. The rules:
+    a loop that does little arithmetic per array access, such as the closed loop's or a single
+    copy's step, these pairs cost more than the arithmetic (docs/performance.md, "Borrowed
+    arrays in the hot loops"). A borrowing function holds its arrays on loan from its caller,
+    which keeps them alive for the call, so it counts nothing. The rules:
 
     * it allocates nothing (numba refuses to compile an allocation in the function itself);
     * it returns nothing that holds a reference: no array, view, or tuple holding one (its
