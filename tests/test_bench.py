@@ -81,11 +81,17 @@ def test_sections_at_tiny_sizes():
 def test_coldstart_section_times_new_processes():
     from mas_quant_env.bench.sections import COLD_PATHS, bench_coldstart
 
-    rows = bench_coldstart(1, paths={"import": "import mas_quant_env"})  # the real paths compile for minutes
-    assert [r["path"] for r in rows] == ["import", "mas-quant-env --help"]
-    assert rows[0]["empty_cache_s"] > 0 and rows[0]["warm_cache_s"]["median"] > 0
-    assert rows[1]["beyond_python_start_s"] > 0
+    code = "import mas_quant_env\nprint('a last line of its own')"
+    paths = {"import": (code, ()), "absent": ("raise SystemExit(1)", (("no_such_module_xyz", "bench"),))}
+    rows = bench_coldstart(1, paths=paths)  # the real paths compile for minutes
+    assert [r["path"] for r in rows] == ["import", "absent", "mas-quant-env --help"]
+    first = rows[0]
+    assert 0 < first["empty_cache_s"] < first["empty_cache_process_s"]
+    assert 0 < first["warm_cache_s"]["median"] < first["warm_cache_process_s"]["median"]
+    assert "no_such_module_xyz" in rows[1]["skipped"] and "empty_cache_s" not in rows[1]
+    assert rows[2]["beyond_python_start_s"] > 0
     assert set(COLD_PATHS) >= {"ParallelEnv v1: reset + step", "VecEnv B=4096: reset + step"}
+    assert all(needs == () for name, (_, needs) in COLD_PATHS.items() if "VecEnv" not in name)
 
 
 def test_train_section_mirrors_ppo_v1_and_accounts_for_the_loop():

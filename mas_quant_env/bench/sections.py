@@ -490,54 +490,93 @@ def bench_train(repeats, config=None, rollouts=2):
     ]
 
 
+_SB3 = ("stable_baselines3", "bench")  # the VecEnv's base class
+
 #: what a new user does first, each timed in a process of its own from before ``import
-#: mas_quant_env`` to the first result (the code after the setup line is what is timed)
+#: mas_quant_env`` to the first result; (name, code, extras the code needs)
 COLD_PATHS = {
-    "ParallelEnv v1: reset + step": "from mas_quant_env import consensus_tracking_v1 as m\n"
-    "env = m.parallel_env(); env.reset(seed=0)\n"
-    "env.step({a: env.action_space(a).sample() * 0 for a in env.agents})",
-    "Gymnasium v1: make + reset + step": "import gymnasium as gym, mas_quant_env\n"
-    "env = gym.make('mas_quant_env/ConsensusTracking-v1'); env.reset(seed=0)\n"
-    "env.step(env.action_space.sample() * 0)",
-    "VecEnv B=4096: reset + step": "import numpy as np\nfrom mas_quant_env.vec_env import ConsensusVecEnv\n"
-    "env = ConsensusVecEnv(4096); env.reset()\n"
-    "env.step(np.zeros((env.num_envs, 1), np.float32))",
-    "simulate (K-filter, 0.1 s)": "from mas_quant_env import KFilterBackstepping, Scenario, simulate\n"
-    "sc = Scenario.paper(); simulate(sc, KFilterBackstepping.practical(sc), horizon=0.1)",
+    "ParallelEnv v1: reset + step": (
+        "from mas_quant_env import consensus_tracking_v1 as m\n"
+        "env = m.parallel_env(); env.reset(seed=0)\n"
+        "env.step({a: env.action_space(a).sample() * 0 for a in env.agents})",
+        (),
+    ),
+    "Gymnasium v1: make + reset + step": (
+        "import gymnasium as gym, mas_quant_env\n"
+        "env = gym.make('mas_quant_env/ConsensusTracking-v1'); env.reset(seed=0)\n"
+        "env.step(env.action_space.sample() * 0)",
+        (),
+    ),
+    "VecEnv B=4096: reset + step": (
+        "import numpy as np\nfrom mas_quant_env.vec_env import ConsensusVecEnv\n"
+        "env = ConsensusVecEnv(4096); env.reset()\n"
+        "env.step(np.zeros((env.num_envs, 1), np.float32))",
+        (_SB3,),
+    ),
+    "simulate (K-filter, 0.1 s)": (
+        "from mas_quant_env import KFilterBackstepping, Scenario, simulate\n"
+        "sc = Scenario.paper(); simulate(sc, KFilterBackstepping.practical(sc), horizon=0.1)",
+        (),
+    ),
 }
 
+_CLOCKED = "import time as _t\n_t0 = _t.perf_counter()\n{code}\nprint('\\n', _t.perf_counter() - _t0)"
 
-def _timed_process(code: str, env: dict) -> float:
-    """Wall seconds of ``python -c code`` (the interpreter's start included)."""
+
+def _timed_process(code: str, env: dict) -> tuple[float, float]:
+    """``python -c code`` in a new process: (seconds from before the code's first line to after
+    its last, seconds of the whole process: the interpreter's start and exit included)."""
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code], env=env, check=True, stdout=subprocess.DEVNULL)
-    return time.perf_counter() - t0
+    done = subprocess.run(
+        [sys.executable, "-c", _CLOCKED.format(code=code)], env=env, check=True, stdout=subprocess.PIPE, text=True
+    )
+    process = time.perf_counter() - t0
+    return float(done.stdout.split()[-1]), process
 
 
 def bench_coldstart(repeats, paths=None):
-    """Seconds to the first result of each of :data:`COLD_PATHS` in a new process: with an empty
-    numba cache (a fresh ``NUMBA_CACHE_DIR``, as after ``pip install``) and with a warm one
-    (the same path run again); and ``mas-quant-env --help``, beyond Python's own start.
-    ``paths``: name -> code, default :data:`COLD_PATHS`."""
+    """Seconds to the first result of each of :data:`COLD_PATHS` in a new process, from before
+    ``import mas_quant_env`` to the result: with an empty numba cache (a fresh
+    ``NUMBA_CACHE_DIR``, as after ``pip install``) and with a warm one (the same path run
+    again); the whole process's seconds too, with the interpreter's start and its exit, where
+    Python frees the objects of every module imported (numba's are many); and
+    ``mas-quant-env --help``, beyond Python's own start. A path whose extra is not installed is
+    a row that says so. ``paths``: name -> (code, extras), default :data:`COLD_PATHS`."""
     import tempfile
+
+    from ..extras import MissingExtra, check_extras
 
     paths = COLD_PATHS if paths is None else paths
     rows = []
     base = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
-    python = stats([_timed_process("pass", base) for _ in range(repeats)])
-    for name, code in paths.items():
+    python = stats([_timed_process("pass", base)[1] for _ in range(repeats)])
+    for name, (code, needs) in paths.items():
+        try:
+            check_extras(needs, name)
+        except MissingExtra as e:
+            rows.append({"bench": "coldstart", "path": name, "skipped": str(e)})
+            continue
         with tempfile.TemporaryDirectory() as cache:
             env = {**base, "NUMBA_CACHE_DIR": cache}
-            empty = _timed_process(code, env)
-            warm = stats([_timed_process(code, env) for _ in range(repeats)])
-        rows.append({"bench": "coldstart", "path": name, "empty_cache_s": empty, "warm_cache_s": warm})
+            empty, empty_process = _timed_process(code, env)
+            warm = [_timed_process(code, env) for _ in range(repeats)]
+        rows.append(
+            {
+                "bench": "coldstart",
+                "path": name,
+                "empty_cache_s": empty,
+                "warm_cache_s": stats([w[0] for w in warm]),
+                "empty_cache_process_s": empty_process,
+                "warm_cache_process_s": stats([w[1] for w in warm]),
+            }
+        )
     cli = stats(
         [
             _timed_process(
                 "from mas_quant_env.cli import main; import sys; sys.argv = ['mas-quant-env', "
                 "'--help']\ntry: main()\nexcept SystemExit: pass",
                 base,
-            )
+            )[1]
             for _ in range(repeats)
         ]
     )
@@ -552,9 +591,8 @@ def bench_coldstart(repeats, paths=None):
     return rows
 
 
-_SB3 = ("stable_baselines3", "bench")  # the VecEnv's base class
 SECTION_NEEDS = {
-    **dict.fromkeys(("vec", "breakdown", "controller", "limit", "parts", "scaling", "memory", "coldstart"), (_SB3,)),
+    **dict.fromkeys(("vec", "breakdown", "controller", "limit", "parts", "scaling", "memory"), (_SB3,)),
     "sb3": (("torch", "bench"), _SB3),
     "train": (("torch", "bench"), _SB3),
     "compare": (("mpe2", "bench"), ("vmas", "bench"), ("torch", "bench")),
