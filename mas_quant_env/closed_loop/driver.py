@@ -7,7 +7,7 @@ sample (eq. 2 memory, errata E1) and held (zero-order hold) while plant, K-filte
 laws are integrated together by RK4. As ``tol -> 0`` this converges to the continuous-time
 design. Fixed mode (``dt=...``): the same with a constant sampling period.
 
-Everything runs in one compiled kernel (:func:`.kernel.closed_loop_kernel`). Outputs are
+Everything runs in one compiled kernel (:func:`.kernel.run_copies`). Outputs are
 recorded on a grid (every ``out_dt`` seconds; in fixed mode every ``round(out_dt/dt)``
 samples), with the per-interval maximum of abs(u) and abs(Q) so that no spike between grid points is
 lost.
@@ -22,7 +22,7 @@ import numpy as np
 from ..controller import KFilterBackstepping
 from ..quantizer import HYSTERESIS, LOGARITHMIC, HysteresisQuantizer
 from ..scenario import Scenario
-from .kernel import DIVERGED, OK, STEP_LIMIT, LoopPlant, LoopSettings, Outcome, Trace, closed_loop_kernel
+from .kernel import DIVERGED, OK, STEP_LIMIT, LoopPlant, LoopSettings, Outcome, Trace, loop_scratch, run_copies
 from .result import SimulationResult, SimulationResults
 
 _STATUS = {OK: "ok", DIVERGED: "diverged", STEP_LIMIT: "step limit"}
@@ -162,7 +162,7 @@ def simulate(
         max_steps=int(max_steps),
     )
     t0 = time.perf_counter()
-    closed_loop_kernel(plant, C, ctrl.arrays, cfg, trace, out)
+    run_copies(plant, C, ctrl.arrays, cfg, trace, out, loop_scratch(plant.x.shape[1], plant.theta.shape[2], C.shape[1]))
     wall = time.perf_counter() - t0
     y_r = scenario.reference.evaluate(t_grid)[0]
     res = SimulationResults(

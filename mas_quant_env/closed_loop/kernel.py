@@ -12,9 +12,11 @@ by ``h_max`` and by a growth factor per step.
 arguments are grouped in named tuples (:class:`LoopPlant`, :class:`LoopSettings`,
 :class:`Trace`, :class:`Outcome`, :class:`LoopScratch` and the controller's
 :class:`~mas_quant_env.controller.layout.ControllerArrays`), each built in one place.
-:func:`closed_loop_kernel`, the entry point, allocates the work arrays (:class:`LoopScratch`)
-and hands them to :func:`run_copies`, which borrows them: its hot loop counts no references
-(see :func:`mas_quant_env._compile.njit`).
+The caller allocates the work arrays (:func:`loop_scratch`) and hands them to
+:func:`run_copies`, which borrows them: its hot loop counts no references (see
+:func:`mas_quant_env._compile.njit`). It is called from Python, not from a compiled entry point:
+numba optimizes and generates a callee's machine code again inside every compiled caller, which
+for this kernel would be seconds of the first run's compilation.
 """
 
 from __future__ import annotations
@@ -339,7 +341,7 @@ def controller_out_of_bounds(C, bound):
 
 class LoopScratch(NamedTuple):
     """The work arrays of :func:`run_copies` for N agents and nc controller states, allocated
-    by :func:`closed_loop_kernel` (a borrowing function allocates nothing)."""
+    in Python by :func:`loop_scratch` (a borrowing function allocates nothing)."""
 
     msg: np.ndarray  # the controller's scratch (ControllerScratch)
     w1: np.ndarray
@@ -362,10 +364,9 @@ class LoopScratch(NamedTuple):
     seen: np.ndarray
 
 
-@njit(cache=True, inline="always")
-def loop_scratch(N, S, nc):
+def loop_scratch(N: int, S: int, nc: int) -> LoopScratch:
     """A fresh :class:`LoopScratch` for N agents with S parameters each and nc controller states."""
-    cs = controller_scratch(N, S)
+    cs = controller_scratch.py_func(N, S)
     return LoopScratch(
         cs.msg,
         cs.w1,
@@ -389,17 +390,11 @@ def loop_scratch(N, S, nc):
     )
 
 
-@njit(cache=True)
-def closed_loop_kernel(plant, C_all, ca, cfg, trace, out):
-    """Run B closed loops (:class:`LoopPlant` ``plant``, controller states ``C_all`` (B, nc),
-    :class:`~mas_quant_env.controller.layout.ControllerArrays` ``ca``) to ``cfg.horizon``:
-    :func:`run_copies` with work arrays allocated here, once per call."""
-    run_copies(plant, C_all, ca, cfg, trace, out, loop_scratch(plant.x.shape[1], plant.theta.shape[2], C_all.shape[1]))
-
-
 @njit(cache=True, borrow=True)
 def run_copies(plant, C_all, ca, cfg, trace, out, scratch):
-    """The closed loops of :func:`closed_loop_kernel`, with its :class:`LoopScratch`.
+    """Run B closed loops (:class:`LoopPlant` ``plant``, controller states ``C_all`` (B, nc),
+    :class:`~mas_quant_env.controller.layout.ControllerArrays` ``ca``) to ``cfg.horizon``, in the
+    work arrays ``scratch`` (:func:`loop_scratch`).
 
     ``cfg.fixed_dt > 0`` selects the fixed sampling period; otherwise the adaptive one. The
     :class:`Trace` is filled at the output grid (every ``out_dt`` in adaptive mode, every
