@@ -47,3 +47,31 @@ def test_section4_closed_loop_matches_its_recording(tau):
         h.update(k.encode())
         h.update(np.ascontiguousarray(getattr(r, k)).tobytes())
     assert h.hexdigest() == SECTION4_DIGESTS[tau], f"tau = {tau}: the closed loop's arrays changed"
+
+
+#: SHA-256 over the K-filter's inputs, its per-agent terms and its state at every decision of
+#: 100 VecEnv steps (the practical tuning at B = 3, the paper's at B = 2), recorded before the
+#: policy's work arrays moved to Python and unchanged by it
+POLICY_DIGEST = "0a0b82da0475be13e701cb2b51c7adf11bf03bd1bcaba3a5321091713f3234e2"
+
+
+def test_kfilter_policy_matches_its_recording():
+    import hashlib
+
+    import numpy as np
+
+    from mas_quant_env.controller import KFilterBackstepping
+    from mas_quant_env.vec_env import ConsensusVecEnv
+
+    h = hashlib.sha256()
+    for b, tuning in ((3, KFilterBackstepping.practical), (2, KFilterBackstepping.paper)):
+        venv = ConsensusVecEnv(batch_size=b, u_max=None)
+        venv.seed(0)
+        venv.reset()
+        ctrl = tuning(venv.scenario)
+        for _ in range(100):
+            a = ctrl.act(venv)
+            for x in (a, ctrl.last_info, *(v for c in range(b) for v in ctrl.state(c).values())):
+                h.update(np.ascontiguousarray(x).tobytes())
+            venv.step(a)
+    assert h.hexdigest() == POLICY_DIGEST, "the K-filter policy's inputs, terms or state changed"
