@@ -44,7 +44,7 @@ simulate(sc, KFilterBackstepping.paper(sc, tau=6.0), horizon=0.01)
 #: the loops that must count no references, and the entry points above them (which allocate)
 HOT_LOOPS = {
     "steps": ({"step_copies", "advance_block", "advance_copies"}, {"env_step", "batch_step"}),
-    "controllers": ({"run_copies", "policy_copies"}, set()),  # both called from Python
+    "controllers": ({"run_copies", "policy_copies"}, {"policy_kernel"}),
 }
 # then every overload the run compiled: name, whether it counts references, its return type,
 # whether that holds a reference (an array, a view, a tuple or an optional holding one), and

@@ -50,8 +50,7 @@ def test_section4_closed_loop_matches_its_recording(tau):
 
 
 #: SHA-256 over the K-filter's inputs, its per-agent terms and its state at every decision of
-#: 100 VecEnv steps (the practical tuning at B = 3, the paper's at B = 2), recorded before the
-#: policy's work arrays moved to Python and unchanged by it
+#: 100 VecEnv steps (the practical tuning at B = 3, the paper's at B = 2)
 POLICY_DIGEST = "0a0b82da0475be13e701cb2b51c7adf11bf03bd1bcaba3a5321091713f3234e2"
 
 

@@ -1,7 +1,7 @@
 """The compiled policy kernel: the controller alone, one control period, for B copies.
 
-:func:`policy_copies` (a borrowing loop, called from Python with the work arrays of
-:func:`policy_work`) integrates the controller's own states over the last control period
+:func:`policy_kernel` (its loop :func:`policy_copies`, which borrows the work arrays the
+kernel allocates) integrates the controller's own states over the last control period
 from the sampled outputs (linear interpolation between the two samples, the applied quantized
 input held) and then evaluates the control law (32), using the per-agent terms of
 :mod:`.backstepping`. Messages (errata E8) are re-packed from every agent's own data at every
@@ -18,7 +18,7 @@ import numpy as np
 
 from .._compile import njit
 from .backstepping import controller_rhs, sample_inputs
-from .layout import ControllerScratch, controller_scratch
+from .layout import controller_scratch
 
 
 class PolicySamples(NamedTuple):
@@ -44,38 +44,8 @@ def copy_finite(u, C):
     return True
 
 
-class PolicyWork(NamedTuple):
-    """The work arrays of :func:`policy_copies` for N agents with S parameters each and nc
-    controller states, allocated in Python by :func:`policy_work` (a borrowing function
-    allocates nothing; numba would optimize a compiled caller's copy of the loop again, seconds
-    of the first run's compilation)."""
-
-    scratch: ControllerScratch
-    info: np.ndarray  # (N, 7)
-    ys: np.ndarray  # (N,) outputs at an RK4 stage
-    ref: np.ndarray  # (N, 3) reference rows at an RK4 stage
-    kC: np.ndarray  # (4, nc) RK4 slopes of the controller
-    Cs: np.ndarray  # (nc,) controller state at an RK4 stage
-    dC: np.ndarray  # (nc,) controller slope at the sample
-    u: np.ndarray  # (N,) control law (32)
-
-
-def policy_work(N: int, S: int, nc: int) -> PolicyWork:
-    """Fresh :class:`PolicyWork` for N agents with S parameters each and nc controller states."""
-    return PolicyWork(
-        controller_scratch.py_func(N, S),
-        np.empty((N, 7)),
-        np.empty(N),
-        np.empty((N, 3)),
-        np.empty((4, nc)),
-        np.empty(nc),
-        np.empty(nc),
-        np.empty(N),
-    )
-
-
-@njit(cache=True, borrow=True)
-def policy_copies(C_all, smp, n_sub, ca, diverged, u_out, info_out, work):
+@njit(cache=True)
+def policy_kernel(C_all, smp, n_sub, ca, diverged, u_out, info_out):
     """One control period of the controller alone, for B copies (env use).
 
     For copy b with ``smp.span[b] > 0``: integrate the controller state ``C_all[b]`` over the
@@ -83,19 +53,28 @@ def policy_copies(C_all, smp, n_sub, ca, diverged, u_out, info_out, work):
     between the previous and the current sample (:class:`PolicySamples`), the applied
     quantized input ``smp.q[b]`` (held over that period) in the filters and messages. Then
     evaluate the control law (32) at the current sample, messages carrying ``smp.q[b]`` =
-    Q^{k-1} (errata E25). ``ca`` is the :class:`~.layout.ControllerArrays`, ``work`` the
-    :class:`PolicyWork`.
+    Q^{k-1} (errata E25). ``ca`` is the :class:`~.layout.ControllerArrays`.
 
     ``diverged`` (B,) bool, in and out: a copy already marked is skipped; a copy whose inputs
     or state become non-finite is marked. ``u_out[b]`` is zero for every marked copy, so the
-    kernel never outputs a non-finite input. Borrowing (see
-    :func:`~mas_quant_env._compile.njit`): it counts no references.
+    kernel never outputs a non-finite input.
     """
+    N, nc = smp.y_now.shape[1], C_all.shape[1]
+    scratch = controller_scratch(N, ca.gam.shape[1])
+    work = (np.empty((N, 7)), np.empty(N), np.empty((N, 3)), np.empty((4, nc)), np.empty(nc), np.empty(nc), np.empty(N))
+    policy_copies(C_all, smp, n_sub, ca, diverged, u_out, info_out, scratch, work)
+
+
+@njit(cache=True, borrow=True)
+def policy_copies(C_all, smp, n_sub, ca, diverged, u_out, info_out, scratch, work):
+    """:func:`policy_kernel` with its work arrays: the controller's ``scratch`` and ``work`` =
+    (info (N, 7), ys (N,), ref (N, 3), kC (4, nc), Cs (nc,), dC (nc,), u (N,)). Borrowing
+    (see :func:`~mas_quant_env._compile.njit`): it counts no references."""
     y_prev, y_now, ref_prev, ref_now = smp.y_prev, smp.y_now, smp.ref_prev, smp.ref_now
     q, spans = smp.q, smp.span
     B, N = y_now.shape[0], y_now.shape[1]
     nc = C_all.shape[1]
-    scratch, info, ys, ref, kC, Cs, dC, u = work
+    info, ys, ref, kC, Cs, dC, u = work
     for b in range(B):
         if diverged[b]:
             for i in range(N):

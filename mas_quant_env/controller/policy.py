@@ -59,7 +59,7 @@ import numpy as np
 from ..models import FAMILIES
 from ..policy_io import EnvActor, InputScaling, find_view
 from ..scenario import Scenario
-from .kernels import PolicySamples, policy_copies, policy_work
+from .kernels import PolicySamples, policy_kernel
 from .layout import (
     ETA,
     MU,
@@ -393,7 +393,6 @@ class KFilterBackstepping:
         self._ref_prev = np.zeros((b, self.n_agents, 3))
         self.last_info = np.zeros((b, self.n_agents, 7))
         self.diverged = np.zeros(b, dtype=np.bool_)
-        self._work = policy_work(self.n_agents, self.arrays.gam.shape[1], self._C.shape[1])
         self.saturation = InputScaling(None, np.zeros((b, self.n_agents), dtype=bool))
         if not hasattr(self, "_actor"):  # kept across resets: its env, and whether it warned
             self._actor = EnvActor("KFilterBackstepping")
@@ -567,7 +566,7 @@ class KFilterBackstepping:
             q=np.ascontiguousarray(q),
             span=span,
         )
-        policy_copies(self._C, samples, n_sub, self.arrays, self.diverged, u, self.last_info, self._work)
+        policy_kernel(self._C, samples, n_sub, self.arrays, self.diverged, u, self.last_info)
         self._t_prev = t.copy()
         self._y_prev = y.copy()
         self._ref_prev = ref.copy()
