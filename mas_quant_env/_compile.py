@@ -11,7 +11,9 @@ from __future__ import annotations
 from numba import njit as _numba_njit
 from numba import typeof
 from numba import types as nb_types
+from numba.core import cgutils
 from numba.experimental import structref
+from numba.extending import intrinsic
 
 from . import _numba_cache
 
@@ -78,7 +80,56 @@ class KernelArgs(structref.StructRefProxy):
     """
 
 
-structref.define_proxy(KernelArgs, _KernelArgsType, ["episode", "plant", "observed", "lanes"])
+#: the argument groups of a :class:`KernelArgs`, in order
+GROUPS = ("episode", "plant", "observed", "lanes")
+
+structref.define_proxy(KernelArgs, _KernelArgsType, list(GROUPS))
+
+
+@intrinsic
+def borrowed_groups(typingctx, args):
+    """The four groups of the :class:`KernelArgs` ``args`` (as ``args.episode``, ...), each
+    array in them held on loan: for a kernel that hands the groups to a borrowing function.
+
+    Reading a struct's field counts a reference to every array in it (an atomic increment),
+    released after the call that the kernel passes them to (an atomic decrement). numba's pass
+    that removes such pairs leaves these, as the call's error check puts each release on
+    another branch than its increment: for the 46 arrays of a step, 92 atomic operations, a
+    quarter of a single copy's step. Here every array comes out without its meminfo (the block
+    numba counts references on), as numba makes arrays from raw pointers: the same data,
+    shape and strides, with no reference counted or released. ``args`` holds a reference to
+    each array, and the caller holds ``args`` for the call, so the arrays outlive it; an array
+    made from one of them (``.copy()``, an operation's result) is counted as usual, but a view
+    of one must not outlive the call.
+    """
+    fields = args.field_dict
+    groups = nb_types.Tuple([fields[g] for g in GROUPS])
+
+    def codegen(context, builder, signature, llargs):
+        (struct_type,) = signature.args
+        ref = cgutils.create_struct_proxy(struct_type)(context, builder, value=llargs[0])
+        data_type = struct_type.get_data_type()
+        data_ptr = builder.bitcast(
+            context.nrt.meminfo_data(builder, ref.meminfo),
+            context.data_model_manager[data_type].get_value_type().as_pointer(),
+        )
+        data = cgutils.create_struct_proxy(data_type)(context, builder, ref=data_ptr)
+        values = [_on_loan(context, builder, fields[g], getattr(data, g)) for g in GROUPS]
+        return context.make_tuple(builder, groups, values)
+
+    return groups(args), codegen
+
+
+def _on_loan(context, builder, typ, value):
+    """``value`` of numba type ``typ`` with the meminfo of every array in it set to NULL."""
+    if isinstance(typ, nb_types.Array):
+        array = context.make_array(typ)(context, builder, value=value)
+        array.meminfo = cgutils.get_null_value(array.meminfo.type)
+        return array._getvalue()
+    if isinstance(typ, nb_types.BaseTuple):
+        items = [_on_loan(context, builder, t, builder.extract_value(value, i)) for i, t in enumerate(typ)]
+        return context.make_tuple(builder, typ, items)
+    return value
 
 
 @njit(cache=True)

@@ -26,7 +26,7 @@ import numpy as np
 from numba import get_num_threads, prange
 
 from ._checks import ConfigTypeError, integer, nbytes
-from ._compile import kernel_args, njit
+from ._compile import borrowed_groups, kernel_args, njit
 from .models import MANIPULATOR, SHIP, family_drift, manipulator_drift, ship_drift
 from .quantizer import HYSTERESIS, bracket_table, hysteresis_bracketed, level_table, quantize_tabled
 from .scenario import Scenario
@@ -103,7 +103,8 @@ class PlantArrays(NamedTuple):
     ``levels`` is the quantizer's level table and ``q_start ... q_dead`` its
     :class:`~mas_quant_env.quantizer.BracketTable`. Python passes it as a plain tuple
     (``tuple(plant_arrays)``) in the ``plant`` group of a :class:`~mas_quant_env._compile.KernelArgs`,
-    and the kernel names it again with ``PlantArrays(*args.plant)``.
+    and the kernel names it again with ``PlantArrays(*plant)``, ``plant`` from
+    :func:`~mas_quant_env._compile.borrowed_groups`.
     """
 
     steps: np.ndarray
@@ -315,7 +316,8 @@ def batch_step(u, active, args, n_chunks):
     copy in one go (``n_chunks`` is 1, passed for the call it shares with
     :func:`batch_step_parallel`).
     """
-    advance_copies(u, active, PlantArrays(*args.plant), Lanes(*args.lanes), 0, u.shape[0])
+    _, plant, _, lanes = borrowed_groups(args)  # ty: ignore[missing-argument]  # an intrinsic: numba adds the typing context
+    advance_copies(u, active, PlantArrays(*plant), Lanes(*lanes), 0, u.shape[0])
 
 
 @njit(cache=True, parallel=True)
@@ -325,7 +327,7 @@ def batch_step_parallel(u, active, args, n_chunks):
     the chunking. The chunk body is a function call: numba's parallel loops lose writes to
     arrays taken out of a tuple argument inside the loop body itself.
     """
-    plant = PlantArrays(*args.plant)
+    plant = PlantArrays(*borrowed_groups(args)[1])  # ty: ignore[missing-argument]  # an intrinsic: numba adds the typing context
     nb = u.shape[0]
     size = (nb + n_chunks - 1) // n_chunks
     for chunk in prange(n_chunks):

@@ -27,10 +27,10 @@ INFO_KEYS = ("tracking_error", "consensus_error", "quantized_input", "switches",
 def make_infos(agents, err, z1, q, switches, diverged: bool) -> dict:
     """``{agent: info}`` with one dict per agent (keys :data:`INFO_KEYS`) from (N,) arrays."""
     d = bool(diverged)
-    return {
-        a: {"tracking_error": e, "consensus_error": z, "quantized_input": u, "switches": k, "diverged": d}
-        for a, e, z, u, k in zip(agents, err.tolist(), z1.tolist(), q.tolist(), switches.tolist())
-    }
+    infos = {}
+    for a, e, z, u, k in zip(agents, err.tolist(), z1.tolist(), q.tolist(), switches.tolist()):
+        infos[a] = {"tracking_error": e, "consensus_error": z, "quantized_input": u, "switches": k, "diverged": d}
+    return infos  # a loop: faster than a comprehension in CPython 3.11
 
 
 class TrackingParallelEnv(TrackingView, ParallelEnv):
@@ -69,6 +69,7 @@ class TrackingParallelEnv(TrackingView, ParallelEnv):
         self._view = EpisodeView(self._batch, self.render_mode, every=self.options.render_every)
         self.metadata = {**type(self).metadata, "render_fps": self._view.fps}  # frames in simulated time
         self._rows = None  # the (N,) rows of copy 0 that step() reads, built on first use
+        self._not_ended = {}  # {agent: False} of the episode's agents
 
     def __getstate__(self):
         return {**self.__dict__, "_rows": None}  # views: a copy must take its own
@@ -105,6 +106,7 @@ class TrackingParallelEnv(TrackingView, ParallelEnv):
         if seed is not None:
             self._batch.rngs[0] = np.random.default_rng(seed)
         self.agents = self.possible_agents[:]
+        self._not_ended = dict.fromkeys(self.agents, False)  # copied: faster than fromkeys
         b = self._batch
         b.reset()
         self._view.start()
@@ -131,6 +133,18 @@ class TrackingParallelEnv(TrackingView, ParallelEnv):
         """Apply one action per live agent over one control period (ZOH, eq. 2 quantizer)."""
         if not self.agents:
             raise RuntimeError("the episode is over (env.agents is empty): call reset() first")
+        term, trunc = self._advance(self._action_row(actions), copy=False)
+        term0, trunc0 = bool(term[0]), bool(trunc[0])
+        results = self._results(term0, trunc0)
+        if self._view.record():
+            self.render()
+        if term0 or trunc0:
+            self.agents = []
+        return results
+
+    def _action_row(self, actions) -> np.ndarray:
+        """The (1, N) float64 array of a step's actions ``{agent: action}``, checked as
+        :meth:`step` checks them (an error names the first agent whose action is refused)."""
         if type(actions) is not dict and not isinstance(actions, Mapping):
             raise TypeError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
         try:
@@ -142,25 +156,23 @@ class TrackingParallelEnv(TrackingView, ParallelEnv):
             extra = sorted(set(actions) - set(self.possible_agents), key=str)
             raise ValueError(f"actions for unknown agents: {extra}")
         try:
-            a = as_actions(values, (1, self.n_agents), "actions")
+            return as_actions(values, (1, self.n_agents), "actions")
         except (TypeError, ValueError):
             for agent, value in zip(self.possible_agents, values):  # name the first bad one
                 self.check_action(agent, value)
             raise
-        term, trunc = self._advance(a, copy=False)
+
+    def _results(self, terminated: bool, truncated: bool) -> tuple:
+        """The five dicts that :meth:`step` returns, of the live agents, from copy 0's rows."""
         agents = self.agents
-        term0, trunc0 = bool(term[0]), bool(trunc[0])
         obs, reward, err, z1, q, switches = self._copy_rows()
-        obs = dict(zip(agents, obs.copy()))
-        rewards = dict(zip(agents, reward.tolist()))
-        terminations = dict.fromkeys(agents, term0)
-        truncations = dict.fromkeys(agents, trunc0)
-        infos = make_infos(agents, err, z1, q, switches, term0)
-        if self._view.record():
-            self.render()
-        if term0 or trunc0:
-            self.agents = []
-        return obs, rewards, terminations, truncations, infos
+        return (
+            dict(zip(agents, obs.copy())),
+            dict(zip(agents, reward.tolist())),
+            dict.fromkeys(agents, True) if terminated else self._not_ended.copy(),
+            dict.fromkeys(agents, True) if truncated else self._not_ended.copy(),
+            make_infos(agents, err, z1, q, switches, terminated),
+        )
 
     def render(self):
         """Outputs vs reference so far and the graph: uint8 HxWx3 (rgb_array) or a window (human)."""

@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import prange
 
-from ._compile import njit
+from ._compile import borrowed_groups, njit
 from .core import LANES, Lanes, PlantArrays, advance_block, copy_diverged, make_lanes
 from .observation import ObservationArrays, observe_unpacked
 from .reference import CUSTOM, reference_eval
@@ -167,10 +167,11 @@ def env_step(actions, args, n_chunks):
     """Advance every copy one control period; returns -1, or the flat index b * N + i of the
     first non-finite action (then nothing has changed).
 
-    ``args`` is a :class:`~mas_quant_env._compile.KernelArgs` whose groups are named here.
+    ``args`` is a :class:`~mas_quant_env._compile.KernelArgs` whose groups are taken on loan
+    (:func:`~mas_quant_env._compile.borrowed_groups`) and named here.
     ``e`` (:class:`EpisodeArrays`): actions (B, N) are clipped and scaled into ``e.u``, the
     plant input of eq. (2), held for ``e.repeat`` plant periods (a diverging copy stops at the
-    period that diverged). ``plant`` (:class:`~mas_quant_env.core.PlantArrays`) is advanced
+    period that diverged). ``p`` (:class:`~mas_quant_env.core.PlantArrays`) is advanced
     by :func:`~mas_quant_env.core.advance_block` in the scratch ``lanes``. ``o``
     (:class:`~mas_quant_env.observation.ObservationArrays`): the reference is evaluated here
     at the new times (read from ``e.ref_seq`` when ``ref_code`` is CUSTOM); ``o.hist`` is
@@ -184,8 +185,9 @@ def env_step(actions, args, n_chunks):
     """
     bad = first_non_finite(actions)
     if bad < 0:
-        e, plant, o = EpisodeArrays(*args.episode), PlantArrays(*args.plant), ObservationArrays(*args.observed)
-        step_copies(actions, e, plant, o, Lanes(*args.lanes), 0, actions.shape[0])
+        episode, plant, observed, lanes = borrowed_groups(args)  # ty: ignore[missing-argument]  # an intrinsic: numba adds the typing context
+        e, p, o = EpisodeArrays(*episode), PlantArrays(*plant), ObservationArrays(*observed)
+        step_copies(actions, e, p, o, Lanes(*lanes), 0, actions.shape[0])
     return bad
 
 
@@ -198,11 +200,12 @@ def env_step_parallel(actions, args, n_chunks):
     bad = first_non_finite(actions)
     if bad >= 0:
         return bad
-    e, plant, o = EpisodeArrays(*args.episode), PlantArrays(*args.plant), ObservationArrays(*args.observed)
+    episode, plant, observed, _ = borrowed_groups(args)  # ty: ignore[missing-argument]  # an intrinsic: numba adds the typing context
+    e, p, o = EpisodeArrays(*episode), PlantArrays(*plant), ObservationArrays(*observed)
     nb = actions.shape[0]
     size = (nb + n_chunks - 1) // n_chunks
     for chunk in prange(n_chunks):
-        step_copies(actions, e, plant, o, make_lanes(plant), chunk * size, min(nb, (chunk + 1) * size))
+        step_copies(actions, e, p, o, make_lanes(p), chunk * size, min(nb, (chunk + 1) * size))
     return -1
 
 

@@ -46,11 +46,21 @@ HOT_LOOPS = {
     "steps": ({"step_copies", "advance_block", "advance_copies"}, {"env_step", "batch_step"}),
     "controllers": ({"run_copies", "policy_copies"}, {"policy_kernel"}),
 }
+#: the entry points that take their KernelArgs' groups on loan (borrowed_groups), with their
+#: own arguments
+ON_LOAN = {"steps": {"env_step": 3, "batch_step": 4}, "controllers": {}}
 # then every overload the run compiled: name, whether it counts references, its return type,
-# whether that holds a reference (an array, a view, a tuple or an optional holding one), and
-# whether the function is marked borrow=True
+# whether that holds a reference (an array, a view, a tuple or an optional holding one),
+# whether the function is marked borrow=True, and the references its own machine code counts
+# (calls of NRT_incref in its optimized LLVM IR, callees inlined)
 REPORT = """
 from numba.core.registry import CPUDispatcher
+
+def increfs(cres):
+    for f in cres.library.get_llvm_str().split("\\ndefine ")[1:]:
+        if f"@{cres.fndesc.mangled_name}(" in f.split("{")[0]:
+            return f.count("call void @NRT_incref(")
+    return None
 
 rows = []
 for name, mod in sorted(sys.modules.items()):
@@ -61,7 +71,7 @@ for name, mod in sorted(sys.modules.items()):
                     rt = cres.signature.return_type
                     holds = cres.target_context.data_model_manager[rt].contains_nrt_meminfo()
                     marked = d.targetoptions.get("_nrt") is False
-                    rows.append([attr, cres.target_context.enable_nrt, str(rt), holds, marked])
+                    rows.append([attr, cres.target_context.enable_nrt, str(rt), holds, marked, increfs(cres)])
 print(json.dumps(rows))
 """
 
@@ -96,6 +106,15 @@ def test_the_hot_loops_count_no_references(compiled):
     loops, entries = HOT_LOOPS[paths]
     assert loops <= {name for name, nrt, *_ in overloads if not nrt}
     assert entries <= {name for name, nrt, *_ in overloads if nrt}
+
+
+def test_the_entry_points_take_their_groups_on_loan(compiled):
+    """The step kernels count references only of their own arguments (at most one each), not
+    of the arrays in their KernelArgs: read field by field, those are 46 for a step."""
+    paths, overloads = compiled
+    counts = {name: n for name, nrt, _, _, _, n in overloads if name in ON_LOAN[paths]}
+    assert set(counts) == set(ON_LOAN[paths])
+    assert all(counts[name] <= n_args for name, n_args in ON_LOAN[paths].items()), counts
 
 
 def _balanced(run) -> None:

@@ -208,16 +208,14 @@ def bench_parts(repeats, b=4096, steps=2000):
     from ..controller import KFilterBackstepping
     from ..controller.backstepping import controller_rhs
     from ..controller.layout import controller_scratch
-    from ..pettingzoo_env import make_infos
     from ..views import as_actions
 
     env = parallel_env(max_cycles=10**9)
     env.reset(seed=0)
     acts = np.random.default_rng(0).uniform(-1, 1, (steps, 4, 1)).astype(np.float32)
     dicts = [dict(zip(env.possible_agents, a)) for a in acts]
-    batch, agents = env._batch, env.agents
-    obs, reward, err, z1, q, switches = env._copy_rows()
-    a64 = [as_actions(list(d.values()), (1, 4)) for d in dicts]
+    batch = env._batch
+    a64 = [env._action_row(d) for d in dicts]
 
     def step():
         for d in dicts:
@@ -229,17 +227,11 @@ def bench_parts(repeats, b=4096, steps=2000):
 
     def build_dicts():
         for _ in range(steps):
-            (
-                dict(zip(agents, obs.copy())),
-                dict(zip(agents, reward.tolist())),
-                dict.fromkeys(agents, False),
-                dict.fromkeys(agents, False),
-                make_infos(agents, err, z1, q, switches, False),
-            )
+            env._results(False, False)
 
     def actions():
         for d in dicts:
-            as_actions(list(map(d.__getitem__, agents)), (1, 4), "actions")
+            env._action_row(d)
 
     rows = [
         {
