@@ -95,7 +95,7 @@ def borrowed_groups(typingctx, args):
     released after the call that the kernel passes them to (an atomic decrement). numba's pass
     that removes such pairs leaves these, as the call's error check puts each release on
     another branch than its increment: for the 46 arrays of a step, 92 atomic operations, a
-    quarter of a single copy's step. Here every array comes out without its meminfo (the block
+    quarter of a single copy's kernel call. Here every array comes out without its meminfo (the block
     numba counts references on), as numba makes arrays from raw pointers: the same data,
     shape and strides, with no reference counted or released. ``args`` holds a reference to
     each array, and the caller holds ``args`` for the call, so the arrays outlive it; an array

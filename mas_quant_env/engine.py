@@ -221,15 +221,15 @@ class TrackingBatch:
             raise ValueError(f"actions must have shape {(self.batch_size, self.n_agents)}, got {a.shape}")
         if not a.flags.aligned:  # the compiled entry point takes aligned arrays only
             a = a.copy()
+        sysm, sc = self.system, self.scenario
         if self._custom_reference:  # a Python callable: evaluated here, at the new times
             ref_now = self.ref.copy()
             seq = self._episode.ref_seq
             for j in range(self.action_repeat):
-                self._set_custom_reference((self.system.steps + 1 + j) * self.scenario.dt, ref_now)
+                self._set_custom_reference((sysm.steps + 1 + j) * sc.dt, ref_now)
                 seq[:, j] = self.ref
-        kernel, chunks = self.system.kernel_choice(env_step, env_step_parallel)
+        kernel, chunks = sysm.kernel_choice(env_step, env_step_parallel)
         if self._kernel is None:
-            sysm = self.system
             self._kernel_args = kernel_args(tuple(self._episode), sysm.plant_args, tuple(self._observed), sysm.lanes)
             self._kernel = entry_point(kernel, a, self._kernel_args, chunks)
         bad = self._kernel(a, self._kernel_args, chunks)

@@ -46,9 +46,9 @@ HOT_LOOPS = {
     "steps": ({"step_copies", "advance_block", "advance_copies"}, {"env_step", "batch_step"}),
     "controllers": ({"run_copies", "policy_copies"}, {"policy_kernel"}),
 }
-#: the entry points that take their KernelArgs' groups on loan (borrowed_groups), with their
-#: own arguments
-ON_LOAN = {"steps": {"env_step": 3, "batch_step": 4}, "controllers": {}}
+#: the step kernels that take their KernelArgs' groups on loan (borrowed_groups): {name: its
+#: number of arguments}
+ON_LOAN = {"steps": {"env_step": 3, "batch_step": 4}}
 # then every overload the run compiled: name, whether it counts references, its return type,
 # whether that holds a reference (an array, a view, a tuple or an optional holding one),
 # whether the function is marked borrow=True, and the references its own machine code counts
@@ -112,7 +112,9 @@ def test_the_entry_points_take_their_groups_on_loan(compiled):
     """The step kernels count references only of their own arguments (at most one each), not
     of the arrays in their KernelArgs: read field by field, those are 46 for a step."""
     paths, overloads = compiled
-    counts = {name: n for name, nrt, _, _, _, n in overloads if name in ON_LOAN[paths]}
+    if paths not in ON_LOAN:
+        pytest.skip(f"no step kernel on the {paths} path")
+    counts = {name: n for name, *_, n in overloads if name in ON_LOAN[paths]}
     assert set(counts) == set(ON_LOAN[paths])
     assert all(counts[name] <= n_args for name, n_args in ON_LOAN[paths].items()), counts
 
