@@ -485,7 +485,7 @@ def bench_train(repeats, config=None, rollouts=2):
 _SB3 = ("stable_baselines3", "bench")  # the VecEnv's base class
 
 #: what a new user does first, each timed in a process of its own from before ``import
-#: mas_quant_env`` to the first result; (name, code, extras the code needs)
+#: mas_quant_env`` to the first result: name -> (code, the extras it needs)
 COLD_PATHS = {
     "ParallelEnv v1: reset + step": (
         "from mas_quant_env import consensus_tracking_v1 as m\n"
