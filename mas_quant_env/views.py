@@ -8,7 +8,6 @@ what counts as an action.
 
 from __future__ import annotations
 
-import math
 import operator
 
 import numpy as np
@@ -72,11 +71,12 @@ def as_actions(values, shape: tuple, what: str = "actions") -> np.ndarray:
 
 def _shaped(a: np.ndarray, shape: tuple, what: str) -> np.ndarray:
     """``a`` reshaped to ``shape`` if it has that many entries; ValueError naming ``what`` otherwise."""
-    if a.shape != shape:
-        if a.size != math.prod(shape):
-            raise ValueError(f"{what} must have shape {shape}, got {a.shape}")
-        a = a.reshape(shape)
-    return a
+    if a.shape == shape:
+        return a
+    try:
+        return a.reshape(shape)
+    except ValueError:  # another number of entries
+        raise ValueError(f"{what} must have shape {shape}, got {a.shape}") from None
 
 
 def _describe(values, a) -> str:
