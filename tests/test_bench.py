@@ -62,20 +62,48 @@ def test_sections_at_tiny_sizes():
         "neither",
         "1 RK4 substep",
     }
-    ratios = bench.ratios(
-        {
-            "parallel": rows[:2],
-            "vec": rows[2:4],
-            "compare": [
-                {
-                    "bench": "compare",
-                    "env": "mpe2 simple_spread_v4",
-                    "env_steps_per_s": {"median": 10.0, "min": 10.0, "max": 10.0},
-                }
-            ],
-        }
-    )
-    assert ratios["parallel_N4_over_mpe2"] == pytest.approx(rows[0]["env_steps_per_s"]["median"] / 10.0)
+
+
+def test_ratios_are_the_compare_rows_pairs():
+    """Each ratio is the median of its compare row's pairs of windows; the keys say the sizes,
+    and rows without a measurement (a package not installed) give none."""
+
+    def row(env, n, median, **size):
+        return {"bench": "compare", "env": env, "N": n, **size, "ratio": {"median": median, "min": 1.0, "max": 99.0}}
+
+    sections = {
+        "parallel": [{"bench": "parallel", "N": 4, "env_steps_per_s": {"median": 1.0, "min": 1.0, "max": 1.0}}],
+        "compare": [
+            row("mpe2 simple_spread_v4 N=4", 4, 50.0),
+            row("mpe2 simple_spread_v4 N=3", 3, 32.0),
+            row("vmas simple_spread (cpu) N=4", 4, 11.0, B=4096),
+            row("vmas simple_spread (cpu) N=3", 3, 8.0, B=4096),
+            {"bench": "compare", "vmas": "not installed"},
+        ],
+    }
+    assert bench.ratios(sections) == {
+        "parallel_N4_over_mpe2": 50.0,
+        "parallel_N4_over_mpe2_N3": 32.0,
+        "vec_B4096_over_vmas": 11.0,
+        "vec_B4096_over_vmas_N3": 8.0,
+    }
+
+
+def test_paired_rates_alternate_the_two_sides():
+    from mas_quant_env.bench.timing import paired_rates
+
+    import time
+
+    calls = []
+
+    def side(name):
+        return lambda: (calls.append(name), time.sleep(1e-3))  # long enough for the clock
+
+    ours, theirs = side("ours"), side("theirs")
+    a, b, r = paired_rates(ours, theirs, (10, 5), 3)
+    assert calls == ["ours", "theirs"] * 4  # one untimed run of each, then the pairs
+    _rates_positive([{"a": a, "b": b, "r": r}])
+    assert r["min"] <= r["median"] <= r["max"]
 
 
 def test_coldstart_section_times_new_processes():
@@ -171,11 +199,29 @@ def test_compare_runs_mpe2_and_vmas():
     pytest.importorskip("vmas")
     module, name = bench.simple_spread_module()
     assert name in bench.SIMPLE_SPREAD_MODULES and callable(module.parallel_env)
-    rows = bench.bench_compare(1, batches=(2,), steps=5, agent_steps=12)
-    assert [r.get("env") for r in rows] == [f"mpe2 {name} N=3", "vmas simple_spread (cpu)"]
-    assert rows[0]["mpe2_version"] == importlib.metadata.version("mpe2")
-    assert rows[1]["vmas_version"] == importlib.metadata.version("vmas") and rows[1]["B"] == 2
+    rows = bench.bench_compare(1, batches=(2, 3), steps=5, agent_steps=12, our_agent_steps=24)
+    assert [(r["env"], r.get("B")) for r in rows] == [
+        (f"mpe2 {name} N=4", None),
+        (f"mpe2 {name} N=3", None),
+        ("vmas simple_spread (cpu) N=4", 2),
+        ("vmas simple_spread (cpu) N=4", 3),
+        ("vmas simple_spread (cpu) N=3", 3),  # their default N at the largest B only
+    ]
+    assert all(r["mpe2_version"] == importlib.metadata.version("mpe2") for r in rows[:2])
+    assert all(r["vmas_version"] == importlib.metadata.version("vmas") for r in rows[2:])
+    assert [r["ours"] for r in rows] == ["ParallelEnv N=4"] * 2 + ["VecEnv B=2 N=4"] + ["VecEnv B=3 N=4"] * 2
     _rates_positive(rows)
+    ratios = bench.ratios({"compare": rows})
+    assert sorted(ratios) == sorted(
+        [
+            "parallel_N4_over_mpe2",
+            "parallel_N4_over_mpe2_N3",
+            "vec_B2_over_vmas",
+            "vec_B3_over_vmas",
+            "vec_B3_over_vmas_N3",
+        ]
+    )
+    assert all(v > 0 for v in ratios.values())
 
 
 def test_simple_spread_module_names(monkeypatch):

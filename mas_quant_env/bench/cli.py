@@ -26,10 +26,12 @@ Sections (each figure the median over ``--repeats`` timing windows, with min and
                VecEnv step at B = 4096 against its kernel call; one evaluation of the
                controller's right-hand side (the faithful loop's unit of work), in us.
 ``compare``    Same-run comparisons, if installed (``pip install mas_quant_env[bench]``): MPE2
-               ``simple_spread`` (``simple_spread_v4`` from mpe2 1.2, ``_v3`` before; N = 3,
-               continuous actions) and VMAS ``simple_spread`` on CPU at B = 1, 64, 1024, 4096,
-               each row with the package's version. Ratios are printed: machines are shared
-               and noisy.
+               ``simple_spread`` (``simple_spread_v4`` from mpe2 1.2, ``_v3`` before; continuous
+               actions) against the ParallelEnv, and VMAS ``simple_spread`` on CPU against the
+               VecEnv at B = 1, 64, 1024, 4096, each at our N = 4 and at their default N = 3
+               (VMAS at B = 4096 only), each row with the package's version. Ours and theirs
+               are timed in windows taken in turn, and the ratios printed are the medians over
+               those pairs: machines are shared and noisy.
 
 Random actions are drawn before timing (``Box.sample()`` costs more than a step here);
 numba compilation happens in an untimed warm-up.

@@ -15,24 +15,13 @@ from typing import Any
 import numpy as np
 
 from .compare import bench_compare
-from .timing import BATCHES, rate, sparse_graph, stats, steps_for, us_per_call, vec, vec_rate
+from .timing import BATCHES, parallel_run, rate, sparse_graph, stats, steps_for, us_per_call, vec, vec_rate
 
 
 def bench_parallel(repeats, sizes=(4, 16, 64, 256), steps=2000):
-    from ..consensus_tracking_v0 import parallel_env
-
     rows = []
     for n in sizes:
-        env = parallel_env(graph=sparse_graph(n), max_cycles=10**9)
-        env.reset(seed=0)
-        acts = np.random.default_rng(0).uniform(-1, 1, (steps, n, 1)).astype(np.float32)
-        dicts = [dict(zip(env.possible_agents, a)) for a in acts]
-
-        def run():
-            for d in dicts:
-                env.step(d)
-
-        r = rate(run, steps, repeats)
+        r = rate(parallel_run(n, steps), steps, repeats)
         rows.append({"bench": "parallel", "N": n, "env_steps_per_s": r, "us_per_step": 1e6 / r["median"]})
     return rows
 

@@ -30,6 +30,24 @@ def rate(run, units, repeats):
     return stats(rates)
 
 
+def paired_rates(ours, theirs, units, repeats) -> tuple:
+    """Windows of ``ours()`` and ``theirs()`` in turn, after one untimed run of each.
+
+    ``units`` is (our units, their units) per run. Returns the stats of our units/s, of theirs,
+    and of the ratio within each pair of windows: the two sides meet the same state of a shared
+    machine, whose speed can change by half within a minute.
+    """
+    ours()
+    theirs()
+    a, b = [], []
+    for _ in range(repeats):
+        for run, n, out in ((ours, units[0], a), (theirs, units[1], b)):
+            t0 = time.perf_counter()
+            run()
+            out.append(n / (time.perf_counter() - t0))
+    return stats(a), stats(b), stats(np.divide(a, b))
+
+
 def sparse_graph(n):
     """The paper's graph for N = 4, else a random graph of mean in-degree 2 (seed 0)."""
     from ..topology import Graph
@@ -52,8 +70,9 @@ def vec(b, n=4, **kw):
     return env
 
 
-def vec_rate(env, agent_steps, repeats):
-    """agent-steps/s of ``env.step`` with 16 pre-sampled random action rows, cycled."""
+def vec_run(env, agent_steps) -> tuple:
+    """(run, agent-steps per run): about ``agent_steps`` agent-steps of ``env.step`` with 16
+    pre-sampled random action rows, cycled."""
     steps = steps_for(agent_steps, env.batch_size, env.n_agents)
     acts = np.random.default_rng(0).uniform(-1, 1, (16, env.num_envs, 1)).astype(np.float32)
 
@@ -61,7 +80,30 @@ def vec_rate(env, agent_steps, repeats):
         for k in range(steps):
             env.step(acts[k % 16])
 
-    return rate(run, steps * env.num_envs, repeats)
+    return run, steps * env.num_envs
+
+
+def vec_rate(env, agent_steps, repeats):
+    """agent-steps/s of ``env.step`` with 16 pre-sampled random action rows, cycled."""
+    run, units = vec_run(env, agent_steps)
+    return rate(run, units, repeats)
+
+
+def parallel_run(n, steps):
+    """``steps`` ParallelEnv steps of ``consensus_tracking_v0`` with N = n on
+    :func:`sparse_graph`, with pre-sampled random actions (reset with seed 0)."""
+    from ..consensus_tracking_v0 import parallel_env
+
+    env = parallel_env(graph=sparse_graph(n), max_cycles=10**9)
+    env.reset(seed=0)
+    acts = np.random.default_rng(0).uniform(-1, 1, (steps, n, 1)).astype(np.float32)
+    dicts = [dict(zip(env.possible_agents, a)) for a in acts]
+
+    def run():
+        for d in dicts:
+            env.step(d)
+
+    return run
 
 
 def us_per_call(run, calls, repeats):
