@@ -155,8 +155,8 @@ class TrackingParallelEnv(TrackingView, ParallelEnv):
         if len(actions) != len(values):
             extra = sorted(set(actions) - set(self.possible_agents), key=str)
             raise ValueError(f"actions for unknown agents: {extra}")
-        try:
-            return as_actions(values, (1, self.n_agents), "actions")
+        try:  # the column of one action per agent, as NumPy builds it, read as the batch's row
+            return as_actions(values, (self.n_agents, 1), "actions").T
         except (TypeError, ValueError):
             for agent, value in zip(self.possible_agents, values):  # name the first bad one
                 self.check_action(agent, value)
