@@ -6,6 +6,7 @@ import importlib.metadata
 import json
 import re
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -91,8 +92,6 @@ def test_ratios_are_the_compare_rows_pairs():
 
 def test_paired_rates_alternate_the_two_sides():
     from mas_quant_env.bench.timing import paired_rates
-
-    import time
 
     calls = []
 
