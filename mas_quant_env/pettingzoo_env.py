@@ -160,7 +160,8 @@ class TrackingParallelEnv(TrackingView, ParallelEnv):
         except (TypeError, ValueError):
             for agent, value in zip(self.possible_agents, values):  # name the first bad one
                 self.check_action(agent, value)
-            raise
+            # each is valid on its own, in shapes NumPy cannot stack (such as 1.0 and [1.0])
+            return np.array([[as_actions(v, (1,))[0] for v in values]])
 
     def _results(self, terminated: bool, truncated: bool) -> tuple:
         """The five dicts that :meth:`step` returns, of the live agents, from copy 0's rows."""

@@ -60,6 +60,27 @@ def test_parallel_env_messages():
     e.step({a: np.float16(0.1) for a in e.agents})
 
 
+def test_actions_valid_one_by_one_are_valid_together():
+    """Each agent's action in any shape that holds one number, mixed in one step (NumPy cannot
+    stack 1.0 with [1.0]), steps as the same numbers in one shape, in the parallel and AEC forms."""
+    mixed = [0.25, np.array([-0.5]), np.array([[0.125]], dtype=np.float32), np.float64(1.0)]
+    plain = consensus_tracking_v0.parallel_env()
+    plain.reset(seed=0)
+    want = plain.step({a: np.array([float(np.ravel(v)[0])]) for a, v in zip(plain.agents, mixed)})
+    e = consensus_tracking_v0.parallel_env()
+    e.reset(seed=0)
+    got = e.step(dict(zip(e.agents, mixed)))
+    for w, g in zip(want, got):
+        assert w.keys() == g.keys()
+        for a in w:
+            np.testing.assert_array_equal(g[a], w[a])
+    aec = consensus_tracking_v0.env()
+    aec.reset(seed=0)
+    for v in mixed:  # the conversion passes the actions on at the last agent's turn
+        aec.step(v)
+    np.testing.assert_array_equal(aec.state(), e.state())
+
+
 @pytest.mark.parametrize("value", ["0.5", True, 1j, None], ids=repr)
 def test_gym_and_vector_views_refuse_non_real_actions(value):
     env = ConsensusTrackingEnv()

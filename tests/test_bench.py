@@ -6,7 +6,6 @@ import importlib.metadata
 import json
 import re
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -90,19 +89,32 @@ def test_ratios_are_the_compare_rows_pairs():
     }
 
 
-def test_paired_rates_alternate_the_two_sides():
-    from mas_quant_env.bench.timing import paired_rates
+def test_paired_rates_alternate_the_two_sides(monkeypatch):
+    """Each side's rate is its own units over its own window, and each ratio is taken within a
+    pair: with a clock that the runs advance by known durations, every figure is exact."""
+    from types import SimpleNamespace
 
+    from mas_quant_env.bench import timing
+
+    clock = [0.0]
+    monkeypatch.setattr(timing, "time", SimpleNamespace(perf_counter=lambda: clock[0]))
     calls = []
+    ours_s = iter([9.0, 1.0, 2.0, 4.0])  # the untimed run, then the three windows
+    theirs_s = iter([9.0, 10.0, 5.0, 10.0])
 
-    def side(name):
-        return lambda: (calls.append(name), time.sleep(1e-3))  # long enough for the clock
+    def side(name, durations):
+        def run():
+            calls.append(name)
+            clock[0] += next(durations)
 
-    ours, theirs = side("ours"), side("theirs")
-    a, b, r = paired_rates(ours, theirs, (10, 5), 3)
+        return run
+
+    a, b, r = timing.paired_rates(side("ours", ours_s), side("theirs", theirs_s), (100, 20), 3)
     assert calls == ["ours", "theirs"] * 4  # one untimed run of each, then the pairs
-    _rates_positive([{"a": a, "b": b, "r": r}])
-    assert r["min"] <= r["median"] <= r["max"]
+    assert a == {"median": 50.0, "min": 25.0, "max": 100.0}  # 100 units in 1, 2, 4 s
+    assert b == {"median": 2.0, "min": 2.0, "max": 4.0}  # 20 units in 10, 5, 10 s
+    # 100/2, 50/4, 25/2 within each pair (the quotient of the medians would be 25)
+    assert r == {"median": 12.5, "min": 12.5, "max": 50.0}
 
 
 def test_coldstart_section_times_new_processes():

@@ -47,22 +47,23 @@ def simple_spread_module():
 AGENTS = (4, 3)
 
 
-def bench_compare(repeats, batches=BATCHES, steps=2000, agent_steps=2e4, our_agent_steps=8e5):
+def bench_compare(repeats, batches=BATCHES, steps=2000, agent_steps=2e4, our_agent_steps=8e5, our_passes=40):
     """MPE2 simple_spread (``steps`` ParallelEnv steps per window) and VMAS simple_spread on CPU
     at each B (about ``agent_steps`` agent-steps per window), each at N = 4 and N = 3 (VMAS at
     N = 3 for the largest B only); a row saying "not installed" for a package that is absent.
 
-    Each row times ours in windows taken in turn with theirs (:func:`~.timing.paired_rates`):
-    the ParallelEnv at N = 4 against MPE2, the VecEnv at the same B (about ``our_agent_steps``
-    agent-steps per window) against VMAS; ``ratio`` is ours over theirs within each pair of
-    windows. Rows carry the package's version.
+    Each row times ours in windows taken in turn with theirs (:func:`~.timing.paired_rates`),
+    each window of either side lasting a similar time: the ParallelEnv at N = 4 against MPE2
+    (``our_passes`` times ``steps`` steps per window), the VecEnv at the same B (about
+    ``our_agent_steps`` agent-steps per window) against VMAS; ``ratio`` is ours over theirs
+    within each pair of windows. Rows carry the package's version.
     """
     rows = []
     spread, spread_name = simple_spread_module()
     if spread is None:
         rows.append({"bench": "compare", "mpe2": "not installed"})
     else:
-        ours = parallel_run(4, steps)
+        ours = parallel_run(4, steps, our_passes)
         for n in AGENTS:
             env = spread.parallel_env(N=n, continuous_actions=True, max_cycles=10**9)
             env.reset(seed=0)
@@ -72,7 +73,7 @@ def bench_compare(repeats, batches=BATCHES, steps=2000, agent_steps=2e4, our_age
                 for d in dicts:
                     env.step(d)
 
-            our_rate, their_rate, ratio = paired_rates(ours, theirs, (steps, steps), repeats)
+            our_rate, their_rate, ratio = paired_rates(ours, theirs, (our_passes * steps, steps), repeats)
             rows.append(
                 {
                     "bench": "compare",
@@ -98,6 +99,8 @@ def bench_compare(repeats, batches=BATCHES, steps=2000, agent_steps=2e4, our_age
                 env = vmas.make_env(
                     "simple_spread", num_envs=b, device="cpu", continuous_actions=True, seed=0, n_agents=n
                 )
+                if len(env.agents) != n:  # the units below count n agents
+                    raise RuntimeError(f"vmas simple_spread made {len(env.agents)} agents, asked for {n}")
                 env.reset()
                 acts = [torch.rand(b, 2) * 2 - 1 for _ in env.agents]
                 n_steps = steps_for(agent_steps, b, n, minimum=10)

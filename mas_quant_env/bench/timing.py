@@ -89,9 +89,9 @@ def vec_rate(env, agent_steps, repeats):
     return rate(run, units, repeats)
 
 
-def parallel_run(n, steps):
-    """``steps`` ParallelEnv steps of ``consensus_tracking_v0`` with N = n on
-    :func:`sparse_graph`, with pre-sampled random actions (reset with seed 0)."""
+def parallel_run(n, steps, passes=1):
+    """``passes`` times ``steps`` ParallelEnv steps of ``consensus_tracking_v0`` with N = n on
+    :func:`sparse_graph`, with ``steps`` pre-sampled random actions (reset with seed 0)."""
     from ..consensus_tracking_v0 import parallel_env
 
     env = parallel_env(graph=sparse_graph(n), max_cycles=10**9)
@@ -100,8 +100,9 @@ def parallel_run(n, steps):
     dicts = [dict(zip(env.possible_agents, a)) for a in acts]
 
     def run():
-        for d in dicts:
-            env.step(d)
+        for _ in range(passes):
+            for d in dicts:
+                env.step(d)
 
     return run
 
