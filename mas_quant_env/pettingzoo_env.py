@@ -113,8 +113,9 @@ class TrackingParallelEnv(TrackingView, ParallelEnv):
         obs, _, err, z1, q, switches = self._copy_rows()
         return dict(zip(self.agents, obs.copy())), make_infos(self.agents, err, z1, q, switches, False)
 
-    def check_action(self, agent, action) -> None:
-        """Raise as :meth:`step` would for this one agent's action (used by the AEC form)."""
+    def check_action(self, agent, action) -> float:
+        """Raise as :meth:`step` would for this one agent's action (used by the AEC form);
+        returns the action as a float."""
         try:
             a = as_actions(action, (1,), f"the action of {agent}")
         except ValueError:
@@ -128,6 +129,7 @@ class TrackingParallelEnv(TrackingView, ParallelEnv):
                 self.possible_agents.index(agent),
                 float(a[0]),
             )
+        return float(a[0])
 
     def step(self, actions):
         """Apply one action per live agent over one control period (ZOH, eq. 2 quantizer)."""
@@ -157,11 +159,9 @@ class TrackingParallelEnv(TrackingView, ParallelEnv):
             raise ValueError(f"actions for unknown agents: {extra}")
         try:  # the column of one action per agent, as NumPy builds it, read as the batch's row
             return as_actions(values, (self.n_agents, 1), "actions").T
-        except (TypeError, ValueError):
-            for agent, value in zip(self.possible_agents, values):  # name the first bad one
-                self.check_action(agent, value)
-            # each is valid on its own, in shapes NumPy cannot stack (such as 1.0 and [1.0])
-            return np.array([[as_actions(v, (1,))[0] for v in values]])
+        except (TypeError, ValueError):  # one by one: the first bad one is named, or each is
+            # valid on its own, in shapes NumPy cannot stack (such as 1.0 and [1.0])
+            return np.array([[self.check_action(agent, value) for agent, value in zip(self.possible_agents, values)]])
 
     def _results(self, terminated: bool, truncated: bool) -> tuple:
         """The five dicts that :meth:`step` returns, of the live agents, from copy 0's rows."""
