@@ -12,6 +12,7 @@ from numba import njit as _numba_njit
 from numba import typeof
 from numba import types as nb_types
 from numba.core import cgutils
+from numba.core.runtime import nrtdynmod
 from numba.experimental import structref
 from numba.extending import intrinsic
 
@@ -21,7 +22,10 @@ _numba_cache.install()  # on the first import of any kernel module, before its d
 
 
 def njit(*args, borrow: bool = False, **options):
-    """numba's ``njit``; with ``borrow=True``, compiled without numba's reference counting.
+    """numba's ``njit``, without the C-callable wrapper that numba adds to every function for
+    calls through its address (first-class functions, which the package does not use): less
+    code to compile at the first call. With ``borrow=True``, compiled without numba's
+    reference counting.
 
     numba's runtime counts the references to every array a compiled function handles: an
     atomic increment and decrement for each array passed on, viewed, or taken from a tuple. In
@@ -47,6 +51,7 @@ def njit(*args, borrow: bool = False, **options):
     """
     if borrow:
         options["_nrt"] = False
+    options.setdefault("no_cfunc_wrapper", True)
     return _numba_njit(*args, **options)
 
 
@@ -89,14 +94,16 @@ structref.define_proxy(KernelArgs, _KernelArgsType, list(GROUPS))
 @intrinsic
 def borrowed_groups(typingctx, args):
     """The four groups of the :class:`KernelArgs` ``args`` (as ``args.episode``, ...), each
-    array in them held on loan: for a kernel that hands the groups to a borrowing function.
+    array in them held on loan: for a borrowing kernel (which counts no references), or one
+    that hands the groups to a borrowing function.
 
-    Reading a struct's field counts a reference to every array in it (an atomic increment),
-    released after the call that the kernel passes them to (an atomic decrement). numba's pass
-    that removes such pairs leaves these, as the call's error check puts each release on
-    another branch than its increment: for the 46 arrays of a step, 92 atomic operations, a
-    quarter of a single copy's kernel call. Here every array comes out without its meminfo (the block
-    numba counts references on), as numba makes arrays from raw pointers: the same data,
+    In a kernel that counts references, reading a struct's field counts a reference to every
+    array in it (an atomic increment), released after the call that the kernel passes them to
+    (an atomic decrement). numba's pass that removes such pairs leaves these, as the call's
+    error check puts each release on another branch than its increment: for the 46 arrays of
+    a step, 92 atomic operations, a quarter of a single copy's kernel call. Here every array
+    comes out without its meminfo (the block numba counts references on), as numba makes
+    arrays from raw pointers: the same data,
     shape and strides, with no reference counted or released. ``args`` holds a reference to
     each array, and the caller holds ``args`` for the call, so the arrays outlive it; an array
     made from one of them (``.copy()``, an operation's result) is counted as usual, but a view
@@ -109,8 +116,12 @@ def borrowed_groups(typingctx, args):
         (struct_type,) = signature.args
         ref = cgutils.create_struct_proxy(struct_type)(context, builder, value=llargs[0])
         data_type = struct_type.get_data_type()
+        # the struct's data pointer, read from its meminfo as numba's runtime does
+        # (NRT_MemInfo_data_fast), so that a borrowing kernel, compiled without the runtime,
+        # can take its groups too
+        meminfo = builder.bitcast(ref.meminfo, nrtdynmod._meminfo_struct_type.as_pointer())
         data_ptr = builder.bitcast(
-            context.nrt.meminfo_data(builder, ref.meminfo),
+            builder.load(cgutils.gep(builder, meminfo, 0, 3)),
             context.data_model_manager[data_type].get_value_type().as_pointer(),
         )
         data = cgutils.create_struct_proxy(data_type)(context, builder, ref=data_ptr)

@@ -141,7 +141,7 @@ LANES = 32
 class Lanes(NamedTuple):
     """Scratch of :func:`advance_block` for one block of up to :data:`LANES` copies, agent-major
     so that each agent's RK4 runs over the copies as one vectorizable loop, and of the
-    per-copy bookkeeping of :func:`~mas_quant_env.step.step_copies`."""
+    per-copy bookkeeping of :func:`~mas_quant_env.step.env_step`."""
 
     x1: np.ndarray  # (N, LANES)
     x2: np.ndarray  # (N, LANES)
@@ -297,41 +297,41 @@ def advance_block(u, p, ln, first, m):
 
 
 @njit(cache=True, borrow=True)
-def advance_copies(u, active, plant, ln, first, stop):
-    """:func:`advance_block` for the active copies b in [first, stop), with scratch ``ln``."""
+def batch_step(u, active, args, lanes, first, stop):
+    """One control period (:func:`advance_block`) for the active copies b (``active[b]``) in
+    [first, stop).
+
+    ``args`` is a :class:`~mas_quant_env._compile.KernelArgs` with the ``plant`` group
+    (:class:`PlantArrays`) and the batch's ``lanes`` scratch (:class:`Lanes`), taken on loan
+    (:func:`~mas_quant_env._compile.borrowed_groups`). ``lanes`` is None for that scratch (the
+    call from Python), or a chunk's own :class:`Lanes` (the calls of
+    :func:`batch_step_parallel`). Python calls this kernel, with no compiled level between:
+    numba optimizes a callee again and generates its machine code again inside every compiled
+    caller, so each level costs seconds of the first call's compilation.
+    """
+    _, plant, _, own = borrowed_groups(args)  # ty: ignore[missing-argument]  # an intrinsic: numba adds the typing context
+    p = PlantArrays(*plant)
+    ln = Lanes(*own) if lanes is None else lanes
     running = ln.running
     for start in range(first, stop, LANES):
         m = min(LANES, stop - start)
         for lane in range(m):
             running[lane] = active[start + lane]
-        advance_block(u, plant, ln, start, m)
-
-
-@njit(cache=True)
-def batch_step(u, active, args, n_chunks):
-    """One control period (:func:`advance_block`) for every active copy b (``active[b]``).
-
-    ``args`` is a :class:`~mas_quant_env._compile.KernelArgs` with the ``plant`` group
-    (:class:`PlantArrays`) and the ``lanes`` scratch (:class:`Lanes`). This kernel takes every
-    copy in one go (``n_chunks`` is 1, passed for the call it shares with
-    :func:`batch_step_parallel`).
-    """
-    _, plant, _, lanes = borrowed_groups(args)  # ty: ignore[missing-argument]  # an intrinsic: numba adds the typing context
-    advance_copies(u, active, PlantArrays(*plant), Lanes(*lanes), 0, u.shape[0])
+        advance_block(u, p, ln, start, m)
 
 
 @njit(cache=True, parallel=True)
-def batch_step_parallel(u, active, args, n_chunks):
-    """:func:`batch_step` with the copies in ``n_chunks`` contiguous chunks on numba's threads,
-    each chunk with scratch of its own; each copy is independent, so results do not depend on
-    the chunking. The chunk body is a function call: numba's parallel loops lose writes to
-    arrays taken out of a tuple argument inside the loop body itself.
+def batch_step_parallel(u, active, args, n_chunks, first, stop):
+    """:func:`batch_step` with the copies of [first, stop) in ``n_chunks`` contiguous chunks on
+    numba's threads, each chunk with scratch of its own; each copy is independent, so results
+    do not depend on the chunking. The chunk body is a function call: numba's parallel loops
+    lose writes to arrays taken out of a tuple argument inside the loop body itself.
     """
     plant = PlantArrays(*borrowed_groups(args)[1])  # ty: ignore[missing-argument]  # an intrinsic: numba adds the typing context
-    nb = u.shape[0]
-    size = (nb + n_chunks - 1) // n_chunks
+    size = (stop - first + n_chunks - 1) // n_chunks
     for chunk in prange(n_chunks):
-        advance_copies(u, active, plant, make_lanes(plant), chunk * size, min(nb, (chunk + 1) * size))
+        lo = first + chunk * size
+        batch_step(u, active, args, make_lanes(plant), lo, min(stop, lo + size))
 
 
 #: batches at least this large use the multi-threaded kernel
@@ -493,17 +493,18 @@ class BatchedSystem:
         u = np.ascontiguousarray(u, dtype=np.float64)
         if u.shape != self.q.shape:
             raise ValueError(f"u must have shape {self.q.shape}, got {u.shape}")
-        kernel, chunks = self.kernel_choice(batch_step, batch_step_parallel)
+        kernel, how = self.kernel_choice(batch_step, batch_step_parallel)
         active = self._all if active is None else np.ascontiguousarray(active, dtype=np.bool_)
         if self._step_args is None:
             self._step_args = kernel_args((), self.plant_args, (), self.lanes)
-        kernel(u, active, self._step_args, chunks)
+        kernel(u, active, self._step_args, how, 0, self.batch_size)
 
     def kernel_choice(self, serial, parallel):
-        """(kernel, n_chunks): the multi-threaded variant for B >= PARALLEL_MIN_BATCH."""
+        """(kernel, how): the multi-threaded variant and its number of chunks for
+        B >= PARALLEL_MIN_BATCH, else the serial one and None (it takes the batch's own scratch)."""
         if self.batch_size >= PARALLEL_MIN_BATCH:
             return parallel, 4 * get_num_threads()
-        return serial, 1
+        return serial, None
 
     def diverged(self) -> np.ndarray:
         """(B,) True where a state is non-finite or beyond ``scenario.state_bound``."""

@@ -228,11 +228,11 @@ class TrackingBatch:
             for j in range(self.action_repeat):
                 self._set_custom_reference((sysm.steps + 1 + j) * sc.dt, ref_now)
                 seq[:, j] = self.ref
-        kernel, chunks = sysm.kernel_choice(env_step, env_step_parallel)
+        kernel, how = sysm.kernel_choice(env_step, env_step_parallel)
         if self._kernel is None:
             self._kernel_args = kernel_args(tuple(self._episode), sysm.plant_args, tuple(self._observed), sysm.lanes)
-            self._kernel = entry_point(kernel, a, self._kernel_args, chunks)
-        bad = self._kernel(a, self._kernel_args, chunks)
+            self._kernel = entry_point(kernel, a, self._kernel_args, how, 0, self.batch_size)
+        bad = self._kernel(a, self._kernel_args, how, 0, self.batch_size)
         if bad >= 0:
             if self._custom_reference:
                 self.ref[:] = ref_now  # a rejected step changes nothing

@@ -195,7 +195,7 @@ def _clip(v, bound):
 
 
 class ObservationArrays(NamedTuple):
-    """Inputs and outputs of :func:`observe_copy`, as one kernel argument (see :func:`evaluate`).
+    """Inputs and outputs of :func:`observe_unpacked`, as one kernel argument (see :func:`evaluate`).
 
     ``indptr, indices, weights`` are the graph's CSR in-neighbour lists and ``pinning`` its h_i.
     ``hist`` (B, k, N) holds past y_i or z_i1 (``history_z1``), clipped to ``hist_bound`` when
@@ -223,34 +223,6 @@ class ObservationArrays(NamedTuple):
     reward: np.ndarray
 
 
-@njit(cache=True)
-def observe_copy(b, x, q, o):
-    """Observations, errors and rewards of copy b, in place (see :func:`evaluate`)."""
-    observe_unpacked(
-        b,
-        x,
-        q,
-        o.ref,
-        o.hist,
-        o.indptr,
-        o.indices,
-        o.weights,
-        o.pinning,
-        o.state_mode,
-        o.bound,
-        o.w_track,
-        o.w_input,
-        o.history_z1,
-        o.hist_bound,
-        o.consensus_reward,
-        o.z1_scale,
-        o.obs,
-        o.err,
-        o.z1,
-        o.reward,
-    )
-
-
 @njit(cache=True, inline="always")
 def observe_unpacked(
     b,
@@ -275,8 +247,9 @@ def observe_unpacked(
     z1,
     reward,
 ):
-    """:func:`observe_copy` with the fields of :class:`ObservationArrays` as arguments, for loops
-    over copies that read them once (where references are counted, each field read costs a count)."""
+    """Observations, errors and rewards of copy b, in place (see :func:`evaluate`), with the
+    fields of :class:`ObservationArrays` as arguments, for loops over copies that read them
+    once (where references are counted, each field read costs a count)."""
     n = x.shape[1]
     k = hist.shape[1]
     off = 9 if state_mode else 7
@@ -327,5 +300,38 @@ def evaluate(rows, x, q, observed_args):
     a plain tuple (see :class:`~mas_quant_env.core.PlantArrays`).
     """
     o = ObservationArrays(*observed_args)
+    ref, hist, indptr, indices, weights, pinning = o.ref, o.hist, o.indptr, o.indices, o.weights, o.pinning
+    state_mode, bound, w_track, w_input, history_z1 = o.state_mode, o.bound, o.w_track, o.w_input, o.history_z1
+    hist_bound, consensus, z1_scale, obs, err, z1, reward = (
+        o.hist_bound,
+        o.consensus_reward,
+        o.z1_scale,
+        o.obs,
+        o.err,
+        o.z1,
+        o.reward,
+    )
     for b in rows:
-        observe_copy(b, x, q, o)
+        observe_unpacked(
+            b,
+            x,
+            q,
+            ref,
+            hist,
+            indptr,
+            indices,
+            weights,
+            pinning,
+            state_mode,
+            bound,
+            w_track,
+            w_input,
+            history_z1,
+            hist_bound,
+            consensus,
+            z1_scale,
+            obs,
+            err,
+            z1,
+            reward,
+        )

@@ -50,16 +50,40 @@ class EpisodeArrays(NamedTuple):
 
 
 @njit(cache=True, borrow=True)
-def step_copies(actions, e, plant, o, lanes, first, stop):
-    """The decision of copies b in [first, stop) (see :func:`env_step`): ``e.repeat`` plant
-    periods with the action held, each quantized (eq. 2), integrated (eq. 1) and observed;
-    the reward is the mean over the periods, everything else describes the last one.
+def env_step(actions, args, lanes, first, stop):
+    """Advance copies b in [first, stop) one decision; returns -1, or the flat index b * N + i
+    of the first non-finite action (then nothing has changed).
 
-    Copies go in blocks of :data:`~mas_quant_env.core.LANES` through
-    :func:`~mas_quant_env.core.advance_block`, which integrates a block's copies side by side
-    in the scratch ``lanes`` (:class:`~mas_quant_env.core.Lanes`);
-    a copy that diverges stops at that period while the others of its block go on. Copies in
-    the chunk share one evaluation of y_r when they are at the same time."""
+    ``args`` is a :class:`~mas_quant_env._compile.KernelArgs` whose groups are taken on loan
+    (:func:`~mas_quant_env._compile.borrowed_groups`) and named here.
+    ``e`` (:class:`EpisodeArrays`): actions (B, N) are clipped and scaled into ``e.u``, the
+    plant input of eq. (2), held for ``e.repeat`` plant periods, each quantized (eq. 2),
+    integrated (eq. 1) and observed; the reward is the mean over the periods, everything else
+    describes the last one. ``plant`` (:class:`~mas_quant_env.core.PlantArrays`) is advanced by
+    :func:`~mas_quant_env.core.advance_block`, which integrates a block of
+    :data:`~mas_quant_env.core.LANES` copies side by side in the scratch
+    (:class:`~mas_quant_env.core.Lanes`); a copy that diverges stops at that period while the
+    others of its block go on. ``o`` (:class:`~mas_quant_env.observation.ObservationArrays`):
+    the reference is evaluated here at the new times (read from ``e.ref_seq`` when
+    ``ref_code`` is CUSTOM; copies at the same time share one evaluation); ``o.hist`` is
+    shifted before the step. ``e.diverged`` (B,): a state left ``o.bound`` or became
+    non-finite; ``e.truncated`` (B,): the episode reached ``max_cycles`` decisions without
+    diverging.
+
+    ``lanes`` is None for the batch's own scratch (the ``lanes`` group), in the call from
+    Python, which checks the actions first; or a chunk's own :class:`~mas_quant_env.core.Lanes`,
+    in the calls of :func:`env_step_parallel`, which checked them. Python calls this kernel,
+    with no compiled level between: numba optimizes a callee again and generates its machine
+    code again inside every compiled caller, so each level costs seconds of the first step's
+    compilation.
+    """
+    if lanes is None:
+        bad = first_non_finite(actions, first, stop)
+        if bad >= 0:
+            return bad
+    episode, plant_group, observed, own = borrowed_groups(args)  # ty: ignore[missing-argument]  # an intrinsic: numba adds the typing context
+    e, plant, o = EpisodeArrays(*episode), PlantArrays(*plant_group), ObservationArrays(*observed)
+    ln = Lanes(*own) if lanes is None else lanes
     # every field read once, outside the loops
     u, lim, scale, k, ref_code, ref_params, ref_seq = (
         e.u,
@@ -86,7 +110,7 @@ def step_copies(actions, e, plant, o, lanes, first, stop):
     x, q, steps, dt = plant.x, plant.q, plant.steps, plant.dt
     n = actions.shape[1]
     n_hist = hist.shape[1]
-    running, done, total = lanes.running, lanes.periods, lanes.total
+    running, done, total = ln.running, ln.periods, ln.total
     for start in range(first, stop, LANES):
         m = min(LANES, stop - start)
         for lane in range(m):
@@ -103,7 +127,7 @@ def step_copies(actions, e, plant, o, lanes, first, stop):
             running[lane] = True
             done[lane] = 0
         for period in range(k):
-            advance_block(u, plant, lanes, start, m)
+            advance_block(u, plant, ln, start, m)
             for lane in range(m):
                 if not running[lane]:
                     continue
@@ -160,60 +184,32 @@ def step_copies(actions, e, plant, o, lanes, first, stop):
             out = not running[lane]
             diverged[b] = out
             truncated[b] = steps[b] >= max_steps and not out
-
-
-@njit(cache=True)
-def env_step(actions, args, n_chunks):
-    """Advance every copy one control period; returns -1, or the flat index b * N + i of the
-    first non-finite action (then nothing has changed).
-
-    ``args`` is a :class:`~mas_quant_env._compile.KernelArgs` whose groups are taken on loan
-    (:func:`~mas_quant_env._compile.borrowed_groups`) and named here.
-    ``e`` (:class:`EpisodeArrays`): actions (B, N) are clipped and scaled into ``e.u``, the
-    plant input of eq. (2), held for ``e.repeat`` plant periods (a diverging copy stops at the
-    period that diverged). ``p`` (:class:`~mas_quant_env.core.PlantArrays`) is advanced
-    by :func:`~mas_quant_env.core.advance_block` in the scratch ``lanes``. ``o``
-    (:class:`~mas_quant_env.observation.ObservationArrays`): the reference is evaluated here
-    at the new times (read from ``e.ref_seq`` when ``ref_code`` is CUSTOM); ``o.hist`` is
-    shifted before the step. ``e.diverged`` (B,):
-    a state left ``o.bound`` or became non-finite; ``e.truncated`` (B,): the episode reached
-    ``max_cycles`` decisions without diverging.
-
-    This kernel takes every copy in one go with the batch's own scratch (``n_chunks`` is 1,
-    passed for the call it shares with :func:`env_step_parallel`, which runs chunks of copies
-    on numba's threads with the same results).
-    """
-    bad = first_non_finite(actions)
-    if bad < 0:
-        episode, plant, observed, lanes = borrowed_groups(args)  # ty: ignore[missing-argument]  # an intrinsic: numba adds the typing context
-        e, p, o = EpisodeArrays(*episode), PlantArrays(*plant), ObservationArrays(*observed)
-        step_copies(actions, e, p, o, Lanes(*lanes), 0, actions.shape[0])
-    return bad
+    return -1
 
 
 @njit(cache=True, parallel=True)
-def env_step_parallel(actions, args, n_chunks):
-    """:func:`env_step` with the copies in ``n_chunks`` contiguous chunks on numba's threads,
-    each chunk with scratch of its own (a function call per chunk, as in
+def env_step_parallel(actions, args, n_chunks, first, stop):
+    """:func:`env_step` with the copies of [first, stop) in ``n_chunks`` contiguous chunks on
+    numba's threads, each chunk with scratch of its own (a function call per chunk, as in
     :func:`~mas_quant_env.core.batch_step_parallel`); the copies are independent, so the
     results are those of :func:`env_step`."""
-    bad = first_non_finite(actions)
+    bad = first_non_finite(actions, first, stop)
     if bad >= 0:
         return bad
-    episode, plant, observed, _ = borrowed_groups(args)  # ty: ignore[missing-argument]  # an intrinsic: numba adds the typing context
-    e, p, o = EpisodeArrays(*episode), PlantArrays(*plant), ObservationArrays(*observed)
-    nb = actions.shape[0]
-    size = (nb + n_chunks - 1) // n_chunks
+    plant = PlantArrays(*borrowed_groups(args)[1])  # ty: ignore[missing-argument]  # an intrinsic: numba adds the typing context
+    size = (stop - first + n_chunks - 1) // n_chunks
     for chunk in prange(n_chunks):
-        step_copies(actions, e, p, o, make_lanes(p), chunk * size, min(nb, (chunk + 1) * size))
+        lo = first + chunk * size
+        env_step(actions, args, make_lanes(plant), lo, min(stop, lo + size))
     return -1
 
 
 @njit(cache=True, borrow=True)
-def first_non_finite(actions):
-    """-1, or the flat index b * N + i of the first non-finite action of (B, N) ``actions``."""
-    nb, n = actions.shape
-    for b in range(nb):
+def first_non_finite(actions, first, stop):
+    """-1, or the flat index b * N + i of the first non-finite action of copies b in
+    [first, stop) of (B, N) ``actions``."""
+    n = actions.shape[1]
+    for b in range(first, stop):
         for i in range(n):
             if not np.isfinite(actions[b, i]):
                 return b * n + i

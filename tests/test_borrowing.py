@@ -19,8 +19,9 @@ from mas_quant_env.closed_loop import simulate
 from mas_quant_env.consensus_tracking_v0 import parallel_env
 from mas_quant_env.vec_env import ConsensusVecEnv
 
-# the paths with a borrowing kernel: the serial step (whose borrowing part the threaded one
-# calls) and the core's step; the faithful closed loop and the K-filter as a policy
+# the paths with a borrowing kernel: the env's and the core's step, serial (a borrowing kernel
+# that Python calls) and threaded (which calls it per chunk); the faithful closed loop and the
+# K-filter as a policy
 PATHS = {
     "steps": """
 from mas_quant_env.consensus_tracking_v1 import parallel_env
@@ -29,6 +30,12 @@ env = parallel_env()
 env.reset(seed=0)
 env.step({a: env.action_space(a).sample() for a in env.agents})
 BatchedSystem(env.scenario, 2).step(np.zeros((2, env.scenario.n_agents)))
+from mas_quant_env.core import PARALLEL_MIN_BATCH as B
+from mas_quant_env.gym_vector_env import ConsensusTrackingVectorEnv
+venv = ConsensusTrackingVectorEnv(num_envs=B)
+venv.reset(seed=0)
+venv.step(np.zeros(venv.action_space.shape, dtype=np.float32))
+BatchedSystem(env.scenario, B).step(np.zeros((B, env.scenario.n_agents)))
 """,
     "controllers": """
 from mas_quant_env import KFilterBackstepping, Scenario
@@ -43,12 +50,12 @@ simulate(sc, KFilterBackstepping.paper(sc, tau=6.0), horizon=0.01)
 }
 #: the loops that must count no references, and the entry points above them (which allocate)
 HOT_LOOPS = {
-    "steps": ({"step_copies", "advance_block", "advance_copies"}, {"env_step", "batch_step"}),
+    "steps": ({"env_step", "advance_block", "batch_step"}, {"env_step_parallel", "batch_step_parallel"}),
     "controllers": ({"run_copies", "policy_copies"}, {"policy_kernel"}),
 }
 #: the step kernels that take their KernelArgs' groups on loan (borrowed_groups): {name: its
 #: number of arguments}
-ON_LOAN = {"steps": {"env_step": 3, "batch_step": 4}}
+ON_LOAN = {"steps": {"env_step_parallel": 5, "batch_step_parallel": 6}}
 # then every overload the run compiled: name, whether it counts references, its return type,
 # whether that holds a reference (an array, a view, a tuple or an optional holding one),
 # whether the function is marked borrow=True, and the references its own machine code counts
@@ -78,8 +85,9 @@ print(json.dumps(rows))
 
 @pytest.fixture(scope="module", params=list(PATHS))
 def compiled(request, tmp_path_factory):
-    """(paths, overloads) of a fresh run of ``PATHS[paths]`` (about 15 s for the steps, 50 s for
-    the controllers): with an empty cache, numba compiles each callee for its first caller."""
+    """(paths, overloads) of a fresh run of ``PATHS[paths]`` (about 30 s for the steps with
+    their threaded kernels, 50 s for the controllers): with an empty cache, numba compiles each
+    callee for its first caller."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path_factory.mktemp("numba-cache"))}
     code = "import json, sys\nimport numpy as np\n" + PATHS[request.param] + REPORT
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
@@ -119,11 +127,9 @@ def test_the_entry_points_take_their_groups_on_loan(compiled):
     assert all(counts[name] <= n_args for name, n_args in ON_LOAN[paths].items()), counts
 
 
-def _balanced(run) -> None:
-    """``run()`` twice (the first compiles or loads); the second allocates and frees as many
-    blocks and meminfos through numba's runtime. This finds a leaked reference (a block never
-    freed); a reference released twice frees early and still balances, which the return-type
-    check above prevents."""
+def _allocations(run) -> tuple[int, int, int, int]:
+    """``run()`` twice (the first compiles or loads); the blocks allocated and freed and the
+    meminfos allocated and freed through numba's runtime in the second."""
     was_on = _nrt_python.memsys_stats_enabled()
     _nrt_python.memsys_enable_stats()
     gc.collect()
@@ -137,13 +143,27 @@ def _balanced(run) -> None:
         gc.enable()
         if not was_on:
             _nrt_python.memsys_disable_stats()
-    alloc, free = after.alloc - before.alloc, after.free - before.free
-    mi_alloc, mi_free = after.mi_alloc - before.mi_alloc, after.mi_free - before.mi_free
+    return (
+        after.alloc - before.alloc,
+        after.free - before.free,
+        after.mi_alloc - before.mi_alloc,
+        after.mi_free - before.mi_free,
+    )
+
+
+def _balanced(run) -> None:
+    """The second ``run()`` allocates and frees as many blocks and meminfos through numba's
+    runtime. This finds a leaked reference (a block never freed); a reference released twice
+    frees early and still balances, which the return-type check above prevents."""
+    alloc, free, mi_alloc, mi_free = _allocations(run)
     assert alloc > 0  # the path goes through numba's runtime
     assert (alloc, mi_alloc) == (free, mi_free)
 
 
-def test_the_single_copy_step_frees_what_it_allocates():
+def test_the_single_copy_step_allocates_nothing():
+    """Python calls the borrowing step kernel itself: a step allocates no block and makes no
+    meminfo through numba's runtime (a compiled level above it made one for each array it
+    was handed)."""
     env = parallel_env()
     env.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -152,7 +172,7 @@ def test_the_single_copy_step_frees_what_it_allocates():
         for _ in range(200):
             env.step({a: rng.uniform(-1, 1, 1).astype(np.float32) for a in env.agents})
 
-    _balanced(run)
+    assert _allocations(run) == (0, 0, 0, 0)
 
 
 @pytest.mark.parametrize("batch_size", [4, 256])  # the serial and the threaded kernel
