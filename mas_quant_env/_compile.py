@@ -12,7 +12,6 @@ from numba import njit as _numba_njit
 from numba import typeof
 from numba import types as nb_types
 from numba.core import cgutils
-from numba.core.runtime import nrtdynmod
 from numba.experimental import structref
 from numba.extending import intrinsic
 
@@ -94,16 +93,15 @@ structref.define_proxy(KernelArgs, _KernelArgsType, list(GROUPS))
 @intrinsic
 def borrowed_groups(typingctx, args):
     """The four groups of the :class:`KernelArgs` ``args`` (as ``args.episode``, ...), each
-    array in them held on loan: for a borrowing kernel (which counts no references), or one
-    that hands the groups to a borrowing function.
+    array in them held on loan: for a kernel whose loops, or the borrowing functions it hands
+    the groups to, must count no references.
 
-    In a kernel that counts references, reading a struct's field counts a reference to every
-    array in it (an atomic increment), released after the call that the kernel passes them to
-    (an atomic decrement). numba's pass that removes such pairs leaves these, as the call's
-    error check puts each release on another branch than its increment: for the 46 arrays of
-    a step, 92 atomic operations, a quarter of a single copy's kernel call. Here every array
-    comes out without its meminfo (the block numba counts references on), as numba makes
-    arrays from raw pointers: the same data,
+    Reading a struct's field counts a reference to every array in it (an atomic increment),
+    released later (an atomic decrement). numba's pass that removes such pairs leaves many in
+    place, such as those released after a call, behind the call's error check: for the 46
+    arrays of a step, 92 atomic operations, a quarter of a single copy's kernel call. Here
+    every array comes out without its meminfo (the block numba counts references on), as
+    numba makes arrays from raw pointers, so the counts on it fold away: the same data,
     shape and strides, with no reference counted or released. ``args`` holds a reference to
     each array, and the caller holds ``args`` for the call, so the arrays outlive it; an array
     made from one of them (``.copy()``, an operation's result) is counted as usual, but a view
@@ -116,12 +114,8 @@ def borrowed_groups(typingctx, args):
         (struct_type,) = signature.args
         ref = cgutils.create_struct_proxy(struct_type)(context, builder, value=llargs[0])
         data_type = struct_type.get_data_type()
-        # the struct's data pointer, read from its meminfo as numba's runtime does
-        # (NRT_MemInfo_data_fast), so that a borrowing kernel, compiled without the runtime,
-        # can take its groups too
-        meminfo = builder.bitcast(ref.meminfo, nrtdynmod._meminfo_struct_type.as_pointer())
         data_ptr = builder.bitcast(
-            builder.load(cgutils.gep(builder, meminfo, 0, 3)),
+            context.nrt.meminfo_data(builder, ref.meminfo),
             context.data_model_manager[data_type].get_value_type().as_pointer(),
         )
         data = cgutils.create_struct_proxy(data_type)(context, builder, ref=data_ptr)

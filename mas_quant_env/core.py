@@ -296,7 +296,7 @@ def advance_block(u, p, ln, first, m):
             steps[first + lane] += 1
 
 
-@njit(cache=True, borrow=True)
+@njit(cache=True)
 def batch_step(u, active, args, lanes, first, stop):
     """One control period (:func:`advance_block`) for the active copies b (``active[b]``) in
     [first, stop).
@@ -307,7 +307,8 @@ def batch_step(u, active, args, lanes, first, stop):
     call from Python), or a chunk's own :class:`Lanes` (the calls of
     :func:`batch_step_parallel`). Python calls this kernel, with no compiled level between:
     numba optimizes a callee again and generates its machine code again inside every compiled
-    caller, so each level costs seconds of the first call's compilation.
+    caller, so each level costs seconds of the first call's compilation. It counts references
+    only of its own arguments, as :func:`~mas_quant_env.step.env_step` does.
     """
     _, plant, _, own = borrowed_groups(args)  # ty: ignore[missing-argument]  # an intrinsic: numba adds the typing context
     p = PlantArrays(*plant)

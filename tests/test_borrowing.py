@@ -17,11 +17,14 @@ from numba.core.runtime import _nrt_python, rtsys
 from mas_quant_env import KFilterBackstepping, Scenario
 from mas_quant_env.closed_loop import simulate
 from mas_quant_env.consensus_tracking_v0 import parallel_env
+from mas_quant_env.core import PARALLEL_MIN_BATCH, BatchedSystem
+from mas_quant_env.engine import TrackingBatch
+from mas_quant_env.options import EnvOptions
 from mas_quant_env.vec_env import ConsensusVecEnv
 
-# the paths with a borrowing kernel: the env's and the core's step, serial (a borrowing kernel
-# that Python calls) and threaded (which calls it per chunk); the faithful closed loop and the
-# K-filter as a policy
+# the paths with a borrowing kernel: the env's and the core's step, serial (which Python calls)
+# and threaded (which calls the serial one per chunk), above the borrowing block physics; the
+# faithful closed loop and the K-filter as a policy
 PATHS = {
     "steps": """
 from mas_quant_env.consensus_tracking_v1 import parallel_env
@@ -50,16 +53,18 @@ simulate(sc, KFilterBackstepping.paper(sc, tau=6.0), horizon=0.01)
 }
 #: the loops that must count no references, and the entry points above them (which allocate)
 HOT_LOOPS = {
-    "steps": ({"env_step", "advance_block", "batch_step"}, {"env_step_parallel", "batch_step_parallel"}),
+    "steps": ({"advance_block"}, {"env_step", "batch_step", "env_step_parallel", "batch_step_parallel"}),
     "controllers": ({"run_copies", "policy_copies"}, {"policy_kernel"}),
 }
-#: the step kernels that take their KernelArgs' groups on loan (borrowed_groups): {name: its
-#: number of arguments}
-ON_LOAN = {"steps": {"env_step_parallel": 5, "batch_step_parallel": 6}}
+#: the step kernels that take their KernelArgs' groups on loan, in the form Python calls them:
+#: {name: its number of arguments}. Python passes None for a serial kernel's scratch; the
+#: threaded kernels call the serial ones with each chunk's own Lanes, whose arrays are counted
+#: once per chunk
+ON_LOAN = {"steps": {"env_step": 5, "batch_step": 6, "env_step_parallel": 5, "batch_step_parallel": 6}}
 # then every overload the run compiled: name, whether it counts references, its return type,
 # whether that holds a reference (an array, a view, a tuple or an optional holding one),
-# whether the function is marked borrow=True, and the references its own machine code counts
-# (calls of NRT_incref in its optimized LLVM IR, callees inlined)
+# whether the function is marked borrow=True, its argument types, and the references its own
+# machine code counts (calls of NRT_incref in its optimized LLVM IR, callees inlined)
 REPORT = """
 from numba.core.registry import CPUDispatcher
 
@@ -78,7 +83,8 @@ for name, mod in sorted(sys.modules.items()):
                     rt = cres.signature.return_type
                     holds = cres.target_context.data_model_manager[rt].contains_nrt_meminfo()
                     marked = d.targetoptions.get("_nrt") is False
-                    rows.append([attr, cres.target_context.enable_nrt, str(rt), holds, marked, increfs(cres)])
+                    args = [str(a) for a in cres.signature.args]
+                    rows.append([attr, cres.target_context.enable_nrt, str(rt), holds, marked, args, increfs(cres)])
 print(json.dumps(rows))
 """
 
@@ -117,14 +123,19 @@ def test_the_hot_loops_count_no_references(compiled):
 
 
 def test_the_entry_points_take_their_groups_on_loan(compiled):
-    """The step kernels count references only of their own arguments (at most one each), not
-    of the arrays in their KernelArgs: read field by field, those are 46 for a step."""
+    """The step kernels, as Python calls them, count references only of their own arguments
+    (at most one each), not of the arrays in their KernelArgs: read field by field, those are
+    46 for a step, and the serial kernel's loops would count them again and again."""
     paths, overloads = compiled
     if paths not in ON_LOAN:
         pytest.skip(f"no step kernel on the {paths} path")
-    counts = {name: n for name, *_, n in overloads if name in ON_LOAN[paths]}
-    assert set(counts) == set(ON_LOAN[paths])
-    assert all(counts[name] <= n_args for name, n_args in ON_LOAN[paths].items()), counts
+    counts = [
+        (name, n)
+        for name, *_, args, n in overloads
+        if name in ON_LOAN[paths] and (name.endswith("_parallel") or "none" in args)
+    ]
+    assert {name for name, _ in counts} == set(ON_LOAN[paths])
+    assert all(n <= ON_LOAN[paths][name] for name, n in counts), counts
 
 
 def _allocations(run) -> tuple[int, int, int, int]:
@@ -160,10 +171,7 @@ def _balanced(run) -> None:
     assert (alloc, mi_alloc) == (free, mi_free)
 
 
-def test_the_single_copy_step_allocates_nothing():
-    """Python calls the borrowing step kernel itself: a step allocates no block and makes no
-    meminfo through numba's runtime (a compiled level above it made one for each array it
-    was handed)."""
+def test_the_single_copy_step_frees_what_it_allocates():
     env = parallel_env()
     env.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -172,7 +180,25 @@ def test_the_single_copy_step_allocates_nothing():
         for _ in range(200):
             env.step({a: rng.uniform(-1, 1, 1).astype(np.float32) for a in env.agents})
 
-    assert _allocations(run) == (0, 0, 0, 0)
+    _balanced(run)
+
+
+@pytest.mark.parametrize("batch_size", [2, PARALLEL_MIN_BATCH])  # the serial and the threaded kernels
+def test_the_steps_release_their_struct(batch_size):
+    """numba's call from Python takes a reference on the struct argument and releases it after
+    the call only in a kernel that counts references: a step kernel that borrowed would keep
+    every environment's arrays alive for good."""
+    batch = TrackingBatch(Scenario.paper(), batch_size, EnvOptions())
+    batch.reset()
+    system = BatchedSystem(Scenario.paper(), batch_size)
+    zeros = np.zeros((batch_size, batch.n_agents))
+    batch.step(zeros)
+    system.step(zeros)
+    held = batch._kernel_args._meminfo.refcount, system._step_args._meminfo.refcount
+    for _ in range(5):
+        batch.step(zeros)
+        system.step(zeros)
+    assert (batch._kernel_args._meminfo.refcount, system._step_args._meminfo.refcount) == held
 
 
 @pytest.mark.parametrize("batch_size", [4, 256])  # the serial and the threaded kernel

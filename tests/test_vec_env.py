@@ -98,6 +98,26 @@ def test_multithreaded_step_matches_single_threaded():
         np.testing.assert_array_equal(d[:12], ds)
 
 
+def test_multithreaded_step_refuses_a_non_finite_action_before_any_change():
+    """The threaded kernel checks every copy's action before its chunks run: a NaN for the last
+    agent of the last copy (the last chunk; one SB3 env per agent) is refused with its index,
+    and no copy has moved."""
+    from mas_quant_env import NonFiniteActionError
+    from mas_quant_env.core import PARALLEL_MIN_BATCH
+
+    env = ConsensusVecEnv(PARALLEL_MIN_BATCH, **RANDOM)
+    env.seed(2)
+    env.reset()
+    env.step(np.full((env.num_envs, 1), 0.5))
+    before = env.state().copy()
+    bad = np.full((env.num_envs, 1), 0.5)
+    bad[-1, 0] = np.nan
+    with pytest.raises(NonFiniteActionError) as refused:
+        env.step(bad)
+    assert (refused.value.copy, refused.value.agent) == (PARALLEL_MIN_BATCH - 1, env.scenario.n_agents - 1)
+    np.testing.assert_array_equal(env.state(), before)
+
+
 @pytest.mark.parametrize(
     "fill",
     [
