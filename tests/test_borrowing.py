@@ -51,7 +51,8 @@ sc = Scenario.paper()
 simulate(sc, KFilterBackstepping.paper(sc, tau=6.0), horizon=0.01)
 """,
 }
-#: the loops that must count no references, and the entry points above them (which allocate)
+#: the loops that must count no references, and the entry points above them (which count
+#: references: the serial ones of their own arguments only, the threaded ones allocate too)
 HOT_LOOPS = {
     "steps": ({"advance_block"}, {"env_step", "batch_step", "env_step_parallel", "batch_step_parallel"}),
     "controllers": ({"run_copies", "policy_copies"}, {"policy_kernel"}),
