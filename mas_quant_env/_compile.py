@@ -8,12 +8,16 @@ they are in place before any kernel is defined, whichever module a program impor
 
 from __future__ import annotations
 
+import itertools
+
+import numpy as np
+from llvmlite import ir
 from numba import njit as _numba_njit
 from numba import typeof
 from numba import types as nb_types
 from numba.core import cgutils
-from numba.experimental import structref
-from numba.extending import intrinsic
+from numba.extending import NativeValue, intrinsic, models, register_model, typeof_impl, unbox
+from numba.np.arrayobj import get_itemsize, populate_array
 
 from . import _numba_cache
 
@@ -67,77 +71,146 @@ def entry_point(dispatcher, *args):
     return dispatcher.compile(tuple(typeof(a) for a in args))
 
 
-@structref.register
-class _KernelArgsType(nb_types.StructRef):
-    def preprocess_fields(self, fields):
-        return tuple((name, nb_types.unliteral(typ)) for name, typ in fields)
-
-
-class KernelArgs(structref.StructRefProxy):
-    """The argument groups of a kernel call, held by reference in one compiled struct.
-
-    numba's dispatcher types and unboxes every array of a tuple argument at every call (about
-    3 us for the ~50 arrays of a step); a struct is one object, unboxed in well under a
-    microsecond. Build it with :func:`kernel_args` once, and again whenever a group changes;
-    the arrays are shared, not copied, so in-place updates on either side are seen by both.
-    Each field is a plain tuple (a group such as ``tuple(PlantArrays)``, or ``()``).
-    """
-
-
 #: the argument groups of a :class:`KernelArgs`, in order
 GROUPS = ("episode", "plant", "observed", "lanes")
+_WORD = ir.IntType(64)  # a table entry
+_MASK = (1 << 64) - 1
 
-structref.define_proxy(KernelArgs, _KernelArgsType, list(GROUPS))
+
+class KernelArgs:
+    """The argument groups of a kernel call, passed as one object.
+
+    numba's dispatcher types and unboxes every array of a tuple argument at every call (about
+    3 us for the ~50 arrays of a step). A :class:`KernelArgs` is unboxed as one pointer: to a
+    table, built here once, of each array's data pointer, shape and strides and of each
+    scalar's value, from which :func:`borrowed_groups` makes the arrays again in compiled code
+    (its numba type, :class:`KernelArgsType`, carries every field's type). Building it compiles
+    nothing. Build it again whenever a group changes; the arrays are shared, not copied, so
+    in-place updates on either side are seen by both, and this object holds a reference to
+    each of them, so they live as long as it does. Each group is a plain tuple (a group such as
+    ``tuple(PlantArrays)``, or ``()``) of arrays and int, float or bool scalars.
+    """
+
+    __slots__ = ("groups", "_table", "_address", "numba_type")
+
+    def __init__(self, episode, plant, observed, lanes):
+        self.groups = (tuple(episode), tuple(plant), tuple(observed), tuple(lanes))
+        words: list[int] = []
+        group_types = []
+        for name, group in zip(GROUPS, self.groups):
+            leaf_types = []
+            for k, value in enumerate(group):
+                leaf = typeof(value)
+                if not _pack(leaf, value, words):
+                    raise TypeError(
+                        f"KernelArgs group {name!r} entry {k}: {type(value).__name__} of numba type {leaf} "
+                        "(an array, int, float or bool is allowed)"
+                    )
+                leaf_types.append(leaf)
+            group_types.append(nb_types.Tuple(leaf_types))
+        self._table = np.array(words, dtype=np.uint64)
+        self._address = self._table.ctypes.data  # read by the compiled unboxing
+        self.numba_type = KernelArgsType(nb_types.Tuple(group_types))
+
+    def __reduce__(self):
+        # made again from its groups: the table holds the addresses of this object's arrays
+        return KernelArgs, self.groups
+
+
+def _pack(leaf, value, words: list[int]) -> bool:
+    """Append the table words of one group entry of numba type ``leaf``; False if no rule."""
+    if isinstance(leaf, nb_types.Array):
+        words.append(value.__array_interface__["data"][0])
+        words.extend(value.shape)
+        words.extend(s & _MASK for s in value.strides)  # a negative stride as its two's complement
+    elif leaf == nb_types.boolean:
+        words.append(int(bool(value)))
+    elif leaf == nb_types.int64:
+        words.append(int(value) & _MASK)
+    elif leaf == nb_types.float64:
+        words.append(int(np.float64(value).view(np.uint64)))
+    else:
+        return False
+    return True
+
+
+class KernelArgsType(nb_types.Type):
+    """numba type of a :class:`KernelArgs`: the types of its four groups (``groups``, a Tuple
+    of Tuples); the value is the pointer to its table."""
+
+    def __init__(self, groups):
+        self.groups = groups
+        super().__init__(name=f"KernelArgs{groups}")
+
+
+@typeof_impl.register(KernelArgs)
+def _typeof_kernel_args(value, context):
+    return value.numba_type
+
+
+@register_model(KernelArgsType)
+class _KernelArgsModel(models.PrimitiveModel):
+    def __init__(self, dmm, fe_type):
+        super().__init__(dmm, fe_type, _WORD.as_pointer())
+
+
+@unbox(KernelArgsType)
+def _unbox_kernel_args(typ, obj, c):
+    """The table's address, without a reference taken: the caller holds the object (and so
+    its table and arrays) for the call."""
+    address = c.pyapi.object_getattr_string(obj, "_address")
+    out = cgutils.alloca_once_value(c.builder, _WORD.as_pointer()(None))
+    failed = cgutils.is_null(c.builder, address)
+    with c.builder.if_then(c.builder.not_(failed), likely=True):
+        pointer = c.pyapi.long_as_voidptr(address)
+        c.pyapi.decref(address)
+        c.builder.store(c.builder.bitcast(pointer, _WORD.as_pointer()), out)
+    return NativeValue(c.builder.load(out), is_error=failed)
 
 
 @intrinsic
 def borrowed_groups(typingctx, args):
-    """The four groups of the :class:`KernelArgs` ``args`` (as ``args.episode``, ...), each
-    array in them held on loan: for a kernel whose loops, or the borrowing functions it hands
-    the groups to, must count no references.
+    """The four groups of the :class:`KernelArgs` ``args``, as a tuple of tuples, each array
+    in them held on loan.
 
-    Reading a struct's field counts a reference to every array in it (an atomic increment),
-    released later (an atomic decrement). numba's pass that removes such pairs leaves many in
-    place, such as those released after a call, behind the call's error check: for the 46
-    arrays of a step, 92 atomic operations, a quarter of a single copy's kernel call. Here
-    every array comes out without its meminfo (the block numba counts references on), as
-    numba makes arrays from raw pointers, so the counts on it fold away: the same data,
-    shape and strides, with no reference counted or released. ``args`` holds a reference to
-    each array, and the caller holds ``args`` for the call, so the arrays outlive it; an array
-    made from one of them (``.copy()``, an operation's result) is counted as usual, but a view
-    of one must not outlive the call.
+    Every array is made from the table's data pointer, shape and strides, without a meminfo
+    (the block numba counts references on), as numba makes arrays from raw pointers: the same
+    data, with no reference counted or released, so that a kernel's loops, or the borrowing
+    functions it hands the groups to, count none. ``args`` holds a reference to each array,
+    and the caller holds ``args`` for the call, so the arrays outlive it; an array made from
+    one of them (``.copy()``, an operation's result) is counted as usual, but a view of one
+    must not outlive the call.
     """
-    fields = args.field_dict
-    groups = nb_types.Tuple([fields[g] for g in GROUPS])
+    if not isinstance(args, KernelArgsType):
+        return None
+    groups = args.groups
 
     def codegen(context, builder, signature, llargs):
-        (struct_type,) = signature.args
-        ref = cgutils.create_struct_proxy(struct_type)(context, builder, value=llargs[0])
-        data_type = struct_type.get_data_type()
-        data_ptr = builder.bitcast(
-            context.nrt.meminfo_data(builder, ref.meminfo),
-            context.data_model_manager[data_type].get_value_type().as_pointer(),
-        )
-        data = cgutils.create_struct_proxy(data_type)(context, builder, ref=data_ptr)
-        values = [_on_loan(context, builder, fields[g], getattr(data, g)) for g in GROUPS]
+        table = llargs[0]
+        at = itertools.count()
+
+        def word():
+            return builder.load(builder.gep(table, [_WORD(next(at))]))
+
+        values = [context.make_tuple(builder, g, [_unpack(context, builder, t, word) for t in g]) for g in groups]
         return context.make_tuple(builder, groups, values)
 
     return groups(args), codegen
 
 
-def _on_loan(context, builder, typ, value):
-    """``value`` of numba type ``typ`` with the meminfo of every array in it set to NULL."""
-    if isinstance(typ, nb_types.Array):
-        array = context.make_array(typ)(context, builder, value=value)
-        array.meminfo = cgutils.get_null_value(array.meminfo.type)
+def _unpack(context, builder, leaf, word):
+    """The value of numba type ``leaf`` from the next table words (read by ``word()``), in the
+    order :func:`_pack` wrote them."""
+    if isinstance(leaf, nb_types.Array):
+        array = context.make_array(leaf)(context, builder)
+        data = builder.inttoptr(word(), array.data.type)
+        shape = [word() for _ in range(leaf.ndim)]
+        strides = [word() for _ in range(leaf.ndim)]
+        itemsize = context.get_constant(nb_types.intp, get_itemsize(context, leaf))
+        populate_array(array, data=data, shape=shape, strides=strides, itemsize=itemsize, meminfo=None)
         return array._getvalue()
-    if isinstance(typ, nb_types.BaseTuple):
-        items = [_on_loan(context, builder, t, builder.extract_value(value, i)) for i, t in enumerate(typ)]
-        return context.make_tuple(builder, typ, items)
-    return value
-
-
-@njit(cache=True)
-def kernel_args(episode, plant, observed, lanes):
-    """A :class:`KernelArgs` of the four groups (compiled and cached per type signature)."""
-    return KernelArgs(episode, plant, observed, lanes)
+    if leaf == nb_types.boolean:
+        return builder.icmp_unsigned("!=", word(), _WORD(0))
+    if leaf == nb_types.float64:
+        return builder.bitcast(word(), ir.DoubleType())
+    return word()  # int64

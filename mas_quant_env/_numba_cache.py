@@ -5,7 +5,9 @@ that calls (or inlines) functions of another file would run stale machine code a
 or a partial upgrade of that file. :func:`install` puts, in front of numba's own cache
 locators, the same locators for the functions of this package with one change: their
 freshness stamp is a hash of the package's compiled sources (every file that uses numba) and
-its version, so that any change to any of them recompiles every kernel once. Where the cache goes is numba's choice, unchanged:
+its version, so that any change to any of them recompiles every kernel once; the stamp is in
+the cache files' names as well, so that files written by other sources are never opened.
+Where the cache goes is numba's choice, unchanged:
 ``$NUMBA_CACHE_DIR`` when set, else ``__pycache__`` beside the sources, else (a read-only
 installation) numba's user-wide cache folder (``~/.cache/numba`` on Linux).
 """
@@ -63,6 +65,12 @@ class _PackageStamp:
 
     def get_source_stamp(self):
         return _stamp()
+
+    def get_disambiguator(self):
+        # the stamp in the cache files' names too, so that an index written by other sources
+        # is never opened: numba unpickles an index before it compares the stamps, and fails
+        # (instead of finding it stale) where the index names a type those sources defined
+        return f"{super().get_disambiguator()}.{_stamp()[:16]}"  # ty: ignore[missing-attribute]
 
 
 def _locators() -> list:

@@ -26,7 +26,7 @@ import numpy as np
 from numba import get_num_threads, prange
 
 from ._checks import ConfigTypeError, integer, nbytes
-from ._compile import borrowed_groups, kernel_args, njit
+from ._compile import KernelArgs, borrowed_groups, njit
 from .models import MANIPULATOR, SHIP, family_drift, manipulator_drift, ship_drift
 from .quantizer import HYSTERESIS, bracket_table, hysteresis_bracketed, level_table, quantize_tabled
 from .scenario import Scenario
@@ -296,7 +296,7 @@ def advance_block(u, p, ln, first, m):
             steps[first + lane] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def batch_step(u, active, args, lanes, first, stop):
     """One control period (:func:`advance_block`) for the active copies b (``active[b]``) in
     [first, stop).
@@ -307,8 +307,8 @@ def batch_step(u, active, args, lanes, first, stop):
     call from Python), or a chunk's own :class:`Lanes` (the calls of
     :func:`batch_step_parallel`). Python calls this kernel, with no compiled level between:
     numba optimizes a callee again and generates its machine code again inside every compiled
-    caller, so each level costs seconds of the first call's compilation. It counts references
-    only of its own arguments, as :func:`~mas_quant_env.step.env_step` does.
+    caller, so each level costs seconds of the first call's compilation. It borrows, as
+    :func:`~mas_quant_env.step.env_step` does.
     """
     _, plant, _, own = borrowed_groups(args)  # ty: ignore[missing-argument]  # an intrinsic: numba adds the typing context
     p = PlantArrays(*plant)
@@ -497,7 +497,7 @@ class BatchedSystem:
         kernel, how = self.kernel_choice(batch_step, batch_step_parallel)
         active = self._all if active is None else np.ascontiguousarray(active, dtype=np.bool_)
         if self._step_args is None:
-            self._step_args = kernel_args((), self.plant_args, (), self.lanes)
+            self._step_args = KernelArgs((), self.plant_args, (), self.lanes)
         kernel(u, active, self._step_args, how, 0, self.batch_size)
 
     def kernel_choice(self, serial, parallel):

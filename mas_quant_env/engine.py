@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._compile import entry_point, kernel_args
+from ._compile import KernelArgs, entry_point
 from .core import BatchedSystem, check_memory
 from .observation import ObservationArrays, ObservationLayout, evaluate, reference_limits
 from .options import EnvOptions, check_max_cycles
@@ -156,8 +156,8 @@ class TrackingBatch:
         self.obs, self.err, self.z1, self.reward, self.ref, self.hist = o.obs, o.err, o.z1, o.reward, o.ref, o.hist
 
     def __getstate__(self):
-        # the compiled struct holds references that only this process's arrays can fill:
-        # a copy or an unpickled batch builds its own at its first step
+        # the KernelArgs and the entry point belong to this batch's arrays: a copy or an
+        # unpickled batch builds its own at its first step
         return {**self.__dict__, "_kernel_args": None, "_kernel": None}
 
     @property
@@ -230,7 +230,7 @@ class TrackingBatch:
                 seq[:, j] = self.ref
         kernel, how = sysm.kernel_choice(env_step, env_step_parallel)
         if self._kernel is None:
-            self._kernel_args = kernel_args(tuple(self._episode), sysm.plant_args, tuple(self._observed), sysm.lanes)
+            self._kernel_args = KernelArgs(tuple(self._episode), sysm.plant_args, tuple(self._observed), sysm.lanes)
             self._kernel = entry_point(kernel, a, self._kernel_args, how, 0, self.batch_size)
         bad = self._kernel(a, self._kernel_args, how, 0, self.batch_size)
         if bad >= 0:

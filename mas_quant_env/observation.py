@@ -289,7 +289,7 @@ def observe_unpacked(
             obs[b, i, off + kk] = _clip(hist[b, kk, i], hist_bound)
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def evaluate(rows, x, q, observed_args):
     """Observations, errors and rewards of the copies in ``rows``, in place.
 

@@ -49,7 +49,7 @@ class EpisodeArrays(NamedTuple):
     period_q: np.ndarray
 
 
-@njit(cache=True)
+@njit(cache=True, borrow=True)
 def env_step(actions, args, lanes, first, stop):
     """Advance copies b in [first, stop) one decision; returns -1, or the flat index b * N + i
     of the first non-finite action (then nothing has changed).
@@ -75,9 +75,8 @@ def env_step(actions, args, lanes, first, stop):
     in the calls of :func:`env_step_parallel`, which checked them. Python calls this kernel,
     with no compiled level between: numba optimizes a callee again and generates its machine
     code again inside every compiled caller, so each level costs seconds of the first step's
-    compilation. It counts references (numba's call from Python takes one on ``args`` and
-    releases it after the call only in such a kernel), but only of its own arguments: the
-    groups' arrays come on loan, without a meminfo to count on.
+    compilation. It borrows (counts no references): ``args`` arrives as the address of its
+    table, and the groups' arrays come on loan.
     """
     if lanes is None:
         bad = first_non_finite(actions, first, stop)

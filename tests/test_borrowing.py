@@ -22,9 +22,9 @@ from mas_quant_env.engine import TrackingBatch
 from mas_quant_env.options import EnvOptions
 from mas_quant_env.vec_env import ConsensusVecEnv
 
-# the paths with a borrowing kernel: the env's and the core's step, serial (which Python calls)
-# and threaded (which calls the serial one per chunk), above the borrowing block physics; the
-# faithful closed loop and the K-filter as a policy
+# the paths with a borrowing kernel: the env's and the core's step, serial (which Python calls,
+# and which borrows) and threaded (which calls the serial one per chunk), with the borrowing
+# block physics below; the faithful closed loop and the K-filter as a policy
 PATHS = {
     "steps": """
 from mas_quant_env.consensus_tracking_v1 import parallel_env
@@ -51,17 +51,16 @@ sc = Scenario.paper()
 simulate(sc, KFilterBackstepping.paper(sc, tau=6.0), horizon=0.01)
 """,
 }
-#: the loops that must count no references, and the entry points above them (which count
-#: references: the serial ones of their own arguments only, the threaded ones allocate too)
+#: the loops that must count no references, and the entry points above them (which allocate,
+#: and so count references)
 HOT_LOOPS = {
-    "steps": ({"advance_block"}, {"env_step", "batch_step", "env_step_parallel", "batch_step_parallel"}),
+    "steps": ({"advance_block", "env_step", "batch_step"}, {"env_step_parallel", "batch_step_parallel"}),
     "controllers": ({"run_copies", "policy_copies"}, {"policy_kernel"}),
 }
-#: the step kernels that take their KernelArgs' groups on loan, in the form Python calls them:
-#: {name: its number of arguments}. Python passes None for a serial kernel's scratch; the
-#: threaded kernels call the serial ones with each chunk's own Lanes, whose arrays are counted
-#: once per chunk
-ON_LOAN = {"steps": {"env_step": 5, "batch_step": 6, "env_step_parallel": 5, "batch_step_parallel": 6}}
+#: the threaded step kernels, which count references but take their KernelArgs' groups on loan:
+#: {name: its number of arguments}. They call the serial ones with each chunk's own Lanes,
+#: whose arrays are counted once per chunk
+ON_LOAN = {"steps": {"env_step_parallel": 5, "batch_step_parallel": 6}}
 # then every overload the run compiled: name, whether it counts references, its return type,
 # whether that holds a reference (an array, a view, a tuple or an optional holding one),
 # whether the function is marked borrow=True, its argument types, and the references its own
@@ -123,18 +122,13 @@ def test_the_hot_loops_count_no_references(compiled):
     assert entries <= {name for name, nrt, *_ in overloads if nrt}
 
 
-def test_the_entry_points_take_their_groups_on_loan(compiled):
-    """The step kernels, as Python calls them, count references only of their own arguments
-    (at most one each), not of the arrays in their KernelArgs: read field by field, those are
-    46 for a step, and the serial kernel's loops would count them again and again."""
+def test_the_threaded_steps_take_their_groups_on_loan(compiled):
+    """The threaded step kernels count references only of their own arguments (at most one
+    each), not of the 46 arrays in their KernelArgs."""
     paths, overloads = compiled
     if paths not in ON_LOAN:
         pytest.skip(f"no step kernel on the {paths} path")
-    counts = [
-        (name, n)
-        for name, *_, args, n in overloads
-        if name in ON_LOAN[paths] and (name.endswith("_parallel") or "none" in args)
-    ]
+    counts = [(name, n) for name, *_, n in overloads if name in ON_LOAN[paths]]
     assert {name for name, _ in counts} == set(ON_LOAN[paths])
     assert all(n <= ON_LOAN[paths][name] for name, n in counts), counts
 
@@ -172,7 +166,9 @@ def _balanced(run) -> None:
     assert (alloc, mi_alloc) == (free, mi_free)
 
 
-def test_the_single_copy_step_frees_what_it_allocates():
+def test_the_single_copy_step_allocates_nothing():
+    """Through numba's runtime, so it cannot leak there: the serial step borrows everything,
+    its actions too (numba unboxes an array for a borrowing function without a meminfo)."""
     env = parallel_env()
     env.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -181,25 +177,26 @@ def test_the_single_copy_step_frees_what_it_allocates():
         for _ in range(200):
             env.step({a: rng.uniform(-1, 1, 1).astype(np.float32) for a in env.agents})
 
-    _balanced(run)
+    assert _allocations(run) == (0, 0, 0, 0)
 
 
 @pytest.mark.parametrize("batch_size", [2, PARALLEL_MIN_BATCH])  # the serial and the threaded kernels
-def test_the_steps_release_their_struct(batch_size):
-    """numba's call from Python takes a reference on the struct argument and releases it after
-    the call only in a kernel that counts references: a step kernel that borrowed would keep
-    every environment's arrays alive for good."""
+def test_the_steps_keep_no_reference(batch_size):
+    """A step kernel takes its KernelArgs as the address of its table, without a reference
+    taken or left behind on the KernelArgs, the address or the arrays."""
     batch = TrackingBatch(Scenario.paper(), batch_size, EnvOptions())
     batch.reset()
     system = BatchedSystem(Scenario.paper(), batch_size)
     zeros = np.zeros((batch_size, batch.n_agents))
     batch.step(zeros)
     system.step(zeros)
-    held = batch._kernel_args._meminfo.refcount, system._step_args._meminfo.refcount
+    args = batch._kernel_args, system._step_args
+    held = [batch.system.x, system.x, *args, *(a._address for a in args)]
+    counts = [sys.getrefcount(obj) for obj in held]
     for _ in range(5):
         batch.step(zeros)
         system.step(zeros)
-    assert (batch._kernel_args._meminfo.refcount, system._step_args._meminfo.refcount) == held
+    assert [sys.getrefcount(obj) for obj in held] == counts
 
 
 @pytest.mark.parametrize("batch_size", [4, 256])  # the serial and the threaded kernel

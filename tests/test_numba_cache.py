@@ -46,8 +46,10 @@ def test_editing_a_callee_in_another_file_recompiles_the_caller(tmp_path, monkey
     env["PYTHONPATH"] = str(root)
     assert _run(root, env) == ["2", "0"]  # compiled, written to the cache
     assert _run(root, env) == ["2", "1"]  # loaded from the cache
+    for index in (root / "mas_quant_env" / "__pycache__").glob("*.nbi"):
+        index.write_bytes(b"not a pickle")  # as an index that names a type no longer defined
     callee.write_text(CALLEE.format(v=41))  # an edit of the callee's file only
-    assert _run(root, env) == ["42", "0"]  # recompiled
+    assert _run(root, env) == ["42", "0"]  # recompiled, without opening the old files
     assert _run(root, env) == ["42", "1"]
 
 
