@@ -16,7 +16,7 @@ from numba import njit as _numba_njit
 from numba import typeof
 from numba import types as nb_types
 from numba.core import cgutils
-from numba.extending import NativeValue, intrinsic, models, register_model, typeof_impl, unbox
+from numba.extending import NativeValue, intrinsic, models, register_model, unbox
 from numba.np.arrayobj import get_itemsize, populate_array
 
 from . import _numba_cache
@@ -83,15 +83,16 @@ class KernelArgs:
     numba's dispatcher types and unboxes every array of a tuple argument at every call (about
     3 us for the ~50 arrays of a step). A :class:`KernelArgs` is unboxed as one pointer: to a
     table, built here once, of each array's data pointer, shape and strides and of each
-    scalar's value, from which :func:`borrowed_groups` makes the arrays again in compiled code
-    (its numba type, :class:`KernelArgsType`, carries every field's type). Building it compiles
+    scalar's value, from which :func:`borrowed_groups` makes the arrays again in compiled code.
+    Its numba type (:class:`KernelArgsType`, with every entry's type) is its ``_numba_type_``,
+    which numba's dispatcher reads without typing the object again. Building it compiles
     nothing. Build it again whenever a group changes; the arrays are shared, not copied, so
     in-place updates on either side are seen by both, and this object holds a reference to
     each of them, so they live as long as it does. Each group is a plain tuple (a group such as
     ``tuple(PlantArrays)``, or ``()``) of arrays and int, float or bool scalars.
     """
 
-    __slots__ = ("groups", "_table", "_address", "numba_type")
+    __slots__ = ("groups", "_table", "_address", "_numba_type_")
 
     def __init__(self, episode, plant, observed, lanes):
         self.groups = (tuple(episode), tuple(plant), tuple(observed), tuple(lanes))
@@ -110,7 +111,7 @@ class KernelArgs:
             group_types.append(nb_types.Tuple(leaf_types))
         self._table = np.array(words, dtype=np.uint64)
         self._address = self._table.ctypes.data  # read by the compiled unboxing
-        self.numba_type = KernelArgsType(nb_types.Tuple(group_types))
+        self._numba_type_ = KernelArgsType(nb_types.Tuple(group_types))
 
     def __reduce__(self):
         # made again from its groups: the table holds the addresses of this object's arrays
@@ -141,11 +142,6 @@ class KernelArgsType(nb_types.Type):
     def __init__(self, groups):
         self.groups = groups
         super().__init__(name=f"KernelArgs{groups}")
-
-
-@typeof_impl.register(KernelArgs)
-def _typeof_kernel_args(value, context):
-    return value.numba_type
 
 
 @register_model(KernelArgsType)

@@ -121,14 +121,21 @@ def test_coldstart_section_times_new_processes():
     from mas_quant_env.bench.sections import COLD_PATHS, bench_coldstart
 
     code = "import mas_quant_env\nprint('a last line of its own')"
-    paths = {"import": (code, ()), "absent": ("raise SystemExit(1)", (("no_such_module_xyz", "bench"),))}
+    compiles = "from numba import njit\nassert njit(lambda x: x + 1)(1) == 2"
+    paths = {
+        "import": (code, ()),
+        "absent": ("raise SystemExit(1)", (("no_such_module_xyz", "bench"),)),
+        "compile": (compiles, ()),
+    }
     rows = bench_coldstart(1, paths=paths)  # the real paths compile for minutes
-    assert [r["path"] for r in rows] == ["import", "absent", "mas-quant-env --help"]
+    assert [r["path"] for r in rows] == ["import", "absent", "compile", "mas-quant-env --help"]
     first = rows[0]
     assert 0 < first["empty_cache_s"] < first["empty_cache_process_s"]
     assert 0 < first["warm_cache_s"]["median"] < first["warm_cache_process_s"]["median"]
+    assert (first["compiled_functions"], first["llvm_ir_instructions"]) == (0, 0)  # the import compiles nothing
     assert "no_such_module_xyz" in rows[1]["skipped"] and "empty_cache_s" not in rows[1]
-    assert rows[2]["beyond_python_start_s"] > 0
+    assert rows[2]["compiled_functions"] == 1 and 10 < rows[2]["llvm_ir_instructions"] < 5000
+    assert rows[3]["beyond_python_start_s"] > 0
     assert set(COLD_PATHS) >= {"ParallelEnv v1: reset + step", "VecEnv B=4096: reset + step"}
     assert all(needs == () for name, (_, needs) in COLD_PATHS.items() if "VecEnv" not in name)
 

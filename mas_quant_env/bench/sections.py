@@ -501,18 +501,37 @@ COLD_PATHS = {
     ),
 }
 
-_CLOCKED = "import time as _t\n_t0 = _t.perf_counter()\n{code}\nprint('\\n', _t.perf_counter() - _t0)"
+_CLOCKED = "import time as _t\n_t0 = _t.perf_counter()\n{code}\nprint('\\n', _t.perf_counter() - _t0, *_work)"
+
+#: put before a path's code in its timed span (where numba is imported anyway): counts what
+#: numba compiles, a measure of the compile work that does not depend on the machine's speed
+_COUNT_WORK = """import numba.core.codegen as _codegen, numba.core.event as _event
+_work = [0, 0]  # LLVM IR instructions generated (before optimization), functions compiled
+def _count_ir(self, module, _add=_codegen.CPUCodeLibrary.add_llvm_module):
+    _work[0] += sum(1 for line in str(module).splitlines() if line.startswith("  "))
+    return _add(self, module)
+_codegen.CPUCodeLibrary.add_llvm_module = _count_ir
+class _Compiles(_event.Listener):
+    def on_start(self, event):
+        _work[1] += 1
+    def on_end(self, event):
+        pass
+_event.register("numba:compile", _Compiles())
+"""
 
 
-def _timed_process(code: str, env: dict) -> tuple[float, float]:
+def _timed_process(code: str, env: dict, count: bool = False) -> tuple[float, float, list[int]]:
     """``python -c code`` in a new process: (seconds from before the code's first line to after
-    its last, seconds of the whole process: the interpreter's start and exit included)."""
+    its last, seconds of the whole process: the interpreter's start and exit included, and
+    with ``count`` the LLVM IR instructions numba generated and the functions it compiled)."""
+    code = (_COUNT_WORK if count else "_work = ()\n") + code
     t0 = time.perf_counter()
     done = subprocess.run(
         [sys.executable, "-c", _CLOCKED.format(code=code)], env=env, check=True, stdout=subprocess.PIPE, text=True
     )
     process = time.perf_counter() - t0
-    return float(done.stdout.split()[-1]), process
+    last = done.stdout.splitlines()[-1].split()
+    return float(last[0]), process, [int(v) for v in last[1:]]
 
 
 def bench_coldstart(repeats, paths=None):
@@ -522,7 +541,10 @@ def bench_coldstart(repeats, paths=None):
     again); the whole process's seconds too, with the interpreter's start and its exit, where
     Python frees the objects of every module imported (numba's are many); and
     ``mas-quant-env --help``, beyond Python's own start. A path whose extra is not installed is
-    a row that says so. ``paths``: name -> (code, extras), default :data:`COLD_PATHS`."""
+    a row that says so. The empty-cache run also counts what numba compiled: functions (its
+    compile events, numba's own overloads included) and the LLVM IR instructions it generated
+    for them before optimizing, the same on any machine for the same code and versions.
+    ``paths``: name -> (code, extras), default :data:`COLD_PATHS`."""
     import tempfile
 
     from ..extras import MissingExtra, check_extras
@@ -539,7 +561,7 @@ def bench_coldstart(repeats, paths=None):
             continue
         with tempfile.TemporaryDirectory() as cache:
             env = {**base, "NUMBA_CACHE_DIR": cache}
-            empty, empty_process = _timed_process(code, env)
+            empty, empty_process, (instructions, compiles) = _timed_process(code, env, count=True)
             warm = [_timed_process(code, env) for _ in range(repeats)]
         rows.append(
             {
@@ -549,6 +571,8 @@ def bench_coldstart(repeats, paths=None):
                 "warm_cache_s": stats([w[0] for w in warm]),
                 "empty_cache_process_s": empty_process,
                 "warm_cache_process_s": stats([w[1] for w in warm]),
+                "compiled_functions": compiles,
+                "llvm_ir_instructions": instructions,
             }
         )
     cli = stats(
