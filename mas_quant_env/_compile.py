@@ -61,7 +61,7 @@ def njit(*args, borrow: bool = False, **options):
 def entry_point(dispatcher, *args):
     """The compiled function of ``dispatcher`` for the numba types of ``args`` (compiled, or
     loaded from the disk cache, now): the same machine code, called without the dispatcher's
-    typing of every argument at every call (a :class:`KernelArgs` is a large type).
+    typing of the arguments and its search for their overload at every call.
 
     It checks nothing: call it only with arguments of exactly those types, which the caller
     makes sure of (same dtype, number of dimensions, layout and alignment; a read-only array may
@@ -73,7 +73,8 @@ def entry_point(dispatcher, *args):
 
 #: the argument groups of a :class:`KernelArgs`, in order
 GROUPS = ("episode", "plant", "observed", "lanes")
-_WORD = ir.IntType(64)  # a table entry
+_WORD = ir.IntType(64)  # a table entry: a pointer, a shape or stride (intp), or a scalar's bits
+assert np.dtype(np.intp).itemsize == 8, "the kernels' argument table needs a 64-bit platform"
 _MASK = (1 << 64) - 1
 
 
@@ -82,45 +83,56 @@ class KernelArgs:
 
     numba's dispatcher types and unboxes every array of a tuple argument at every call (about
     3 us for the ~50 arrays of a step). A :class:`KernelArgs` is unboxed as one pointer: to a
-    table, built here once, of each array's data pointer, shape and strides and of each
-    scalar's value, from which :func:`borrowed_groups` makes the arrays again in compiled code.
+    table, built here once, of each array's address, data pointer, shape and strides and of
+    each scalar's value, from which :func:`borrowed_groups` makes the arrays again in compiled code.
     Its numba type (:class:`KernelArgsType`, with every entry's type) is its ``_numba_type_``,
     which numba's dispatcher reads without typing the object again. Building it compiles
     nothing. Build it again whenever a group changes; the arrays are shared, not copied, so
     in-place updates on either side are seen by both, and this object holds a reference to
-    each of them, so they live as long as it does. Each group is a plain tuple (a group such as
-    ``tuple(PlantArrays)``, or ``()``) of arrays and int, float or bool scalars.
+    each of them, so they live as long as it does (its groups and table cannot be replaced or
+    written). Each group is a plain tuple (a group such as ``tuple(PlantArrays)``, or ``()``)
+    of arrays and int (int64), float or bool scalars.
     """
 
-    __slots__ = ("groups", "_table", "_address", "_numba_type_")
+    __slots__ = ("_groups", "_table", "_address", "_numba_type_")
 
     def __init__(self, episode, plant, observed, lanes):
-        self.groups = (tuple(episode), tuple(plant), tuple(observed), tuple(lanes))
-        words: list[int] = []
+        self._groups = (tuple(episode), tuple(plant), tuple(observed), tuple(lanes))
+        words: list[int] = [0]  # never an empty table, whose address could be NULL
         group_types = []
-        for name, group in zip(GROUPS, self.groups):
+        for name, group in zip(GROUPS, self._groups):
             leaf_types = []
             for k, value in enumerate(group):
-                leaf = typeof(value)
-                if not _pack(leaf, value, words):
+                try:
+                    leaf = typeof(value)
+                except ValueError:  # a type numba does not know
+                    leaf = None
+                if leaf is None or not _pack(leaf, value, words):
                     raise TypeError(
-                        f"KernelArgs group {name!r} entry {k}: {type(value).__name__} of numba type {leaf} "
-                        "(an array, int, float or bool is allowed)"
+                        f"KernelArgs group {name!r} entry {k}: {type(value).__name__} (numba type {leaf}); "
+                        "an array, an int within int64, a float or a bool is allowed"
                     )
                 leaf_types.append(leaf)
             group_types.append(nb_types.Tuple(leaf_types))
         self._table = np.array(words, dtype=np.uint64)
+        self._table.flags.writeable = False
         self._address = self._table.ctypes.data  # read by the compiled unboxing
         self._numba_type_ = KernelArgsType(nb_types.Tuple(group_types))
 
+    @property
+    def groups(self) -> tuple:
+        """The four groups, as given (plain tuples)."""
+        return self._groups
+
     def __reduce__(self):
         # made again from its groups: the table holds the addresses of this object's arrays
-        return KernelArgs, self.groups
+        return KernelArgs, self._groups
 
 
 def _pack(leaf, value, words: list[int]) -> bool:
     """Append the table words of one group entry of numba type ``leaf``; False if no rule."""
     if isinstance(leaf, nb_types.Array):
+        words.append(id(value))  # its parent: numba gives back this ndarray if it boxes the array
         words.append(value.__array_interface__["data"][0])
         words.extend(value.shape)
         words.extend(s & _MASK for s in value.strides)  # a negative stride as its two's complement
@@ -143,6 +155,10 @@ class KernelArgsType(nb_types.Type):
         self.groups = groups
         super().__init__(name=f"KernelArgs{groups}")
 
+    @property
+    def key(self):
+        return self.groups
+
 
 @register_model(KernelArgsType)
 class _KernelArgsModel(models.PrimitiveModel):
@@ -156,12 +172,12 @@ def _unbox_kernel_args(typ, obj, c):
     its table and arrays) for the call."""
     address = c.pyapi.object_getattr_string(obj, "_address")
     out = cgutils.alloca_once_value(c.builder, _WORD.as_pointer()(None))
-    failed = cgutils.is_null(c.builder, address)
-    with c.builder.if_then(c.builder.not_(failed), likely=True):
-        pointer = c.pyapi.long_as_voidptr(address)
+    with c.builder.if_then(c.builder.not_(cgutils.is_null(c.builder, address)), likely=True):
+        pointer = c.pyapi.long_as_voidptr(address)  # NULL, with the error set, if not an address
         c.pyapi.decref(address)
         c.builder.store(c.builder.bitcast(pointer, _WORD.as_pointer()), out)
-    return NativeValue(c.builder.load(out), is_error=failed)
+    table = c.builder.load(out)
+    return NativeValue(table, is_error=cgutils.is_null(c.builder, table))
 
 
 @intrinsic
@@ -170,8 +186,9 @@ def borrowed_groups(typingctx, args):
     in them held on loan.
 
     Every array is made from the table's data pointer, shape and strides, without a meminfo
-    (the block numba counts references on), as numba makes arrays from raw pointers: the same
-    data, with no reference counted or released, so that a kernel's loops, or the borrowing
+    (the block numba counts references on), as numba makes arrays from raw pointers, and with
+    the ndarray as its parent (numba gives that ndarray back where it boxes the whole array):
+    the same data, with no reference counted or released, so that a kernel's loops, or the borrowing
     functions it hands the groups to, count none. ``args`` holds a reference to each array,
     and the caller holds ``args`` for the call, so the arrays outlive it; an array made from
     one of them (``.copy()``, an operation's result) is counted as usual, but a view of one
@@ -183,7 +200,7 @@ def borrowed_groups(typingctx, args):
 
     def codegen(context, builder, signature, llargs):
         table = llargs[0]
-        at = itertools.count()
+        at = itertools.count(1)  # after the table's first word, which is padding
 
         def word():
             return builder.load(builder.gep(table, [_WORD(next(at))]))
@@ -199,14 +216,17 @@ def _unpack(context, builder, leaf, word):
     order :func:`_pack` wrote them."""
     if isinstance(leaf, nb_types.Array):
         array = context.make_array(leaf)(context, builder)
+        parent = builder.inttoptr(word(), array.parent.type)
         data = builder.inttoptr(word(), array.data.type)
         shape = [word() for _ in range(leaf.ndim)]
         strides = [word() for _ in range(leaf.ndim)]
         itemsize = context.get_constant(nb_types.intp, get_itemsize(context, leaf))
-        populate_array(array, data=data, shape=shape, strides=strides, itemsize=itemsize, meminfo=None)
+        populate_array(array, data=data, shape=shape, strides=strides, itemsize=itemsize, meminfo=None, parent=parent)
         return array._getvalue()
     if leaf == nb_types.boolean:
         return builder.icmp_unsigned("!=", word(), _WORD(0))
     if leaf == nb_types.float64:
         return builder.bitcast(word(), ir.DoubleType())
-    return word()  # int64
+    if leaf == nb_types.int64:
+        return word()
+    raise TypeError(f"no table rule for {leaf}")

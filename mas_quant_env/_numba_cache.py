@@ -6,7 +6,8 @@ or a partial upgrade of that file. :func:`install` puts, in front of numba's own
 locators, the same locators for the functions of this package with one change: their
 freshness stamp is a hash of the package's compiled sources (every file that uses numba) and
 its version, so that any change to any of them recompiles every kernel once; the stamp is in
-the cache files' names as well, so that files written by other sources are never opened.
+the cache files' names as well, so that files written by other sources are never opened (and
+are deleted when a kernel of the same folder is first defined).
 Where the cache goes is numba's choice, unchanged:
 ``$NUMBA_CACHE_DIR`` when set, else ``__pycache__`` beside the sources, else (a read-only
 installation) numba's user-wide cache folder (``~/.cache/numba`` on Linux).
@@ -15,6 +16,8 @@ installation) numba's user-wide cache folder (``~/.cache/numba`` on Linux).
 from __future__ import annotations
 
 import hashlib
+import os
+import re
 from pathlib import Path
 
 from numba.core import caching
@@ -71,6 +74,38 @@ class _PackageStamp:
         # is never opened: numba unpickles an index before it compares the stamps, and fails
         # (instead of finding it stale) where the index names a type those sources defined
         return f"{super().get_disambiguator()}.{_stamp()[:16]}"  # ty: ignore[missing-attribute]
+
+    def ensure_cache_path(self):
+        super().ensure_cache_path()  # ty: ignore[missing-attribute]
+        _sweep(self.get_cache_path())  # ty: ignore[missing-attribute]
+
+
+#: a numba cache file of this package: its function's name and line, then the source stamp of
+#: the sources that wrote it (none before the stamp was in the names), the Python version, and
+#: the index's or a data file's ending
+_CACHE_FILE = re.compile(r"-\d+(?:\.(?P<stamp>[0-9a-f]{16}))?\.py\d+(?:\.\d+\.nbc|\.nbi)$")
+_SWEPT: set[str] = set()
+
+
+def _sweep(folder: str) -> None:
+    """Delete, once per process and folder, the package's cache files that other sources wrote
+    (numba overwrites its own stale files, but these names differ): a cache folder of the
+    package holds only its own kernels (numba makes one per source folder)."""
+    if folder in _SWEPT:
+        return
+    _SWEPT.add(folder)
+    current = _stamp()[:16]
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return
+    for entry in entries:
+        found = _CACHE_FILE.search(entry.name)
+        if found and found["stamp"] != current:
+            try:
+                os.unlink(entry.path)
+            except OSError:  # gone already, or not ours to delete
+                pass
 
 
 def _locators() -> list:

@@ -496,6 +496,8 @@ class BatchedSystem:
             raise ValueError(f"u must have shape {self.q.shape}, got {u.shape}")
         kernel, how = self.kernel_choice(batch_step, batch_step_parallel)
         active = self._all if active is None else np.ascontiguousarray(active, dtype=np.bool_)
+        if active.shape != self.steps.shape:
+            raise ValueError(f"active must have shape {self.steps.shape}, got {active.shape}")
         if self._step_args is None:
             self._step_args = KernelArgs((), self.plant_args, (), self.lanes)
         kernel(u, active, self._step_args, how, 0, self.batch_size)

@@ -67,6 +67,9 @@ def test_active_mask_and_partial_reset():
     np.testing.assert_array_equal(sys.x[1], sc.sample().x0)
     sys.reset(indices=[0])
     np.testing.assert_array_equal(sys.steps, [0, 0, 1])
+    with pytest.raises(ValueError, match=r"active must have shape \(3,\), got \(2,\)"):
+        sys.step(np.ones((3, 4)), active=np.array([True, False]))  # the kernel would read past it
+    np.testing.assert_array_equal(sys.steps, [0, 0, 1])
 
 
 def test_divergence_detected():

@@ -79,6 +79,35 @@ def test_each_dtype_and_group_arrives():
     assert got == (u.sum(), 0, 3, obs.sum(), (5,), (7,), (3, 3), (2, 3, 4))
 
 
+@njit
+def _scalars(args):
+    (zero_d, n, f, flag), _, _, _ = borrowed_groups(args)
+    return zero_d[()], n, f, flag
+
+
+def test_numpy_scalars_and_a_0d_array_arrive():
+    got = _scalars(KernelArgs((np.array(2.5), np.int64(-7), np.float64(0.25), np.bool_(True)), (), (), ()))
+    assert got == (2.5, -7, 0.25, True)
+
+
+class _NoAddress:
+    """What numba's dispatcher takes for a KernelArgs (its type), without a readable table."""
+
+    def __init__(self, like, address=None):
+        self._numba_type_ = like._numba_type_
+        if address is not None:
+            self._address = address
+
+
+def test_an_object_without_a_table_address_is_an_error_not_a_crash():
+    like = KernelArgs((np.zeros(3),), (np.zeros(4, dtype=np.int64), np.zeros((2, 2), dtype=np.bool_)), (), ())
+    _write(like)  # compiled for this type
+    with pytest.raises(AttributeError, match="_address"):
+        _write(_NoAddress(like))
+    with pytest.raises(TypeError):
+        _write(_NoAddress(like, address="not an address"))
+
+
 def test_a_kernel_writes_into_the_callers_arrays():
     u, steps, mask = np.zeros(3), np.zeros(4, dtype=np.int64), np.zeros((2, 2), dtype=np.bool_)
     args = KernelArgs((u,), (steps, mask), (), ())
@@ -96,9 +125,19 @@ def test_a_copy_holds_arrays_of_its_own():
         _write(twin)
         assert twin.groups[0][0][0] == 7.5 and twin.groups[1][0][-1] == 1
     assert u[0] == 0.0 and steps[-1] == 0  # the original's arrays untouched
+    _write(copy.copy(args))  # a shallow copy shares them
+    assert u[0] == 7.5 and steps[-1] == 1
 
 
-@pytest.mark.parametrize("entry", ["text", np.int32(3), (1.0, 2.0), None])
+def test_its_groups_and_table_cannot_be_replaced():
+    args = KernelArgs((np.zeros(3),), (), (), ())
+    with pytest.raises(AttributeError):
+        args.groups = ((np.ones(3),), (), (), ())  # ty: ignore[invalid-assignment]
+    with pytest.raises(ValueError, match="read-only"):
+        args._table[1] = 0
+
+
+@pytest.mark.parametrize("entry", ["text", np.int32(3), (1.0, 2.0), None, 2**63, 2**70, object()])
 def test_an_entry_of_another_kind_is_refused_by_name(entry):
-    with pytest.raises(TypeError, match=r"KernelArgs group 'plant' entry 1: .*an array, int, float or bool"):
+    with pytest.raises(TypeError, match=r"KernelArgs group 'plant' entry 1: .*an array, an int within int64"):
         KernelArgs((), (np.zeros(2), entry), (), ())

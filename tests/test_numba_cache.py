@@ -4,10 +4,13 @@ machine code, keyed on the kernel's own file)."""
 
 from __future__ import annotations
 
+import pickle
 import shutil
 import subprocess
 import sys
 from pathlib import Path
+
+import numba
 
 import mas_quant_env
 from mas_quant_env import _numba_cache
@@ -46,11 +49,28 @@ def test_editing_a_callee_in_another_file_recompiles_the_caller(tmp_path, monkey
     env["PYTHONPATH"] = str(root)
     assert _run(root, env) == ["2", "0"]  # compiled, written to the cache
     assert _run(root, env) == ["2", "1"]  # loaded from the cache
-    for index in (root / "mas_quant_env" / "__pycache__").glob("*.nbi"):
-        index.write_bytes(b"not a pickle")  # as an index that names a type no longer defined
+    cache = root / "mas_quant_env" / "__pycache__"
+    old = sorted(p.name for p in cache.glob("*.nb[ic]"))
+    for index in cache.glob("*.nbi"):  # as numba writes an index, naming a type no longer defined
+        index.write_bytes(pickle.dumps(numba.__version__) + _pickle_of_a_vanished_type())
     callee.write_text(CALLEE.format(v=41))  # an edit of the callee's file only
     assert _run(root, env) == ["42", "0"]  # recompiled, without opening the old files
     assert _run(root, env) == ["42", "1"]
+    new = sorted(p.name for p in cache.glob("*.nb[ic]"))
+    assert new and not set(old) & set(new)  # the other sources' files are deleted
+    assert len({name.split(".")[-3 if name.endswith(".nbi") else -4] for name in new}) == 1  # one stamp
+
+
+def _pickle_of_a_vanished_type() -> bytes:
+    """A pickle of (stamp, overloads) whose overload names a class its module no longer has."""
+    from mas_quant_env import _compile
+
+    gone = type("_VanishedType", (), {"__module__": _compile.__name__})
+    _compile._VanishedType = gone  # ty: ignore[unresolved-attribute]
+    try:
+        return pickle.dumps(("stamp", {"key": gone()}), protocol=-1)
+    finally:
+        del _compile._VanishedType  # ty: ignore[unresolved-attribute]
 
 
 def test_the_stamp_covers_every_source_file(tmp_path):
