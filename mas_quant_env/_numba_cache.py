@@ -50,6 +50,11 @@ def _stamp() -> str:
     return _STAMP
 
 
+def _name_stamp() -> str:
+    """The stamp as the cache files' names carry it (its first 16 hex digits)."""
+    return _stamp()[:16]
+
+
 def _in_package(py_file) -> bool:
     try:
         return Path(py_file).resolve().is_relative_to(PACKAGE)
@@ -73,7 +78,7 @@ class _PackageStamp:
         # the stamp in the cache files' names too, so that an index written by other sources
         # is never opened: numba unpickles an index before it compares the stamps, and fails
         # (instead of finding it stale) where the index names a type those sources defined
-        return f"{super().get_disambiguator()}.{_stamp()[:16]}"  # ty: ignore[missing-attribute]
+        return f"{super().get_disambiguator()}.{_name_stamp()}"  # ty: ignore[missing-attribute]
 
     def ensure_cache_path(self):
         super().ensure_cache_path()  # ty: ignore[missing-attribute]
@@ -94,7 +99,7 @@ def _sweep(folder: str) -> None:
     if folder in _SWEPT:
         return
     _SWEPT.add(folder)
-    current = _stamp()[:16]
+    current = _name_stamp()
     try:
         entries = list(os.scandir(folder))
     except OSError:

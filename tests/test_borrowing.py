@@ -63,8 +63,8 @@ HOT_LOOPS = {
 ON_LOAN = {"steps": {"env_step_parallel": 5, "batch_step_parallel": 6}}
 # then every overload the run compiled: name, whether it counts references, its return type,
 # whether that holds a reference (an array, a view, a tuple or an optional holding one),
-# whether the function is marked borrow=True, its argument types, and the references its own
-# machine code counts (calls of NRT_incref in its optimized LLVM IR, callees inlined)
+# whether the function is marked borrow=True, and the references its own machine code counts
+# (calls of NRT_incref in its optimized LLVM IR, callees inlined)
 REPORT = """
 from numba.core.registry import CPUDispatcher
 
@@ -83,8 +83,7 @@ for name, mod in sorted(sys.modules.items()):
                     rt = cres.signature.return_type
                     holds = cres.target_context.data_model_manager[rt].contains_nrt_meminfo()
                     marked = d.targetoptions.get("_nrt") is False
-                    args = [str(a) for a in cres.signature.args]
-                    rows.append([attr, cres.target_context.enable_nrt, str(rt), holds, marked, args, increfs(cres)])
+                    rows.append([attr, cres.target_context.enable_nrt, str(rt), holds, marked, increfs(cres)])
 print(json.dumps(rows))
 """
 
