@@ -13,7 +13,7 @@ Usage::
 
     python examples/paper_section4.py [--out DIR] [--horizon 30] [--tol 0.4] [--csv]
 
-Run time on 2 cores: about 7 s with a warm numba cache (tau = 6 1 s, tau = 10 4 to 5 s), 24 to 48 s
+Run time on 2 cores: about 7 s with a warm numba cache (tau = 6 1 s, tau = 10 4 to 5 s), 22 to 48 s
 after a fresh install (compilation); each run prints a line when it ends.
 """
 
